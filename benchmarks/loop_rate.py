@@ -4,13 +4,15 @@ Prints (issue #3 targets in brackets):
   * stepped mode on the in-process bus, loop at 1 kHz (one physics step per tick):
     highest sustainable rate = 1 / mean tick, tick p50/p99 and the per-stage breakdown
     [>= 1 kHz, tick p99 <= 1 ms];
-  * real-time mode with the leader over a pty (virtual GELLO in its own process) at
-    500 Hz: achieved rate and overruns [>= 500 Hz];
+  * real-time mode with the leader over a pty (virtual GELLO in its own process): the
+    SDK's busy-polling read at the first rate as a baseline, then a sweep of rates with
+    the bus's bounded blocking read; the highest rate that holds (achieved >= 99.5% of
+    target, <= 0.1% of ticks late) [>= 500 Hz];
   * contact-to-leader latency in ticks: from the first tick whose true contact torque
     exceeds 1 Nm to the first tick that commands leader torque [<= 2 ticks];
   * the simulation's real-time factor at the paper's 50 Hz in stepped mode.
 
-    python benchmarks/loop_rate.py [--ticks 2000]
+    python benchmarks/loop_rate.py [--ticks 2000] [--realtime-hz 500 1000 2000] [--seconds 10]
 """
 
 from __future__ import annotations
@@ -64,12 +66,27 @@ def stepped(rig, ticks: int) -> None:
         print(f"    {name:<17} p50 {s50 * 1e3:7.1f} us  p99 {s99 * 1e3:7.1f} us")
 
 
-def realtime_pty(rig, rate_hz: float, seconds: float, priority: int | None = None) -> None:
+#: A real-time rate counts as sustained when at most this fraction of ticks is late.
+SUSTAINED_MAX_LATE = 0.001
+
+
+def realtime_pty(
+    rig,
+    rate_hz: float,
+    seconds: float,
+    priority: int | None = None,
+    read_block_s: float | None = None,
+) -> tuple[float, float]:
+    """One real-time run over the pty; returns (achieved Hz, fraction of ticks late)."""
     from control.calibration import GelloCalibration, solve_offsets
-    from control.dynamixel.bus import DynamixelBus
+    from control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
     from control.leader import GelloLeader
 
-    with virtual_gello_process() as path, DynamixelBus.open(path, 4_000_000) as bus:
+    block = READ_BLOCK_S if read_block_s is None else read_block_s
+    with (
+        virtual_gello_process() as path,
+        DynamixelBus.open(path, 4_000_000, read_block_s=block) as bus,
+    ):
         leader = GelloLeader(bus, GelloCalibration())
         leader.connect()
         theta, _, _ = leader.read_servo_angles()
@@ -80,14 +97,34 @@ def realtime_pty(rig, rate_hz: float, seconds: float, priority: int | None = Non
         clock = RealTimeClock(rate_hz, realtime_priority=priority)
         loop = _loop(rig, rate_hz, clock=clock, leader=leader)
         n = int(seconds * rate_hz)
-        t0 = time.perf_counter()
         loop.run(lambda: False, max_ticks=n)
-        wall = time.perf_counter() - t0
+        # The clock's own time base: ticks over the time since its first deadline.
+        achieved = n / clock.now()
         leader.disconnect()
+    late = clock.overruns / n
     mode = f"SCHED_FIFO {priority}" if priority else "normal priority"
+    read = "busy-poll read" if block == 0 else f"read blocks <= {block * 1e3:.0f} ms"
     print(
-        f"real time ({mode}), pty bus, target {rate_hz:.0f} Hz: achieved {n / wall:6.0f} Hz, "
-        f"overruns {clock.overruns} of {n} ticks  [>= 500 Hz]"
+        f"real time ({mode}, {read}), pty bus, {rate_hz:5.0f} Hz: achieved {achieved:6.0f} Hz, "
+        f"late {clock.overruns:4d} of {n} ticks ({100 * late:.2f}%)"
+    )
+    return achieved, late
+
+
+def realtime_sweep(rig, rates_hz: list[float], seconds: float, priority: int | None) -> None:
+    """Highest real-time rate that holds: achieved >= 99.5% of target, <= 0.1% ticks late."""
+    best = None
+    for rate in rates_hz:
+        rig.reset(0)
+        achieved, late = realtime_pty(rig, rate, seconds, priority=priority)
+        if achieved >= 0.995 * rate and late <= SUSTAINED_MAX_LATE:
+            best = rate
+        else:
+            break
+    verdict = f"{best:.0f} Hz" if best else "none of the rates tried"
+    print(
+        f"real time, pty bus: highest sustained rate {verdict} "
+        f"(<= {100 * SUSTAINED_MAX_LATE:.1f}% late)  [>= 500 Hz]"
     )
 
 
@@ -142,14 +179,20 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--ticks", type=int, default=2000)
-    parser.add_argument("--realtime-hz", type=float, default=500.0)
-    parser.add_argument("--seconds", type=float, default=3.0)
+    parser.add_argument(
+        "--realtime-hz",
+        type=float,
+        nargs="+",
+        default=[500.0, 1000.0, 2000.0],
+        help="real-time rates to try, ascending; the sweep stops at the first that fails",
+    )
+    parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument(
         "--priority",
         type=int,
         default=None,
-        help="also run under SCHED_FIFO at this priority (real USB adapters; with the virtual "
-        "GELLO on the same 2 cores the busy-polling SDK then starves the emulator)",
+        help="also sweep under SCHED_FIFO at this priority (as libfranka recommends for the "
+        "robot's own loop)",
     )
     args = parser.parse_args()
 
@@ -157,11 +200,12 @@ def main() -> None:
 
     rig = build_sim_rig(SimRigConfig(task=None))
     stepped(rig, args.ticks)
+    # Baseline in the same process: the SDK's own busy-polling read at the first rate.
     rig.reset(0)
-    realtime_pty(rig, args.realtime_hz, args.seconds)
+    realtime_pty(rig, args.realtime_hz[0], args.seconds, read_block_s=0.0)
+    realtime_sweep(rig, args.realtime_hz, args.seconds, priority=None)
     if args.priority is not None:
-        rig.reset(0)
-        realtime_pty(rig, args.realtime_hz, args.seconds, priority=args.priority)
+        realtime_sweep(rig, args.realtime_hz, args.seconds, priority=args.priority)
     rig.reset(0)
     contact_latency()
     rig.reset(0)

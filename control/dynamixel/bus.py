@@ -40,6 +40,18 @@ from control.dynamixel.errors import (
 
 PROTOCOL_VERSION = 2.0
 
+#: How long one ``readPort`` call may block waiting for reply bytes. The SDK opens
+#: pyserial with ``timeout=0``, so its receive loop busy-polls ``select(..., 0)`` for the
+#: whole reply time. On a small machine that spinning competes with whatever has to run
+#: for the reply to arrive at all: the kernel's tty worker that moves bytes across a pty
+#: (and a USB adapter's driver), and the virtual GELLO itself. Measured on the 2-core CI
+#: machine with ``benchmarks/loop_rate.py``: at 500 Hz over the pty the busy-polling read
+#: missed about 1% of ticks (stalls of 2-5 ms), a blocking read of at most 1 ms missed
+#: 1 in 5000, and 1 kHz became sustainable. The SDK's own packet timeout still decides
+#: when a servo counts as silent; this only bounds each wait inside it, so a silent servo
+#: is reported no later than before.
+READ_BLOCK_S = 0.001
+
 
 #: Baud Rate register value -> bits per second (X-series).
 BAUD_RATE_VALUES: dict[int, int] = {
@@ -140,8 +152,20 @@ class DynamixelBus:
 
     # -- opening -------------------------------------------------------------------
     @classmethod
-    def open(cls, device: str, baud_rate: int = 4_000_000, retries: int = 2) -> DynamixelBus:
-        """Open a serial device (USB adapter or pty) at ``baud_rate``."""
+    def open(
+        cls,
+        device: str,
+        baud_rate: int = 4_000_000,
+        retries: int = 2,
+        read_block_s: float = READ_BLOCK_S,
+    ) -> DynamixelBus:
+        """Open a serial device (USB adapter or pty) at ``baud_rate``.
+
+        ``read_block_s`` bounds each blocking wait for reply bytes (see ``READ_BLOCK_S``);
+        0 restores the SDK's busy-polling read.
+        """
+        if read_block_s < 0:
+            raise ValueError("read_block_s must be >= 0")
         port = PortHandler(device)
         try:
             opened = port.openPort()
@@ -152,6 +176,8 @@ class DynamixelBus:
         if not port.setBaudRate(baud_rate):
             port.closePort()
             raise DynamixelError(None, f"open {device}", f"baud rate {baud_rate} refused")
+        # setBaudRate re-creates the pyserial object with timeout=0: set ours afterwards.
+        port.ser.timeout = read_block_s
         return cls(port, retries=retries)
 
     def close(self) -> None:

@@ -94,3 +94,39 @@ def test_fast_and_plain_sync_read_agree_and_plain_counts_retries_per_servo(bus, 
         bus.read_state(IDS)
         assert bus.stats.retries_by_id[4] == 1
         gello.clear_faults()
+
+
+@pytest.mark.parametrize("block_s", [0.0, None])
+def test_waiting_for_a_silent_servo_sleeps_in_the_kernel_instead_of_spinning(gello, block_s):
+    """The SDK's pyserial port busy-polls (timeout=0); the bus makes each wait a bounded
+    blocking read, so the loop's thread leaves the CPU to the tty worker and the emulator
+    while a reply is on its way. Measured as the reading thread's own CPU time."""
+    import time
+
+    from control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
+    from sim.transports import PtyTransport
+
+    with PtyTransport(gello) as transport:
+        kwargs = {} if block_s is None else {"read_block_s": block_s}
+        with DynamixelBus.open(transport.device_path, 4_000_000, retries=2, **kwargs) as bus:
+            assert bus.port.ser.timeout == (READ_BLOCK_S if block_s is None else 0.0)
+            bus.scan(IDS)
+            gello.silence(6)
+            wall0, cpu0 = time.perf_counter(), time.thread_time()
+            with pytest.raises(ServoTimeoutError, match="servo 6"):
+                bus.read(6, Reg.PRESENT_POSITION)
+            wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
+            gello.unsilence(6)
+            assert bus.read(6, Reg.TORQUE_ENABLE) in (0, 1)  # answers again at once
+    busy_fraction = cpu / wall
+    if block_s is None:
+        assert busy_fraction < 0.25, f"the read spun for {cpu * 1e3:.0f} of {wall * 1e3:.0f} ms"
+    else:
+        assert busy_fraction > 0.25, "baseline: the SDK's own read should spin"
+
+
+def test_negative_read_block_is_refused():
+    from control.dynamixel.bus import DynamixelBus
+
+    with pytest.raises(ValueError, match="read_block_s"):
+        DynamixelBus.open("/dev/null", read_block_s=-1)

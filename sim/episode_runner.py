@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -50,6 +51,8 @@ class EpisodeResult:
     metrics: dict[str, float] = field(default_factory=dict)
     phases: dict[str, int] = field(default_factory=dict)
     fault: str | None = None
+    timed_out: bool = False
+    """The operator never said it was done within ``max_duration_s`` (and no fault)."""
 
 
 def settle(loop: TeleopLoop, ticks: int) -> LoopSample:
@@ -70,11 +73,15 @@ def run_episode(
     metadata: dict[str, Any] | None = None,
     engage_ticks: int = 25,
     linger_s: float = 0.5,
+    on_tick: Callable[[LoopSample, Any], None] | None = None,
 ) -> EpisodeResult:
     """Reset the task to ``seed``, engage, let the operator act until done or time-out.
 
     The episode is recorded from the moment the loop is engaged. After the operator says
-    it is done, the loop runs ``linger_s`` more so the success check sees a settled scene.
+    it is done, the loop runs ``linger_s`` more so the success check sees a settled scene
+    (0 stops at once). ``on_tick(sample, action)`` sees every engaged tick, for tests and
+    diagnostics. The success check is told whether the operator's last trigger command
+    was open, so a nut still held on the peg does not count as placed.
     """
     wall0 = time.perf_counter()
     loop.disengage()
@@ -93,6 +100,7 @@ def run_episode(
     phases: Counter[str] = Counter()
     linger_left: int | None = None
     fault = None
+    action = None
     for _ in range(max_ticks):
         sample = loop.tick()
         if sample.fault:
@@ -101,6 +109,8 @@ def run_episode(
         action = operator.act(sample, rig)
         phases[action.phase] += 1
         rig.set_hand_target(action.q_hand_rad, float(np.clip(action.gripper, 0.0, 1.0)))
+        if on_tick is not None:
+            on_tick(sample, action)
         if action.done and linger_left is None:
             linger_left = int(linger_s * rate)
         if linger_left is not None:
@@ -108,7 +118,8 @@ def run_episode(
             if linger_left <= 0:
                 break
     model, data = rig.follower.model, rig.follower.data
-    success = bool(rig.task.success(model, data)) and fault is None
+    gripper_open = None if action is None else bool(action.gripper < 0.5)
+    success = bool(rig.task.success(model, data, gripper_open=gripper_open)) and fault is None
     metrics = {k: float(v) for k, v in rig.task.metrics(model, data).items()}
     path = None
     steps = 0
@@ -128,4 +139,5 @@ def run_episode(
         metrics=metrics,
         phases=dict(phases),
         fault=fault,
+        timed_out=fault is None and linger_left is None,
     )

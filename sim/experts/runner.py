@@ -11,9 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from sim.demonstrations import make_loop  # the loop `gelloforce record` uses
+from sim.episode_runner import run_episode as run_shared_episode
 from sim.experts.base import Expert, ExpertAction
 
 __all__ = ["EpisodeOutcome", "make_loop", "run_episode"]
@@ -45,40 +44,32 @@ def run_episode(
     rate_hz: float = 50.0,
     on_tick: Callable[[Any, ExpertAction], None] | None = None,
 ) -> EpisodeOutcome:
-    """Reset the rig to ``seed``, calibrate, engage and let the expert play one episode."""
-    rig.reset(seed)
+    """Reset the rig to ``seed``, calibrate, engage and let the expert play one episode.
+
+    The episode itself is :func:`sim.episode_runner.run_episode`, the one the recorder and
+    the policy rollouts use, stopping at the expert's ``done`` (no settle time); this adds
+    what only a scripted expert knows: its recoveries, whether it gave up, its phases.
+    """
     loop = make_loop(rig, controller=controller, k_f=k_f, rate_hz=rate_hz)
-    expert.reset(rig, seed)
-    loop.clock.start()
-    for _ in range(loop.config.bias_calibration_ticks):
-        loop.tick()  # start-up: bias and deadband of tau_ext, disengaged, hand at home
-        loop.clock.wait()
-    loop.engage()
-    t0 = loop.clock.now()
-    max_ticks = int(np.ceil(expert.max_duration_s * rate_hz))
-    action = None
-    sample = None
-    for _ in range(max_ticks):
-        sample = loop.tick()
-        loop.clock.wait()
-        action = expert.act(sample, rig)
-        rig.set_hand_target(action.q_hand_rad, action.gripper)
-        if on_tick is not None:
-            on_tick(sample, action)
-        if action.done or sample.fault is not None:
-            break
-    model, data = rig.follower.model, rig.follower.data
-    gripper_open = None if action is None else action.gripper < 0.5
+    result = run_shared_episode(
+        rig,
+        loop,
+        expert,
+        seed,
+        engage_ticks=loop.config.bias_calibration_ticks,
+        linger_s=0.0,
+        on_tick=on_tick,
+    )
     log = getattr(expert, "log", None)
     return EpisodeOutcome(
         task=rig.task.name,
         seed=seed,
-        success=bool(rig.task.success(model, data, gripper_open=gripper_open)),
-        duration_s=float(loop.clock.now() - t0),
+        success=result.success,
+        duration_s=result.sim_duration_s,
         recoveries=int(getattr(log, "recoveries", 0)),
         gave_up=bool(getattr(log, "gave_up", False)),
-        timed_out=action is None or not action.done,
+        timed_out=result.timed_out,
         phases=tuple(getattr(log, "phases", ())),
-        metrics={k: float(v) for k, v in rig.task.metrics(model, data).items()},
-        fault=None if sample is None else sample.fault,
+        metrics=result.metrics,
+        fault=result.fault,
     )

@@ -65,6 +65,7 @@ def settings_from_args(args: argparse.Namespace):  # noqa: ANN201 - Settings imp
 def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from app.web.access_log import uvicorn_log_config
     from app.web.main import create_app
 
     settings = settings_from_args(args)
@@ -73,5 +74,12 @@ def run_serve(args: argparse.Namespace) -> int:
         f"gelloforce: open http://{settings.host}:{settings.port}/ (data in {settings.data_dir})",
         flush=True,
     )
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", ws="auto")
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        log_config=uvicorn_log_config(),
+        ws="auto",
+    )
     return 0

@@ -87,3 +87,14 @@ def test_replay_loads_a_recorded_episode(viewer: Viewer, tmp_path: Path) -> None
 
     (path,) = write_synthetic_dataset(tmp_path, 1, num_steps=12, cameras=("top",), image_hw=(8, 8))
     assert viewer.replay(path) == 12
+
+
+def test_a_new_browser_starts_framing_the_arm(viewer: Viewer) -> None:
+    """The initial camera looks at the workspace from about 2 m, not from viser's default."""
+    from app.web.viewer.viewer import INITIAL_CAMERA_LOOK_AT, INITIAL_CAMERA_POSITION
+
+    camera = viewer.server.initial_camera
+    assert np.allclose(camera.position, INITIAL_CAMERA_POSITION)
+    assert np.allclose(camera.look_at, INITIAL_CAMERA_LOOK_AT)
+    distance = np.linalg.norm(np.subtract(camera.position, camera.look_at))
+    assert 1.5 < distance < 3.0

@@ -33,6 +33,10 @@ GHOST_OPACITY = 0.3
 ROBOT_BODY_PREFIX = "panda_"
 ARM_DOF = 7
 HAND_SITE = "tcp"
+#: Where a browser's camera starts: in front of and beside the arm, about 2 m away,
+#: looking at the workspace above the table (the world frame of ``sim.panda_scene``).
+INITIAL_CAMERA_POSITION = (1.9, 1.2, 1.75)
+INITIAL_CAMERA_LOOK_AT = (0.35, 0.0, 0.95)
 
 
 def _rgb(rgba: np.ndarray) -> tuple[int, int, int]:
@@ -58,6 +62,11 @@ class Viewer:
         self._hand_target = hand_target
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.port = self.server.get_port()
+        # Viser's default camera sits far out and shows the arm small: frame the robot
+        # and its table the way an operator stands beside it (base at the origin).
+        self.server.initial_camera.position = INITIAL_CAMERA_POSITION
+        self.server.initial_camera.look_at = INITIAL_CAMERA_LOOK_AT
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
         arm = [model.joint(f"panda_joint{i}") for i in range(1, ARM_DOF + 1)]
         self._arm_qpos = np.array([j.qposadr[0] for j in arm])
         self._arm_dof = np.array([j.dofadr[0] for j in arm])

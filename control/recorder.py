@@ -5,9 +5,11 @@ in ``rate_hz / record_hz``, so the control loop can run faster (500 Hz+) than th
 the policy will be trained on. Files are written by :class:`learning.episode.EpisodeWriter`
 (crash-safe; ``discard`` leaves nothing behind).
 
-Layout choice, as the ACT code expects: ``qpos`` = leader joints + gripper (the operator's
-commanded configuration), ``action`` = the leader joint target sent to the follower this
-tick, ``effort`` = the follower's estimated ``tau_ext``.
+Layout: ``qpos`` = leader joints + gripper (the operator's commanded configuration),
+``action`` = the leader joint target sent to the follower this tick, ``follower/qpos`` =
+the follower's joints + gripper, ``effort`` = the follower's estimated ``tau_ext``. ACT
+policies read the follower's joints as their state (``learning.act.config.state_source``),
+as in ACT, where the puppet arm's joints are the observation and the master's the action.
 """
 
 from __future__ import annotations

@@ -64,9 +64,11 @@ class ChunkDataset:
             missing = set(cfg.camera_names) - cams
             if missing:
                 raise ValueError(f"{episode.path.name}: missing cameras {sorted(missing)}")
-            if episode.qpos.shape[1] != cfg.state_dim or episode.action.shape[1] != cfg.action_dim:
+            state = episode_state(episode, cfg)
+            if state.shape[1] != cfg.state_dim or episode.action.shape[1] != cfg.action_dim:
                 raise ValueError(
-                    f"{episode.path.name}: qpos/action width {episode.qpos.shape[1]}/"
+                    f"{episode.path.name}: {cfg.state_source} state/action width "
+                    f"{state.shape[1]}/"
                     f"{episode.action.shape[1]} != model {cfg.state_dim}/{cfg.action_dim}"
                 )
             if episode.effort_dof < cfg.effort_dim:
@@ -102,7 +104,7 @@ class ChunkDataset:
         for i in np.asarray(indices, dtype=np.int64):
             e, t = self.index[i]
             ep = self.episodes[e]
-            qpos.append(stats.normalize("qpos", ep.qpos[t]))
+            qpos.append(stats.normalize("qpos", episode_state(ep, cfg)[t]))
             effort.append(stats.normalize("effort", ep.effort[t, : cfg.effort_dim]))
             images.append(self._frame(e, t))
             future = stats.normalize("action", ep.action[t : t + k])
@@ -122,12 +124,17 @@ class ChunkDataset:
         }
 
 
+def episode_state(episode: Episode, config: ACTConfig) -> np.ndarray:
+    """The (T, 8) state the model reads: follower or leader joints + gripper."""
+    return episode.follower_qpos if config.state_source == "follower" else episode.qpos
+
+
 def compute_stats(episodes: Sequence[Path], config: ACTConfig) -> NormStats:
     """Normalisation statistics over the given (training) episodes."""
     loaded = [load_episode(p, load_images=False) for p in episodes]
     return NormStats.from_arrays(
         {
-            "qpos": [e.qpos for e in loaded],
+            "qpos": [episode_state(e, config) for e in loaded],
             "effort": [e.effort[:, : config.effort_dim] for e in loaded],
             "action": [e.action for e in loaded],
         }

@@ -1,8 +1,8 @@
 """Policy rollouts in the simulated task, through the same loop as teleoperation.
 
-The policy takes the operator's place: each tick it sees what the recorded operator's
-data contained (leader joints + gripper as ``qpos``, camera images, the follower's
-``tau_ext`` as effort) and outputs leader joint targets, which the simulated hand moves
+The policy takes the operator's place: each tick it sees what the recorded data contained
+(the follower's joints + gripper as its state, or the leader's for policies trained that
+way, camera images, the follower's ``tau_ext`` as effort) and outputs leader joint targets, which the simulated hand moves
 GELLO to. The follower, the bus, the FP feedback and the force path are therefore
 exactly those of the demonstrations. Success follows ACT's evaluation: the task's
 success check holding at any point, confirmed after a short settle.
@@ -38,6 +38,13 @@ def camera_sizes(run_dir: str | Path) -> dict[str, tuple[int, int]]:
     return {name: (int(hw[0]), int(hw[1])) for name, hw in cameras.items()}
 
 
+def loop_state(sample: Any, config: Any) -> np.ndarray:
+    """This tick's model state, from the same source the policy was trained on."""
+    if config.state_source == "follower":
+        return np.append(sample.q_follower, sample.gripper_follower)
+    return np.append(sample.q_leader, sample.gripper_leader)
+
+
 @dataclass
 class PolicyOperator:
     """Adapts an :class:`learning.policy.ACTPolicy` to the episode runner's operator."""
@@ -58,8 +65,7 @@ class PolicyOperator:
             self.frames.append(
                 frame if frame is not None else rig.render(self.video_camera, 320, 240)
             )
-        qpos = np.append(sample.q_leader, sample.gripper_leader)
-        action = self.policy.act(qpos, images, sample.tau_ext)
+        action = self.policy.act(loop_state(sample, self.policy.config), images, sample.tau_ext)
         done = bool(rig.task.success(rig.follower.model, rig.follower.data))
         return OperatorAction(
             q_hand_rad=action[:7], gripper=float(action[7]), done=done, phase="policy"

@@ -10,6 +10,10 @@ from typing import Any
 INPUTS: tuple[str, ...] = ("position", "position+force")
 #: How tau_ext enters the model (see docs/learning.md for why ``token`` is the default).
 FORCE_MODES: tuple[str, ...] = ("token", "concat")
+#: Whose joints the model reads as its state: the follower's (ACT's convention, and the
+#: only state that exists when a policy drives a real robot with no operator at the
+#: leader) or the leader's (what the first version of this project trained on).
+STATE_SOURCES: tuple[str, ...] = ("follower", "leader")
 
 
 @dataclass(frozen=True)
@@ -27,8 +31,14 @@ class ACTConfig:
     """One of :data:`FORCE_MODES`: its own encoder token, or concatenated to the state."""
     camera_names: tuple[str, ...] = ("top",)
     """Cameras the model reads, in this order (one ResNet18 shared by all views)."""
+    state_source: str = "follower"
+    """One of :data:`STATE_SOURCES`. With the leader's joints as state, the state is
+    (up to the safety clip) the first action of every chunk, so the loss is lowest for a
+    model that copies its input; in closed loop such a policy stalls wherever the
+    demonstrations paused. The follower lags the leader, so its joints do not give the
+    action away, as in ACT, where the state is the puppet arm and the action the master."""
     state_dim: int = 8
-    """Leader qpos width: 7 joints + gripper."""
+    """State width: 7 joints + gripper."""
     action_dim: int = 8
     """Leader joint targets per step."""
     effort_dim: int = 7
@@ -55,6 +65,10 @@ class ACTConfig:
     def __post_init__(self) -> None:
         if self.inputs not in INPUTS:
             raise ValueError(f"inputs must be one of {INPUTS}, got {self.inputs!r}")
+        if self.state_source not in STATE_SOURCES:
+            raise ValueError(
+                f"state_source must be one of {STATE_SOURCES}, got {self.state_source!r}"
+            )
         if self.force_mode not in FORCE_MODES:
             raise ValueError(f"force_mode must be one of {FORCE_MODES}, got {self.force_mode!r}")
         if not self.camera_names:
@@ -108,6 +122,8 @@ class ACTConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ACTConfig:
         data = dict(data)
+        # Policies saved before the option existed were trained on the leader's joints.
+        data.setdefault("state_source", "leader")
         data["camera_names"] = tuple(data["camera_names"])
         if data.get("image_resize_hw") is not None:
             data["image_resize_hw"] = tuple(data["image_resize_hw"])

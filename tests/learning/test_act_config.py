@@ -33,6 +33,7 @@ def test_defaults_are_the_papers_settings() -> None:
         ({"dropout": 1.0}, "dropout"),
         ({"backbone_stages": 5}, "backbone_stages"),
         ({"image_resize_hw": (4, 4)}, "image_resize_hw"),
+        ({"state_source": "hand"}, "state_source"),
     ],
 )
 def test_invalid_settings_raise(changes: dict, match: str) -> None:
@@ -45,3 +46,10 @@ def test_dict_round_trip_and_presets() -> None:
         assert ACTConfig.from_dict(item.model.to_dict()) == item.model
     with pytest.raises(ValueError, match="unknown preset"):
         preset("huge")
+
+
+def test_state_is_the_followers_and_old_policies_keep_the_leaders() -> None:
+    assert ACTConfig().state_source == "follower"  # ACT: puppet joints in, master out
+    saved_before_the_option = ACTConfig().to_dict()
+    del saved_before_the_option["state_source"]
+    assert ACTConfig.from_dict(saved_before_the_option).state_source == "leader"

@@ -9,6 +9,7 @@ import numpy as np
 from control.calibration import PANDA_HOME_RAD
 from control.recorder import EpisodeRecorder, RecordingConfig
 from learning.act.config import preset
+from learning.dataset import episode_state
 from learning.episode import load_episode
 from learning.policy import ACTPolicy
 from learning.train import train
@@ -52,10 +53,11 @@ def test_small_preset_reproduces_a_recorded_episode(tmp_path):
     train(cfg, small.model.replace(inputs="position+force", camera_names=("wrist",)))
     episode = load_episode(path)
     policy = ACTPolicy.load(tmp_path / "run", which="last")
+    state = episode_state(episode, policy.config)  # the follower's joints, as in training
     policy.reset()
     predicted = np.stack(
         [
-            policy.act(episode.qpos[t], {"wrist": episode.images["wrist"][t]}, episode.effort[t])
+            policy.act(state[t], {"wrist": episode.images["wrist"][t]}, episode.effort[t])
             for t in range(episode.num_steps)
         ]
     )

@@ -11,6 +11,7 @@ import torch
 from learning.act.config import preset
 from learning.act.model import ACTModel
 from learning.act.normalization import NormStats
+from learning.dataset import episode_state
 from learning.episode import load_episode
 from learning.episode.synthetic import write_synthetic_episode
 from learning.policy import ACTPolicy
@@ -19,10 +20,12 @@ from learning.train_config import TrainConfig
 
 
 def rollout(policy: ACTPolicy, episode) -> np.ndarray:
+    """Teacher-forced: the recorded state the policy was trained on, step by step."""
+    state = episode_state(episode, policy.config)
     policy.reset()
     return np.stack(
         [
-            policy.act(episode.qpos[t], {"top": episode.images["top"][t]}, episode.effort[t])
+            policy.act(state[t], {"top": episode.images["top"][t]}, episode.effort[t])
             for t in range(episode.num_steps)
         ]
     )

@@ -7,6 +7,7 @@ import json
 import sys
 import threading
 from pathlib import Path
+from typing import Any
 
 from app.cli import CommandError
 from app.commands.options import parse_cameras
@@ -135,9 +136,14 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
 
 
 def replay(args: argparse.Namespace) -> int:
-    """Play an episode's actions straight into the follower; report the tracking error."""
-    import numpy as np
+    """Play an episode's actions back in simulation and report how it went.
 
+    By default the actions go straight into the follower (what the follower did, without
+    the leader): the tracking error against the recorded follower. With
+    ``--through-loop`` they become the operator's hand targets and pass through the whole
+    stack, GELLO, the bus and the FP loop included, as a policy's outputs do in
+    ``gelloforce eval``: does an exact copy of the demonstration still succeed?
+    """
     from learning.episode import IncompleteEpisodeError, load_episode
     from sim.rig import SimRigConfig, build_sim_rig
 
@@ -147,29 +153,60 @@ def replay(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     meta = episode.metadata
     task = meta.get("task")
-    rig = build_sim_rig(SimRigConfig(task=task, seed=int(meta.get("seed") or 0)))
-    rate = float(meta.get("record_hz") or meta.get("rate_hz") or 50.0)
-    dt = 1.0 / rate
+    seed = int(meta.get("seed") or 0)
+    rig = build_sim_rig(SimRigConfig(task=task, seed=seed))
     actions = episode.action
-    errors = []
-    for k in range(len(actions)):
-        rig.follower.command(actions[k, :7], float(actions[k, 7]))
-        rig.follower.advance(dt)
-        q = rig.follower.state().q_rad
-        errors.append(q - episode.follower_qpos[k, :7])
-    err = np.abs(np.asarray(errors))
-    rms = np.sqrt((err**2).mean(axis=0))
-    success = bool(rig.task.success(rig.follower.model, rig.follower.data)) if rig.task else None
     print(
         f"replayed {len(actions)} steps of {args.episode} ({task}, recorded success={meta.get('success')})"
     )
+    try:
+        if args.through_loop:
+            success = _replay_through_loop(rig, episode, seed)
+        else:
+            success = _replay_into_follower(rig, episode)
+    finally:
+        rig.close()
+    if success is not None:
+        print(f"replay success: {success}")
+    return 0
+
+
+def _replay_into_follower(rig: Any, episode: Any) -> bool | None:
+    import numpy as np
+
+    meta = episode.metadata
+    rate = float(meta.get("record_hz") or meta.get("rate_hz") or 50.0)
+    dt = 1.0 / rate
+    errors = []
+    for k, action in enumerate(episode.action):
+        rig.follower.command(action[:7], float(action[7]))
+        rig.follower.advance(dt)
+        errors.append(rig.follower.state().q_rad - episode.follower_qpos[k, :7])
+    err = np.abs(np.asarray(errors))
+    rms = np.sqrt((err**2).mean(axis=0))
     print("joint tracking error vs the recorded follower (rad):")
     print("  rms " + " ".join(f"{v:.4f}" for v in rms))
     print("  max " + " ".join(f"{v:.4f}" for v in err.max(axis=0)))
-    if success is not None:
-        print(f"replay success: {success}")
-    rig.close()
-    return 0
+    return bool(rig.task.success(rig.follower.model, rig.follower.data)) if rig.task else None
+
+
+def _replay_through_loop(rig: Any, episode: Any, seed: int) -> bool:
+    from sim.demonstrations import make_loop
+    from sim.episode_runner import run_episode
+    from sim.playback_operator import PlaybackOperator
+
+    if rig.task is None:
+        raise CommandError("--through-loop needs an episode recorded in a simulated task")
+    meta = episode.metadata
+    loop = make_loop(
+        rig,
+        controller=str(meta.get("controller") or "fp"),
+        k_f=float(meta.get("k_f") or 0.015),
+    )
+    operator = PlaybackOperator(episode.action, max_duration_s=len(episode.action) / 50.0 + 5)
+    result = run_episode(rig, loop, operator, seed)
+    print(f"through the loop: {result.steps} ticks, fault: {result.fault or 'none'}")
+    return result.success
 
 
 def dataset_info_cmd(args: argparse.Namespace) -> int:
@@ -212,10 +249,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "replay",
         help="play an episode's actions back through the simulated follower; report tracking error",
-        epilog="example:\n  gelloforce replay data/nut/episode_0.h5\n",
+        epilog="examples:\n  gelloforce replay data/nut/episode_0.h5\n"
+        "  gelloforce replay --through-loop data/nut/episode_0.h5\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("episode")
+    p.add_argument(
+        "--through-loop",
+        action="store_true",
+        help="send the actions as the operator's hand targets through GELLO, the bus and "
+        "the FP loop (the path a policy's outputs take in `gelloforce eval`)",
+    )
     p.set_defaults(func=replay)
 
     p = sub.add_parser(

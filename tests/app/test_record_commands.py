@@ -43,6 +43,13 @@ def test_record_info_replay(tmp_path, capsys):
     rms = [float(v) for v in replay.split("rms")[1].splitlines()[0].split()]
     assert max(rms) < 0.05  # the follower reproduces what it did during the demonstration
 
+    # The recorded actions as hand targets, through GELLO, the bus and the FP loop: the path
+    # a policy's outputs take. An exact copy of the demonstration must still succeed.
+    assert main(["replay", "--through-loop", str(out / "episode_0.h5")]) == 0
+    through = capsys.readouterr().out
+    assert "fault: none" in through
+    assert "replay success: True" in through
+
     # Re-running finishes the dataset instead of starting over: seed 0 is kept.
     assert (
         main(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,8 @@ class HardwareRig:
     length_scale: float = GELLO_LENGTH_SCALE
     task: Any = None
     seed: int | None = None
+    #: :class:`control.cameras.CameraSet` of the rig's real cameras, if any were given.
+    cameras: Any = None
 
     @property
     def simulated(self) -> list[Any]:
@@ -40,16 +43,23 @@ class HardwareRig:
         return self.dynamics.jacobian(q, length_scale=self.length_scale)
 
     def render(self, camera: str, width: int, height: int) -> np.ndarray:
-        raise RuntimeError(
-            "camera capture on the real rig is not wired up yet; record without --cameras"
-        )
+        """The camera's newest frame at ``height`` x ``width`` (never waits for a new one)."""
+        if self.cameras is None:
+            from control.cameras import CameraError
+
+            raise CameraError(f"no cameras on this rig; give --camera-source {camera}=/dev/videoN")
+        return self.cameras.render(camera, width, height)
 
     def close(self) -> None:
         try:
             self.leader.disconnect()
         finally:
-            self.follower.disconnect()
-            self.bus.close()
+            try:
+                self.follower.disconnect()
+                self.bus.close()
+            finally:
+                if self.cameras is not None:
+                    self.cameras.close()
 
 
 def build_hardware_rig(
@@ -58,22 +68,38 @@ def build_hardware_rig(
     follower_kind: str,
     robot_address: str,
     baud_rate: int = 4_000_000,
+    camera_sources: Mapping[str, str] | None = None,
 ) -> HardwareRig:
-    """Open the GELLO, connect the robot; every failure names the device it could not reach."""
+    """Open the cameras and the GELLO, connect the robot; every failure names the device.
+
+    Cameras open first: a missing camera is found before anything moves.
+    """
+    from control.cameras import CameraSet
     from control.dynamics import PandaDynamics
     from control.follower import make_follower
 
     calibration = GelloCalibration.load(calibration_path)
-    bus = DynamixelBus.open(leader_port, baud_rate=baud_rate)
-    leader = GelloLeader(bus, calibration, LeaderConfig())
-    leader.connect()
-    follower = make_follower(follower_kind, hostname=robot_address)
+    cameras = CameraSet(camera_sources) if camera_sources else None
     try:
-        follower.connect()
+        bus = DynamixelBus.open(leader_port, baud_rate=baud_rate)
+        leader = GelloLeader(bus, calibration, LeaderConfig())
+        leader.connect()
+        follower = make_follower(follower_kind, hostname=robot_address)
+        try:
+            follower.connect()
+        except Exception:
+            leader.disconnect()
+            bus.close()
+            raise
     except Exception:
-        leader.disconnect()
-        bus.close()
+        if cameras is not None:
+            cameras.close()
         raise
     return HardwareRig(
-        bus=bus, leader=leader, follower=follower, calibration=calibration, dynamics=PandaDynamics()
+        bus=bus,
+        leader=leader,
+        follower=follower,
+        calibration=calibration,
+        dynamics=PandaDynamics(),
+        cameras=cameras,
     )

@@ -126,6 +126,7 @@ class ControlProcess:
             "measured_rate_hz": self.measured_rate_hz,
             "recording": self.recorder.recording,
             "episode_steps": self.recorder.steps,
+            "recording_aborted": self.recorder.aborted,
             "task": self.task_name,
             "sim": self.sim,
             "bus": self.rig.bus.stats.as_dict(),

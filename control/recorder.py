@@ -61,6 +61,8 @@ class EpisodeRecorder:
         self._t0: float | None = None
         self._ticks = 0
         self._lock = threading.Lock()
+        #: Why the last episode was aborted mid-recording (a camera that stopped), or None.
+        self.aborted: str | None = None
 
     @property
     def recording(self) -> bool:
@@ -86,6 +88,7 @@ class EpisodeRecorder:
             )
             self._t0 = None
             self._ticks = 0
+            self.aborted = None
             return self._writer.final_path
 
     def on_sample(self, sample: LoopSample) -> None:
@@ -98,10 +101,19 @@ class EpisodeRecorder:
                 return
             if self._t0 is None:
                 self._t0 = sample.t_s
-            images = {
-                name: self.renderer(name, hw[1], hw[0])  # type: ignore[misc]
-                for name, hw in self.config.cameras.items()  # type: ignore[union-attr]
-            }
+            try:
+                images = {
+                    name: self.renderer(name, hw[1], hw[0])  # type: ignore[misc]
+                    for name, hw in self.config.cameras.items()  # type: ignore[union-attr]
+                }
+            except Exception as exc:  # noqa: BLE001 - any camera failure ends the episode
+                # This runs inside the control loop's tick: raising would stop the loop
+                # (and the follower with it) over a camera. End the episode instead; an
+                # episode with a hole in its images is not a demonstration.
+                self.aborted = f"recording aborted after {self._writer.num_steps} steps: {exc}"
+                writer, self._writer = self._writer, None
+                writer.discard()
+                return
             q_leader = np.append(sample.q_leader, sample.gripper_leader)
             self._writer.append(
                 qpos=q_leader,
@@ -120,7 +132,7 @@ class EpisodeRecorder:
     def stop(self, success: bool | None, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
         with self._lock:
             if self._writer is None:
-                raise RuntimeError("no episode is being recorded")
+                raise RuntimeError(self.aborted or "no episode is being recorded")
             writer, self._writer = self._writer, None
             steps = writer.num_steps
             if steps == 0:
@@ -134,7 +146,7 @@ class EpisodeRecorder:
     def discard(self) -> dict[str, Any]:
         with self._lock:
             if self._writer is None:
-                raise RuntimeError("no episode is being recorded")
+                raise RuntimeError(self.aborted or "no episode is being recorded")
             writer, self._writer = self._writer, None
             writer.discard()
             return {"discarded": True}

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from app.cli import CommandError
-from app.commands.options import parse_cameras
+from app.commands.options import CAMERA_SOURCE_HELP, parse_cameras, real_camera_sources
 
 EXAMPLE = """example:
   gelloforce control --sim --task nut_assembly            # virtual GELLO + MuJoCo Panda
@@ -19,6 +19,7 @@ EXAMPLE = """example:
 
 
 def run(args: argparse.Namespace) -> int:
+    from control.cameras import CameraError
     from control.dynamixel.errors import DynamixelError
     from control.follower.base import FollowerError
     from control.ipc import ControlEndpoints
@@ -26,6 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from control.process import ControlProcess, ControlProcessConfig
     from control.recorder import RecordingConfig
 
+    cameras = parse_cameras(args.cameras)
     try:
         loop_config = LoopConfig(
             rate_hz=args.rate_hz,
@@ -41,10 +43,12 @@ def run(args: argparse.Namespace) -> int:
             clock=args.clock,
             telemetry_every=args.telemetry_every,
             data_dir=Path(args.data_dir),
-            recording=RecordingConfig(cameras=parse_cameras(args.cameras)),
+            recording=RecordingConfig(cameras=cameras),
         )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+    if args.camera_source and args.sim:
+        raise CommandError("--camera-source is for the real rig; --sim renders its cameras")
     try:
         if args.sim:
             from sim.rig import SimRigConfig, build_sim_rig
@@ -55,8 +59,14 @@ def run(args: argparse.Namespace) -> int:
                 raise CommandError("without --sim, give --leader-port, --calibration and --robot")
             from control.hardware_rig import build_hardware_rig
 
-            rig = build_hardware_rig(args.leader_port, args.calibration, args.follower, args.robot)
-    except (DynamixelError, FollowerError, FileNotFoundError, ValueError) as exc:
+            rig = build_hardware_rig(
+                args.leader_port,
+                args.calibration,
+                args.follower,
+                args.robot,
+                camera_sources=real_camera_sources(cameras, args.camera_source),
+            )
+    except (DynamixelError, FollowerError, CameraError, FileNotFoundError, ValueError) as exc:
         raise CommandError(str(exc)) from None
     process = ControlProcess(rig, config, task_name=args.task, sim=args.sim)
     process.install_signal_handlers()
@@ -98,5 +108,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calibration", help="GELLO calibration file (real rig)")
     p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
     p.add_argument("--robot", help="robot address (real rig)")
+    p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
     p.add_argument("--max-ticks", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)

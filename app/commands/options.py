@@ -18,3 +18,29 @@ def parse_cameras(text: str | None) -> dict[str, tuple[int, int]]:
         except ValueError:
             raise CommandError(f"camera spec {item!r} must look like NAME:HxW") from None
     return cameras
+
+
+def real_camera_sources(cameras: dict[str, tuple[int, int]], text: str | None) -> dict[str, str]:
+    """``--camera-source`` for the real rig: every recorded camera needs a device."""
+    from control.cameras import parse_camera_sources
+
+    try:
+        sources = parse_camera_sources(text)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    missing = sorted(set(cameras) - set(sources))
+    if missing:
+        raise CommandError(
+            f"cameras {missing} have no device on the real rig; add "
+            f"--camera-source {missing[0]}=/dev/videoN (one NAME=DEVICE per camera)"
+        )
+    unused = sorted(set(sources) - set(cameras))
+    if unused:
+        raise CommandError(f"--camera-source names {unused}, which --cameras does not record")
+    return sources
+
+
+CAMERA_SOURCE_HELP = (
+    "real rig: the device of each recorded camera, e.g. wrist=/dev/video0,scene=/dev/video2 "
+    "(a V4L2 path, an index, a stream URL or a video file)"
+)

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from app.cli import CommandError
-from app.commands.options import parse_cameras
+from app.commands.options import CAMERA_SOURCE_HELP, parse_cameras, real_camera_sources
 
 RECORD_EXAMPLE = """examples:
   # 25 scripted demonstrations of the nut task through the full FP loop, with two cameras:
@@ -81,6 +81,7 @@ def _record_scripted(args: argparse.Namespace, cameras: dict) -> int:
 
 def _record_human(args: argparse.Namespace, cameras: dict) -> int:
     """A person teleoperates in real time; Enter starts and stops each episode."""
+    from control.cameras import CameraError
     from control.dynamixel.errors import DynamixelError
     from control.follower.base import FollowerError
     from control.recorder import EpisodeRecorder, RecordingConfig
@@ -92,16 +93,24 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         task = make_task(args.task)
     except KeyError as exc:
         raise CommandError(str(exc)) from None
+    if args.camera_source and not args.leader_port:
+        raise CommandError("--camera-source is for the real rig (with --leader-port)")
     try:
         if args.leader_port:
             from control.hardware_rig import build_hardware_rig
 
-            rig = build_hardware_rig(args.leader_port, args.calibration, args.follower, args.robot)
+            rig = build_hardware_rig(
+                args.leader_port,
+                args.calibration,
+                args.follower,
+                args.robot,
+                camera_sources=real_camera_sources(cameras, args.camera_source),
+            )
         else:
             from sim.rig import SimRigConfig, build_sim_rig
 
             rig = build_sim_rig(SimRigConfig(task=args.task if task.simulated else None))
-    except (DynamixelError, FollowerError, FileNotFoundError, ValueError) as exc:
+    except (DynamixelError, FollowerError, CameraError, FileNotFoundError, ValueError) as exc:
         raise CommandError(str(exc)) from None
     loop = _loop_for(rig, args, "realtime")
     recorder = EpisodeRecorder(
@@ -124,7 +133,11 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
                 loop.submit(recorder.discard)
                 print("discarded")
             else:
-                result = loop.submit(lambda a=answer: recorder.stop(a == "y"), timeout_s=10)
+                try:
+                    result = loop.submit(lambda a=answer: recorder.stop(a == "y"), timeout_s=10)
+                except RuntimeError as exc:  # e.g. a camera stopped mid-episode
+                    print(f"episode not saved: {exc}")
+                    continue
                 print(f"saved {result['path']} ({result['steps']} steps)")
     finally:
         stop.set()
@@ -242,6 +255,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calibration", help="GELLO calibration file (real GELLO)")
     p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
     p.add_argument("--robot", help="robot address (real rig)")
+    p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--yes", action="store_true", help=argparse.SUPPRESS)
     p.set_defaults(func=record)

@@ -7,9 +7,13 @@ import json
 from pathlib import Path
 
 from app.cli import CommandError
+from app.commands.options import CAMERA_SOURCE_HELP
 
-EVAL_EXAMPLE = """example:
+EVAL_EXAMPLE = """examples:
   gelloforce eval --run runs/nut_pf_s0 --task nut_assembly --rollouts 15 --video runs/nut_pf_s0/rollout.gif
+  # on the real robot (the policy leads, you label each rollout):
+  gelloforce eval --run runs/drawer_pf_s0 --task drawer_opening --rollouts 10 \\
+      --robot 172.16.0.2 --follower panda --camera-source wrist=/dev/video0,scene=/dev/video2
 """
 EXPERIMENT_EXAMPLE = """example (the paper's Table I; resumes if interrupted):
   gelloforce experiment --tasks nut_assembly,door_opening --inputs position,position+force \\
@@ -22,6 +26,10 @@ def run_eval(args: argparse.Namespace) -> int:
 
     if not (Path(args.run) / "config.json").exists():
         raise CommandError(f"{args.run} is not a training run (no config.json)")
+    if args.robot:
+        return _eval_on_robot(args)
+    if args.camera_source or args.record_dir:
+        raise CommandError("--camera-source and --record-dir are for rollouts on a robot (--robot)")
     try:
         result = evaluate(
             args.run,
@@ -45,6 +53,88 @@ def run_eval(args: argparse.Namespace) -> int:
     )
     if args.out:
         Path(args.out).write_text(json.dumps(result.to_dict(), indent=2, default=str))
+    return 0
+
+
+def _eval_on_robot(args: argparse.Namespace) -> int:
+    """Interactive: the experimenter resets the scene, starts, stops and labels each rollout."""
+    import sys
+    import threading
+
+    from app.commands.options import real_camera_sources
+    from control.cameras import CameraError, CameraSet
+    from control.clock import RealTimeClock
+    from control.follower import FollowerError, make_follower
+    from control.loop import LoopConfig, TeleopLoop
+    from control.recorder import EpisodeRecorder, RecordingConfig
+    from control.safety import EngageRefused
+    from learning.evaluate import camera_sizes
+    from learning.policy import ACTPolicy
+    from learning.policy_leader import PolicyLeader
+    from learning.robot_eval import evaluate_on_robot
+
+    if not sys.stdin.isatty():
+        raise CommandError("evaluation on a robot is interactive; run it in a terminal")
+    try:
+        policy = ACTPolicy.load(args.run, execution=args.execution)
+        sizes = {name: camera_sizes(args.run)[name] for name in policy.camera_names}
+    except (FileNotFoundError, KeyError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+    sources = real_camera_sources(sizes, args.camera_source)
+    cameras = follower = None
+    try:
+        cameras = CameraSet(sources)
+        follower = make_follower(args.follower, hostname=args.robot)
+        follower.connect()
+    except (CameraError, FollowerError, ValueError) as exc:
+        if cameras is not None:
+            cameras.close()
+        raise CommandError(str(exc)) from None
+    leader = PolicyLeader(policy, follower, cameras.render, sizes)
+    # No GELLO in the loop: no feedback law. Limits, ramp-in and collision guard stay on.
+    loop = TeleopLoop(
+        leader, follower, LoopConfig(rate_hz=50.0, controller="none"), clock=RealTimeClock(50.0)
+    )
+    recorder = None
+    if args.record_dir:
+        recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=sizes), cameras.render)
+        loop.listeners.append(recorder.on_sample)
+    stop = threading.Event()
+
+    def wait_for_start(i: int) -> None:
+        input(f"Rollout {i + 1}/{args.rollouts}: reset the scene, then press Enter to start... ")
+        print(f"running; press Enter to stop early (it stops by itself after {args.max_seconds} s)")
+        threading.Thread(target=lambda: (input(), stop.set()), daemon=True).start()
+
+    def judge(rollout) -> bool:
+        print(f"rollout ended ({rollout.ended_by}) after {rollout.duration_s:.1f} s")
+        return input("Success? [y/n]: ").strip().lower().startswith("y")
+
+    try:
+        loop.run(lambda: False, max_ticks=loop.config.bias_calibration_ticks)  # start-up
+        result = evaluate_on_robot(
+            loop,
+            leader,
+            args.run,
+            args.task,
+            args.rollouts,
+            args.max_seconds,
+            wait_for_start,
+            judge,
+            recorder=recorder,
+            record_dir=args.record_dir,
+            stop_event=stop,
+        )
+    except EngageRefused as exc:
+        raise CommandError(f"not engaged: {exc}") from None
+    finally:
+        follower.disconnect()
+        cameras.close()
+    print(
+        f"success rate {100 * result.success_rate:.0f}% ({len(result.rollouts)} rollouts, {args.task})"
+    )
+    if args.out:
+        Path(args.out).write_text(json.dumps(result.to_dict(), indent=2))
     return 0
 
 
@@ -77,7 +167,7 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
-        help="roll a trained policy out in a simulated task through the FP loop",
+        help="roll a trained policy out: in a simulated task through the FP loop, or on a robot",
         epilog=EVAL_EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -93,6 +183,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-seconds", type=float, default=25.0, help="time limit of a rollout (s)")
     p.add_argument("--out", help="write per-rollout results as JSON")
     p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--robot", help="robot address: roll out on the real robot (interactive)")
+    p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
+    p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
+    p.add_argument("--record-dir", help="robot: keep every rollout as an episode here")
     p.set_defaults(func=run_eval)
 
     p = sub.add_parser(

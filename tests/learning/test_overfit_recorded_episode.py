@@ -6,41 +6,18 @@ import shutil
 
 import numpy as np
 
-from control.calibration import PANDA_HOME_RAD
-from control.recorder import EpisodeRecorder, RecordingConfig
 from learning.act.config import preset
 from learning.dataset import episode_state
 from learning.episode import load_episode
 from learning.policy import ACTPolicy
 from learning.train import train
 from learning.train_config import TrainConfig
-from sim.demonstrations import make_loop
-from sim.rig import SimRigConfig, build_sim_rig
-
-HOME = np.array(PANDA_HOME_RAD)
-
-
-def _record_one(out_dir) -> str:
-    rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
-    loop = make_loop(rig, "fp", 0.015, 50.0)
-    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras={"wrist": (24, 32)}), rig.render)
-    loop.listeners.append(recorder.on_sample)
-    for _ in range(25):
-        loop.tick()
-    loop.engage()
-    recorder.start(out_dir, {"task": "nut_assembly", "controller": "fp", "k_f": 0.015}, episode=0)
-    direction = np.array([0.4, 0.3, -0.2, 0.4, 0.3, -0.3, 0.5])
-    for k in range(80):  # a smooth reach and back, with the trigger squeezed half-way
-        rig.set_hand_target(HOME + np.sin(np.pi * k / 80) * direction, 0.5 * (k > 40))
-        loop.tick()
-    path = recorder.stop(True)["path"]
-    rig.close()
-    return path
+from tests.learning.recorded_episode import record_reach_episode
 
 
 def test_small_preset_reproduces_a_recorded_episode(tmp_path):
     data = tmp_path / "data"
-    path = _record_one(data)
+    path = record_reach_episode(data)
     shutil.copy(path, data / "episode_1.h5")  # its twin is the validation episode
     small = preset("small")
     cfg = TrainConfig(

@@ -1,0 +1,96 @@
+"""A trained policy in the leader's place: ACT drives the follower with nobody at GELLO.
+
+On the real rig nobody moves GELLO while a policy runs. Instead of writing a second
+control loop for deployment, the policy is wrapped as a :class:`control.leader.Leader`:
+each tick the loop reads this "leader", which looks at the follower's state and the
+cameras, asks the policy for the next leader joint target and returns it as the
+leader's position. Everything the teleoperation loop does on top then applies to the
+policy too: the alignment check before engaging (a policy whose first target is far
+from where the robot stands is refused, naming the joint), the ramp-in, the joint and
+step limits, the collision check on ``tau_ext`` and the e-stop, as well as the recorder.
+The feedback torque the loop computes for the leader has no device to go to and is
+dropped.
+
+The simulated rollouts of ``gelloforce eval`` keep the policy on the operator's hand
+instead (``learning/evaluate.py``), so that the simulated force path is also the
+teleoperated one; this class is for a robot without a GELLO in the loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from control.leader import LeaderState
+
+Renderer = Callable[[str, int, int], np.ndarray]
+
+
+class PolicyLeader:
+    """An :class:`learning.policy.ACTPolicy` behind the leader interface.
+
+    Args:
+        policy: the trained policy (its config says which joints it reads as state).
+        follower: the follower it drives (read for the state and ``tau_ext``).
+        render: ``render(camera, width, height)``, e.g. ``HardwareRig.render``.
+        cameras: camera name -> (H, W) the policy was trained on.
+    """
+
+    dof = 7
+
+    def __init__(
+        self,
+        policy: Any,
+        follower: Any,
+        render: Renderer,
+        cameras: Mapping[str, tuple[int, int]],
+    ) -> None:
+        missing = set(policy.camera_names) - set(cameras)
+        if missing:
+            raise ValueError(f"the policy reads cameras {sorted(missing)} that were not given")
+        self.policy = policy
+        self.follower = follower
+        self.render = render
+        self.cameras = {name: cameras[name] for name in policy.camera_names}
+        self._last: np.ndarray | None = None
+        self.queries = 0
+
+    def connect(self) -> None:
+        self.policy.reset()
+        self._last = None
+
+    def _state(self, follower_state: Any) -> np.ndarray:
+        if self.policy.config.state_source == "follower":
+            return np.append(follower_state.q_rad, follower_state.gripper)
+        # A leader-state policy: the leader is where this policy last put it.
+        if self._last is None:
+            return np.append(follower_state.q_rad, follower_state.gripper)
+        return self._last
+
+    def read(self) -> LeaderState:
+        fs = self.follower.state()
+        images = {name: self.render(name, hw[1], hw[0]) for name, hw in self.cameras.items()}
+        target = np.asarray(self.policy.act(self._state(fs), images, fs.tau_ext_nm), dtype=float)
+        self.queries += 1
+        previous = self._last
+        self._last = target
+        dq = np.zeros(7) if previous is None else (target[:7] - previous[:7])
+        return LeaderState(
+            q_rad=target[:7].copy(),
+            dq_rad_s=dq,  # per tick; the loop only uses the leader's position
+            gripper=float(np.clip(target[7], 0.0, 1.0)),
+            current_ma=np.zeros(8),
+            time_s=float(fs.time_s),
+        )
+
+    def command_torque(self, tau_nm: np.ndarray) -> np.ndarray:
+        """No device to feel it: the feedback is dropped (zero current reported)."""
+        return np.zeros(8)
+
+    def zero_torque(self) -> None:
+        return None
+
+    def disconnect(self) -> None:
+        return None

@@ -1,0 +1,33 @@
+"""A short teleoperated episode recorded through the real stack, for policy tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from control.calibration import PANDA_HOME_RAD
+from control.recorder import EpisodeRecorder, RecordingConfig
+from sim.demonstrations import make_loop
+from sim.rig import SimRigConfig, build_sim_rig
+
+HOME = np.array(PANDA_HOME_RAD)
+#: Direction of the reach (rad per joint at its peak).
+REACH = np.array([0.4, 0.3, -0.2, 0.4, 0.3, -0.3, 0.5])
+
+
+def record_reach_episode(out_dir, ticks: int = 80) -> str:
+    """GELLO's hand reaches out from home and back in ``ticks`` ticks (trigger half-way);
+    recorded at 50 Hz with a 24x32 wrist camera. Returns the episode's path."""
+    rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
+    loop = make_loop(rig, "fp", 0.015, 50.0)
+    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras={"wrist": (24, 32)}), rig.render)
+    loop.listeners.append(recorder.on_sample)
+    for _ in range(25):
+        loop.tick()
+    loop.engage()
+    recorder.start(out_dir, {"task": "nut_assembly", "controller": "fp", "k_f": 0.015}, episode=0)
+    for k in range(ticks):  # a smooth reach and back, with the trigger squeezed half-way
+        rig.set_hand_target(HOME + np.sin(np.pi * k / ticks) * REACH, 0.5 * (k > ticks // 2))
+        loop.tick()
+    path = recorder.stop(True)["path"]
+    rig.close()
+    return path

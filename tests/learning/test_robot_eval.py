@@ -1,0 +1,131 @@
+"""A policy leading the follower with nobody at GELLO (robot evaluation), on the MuJoCo Panda.
+
+The same code runs on a real robot (``gelloforce eval --robot``); here the follower is the
+simulated one and the experimenter's start and verdict are scripted.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from control.clock import SteppedClock
+from control.loop import LoopConfig, TeleopLoop
+from control.recorder import EpisodeRecorder, RecordingConfig
+from control.safety import EngageRefused
+from learning.act.config import preset
+from learning.episode import list_episodes, load_episode
+from learning.policy import ACTPolicy
+from learning.policy_leader import PolicyLeader
+from learning.robot_eval import evaluate_on_robot, run_policy_rollout
+from learning.train import train
+from learning.train_config import TrainConfig
+from sim.rig import SimRigConfig, build_sim_rig
+from tests.learning.recorded_episode import HOME, REACH, record_reach_episode
+
+CAMERAS = {"wrist": (24, 32)}
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("robot_eval")
+    data = root / "data"
+    path = record_reach_episode(data)
+    shutil.copy(path, data / "episode_1.h5")  # its twin is the validation episode
+    small = preset("small")
+    cfg = TrainConfig(
+        data_dir=str(data),
+        out_dir=str(root / "run"),
+        **{**small.train_overrides, "steps": 250},
+        val_every_steps=50,
+        progress_bar=False,
+    )
+    train(cfg, small.model.replace(inputs="position+force", camera_names=("wrist",)))
+    return root / "run"
+
+
+@pytest.fixture
+def rig():
+    rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
+    yield rig
+    rig.close()
+
+
+def _policy_loop(rig, run_dir) -> tuple[TeleopLoop, PolicyLeader]:
+    policy = ACTPolicy.load(run_dir, which="last")
+    leader = PolicyLeader(policy, rig.follower, rig.render, CAMERAS)
+    loop = TeleopLoop(
+        leader,
+        rig.follower,
+        LoopConfig(rate_hz=50.0, controller="none"),
+        clock=SteppedClock(50.0),
+        simulated=[rig.follower],
+    )
+    loop.run(lambda: False, max_ticks=loop.config.bias_calibration_ticks)  # start-up
+    return loop, leader
+
+
+def test_the_policy_leads_the_follower_and_each_rollout_is_labelled(rig, run_dir, tmp_path):
+    loop, leader = _policy_loop(rig, run_dir)
+    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=CAMERAS), rig.render)
+    loop.listeners.append(recorder.on_sample)
+    started = []
+
+    def wait_for_start(i: int) -> None:
+        started.append(i)
+        rig.reset(0)  # the experimenter puts the scene and the arm back
+
+    result = evaluate_on_robot(
+        loop,
+        leader,
+        run_dir,
+        "nut_assembly",
+        rollouts=2,
+        max_duration_s=1.6,
+        wait_for_start=wait_for_start,
+        judge=lambda rollout: rollout.index == 0,
+        recorder=recorder,
+        record_dir=tmp_path / "rollouts",
+    )
+    assert started == [0, 1]
+    assert [r.success for r in result.rollouts] == [True, False]
+    assert result.success_rate == 0.5
+    assert all(
+        r.ended_by == "time limit" and r.duration_s == pytest.approx(1.6) for r in result.rollouts
+    )
+    saved = list_episodes(tmp_path / "rollouts")
+    assert len(saved) == 2
+    episode = load_episode(saved[0], load_images=False)
+    assert episode.metadata["operator"] == "policy" and episode.metadata["success"] is True
+    # The follower reached out the way the demonstration did: along the demonstrated
+    # direction, by a good part of its amplitude (closed loop it runs late, see
+    # results/table1_small_cpu/README.md, so the peak is not compared in time).
+    reach = episode.follower_qpos[:, :7] - HOME
+    along = reach @ REACH / np.dot(REACH, REACH)
+    assert along.max() > 0.4
+    assert leader.queries > 2 * 80
+
+
+def test_a_policy_far_from_where_the_robot_stands_is_refused(rig, run_dir):
+    loop, leader = _policy_loop(rig, run_dir)
+    # Move the arm away from the demonstrations' start before the rollout.
+    moved = HOME + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.9])
+    for _ in range(150):
+        rig.follower.command(moved, 0.0)
+        rig.follower.advance(0.02)
+    with pytest.raises(EngageRefused, match="joint 7"):
+        run_policy_rollout(loop, leader, max_duration_s=1.0)
+    assert not loop.engaged
+
+
+def test_robot_evaluation_refuses_without_a_terminal(run_dir, capsys):
+    from app.cli import main
+
+    argv = ["eval", "--run", str(run_dir), "--task", "drawer_opening", "--robot", "127.0.0.1"]
+    assert main(argv) == 2
+    assert "interactive" in capsys.readouterr().err
+    argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--camera-source", "wrist=0"]
+    assert main(argv) == 2
+    assert "--robot" in capsys.readouterr().err

@@ -149,7 +149,10 @@ PRESETS: dict[str, Preset] = {
     ),
     "small": Preset(
         model=ACTConfig(
-            chunk_size=10,
+            # The paper's k. With k = 10 (0.2 s) every policy stalled wherever the
+            # demonstrations rest (the start, a hesitation, a grasp closing): from a resting
+            # state the next 10 actions are "stay". See results/table1_small_cpu/README.md.
+            chunk_size=50,
             hidden_dim=64,
             dim_feedforward=256,
             num_heads=4,
@@ -163,7 +166,7 @@ PRESETS: dict[str, Preset] = {
             image_resize_hw=(24, 32),
         ),
         train_overrides={"lr": 1e-3, "lr_backbone": 1e-4, "batch_size": 8, "steps": 300},
-        description="CPU-sized: 24x32 images, ResNet18 up to layer2, hidden 64, chunk 10",
+        description="CPU-sized: 24x32 images, ResNet18 up to layer2, hidden 64, chunk 50",
     ),
 }
 

@@ -110,12 +110,13 @@ def test_the_policy_leads_the_follower_and_each_rollout_is_labelled(rig, run_dir
 
 def test_a_policy_far_from_where_the_robot_stands_is_refused(rig, run_dir):
     loop, leader = _policy_loop(rig, run_dir)
-    # Move the arm away from the demonstrations' start before the rollout.
-    moved = HOME + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.9])
+    # Move the arm far outside everything the policy saw (joint 1 never left
+    # [home, home + 0.4] in the demonstration), so its first target cannot be near.
+    moved = HOME + np.array([-1.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     for _ in range(150):
         rig.follower.command(moved, 0.0)
         rig.follower.advance(0.02)
-    with pytest.raises(EngageRefused, match="joint 7"):
+    with pytest.raises(EngageRefused, match="joint 1"):
         run_policy_rollout(loop, leader, max_duration_s=1.0)
     assert not loop.engaged
 

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from app.cli import CommandError
-from app.commands.options import CAMERA_SOURCE_HELP, parse_cameras, real_camera_sources
+from app.commands.options import CAMERA_SOURCE_HELP, hardware_rig_from_args, parse_cameras
 
 EXAMPLE = """example:
   gelloforce control --sim --task nut_assembly            # virtual GELLO + MuJoCo Panda
@@ -57,15 +57,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             if not (args.leader_port and args.calibration and args.robot):
                 raise CommandError("without --sim, give --leader-port, --calibration and --robot")
-            from control.hardware_rig import build_hardware_rig
-
-            rig = build_hardware_rig(
-                args.leader_port,
-                args.calibration,
-                args.follower,
-                args.robot,
-                camera_sources=real_camera_sources(cameras, args.camera_source),
-            )
+            rig = hardware_rig_from_args(args, cameras)
     except (DynamixelError, FollowerError, CameraError, FileNotFoundError, ValueError) as exc:
         raise CommandError(str(exc)) from None
     process = ControlProcess(rig, config, task_name=args.task, sim=args.sim)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from app.cli import CommandError
 
 
@@ -44,3 +46,17 @@ CAMERA_SOURCE_HELP = (
     "real rig: the device of each recorded camera, e.g. wrist=/dev/video0,scene=/dev/video2 "
     "(a V4L2 path, an index, a stream URL or a video file)"
 )
+
+
+def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> Any:
+    """The real rig from the shared flags (--leader-port, --calibration, --follower,
+    --robot, --camera-source) of `record` and `control`."""
+    from control.hardware_rig import build_hardware_rig
+
+    return build_hardware_rig(
+        args.leader_port,
+        args.calibration,
+        args.follower,
+        args.robot,
+        camera_sources=real_camera_sources(cameras, args.camera_source),
+    )

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from app.cli import CommandError
-from app.commands.options import CAMERA_SOURCE_HELP, parse_cameras, real_camera_sources
+from app.commands.options import CAMERA_SOURCE_HELP, hardware_rig_from_args, parse_cameras
 
 RECORD_EXAMPLE = """examples:
   # 25 scripted demonstrations of the nut task through the full FP loop, with two cameras:
@@ -97,15 +97,7 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         raise CommandError("--camera-source is for the real rig (with --leader-port)")
     try:
         if args.leader_port:
-            from control.hardware_rig import build_hardware_rig
-
-            rig = build_hardware_rig(
-                args.leader_port,
-                args.calibration,
-                args.follower,
-                args.robot,
-                camera_sources=real_camera_sources(cameras, args.camera_source),
-            )
+            rig = hardware_rig_from_args(args, cameras)
         else:
             from sim.rig import SimRigConfig, build_sim_rig
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 
 from control.calibration import PANDA_HOME_RAD
@@ -31,3 +34,28 @@ def record_reach_episode(out_dir, ticks: int = 80) -> str:
     path = recorder.stop(True)["path"]
     rig.close()
     return path
+
+
+def train_small_on_reach(root: Path, steps: int = 250) -> tuple[str, Path]:
+    """Record the reach (and its twin, the validation episode) under ``root``/data, train
+    the small preset on it with position+force inputs and the wrist camera.
+
+    Returns (the recorded episode's path, the run directory).
+    """
+    from learning.act.config import preset
+    from learning.train import train
+    from learning.train_config import TrainConfig
+
+    data = root / "data"
+    path = record_reach_episode(data)
+    shutil.copy(path, data / "episode_1.h5")
+    small = preset("small")
+    cfg = TrainConfig(
+        data_dir=str(data),
+        out_dir=str(root / "run"),
+        **{**small.train_overrides, "steps": steps},
+        val_every_steps=50,
+        progress_bar=False,
+    )
+    train(cfg, small.model.replace(inputs="position+force", camera_names=("wrist",)))
+    return path, root / "run"

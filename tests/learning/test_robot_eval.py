@@ -6,8 +6,6 @@ simulated one and the experimenter's start and verdict are scripted.
 
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pytest
 
@@ -15,35 +13,19 @@ from control.clock import SteppedClock
 from control.loop import LoopConfig, TeleopLoop
 from control.recorder import EpisodeRecorder, RecordingConfig
 from control.safety import EngageRefused
-from learning.act.config import preset
 from learning.episode import list_episodes, load_episode
 from learning.policy import ACTPolicy
 from learning.policy_leader import PolicyLeader
 from learning.robot_eval import evaluate_on_robot, run_policy_rollout
-from learning.train import train
-from learning.train_config import TrainConfig
 from sim.rig import SimRigConfig, build_sim_rig
-from tests.learning.recorded_episode import HOME, REACH, record_reach_episode
+from tests.learning.recorded_episode import HOME, REACH, train_small_on_reach
 
 CAMERAS = {"wrist": (24, 32)}
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    root = tmp_path_factory.mktemp("robot_eval")
-    data = root / "data"
-    path = record_reach_episode(data)
-    shutil.copy(path, data / "episode_1.h5")  # its twin is the validation episode
-    small = preset("small")
-    cfg = TrainConfig(
-        data_dir=str(data),
-        out_dir=str(root / "run"),
-        **{**small.train_overrides, "steps": 250},
-        val_every_steps=50,
-        progress_bar=False,
-    )
-    train(cfg, small.model.replace(inputs="position+force", camera_names=("wrist",)))
-    return root / "run"
+    return train_small_on_reach(tmp_path_factory.mktemp("robot_eval"))[1]
 
 
 @pytest.fixture

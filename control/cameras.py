@@ -77,7 +77,7 @@ class CameraStream:
     """
 
     def __init__(self, name: str, source: str, config: CameraConfig | None = None) -> None:
-        cv2 = _cv2()
+        cv2 = self._cv2 = _cv2()
         self.name = name
         self.source = source
         self.config = config or CameraConfig()
@@ -101,7 +101,7 @@ class CameraStream:
         self._thread.start()
 
     def _grab(self) -> None:
-        cv2 = _cv2()
+        cv2 = self._cv2
         next_t = time.monotonic()
         while not self._stop.is_set():
             ok, frame = self._capture.read()
@@ -146,7 +146,7 @@ class CameraStream:
 
     def frame(self, width: int, height: int) -> np.ndarray:
         """The newest frame resized to ``height`` x ``width`` (area filter, as for training)."""
-        cv2 = _cv2()
+        cv2 = self._cv2
         rgb = self.latest_rgb()
         if rgb.shape[:2] == (height, width):
             return rgb.copy()

@@ -101,13 +101,21 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
         loop.listeners.append(recorder.on_sample)
     stop = threading.Event()
 
+    # One reader of stdin at a time: the thread waiting for "stop early" must be done
+    # before the verdict is asked, or it would swallow the experimenter's answer.
+    stopper: list[threading.Thread] = []
+
     def wait_for_start(i: int) -> None:
         input(f"Rollout {i + 1}/{args.rollouts}: reset the scene, then press Enter to start... ")
         print(f"running; press Enter to stop early (it stops by itself after {args.max_seconds} s)")
-        threading.Thread(target=lambda: (input(), stop.set()), daemon=True).start()
+        stopper[:] = [threading.Thread(target=lambda: (input(), stop.set()), daemon=True)]
+        stopper[0].start()
 
     def judge(rollout) -> bool:
         print(f"rollout ended ({rollout.ended_by}) after {rollout.duration_s:.1f} s")
+        if stopper and stopper[0].is_alive():
+            print("press Enter to continue")
+            stopper[0].join()
         return input("Success? [y/n]: ").strip().lower().startswith("y")
 
     try:

@@ -55,6 +55,8 @@ _EXPORTS: dict[str, str] = {
     "end_trial": "studies.sessions",
     "record_outcome": "studies.sessions",
     "link_recording": "studies.sessions",
+    "interrupt_step": "studies.sessions",
+    "steps_in_progress": "studies.sessions",
     "submit_tlx": "studies.answers",
     "submit_feedback": "studies.answers",
     "issue_tlx_token": "studies.tokens",

@@ -205,6 +205,10 @@ class ConditionSession(Base):
     success: Mapped[bool | None] = mapped_column(Boolean)
     task_time_s: Mapped[float | None] = mapped_column(Float)
     notes: Mapped[str] = mapped_column(Text, default="")
+    interrupted_reason: Mapped[str | None] = mapped_column(Text)
+    """Set when a started practice or trial could not go on as allocated (e.g. the rig
+    restarted and could not be put back on the condition's controller); cleared by a
+    restart of that step."""
 
     condition: Mapped[Condition] = relationship()
     recordings: Mapped[list[Recording]] = relationship(

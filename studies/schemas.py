@@ -173,6 +173,8 @@ class Step:
     """The step was started and not finished (the session is resuming after an interruption)."""
     remaining_s: float | None = None
     """For practice: seconds of the practice duration left (0 once it has run out)."""
+    interrupted: str | None = None
+    """Why a step in progress cannot simply go on (it must be restarted), else None."""
     extra: dict[str, object] = field(default_factory=dict)
 
     def describe(self) -> str:
@@ -183,4 +185,6 @@ class Step:
         if self.condition_label:
             parts.append(self.condition_label)
         text = ", ".join(parts)
+        if self.interrupted:
+            return f"{text} (interrupted)"
         return f"{text} (in progress)" if self.in_progress else text

@@ -74,11 +74,17 @@ def _session_step(s: ConditionSession, practice_s: float, now: datetime) -> Step
         return _step("practice", s, remaining_s=practice_s)
     if s.practice_ended_at is None:
         elapsed = (now - s.practice_started_at).total_seconds()
-        return _step("practice", s, in_progress=True, remaining_s=max(0.0, practice_s - elapsed))
+        return _step(
+            "practice",
+            s,
+            in_progress=True,
+            remaining_s=max(0.0, practice_s - elapsed),
+            interrupted=s.interrupted_reason,
+        )
     if s.trial_started_at is None:
         return _step("trial", s)
     if s.trial_ended_at is None:
-        return _step("trial", s, in_progress=True)
+        return _step("trial", s, in_progress=True, interrupted=s.interrupted_reason)
     if s.success is None:
         return _step("outcome", s)
     return None
@@ -108,6 +114,7 @@ def _start(
     if not (restart and started is not None and ended is None):
         _require(participant, s, kind, in_progress=False)
     setattr(s, f"{kind}_started_at", at or utcnow())
+    s.interrupted_reason = None
     commit(session, f"could not start {kind}")
     return s
 
@@ -121,6 +128,11 @@ def _end(
 ) -> ConditionSession:
     s = session_of(participant, condition)
     _require(participant, s, kind, in_progress=True)
+    if s.interrupted_reason:
+        raise StepOrderError(
+            f"the {kind} of period {s.period} ({s.condition.blind_label}) for {participant.code} "
+            f"was interrupted ({s.interrupted_reason}); restart it"
+        )
     ended = _not_before(at or utcnow(), getattr(s, f"{kind}_started_at"), f"{kind} end")
     setattr(s, f"{kind}_ended_at", ended)
     if kind == "trial":
@@ -201,6 +213,57 @@ def record_outcome(
     s.notes = notes
     commit(session, "could not record outcome")
     return s
+
+
+def interrupt_step(session: Session, participant: Participant, reason: str) -> Step | None:
+    """Mark the participant's practice or trial in progress as interrupted; returns that step.
+
+    Used when the step can no longer go on as allocated (the rig came back and could not be
+    put on the condition's controller, or the recording was lost with the control process).
+    The experimenter restarts it (``restart=True``), which clears the mark. Returns None when
+    nothing was in progress.
+    """
+    step = next_step(participant)
+    if step.kind not in ("practice", "trial") or not step.in_progress:
+        return None
+    s = session_of(participant, step.condition_key or "")
+    s.interrupted_reason = reason
+    commit(session, f"could not mark the {step.kind} interrupted")
+    return next_step(participant)
+
+
+def steps_in_progress(session: Session) -> list[tuple[Participant, Step]]:
+    """Every participant whose practice or trial was started and not ended (nor interrupted).
+
+    After a restart of the web or control process these are the steps whose controller must
+    be put back on the rig before anyone continues.
+    """
+    from sqlalchemy import and_, or_, select
+
+    rows = session.scalars(
+        select(ConditionSession).where(
+            ConditionSession.interrupted_reason.is_(None),
+            or_(
+                and_(
+                    ConditionSession.practice_started_at.is_not(None),
+                    ConditionSession.practice_ended_at.is_(None),
+                ),
+                and_(
+                    ConditionSession.trial_started_at.is_not(None),
+                    ConditionSession.trial_ended_at.is_(None),
+                ),
+            ),
+        )
+    ).all()
+    found = []
+    for s in rows:
+        participant = session.get(Participant, s.participant_id)
+        if participant is None or participant.withdrawn:
+            continue
+        step = next_step(participant)
+        if step.in_progress and step.kind in ("practice", "trial"):
+            found.append((participant, step))
+    return found
 
 
 def link_recording(

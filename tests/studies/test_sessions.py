@@ -19,11 +19,13 @@ from studies.service import (
 from studies.sessions import (
     end_practice,
     end_trial,
+    interrupt_step,
     link_recording,
     next_step,
     record_outcome,
     start_practice,
     start_trial,
+    steps_in_progress,
 )
 
 T0 = datetime(2026, 3, 1, 9, 0, tzinfo=UTC)
@@ -106,6 +108,29 @@ def test_interrupted_session_resumes_where_it_stopped(db_url, session, study):
             start_trial(fresh, again, cond.key, restart=True)
         assert next_step(again).kind == "outcome"
     engine.dispose()
+
+
+def test_interrupted_step_must_be_restarted(session, study):
+    """A step marked interrupted (rig lost its controller) cannot be ended, only restarted."""
+    p = enroll_participant(session, study, "P01", consent_at=T0)
+    other = enroll_participant(session, study, "P02", consent_at=T0)
+    cond = p.session_for_period(1).condition
+    assert interrupt_step(session, p, "nothing running") is None
+    start_practice(session, p, cond, at=T0)
+    end_practice(session, p, cond, at=T0 + timedelta(minutes=2))
+    start_trial(session, p, cond, at=T0 + timedelta(minutes=3))
+    assert [(q.code, s.kind) for q, s in steps_in_progress(session)] == [("P01", "trial")]
+
+    step = interrupt_step(session, p, "the web server restarted")
+    assert step.interrupted == "the web server restarted" and step.in_progress
+    assert step.describe().endswith("(interrupted)")
+    assert steps_in_progress(session) == []  # nothing left to re-apply
+    with pytest.raises(StepOrderError, match="interrupted.*restart it"):
+        end_trial(session, p, cond, at=T0 + timedelta(minutes=4))
+    start_trial(session, p, cond, at=T0 + timedelta(minutes=5), restart=True)
+    assert next_step(p).interrupted is None
+    end_trial(session, p, cond, at=T0 + timedelta(minutes=6))
+    assert next_step(p).kind == "outcome" and next_step(other).kind == "practice"
 
 
 def test_out_of_order_and_bad_values(session, study):

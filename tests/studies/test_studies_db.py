@@ -25,7 +25,7 @@ from studies.db import (
 from studies.service import get_participant, get_study
 from studies.tlx import PAIRS
 
-HEAD = "0002"
+HEAD = "0003"
 PREVIOUS = "0001"
 
 

@@ -6,11 +6,15 @@ error page (or a redirect to the login page when they are not logged in).
 
 from __future__ import annotations
 
+import json
 import logging
+import math
 from collections.abc import Callable
+from typing import Any
 from urllib.parse import quote
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -38,13 +42,66 @@ def wants_html(request: Request) -> bool:
     return not (path.startswith("/api/") or path.startswith("/ws/") or path == "/openapi.json")
 
 
+def _finite(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by its name, so JSON can carry it."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {str(k): _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    return str(value)
+
+
+def safe_json_response(
+    content: Any, status_code: int, headers: dict[str, str] | None = None
+) -> Response:
+    """A JSON response that cannot fail to render: an error handler must never raise."""
+    try:
+        body = json.dumps(_finite(content), ensure_ascii=False, allow_nan=False)
+    except (TypeError, ValueError, RecursionError):
+        body = json.dumps({"detail": "the error could not be described"})
+    return Response(body, status_code=status_code, headers=headers, media_type="application/json")
+
+
 def _error_response(request: Request, status: int, detail: str) -> Response:
     if wants_html(request):
         templates = request.app.state.templates
         return templates.TemplateResponse(
             request, "error.html", {"status": status, "detail": detail}, status_code=status
         )
-    return JSONResponse({"detail": detail}, status_code=status)
+    return safe_json_response({"detail": detail}, status)
+
+
+def validation_details(exc: RequestValidationError) -> list[dict[str, Any]]:
+    """pydantic's errors without the offending input (it may be NaN, huge, or a secret)."""
+    details = []
+    for error in exc.errors():
+        loc = [p if isinstance(p, int) else str(p) for p in error.get("loc", ())]
+        where = ".".join(str(p) for p in loc)
+        msg = str(error.get("msg", "invalid value"))
+        details.append(
+            {
+                "type": str(error.get("type", "")),
+                "loc": loc,
+                "msg": f"{where}: {msg}" if where else msg,
+            }
+        )
+    return details
+
+
+def _validation_error(request: Request, exc: Exception) -> Response:
+    if not isinstance(exc, RequestValidationError):  # pragma: no cover - registered for it only
+        return _unexpected(request, exc)
+    try:
+        details = validation_details(exc)
+    except Exception:  # noqa: BLE001 - the handler itself must not fail
+        details = [{"type": "invalid", "loc": [], "msg": "invalid request"}]
+    if wants_html(request):
+        return _error_response(request, 422, "; ".join(d["msg"] for d in details))
+    return safe_json_response({"detail": details}, 422)
 
 
 def _handler(status: int) -> Callable[[Request, Exception], Response]:
@@ -75,7 +132,7 @@ def _unexpected(request: Request, exc: Exception) -> Response:
 def _http_exception(request: Request, exc: StarletteHTTPException) -> Response:
     if wants_html(request) and exc.status_code >= 400:
         return _error_response(request, exc.status_code, str(exc.detail))
-    return JSONResponse({"detail": exc.detail}, status_code=exc.status_code, headers=exc.headers)
+    return safe_json_response({"detail": exc.detail}, exc.status_code, headers=exc.headers)
 
 
 def install_error_handlers(app: FastAPI) -> None:
@@ -90,6 +147,7 @@ def install_error_handlers(app: FastAPI) -> None:
 
     app.add_exception_handler(LoginRequired, _login_required)
     app.add_exception_handler(StarletteHTTPException, _http_exception)
+    app.add_exception_handler(RequestValidationError, _validation_error)
     table: dict[type[Exception], int] = {
         CsrfFailed: 403,
         Forbidden: 403,

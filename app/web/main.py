@@ -23,6 +23,7 @@ JOB_TICK_S = 0.5
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the FastAPI app; nothing connects or starts until the lifespan runs."""
     from app.web.errors import install_error_handlers
+    from app.web.json_guard import NonFiniteJsonGuard
     from app.web.routes.api import auth, control, jobs, results, studies, telemetry, tlx
     from app.web.routes.pages import auth as auth_pages
     from app.web.routes.pages import console, operator
@@ -49,6 +50,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         same_site="lax",
         https_only=False,
     )
+    # Outermost: a JSON body with NaN/Infinity is refused before anything parses it.
+    app.add_middleware(NonFiniteJsonGuard)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     for module in (auth, studies, tlx, results, jobs, control, telemetry):
         app.include_router(module.router)

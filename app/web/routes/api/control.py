@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Query
 
 from app.web.deps import CurrentUser, State
 from app.web.schemas.control import (
@@ -22,6 +22,9 @@ from app.web.schemas.control import (
 router = APIRouter(prefix="/api/control", tags=["control"])
 
 EPISODE_SUFFIXES = (".h5", ".hdf5")
+#: Longest episode name accepted (a relative path under ``episodes/``); NAME_MAX per part.
+EPISODE_NAME_MAX = 1024
+EPISODE_PART_MAX = 255
 
 
 def health_of(state: Any) -> Health:
@@ -119,15 +122,26 @@ def episodes(user: CurrentUser, state: State) -> list[dict[str, Any]]:
 
 def resolve_episode(episodes_dir: Path, name: str) -> Path:
     """The file ``name`` inside ``episodes_dir``; anything outside it is refused."""
+    if "\x00" in name or any(len(part) > EPISODE_PART_MAX for part in name.split("/")):
+        # A NUL byte or a part longer than NAME_MAX is no file name: the OS would raise.
+        raise HTTPException(422, "episode name: no NUL bytes, at most 255 characters per part")
     root = episodes_dir.resolve()
-    path = (root / name).resolve()
-    if root not in path.parents or path.suffix not in EPISODE_SUFFIXES or not path.is_file():
-        raise HTTPException(404, f"no episode {name!r}")
+    try:
+        path = (root / name).resolve()
+        found = root in path.parents and path.suffix in EPISODE_SUFFIXES and path.is_file()
+    except (OSError, ValueError):
+        found = False
+    if not found:
+        raise HTTPException(404, f"no episode {name[:200]!r}")
     return path
 
 
 @router.post("/episodes/replay", response_model=ControlReply)
-def replay_episode(name: str, user: CurrentUser, state: State) -> ControlReply:
+def replay_episode(
+    name: Annotated[str, Query(min_length=1, max_length=EPISODE_NAME_MAX)],
+    user: CurrentUser,
+    state: State,
+) -> ControlReply:
     """Play a recorded episode back in the 3D view (the live view resumes when it ends)."""
     path = resolve_episode(state.settings.episodes_dir, name)
     if state.viewer is None:

@@ -22,6 +22,21 @@ def _subscales() -> tuple:
     return SUBSCALES
 
 
+def _rating(text: object) -> int | None:
+    """A slider's value as an int, or None (refused by validation with the scale's name).
+
+    Only ASCII digits with an optional sign: ``str.isdigit`` also accepts ``²`` and
+    ``int`` refuses ``--5``, which made both a 500.
+    """
+    if not isinstance(text, str):
+        return None
+    value = text.strip()
+    digits = value[1:] if value[:1] in "+-" else value
+    if not (0 < len(digits) <= 6 and digits.isascii() and digits.isdigit()):
+        return None
+    return int(value)
+
+
 @router.get("/tlx/{token}")
 def tlx_form(request: Request, token: str, db: DbSession) -> Response:
     from studies import resolve_tlx_token
@@ -48,9 +63,7 @@ def tlx_submit(request: Request, form: Form, token: str, db: DbSession, _: CsrfC
         text = form.get(s.key)
         # The sliders have no default position that counts as an answer: an untouched
         # slider sends an empty value, which validation refuses with its name.
-        ratings[s.key] = (
-            int(text) if isinstance(text, str) and text.strip().lstrip("-").isdigit() else None
-        )
+        ratings[s.key] = _rating(text)
     try:
         submit_tlx_with_token(db, token, ratings)
     except (TokenError, DuplicateSubmissionError) as exc:

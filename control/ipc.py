@@ -11,6 +11,7 @@ slow subscriber instead of waiting for it.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -18,6 +19,12 @@ from typing import Any
 import msgpack
 import numpy as np
 import zmq
+
+from control.ipc_auth import ControlKeys, ensure_keys, load_keys
+
+#: Commands answered per second at most (sustained / at once); more get an error reply.
+MAX_COMMAND_RATE_HZ = 200.0
+COMMAND_BURST = 50
 
 #: Commands the control process understands, with their required argument names.
 COMMANDS: dict[str, tuple[str, ...]] = {
@@ -43,6 +50,8 @@ class ControlEndpoints:
 
     command: str = "tcp://127.0.0.1:5560"
     telemetry: str = "tcp://127.0.0.1:5561"
+    keys_dir: str | None = None
+    """CURVE keys of the command channel (``control/ipc_auth.py``); None: no authentication."""
 
 
 class ControlError(RuntimeError):
@@ -97,6 +106,11 @@ class CommandServer:
     ``handler(command, args) -> dict`` runs on this thread; the control process makes it
     hand the work to the loop thread (``TeleopLoop.submit``), so state only changes
     between ticks. Exceptions become ``{"ok": False, "error": str}`` replies.
+
+    With ``keys_dir`` the socket is a CURVE server that admits only the client key kept
+    there (``control/ipc_auth.py``); a peer without it never completes the handshake,
+    so its requests never reach ``handler``. Commands beyond ``max_rate_hz`` (after a
+    ``burst``) are answered with an error instead of being queued onto the loop.
     """
 
     def __init__(
@@ -104,13 +118,28 @@ class CommandServer:
         endpoint: str,
         handler: Callable[[str, dict[str, Any]], dict[str, Any]],
         context: zmq.Context | None = None,
+        keys_dir: str | None = None,
+        max_rate_hz: float = MAX_COMMAND_RATE_HZ,
+        burst: int = COMMAND_BURST,
     ) -> None:
         self.endpoint = endpoint
         self.handler = handler
-        self._context = context or zmq.Context.instance()
+        self._auth = None
+        keys = ensure_keys(keys_dir) if keys_dir is not None else None
+        if keys is not None:
+            # A context of its own: the ZAP handler then judges this socket only.
+            self._context = zmq.Context()
+            self._auth = _start_authenticator(self._context, keys)
+        else:
+            self._context = context or zmq.Context.instance()
         self._socket = self._context.socket(zmq.REP)
         self._socket.setsockopt(zmq.LINGER, 0)
+        if keys is not None:
+            self._socket.curve_secretkey = keys.server_secret
+            self._socket.curve_publickey = keys.server_public
+            self._socket.curve_server = True
         self._socket.bind(endpoint)
+        self._limiter = _RateLimiter(max_rate_hz, burst)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="control-commands", daemon=True)
 
@@ -125,6 +154,10 @@ class CommandServer:
                 continue
             data = self._socket.recv()
             try:
+                if not self._limiter.allow():
+                    raise RuntimeError(
+                        f"too many commands: at most {self._limiter.rate_hz:g} per second"
+                    )
                 command, args = validate_request(unpack(data))
                 reply = {"ok": True, **(self.handler(command, args) or {})}
             except Exception as exc:  # every failure is answered, never raised here
@@ -136,6 +169,55 @@ class CommandServer:
         if self._thread.is_alive():
             self._thread.join(timeout=2)
         self._socket.close(0)
+        if self._auth is not None:
+            self._auth.stop()
+            self._context.term()
+
+
+class _RateLimiter:
+    """Token bucket: ``burst`` commands at once, ``rate_hz`` sustained."""
+
+    def __init__(self, rate_hz: float, burst: int) -> None:
+        self.rate_hz = rate_hz
+        self.burst = burst
+        self._tokens = float(burst)
+        self._last = time.monotonic()
+
+    def allow(self) -> bool:
+        now = time.monotonic()
+        self._tokens = min(self.burst, self._tokens + (now - self._last) * self.rate_hz)
+        self._last = now
+        if self._tokens < 1.0:
+            return False
+        self._tokens -= 1.0
+        return True
+
+
+class _OneClientKey:
+    """ZAP credentials provider admitting exactly the client key of the key directory."""
+
+    def __init__(self, client_public: bytes) -> None:
+        self.client_public = client_public
+
+    def callback(self, domain: str, key: bytes) -> bool:
+        return key == self.client_public
+
+
+def _start_authenticator(context: zmq.Context, keys: ControlKeys) -> Any:
+    from zmq.auth.thread import ThreadAuthenticator
+
+    auth = ThreadAuthenticator(context, log=_quiet_log())
+    auth.start()
+    auth.configure_curve_callback("*", credentials_provider=_OneClientKey(keys.client_public))
+    return auth
+
+
+def _quiet_log() -> Any:
+    import logging
+
+    log = logging.getLogger("control.ipc.auth")
+    log.setLevel(logging.WARNING)
+    return log
 
 
 class TelemetryPublisher:
@@ -211,6 +293,11 @@ class ControlClient:
         if self._socket is None:
             sock = self._context.socket(zmq.REQ)
             sock.setsockopt(zmq.LINGER, 0)
+            if self.endpoints.keys_dir is not None:
+                keys = load_keys(self.endpoints.keys_dir)
+                sock.curve_serverkey = keys.server_public
+                sock.curve_publickey = keys.client_public
+                sock.curve_secretkey = keys.client_secret
             sock.connect(self.endpoints.command)
             self._socket = sock
         return self._socket

@@ -88,7 +88,9 @@ class ControlProcess:
         self.loop.listeners.append(self.recorder.on_sample)
         self.publisher = TelemetryPublisher(config.endpoints.telemetry)
         self.loop.listeners.append(self._publish)
-        self.server = CommandServer(config.endpoints.command, self._handle)
+        self.server = CommandServer(
+            config.endpoints.command, self._handle, keys_dir=config.endpoints.keys_dir
+        )
         self._stop = threading.Event()
         self._tick_times: deque[float] = deque(maxlen=max(2, int(config.loop.rate_hz) + 1))
         self.measured_rate_hz = 0.0
@@ -184,15 +186,29 @@ class ControlProcess:
     def _cmd_start_episode(self, out_dir: str, metadata: dict[str, Any]) -> dict[str, Any]:
         meta = {
             "task": self.task_name,
-            "controller": self.loop.controller,
-            "k_f": self.loop.k_f,
             "rate_hz": self.config.loop.rate_hz,
             "seed": getattr(self.rig, "seed", None),
             "calibration": self.rig.calibration.to_toml(),
             **(metadata or {}),
+            # What the loop runs, never what a caller says it should run.
+            "controller": self.loop.controller,
+            "k_f": self.loop.k_f,
         }
-        path = self.recorder.start(out_dir, meta)
+        path = self.recorder.start(self._confined(out_dir), meta)
         return {"path": str(path)}
+
+    def _confined(self, out_dir: str) -> Path:
+        """``out_dir`` resolved (symlinks too); refused unless it lies in the data directory.
+
+        Whoever reaches the command socket chooses where episodes go; confining them
+        keeps that from writing anywhere the control process's user may write.
+        """
+        root = Path(self.config.data_dir).resolve()
+        path = Path(str(out_dir)).expanduser()
+        path = (path if path.is_absolute() else root / path).resolve()
+        if path != root and root not in path.parents:
+            raise ValueError(f"out_dir must lie inside the data directory {root}, got {out_dir!r}")
+        return path
 
     def _cmd_stop_episode(self, success: bool | None) -> dict[str, Any]:
         if success is None and self.sim and self.rig.task is not None:

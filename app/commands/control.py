@@ -14,7 +14,8 @@ EXAMPLE = """example:
   gelloforce control --leader-port /dev/ttyUSB0 --calibration gello.toml \\
       --follower panda --robot 172.16.0.2                  # real GELLO + Panda
   # then, from Python:
-  #   from control.ipc import ControlClient; ControlClient().status()
+  #   from control.ipc import ControlClient, ControlEndpoints
+  #   ControlClient(ControlEndpoints(keys_dir="data/control_keys")).status()
 """
 
 
@@ -23,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
     from control.dynamixel.errors import DynamixelError
     from control.follower.base import FollowerError
     from control.ipc import ControlEndpoints
+    from control.ipc_auth import KEYS_DIRNAME
     from control.loop import LoopConfig
     from control.process import ControlProcess, ControlProcessConfig
     from control.recorder import RecordingConfig
@@ -37,7 +39,9 @@ def run(args: argparse.Namespace) -> int:
         )
         config = ControlProcessConfig(
             endpoints=ControlEndpoints(
-                command=args.command_endpoint, telemetry=args.telemetry_endpoint
+                command=args.command_endpoint,
+                telemetry=args.telemetry_endpoint,
+                keys_dir=args.keys_dir or str(Path(args.data_dir) / KEYS_DIRNAME),
             ),
             loop=loop_config,
             clock=args.clock,
@@ -93,6 +97,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-passivity-guard", action="store_true")
     p.add_argument("--command", dest="command_endpoint", default="tcp://127.0.0.1:5560")
     p.add_argument("--telemetry", dest="telemetry_endpoint", default="tcp://127.0.0.1:5561")
+    p.add_argument(
+        "--keys-dir",
+        help="CURVE keys of the command channel, written 0600 at start "
+        "(default <data-dir>/control_keys); only their holder may send commands",
+    )
     p.add_argument("--telemetry-every", type=int, default=1, help="publish every N ticks")
     p.add_argument("--data-dir", default="data")
     p.add_argument("--cameras", help="record cameras, e.g. wrist:96x128,scene:96x128")

@@ -99,9 +99,13 @@ def build_state(settings: Settings):  # noqa: ANN201 - AppState imported lazily
 def _control_client_factory(settings: Settings):  # noqa: ANN202
     def make():  # noqa: ANN202
         from control.ipc import ControlClient, ControlEndpoints
+        from control.ipc_auth import KEYS_DIRNAME
 
+        # The keys the supervised control process wrote into the data directory.
         endpoints = ControlEndpoints(
-            command=settings.control_command, telemetry=settings.control_telemetry
+            command=settings.control_command,
+            telemetry=settings.control_telemetry,
+            keys_dir=str(settings.data_dir / KEYS_DIRNAME),
         )
         return ControlClient(endpoints, timeout_s=settings.control_timeout_s)
 
@@ -128,7 +132,7 @@ async def _tick_jobs(state) -> None:  # noqa: ANN001
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    from app.web.guided import reapply_rig_target
+    from app.web.guided import restore_rig
     from app.web.telemetry import TelemetryReader
 
     settings: Settings = app.state.settings
@@ -138,9 +142,10 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     tick_task = asyncio.create_task(_tick_jobs(state))
     reader = None
     if settings.start_control:
-        # A restarted control process comes back on its defaults: put the study's
-        # controller back before anyone continues.
-        state.rig.on_ready.append(lambda: reapply_rig_target(state, "restart"))
+        # A (re)started control process comes back on its defaults, and after a restart of
+        # this server the database may say a step is in progress: put that step's
+        # controller back (or mark the step interrupted) before anyone may command the rig.
+        state.rig.on_ready.append(lambda: restore_rig(state))
         state.rig.start()
         reader = TelemetryReader(
             state.hub, asyncio.get_running_loop(), _subscriber_factory(settings)

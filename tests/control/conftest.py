@@ -52,15 +52,28 @@ def free_port() -> int:
 def spawn_control(*extra: str):
     """Start `gelloforce control --sim` on fresh ports; returns (process, endpoints).
 
-    Waits for its "control ready" line, so the caller can talk to it at once.
+    Waits for its "control ready" line, so the caller can talk to it at once. The
+    endpoints carry the key directory the process wrote (in a temporary data directory
+    unless ``--data-dir`` is given), so a ``ControlClient`` on them is admitted.
     """
     import os
     import subprocess
     import sys
+    import tempfile
+    from pathlib import Path
 
     from control.ipc import ControlEndpoints
 
-    ep = ControlEndpoints(f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}")
+    if "--data-dir" in extra:
+        data_dir = extra[list(extra).index("--data-dir") + 1]
+    else:
+        data_dir = tempfile.mkdtemp(prefix="gf-control-")
+        extra = (*extra, "--data-dir", data_dir)
+    ep = ControlEndpoints(
+        f"tcp://127.0.0.1:{free_port()}",
+        f"tcp://127.0.0.1:{free_port()}",
+        keys_dir=str(Path(data_dir) / "control_keys"),
+    )
     cmd = [sys.executable, "-m", "app.cli", "control", "--sim", "--task", "nut_assembly"]
     cmd += ["--command", ep.command, "--telemetry", ep.telemetry, *extra]
     proc = subprocess.Popen(

@@ -96,7 +96,7 @@ def test_discard_leaves_nothing(rig, tmp_path):
 
 
 def test_sigkilled_recorder_leaves_no_file_that_looks_complete(tmp_path):
-    proc, endpoints = spawn_control("--cameras", "wrist:24x32")
+    proc, endpoints = spawn_control("--cameras", "wrist:24x32", "--data-dir", str(tmp_path))
     try:
         from control.ipc import ControlClient
 

@@ -203,9 +203,10 @@ class ControlProcess:
         Whoever reaches the command socket chooses where episodes go; confining them
         keeps that from writing anywhere the control process's user may write.
         """
+        # Relative paths mean what they meant before: relative to the working directory,
+        # which the web process shares with the child it starts (both say "data/...").
         root = Path(self.config.data_dir).resolve()
-        path = Path(str(out_dir)).expanduser()
-        path = (path if path.is_absolute() else root / path).resolve()
+        path = Path(str(out_dir)).resolve()
         if path != root and root not in path.parents:
             raise ValueError(f"out_dir must lie inside the data directory {root}, got {out_dir!r}")
         return path

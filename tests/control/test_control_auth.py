@@ -94,7 +94,7 @@ def test_f9_control_process_confines_episodes_and_enforces_k_f(tmp_path):
             ControlClient(ControlEndpoints(command=ep.command), timeout_s=0.5).status()
 
         client = ControlClient(ep, timeout_s=3.0)
-        for where in (str(outside), "/etc", str(data / ".." / "outside"), "../x"):
+        for where in (str(outside), "/etc", str(data / ".." / "outside"), "../x", "~"):
             with pytest.raises(ControlError, match="inside the data directory"):
                 client.start_episode(where, {})
         (data / "link").symlink_to(outside)

@@ -1,11 +1,18 @@
 """The guided study session: one registry of actions, shared by the console page and the API.
 
-The order of steps is the studies library's (``next_step``); this module only adds what
-the rig must do at each step: on entering a condition's practice or trial the
-condition's controller and ``k_f`` are applied (the participant only ever sees the blind
-label), and each trial is recorded as an episode linked to the session. A rig that is
-offline never blocks the study: the switch is logged as "rig offline" and the session
-goes on (the experimenter sees the log).
+The order of steps is the studies library's (``next_step``); this module adds what the rig
+must do at each step. A practice or trial starts only after the control process has
+confirmed the condition's controller and ``k_f`` (set, then read back from its status);
+an offline rig or a refusal stops the step with a message, so a participant never works
+under the wrong condition. Each trial is recorded as an episode linked to the session;
+the episode names the controller the rig ran (the control process writes it) and, once
+the experimenter enters it, the outcome.
+
+Messages returned here are shown on the console, which the participant may see: they
+name the blind label only, never the controller or its gain (details go to the log).
+
+When no rig is attached (``start_control`` off: the console drives a rig it does not own,
+or none), steps go on with "no rig attached"; the experimenter sets the controller.
 """
 
 from __future__ import annotations
@@ -20,8 +27,16 @@ from sqlalchemy.orm import Session
 
 from app.web.state import AppState
 from app.web.supervisor import RigOffline
+from studies.errors import StepOrderError
 
 log = logging.getLogger(__name__)
+
+NO_RIG = "no rig attached"
+K_F_TOLERANCE = 1e-9
+
+
+class ControllerNotConfirmed(StepOrderError):
+    """The rig did not confirm the condition's controller, so the step was not started."""
 
 
 @dataclass(frozen=True)
@@ -43,39 +58,137 @@ class ActionInput:
     restart: bool = False
 
 
-def rig_note(state: AppState, participant_code: str, what: str, outcome: str) -> None:
+def rig_note(state: AppState, participant: Any, what: str, outcome: str, **extra: Any) -> None:
+    """Log a rig action for the participant's console (keyed by id: codes repeat across studies)."""
     state.rig_log.append(
-        {"t": time.time(), "participant": participant_code, "action": what, "outcome": outcome}
+        {
+            "t": time.time(),
+            "participant_id": getattr(participant, "id", None),
+            "participant": getattr(participant, "code", "-"),
+            "action": what,
+            "outcome": outcome,
+            **extra,
+        }
     )
     del state.rig_log[:-200]
 
 
-def apply_condition(state: AppState, participant: Any, condition: Any) -> str:
-    """Switch the rig to ``condition``'s controller and gain; returns what happened.
+def _rig_attached(state: AppState) -> bool:
+    return bool(state.settings.start_control)
 
-    The target is also remembered, so a control process that restarts mid-session is put
-    back on the same controller as soon as it is ready (see ``reapply_rig_target``).
+
+def confirm_controller(state: AppState, law: str, k_f: float, label: str) -> tuple[str, float]:
+    """Set the rig's controller and gain and read them back; returns what the rig runs.
+
+    Raises:
+        ControllerNotConfirmed: the rig is offline, refused, or reports something else. The
+            message names only the blind ``label``; the reason with numbers is logged.
     """
-    state.rig_target = (condition.feedback_law, float(condition.k_f))
-    return reapply_rig_target(state, participant.code)
-
-
-def reapply_rig_target(state: AppState, participant_code: str = "-") -> str:
-    target = state.rig_target
-    if target is None:
-        return "no controller target"
-    law, k_f = target
     try:
         state.rig.call("set_controller", law)
         state.rig.call("set_kf", k_f)
-        outcome = "applied"
-    except RigOffline:
-        outcome = "rig offline"
-    except Exception as exc:  # noqa: BLE001 - ControlError/ControlTimeout: shown, not fatal
-        outcome = f"refused: {exc}"
-    # The log names the blind step, not the controller: it is shown on the console page.
-    rig_note(state, participant_code, "controller switch", outcome)
-    return outcome
+        status = state.rig.call("status")
+    except RigOffline as exc:
+        raise ControllerNotConfirmed(
+            f"{label} could not be applied: {exc}; wait until the rig is running and try again"
+        ) from None
+    except Exception as exc:  # noqa: BLE001 - ControlError/ControlTimeout: the step stops
+        log.warning("rig refused %s (%s, k_f %s): %s", label, law, k_f, exc)
+        raise ControllerNotConfirmed(
+            f"the rig refused the settings of {label} ({type(exc).__name__}; details in the "
+            "server log); check the study's conditions against the rig's limits"
+        ) from None
+    running = (str(status.get("controller")), float(status.get("k_f", float("nan"))))
+    if running[0] != law or not abs(running[1] - float(k_f)) <= K_F_TOLERANCE:
+        log.warning("rig runs %s, k_f %s instead of %s, k_f %s", *running, law, k_f)
+        raise ControllerNotConfirmed(
+            f"the rig did not confirm the settings of {label} (it reports other ones; see the "
+            "server log)"
+        )
+    return running
+
+
+def apply_condition(state: AppState, participant: Any, condition: Any) -> str:
+    """Put the rig on ``condition``'s controller, confirmed; returns the outcome in words.
+
+    Raises:
+        ControllerNotConfirmed: see :func:`confirm_controller` (also logged for the console).
+    """
+    state.rig_target = (condition.feedback_law, float(condition.k_f))
+    if not _rig_attached(state):
+        rig_note(state, participant, "controller switch", NO_RIG)
+        return NO_RIG
+    try:
+        confirm_controller(state, condition.feedback_law, condition.k_f, condition.blind_label)
+    except ControllerNotConfirmed as exc:
+        rig_note(state, participant, "controller switch", f"not confirmed: {exc}")
+        raise
+    rig_note(state, participant, "controller switch", "confirmed")
+    return "confirmed"
+
+
+def restore_rig(state: AppState) -> None:
+    """After the control process (re)started: put back the active step's controller.
+
+    Runs from the supervisor's ``on_ready`` before anyone else may command the rig, both
+    on the web server's start-up (the database may say a step is in progress) and after
+    a control-process restart. A trial in progress lost its recording with the old process,
+    so it is marked interrupted; a practice goes on if the rig confirms its controller and
+    is marked interrupted otherwise. Only one step can own the rig: if several practices
+    are in progress, the most recently started keeps it and the others are interrupted.
+    """
+    from studies import get_participant_by_id, interrupt_step, steps_in_progress
+
+    with state.sessions() as db:
+        active = []
+        for p, step in steps_in_progress(db):
+            s = p.session_for_period(step.period)
+            cond = s.condition
+            started = s.trial_started_at if step.kind == "trial" else s.practice_started_at
+            active.append(
+                (started, p.id, p.code, step.kind, cond.feedback_law, cond.k_f, cond.blind_label)
+            )
+        db.commit()  # hold no SQLite lock while talking to the rig
+    active.sort(reverse=True)
+
+    def interrupt(pid: int, code: str, reason: str) -> None:
+        with state.sessions() as db:
+            interrupt_step(db, get_participant_by_id(db, pid), reason)
+        rig_note(state, _Ref(pid, code), "step interrupted", reason, restart=True)
+
+    for i, (_, pid, code, kind, law, k_f, label) in enumerate(active):
+        if i == 0 and _rig_attached(state):
+            state.rig_target = (law, float(k_f))
+            try:
+                confirm_controller(state, law, k_f, label)
+                rig_note(state, _Ref(pid, code), "controller switch", "confirmed", restart=True)
+            except ControllerNotConfirmed as exc:
+                rig_note(
+                    state,
+                    _Ref(pid, code),
+                    "controller switch",
+                    f"not confirmed: {exc}",
+                    restart=True,
+                )
+                interrupt(pid, code, f"after a restart the rig could not be put back on {label}")
+                continue
+        elif i > 0:
+            interrupt(pid, code, "another participant's step took the rig")
+            continue
+        if kind == "trial":
+            interrupt(
+                pid,
+                code,
+                "the control process restarted during the trial and its recording was lost",
+            )
+
+
+@dataclass(frozen=True)
+class _Ref:
+    """A participant by id and code, for log entries written without a DB session."""
+
+    id: int
+    code: str
 
 
 def _condition(participant: Any, key: str) -> Any:
@@ -95,15 +208,23 @@ def _consent(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionR
     return ActionResult("consent recorded")
 
 
+def _check_restart(step: Any, data: ActionInput) -> bool:
+    """A step in progress may only be started again as an explicit restart."""
+    if step.in_progress and not data.restart:
+        raise StepOrderError(f"{step.describe()}: end it, or restart it")
+    return step.in_progress
+
+
 def _start_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
     from studies import start_practice
 
     step = _current(p)
     key = _require_key(step, "practice")
+    restart = _check_restart(step, data)
     cond = _condition(p, key)
     db.commit()  # release the SQLite write lock while the rig is being talked to
     outcome = apply_condition(state, p, cond)
-    start_practice(db, p, key, restart=data.restart or step.in_progress)
+    start_practice(db, p, key, restart=restart)
     return ActionResult(f"practice with {cond.blind_label} started (controller: {outcome})")
 
 
@@ -120,11 +241,18 @@ def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Act
 
     step = _current(p)
     key = _require_key(step, "trial")
+    restart = _check_restart(step, data)
     cond = _condition(p, key)
     db.commit()  # release the SQLite write lock while the rig is being talked to
+    if restart and _rig_attached(state):
+        _discard_recording(state, p)
     outcome = apply_condition(state, p, cond)
-    start_trial(db, p, key, restart=data.restart or step.in_progress)
     recording = _start_recording(state, p, cond, step.period)
+    try:
+        start_trial(db, p, key, restart=restart)
+    except Exception:
+        _discard_recording(state, p)
+        raise
     return ActionResult(
         f"trial with {cond.blind_label} started (controller: {outcome}; recording: {recording})"
     )
@@ -135,15 +263,18 @@ def _end_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Actio
 
     key = _require_key(_current(p), "trial")
     end_trial(db, p, key)  # commits: the trial's end is stored before the rig is asked
-    try:
-        episode = state.rig.call("stop_episode", None)
-        link_recording(db, p, key, "episode", episode["path"])
-        saved = f"episode saved ({episode.get('steps', '?')} steps)"
-    except RigOffline:
-        saved = "rig offline, no episode"
-    except Exception as exc:  # noqa: BLE001 - e.g. the control process restarted mid-trial
-        saved = f"no episode: {exc}"
-    rig_note(state, p.code, "stop recording", saved)
+    if not _rig_attached(state):
+        saved = f"{NO_RIG}, no episode"
+    else:
+        try:
+            episode = state.rig.call("stop_episode", None)
+            link_recording(db, p, key, "episode", episode["path"])
+            saved = f"episode saved ({episode.get('steps', '?')} steps)"
+        except RigOffline:
+            saved = "rig offline, no episode"
+        except Exception as exc:  # noqa: BLE001 - e.g. the control process restarted mid-trial
+            saved = f"no episode: {exc}"
+    rig_note(state, p, "stop recording", saved)
     return ActionResult(f"trial ended; {saved}")
 
 
@@ -154,8 +285,33 @@ def _outcome(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionR
     key = _require_key(_current(p), "outcome")
     if data.success is None:
         raise StudyValidationError("say whether the trial succeeded (success: true or false)")
-    record_outcome(db, p, key, success=data.success, task_time_s=data.task_time_s, notes=data.notes)
-    return ActionResult("outcome recorded")
+    s = record_outcome(
+        db, p, key, success=data.success, task_time_s=data.task_time_s, notes=data.notes
+    )
+    labelled = _label_episodes(s, data)
+    return ActionResult("outcome recorded" + (f"; {labelled}" if labelled else ""))
+
+
+def _label_episodes(s: Any, data: ActionInput) -> str:
+    """Write the experimenter's verdict into the trial's episode file(s)."""
+    from pathlib import Path
+
+    from learning.episode.outcome import set_outcome
+
+    done = 0
+    for rec in s.recordings:
+        if rec.kind != "episode" or not Path(rec.path).exists():
+            continue
+        try:
+            set_outcome(
+                rec.path,
+                bool(data.success),
+                {"outcome_notes": data.notes, "task_time_s": s.task_time_s},
+            )
+            done += 1
+        except Exception:  # the outcome is stored in the database either way
+            log.exception("could not label episode %s", rec.path)
+    return "episode labelled" if done else ""
 
 
 def _tlx_link(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
@@ -175,32 +331,46 @@ def _feedback(state: AppState, db: Session, p: Any, data: ActionInput) -> Action
 
 
 def _require_key(step: Any, kind: str, needs_condition: bool = True) -> str:
-    from studies.errors import StepOrderError
-
     if step.kind != kind:
         raise StepOrderError(f"the next step is {step.describe()}, not {kind}")
     return step.condition_key if needs_condition else ""
 
 
+def _discard_recording(state: AppState, p: Any) -> None:
+    """Drop an episode still being recorded (a restarted trial records anew)."""
+    try:
+        state.rig.call("discard_episode")
+        rig_note(state, p, "discard recording", "discarded")
+    except Exception:  # noqa: BLE001 - nothing was being recorded, or the rig is gone
+        pass
+
+
 def _start_recording(state: AppState, p: Any, cond: Any, period: int | None) -> str:
+    """Start the trial's episode; the control process writes the controller it runs.
+
+    Raises:
+        ControllerNotConfirmed: the rig could not start recording (the trial is not started).
+    """
+    if not _rig_attached(state):
+        rig_note(state, p, "start recording", NO_RIG)
+        return NO_RIG
     out_dir = state.settings.episodes_dir / "studies" / str(p.study_id) / p.code
     metadata = {
         "study_id": p.study_id,
         "participant": p.code,
         "condition": cond.key,
+        "condition_label": cond.blind_label,
         "period": period,
-        "controller": cond.feedback_law,
-        "k_f": cond.k_f,
     }
     try:
         state.rig.call("start_episode", str(out_dir), metadata)
-        outcome = "started"
-    except RigOffline:
-        outcome = "rig offline"
-    except Exception as exc:  # noqa: BLE001
-        outcome = f"not started: {exc}"
-    rig_note(state, p.code, "start recording", outcome)
-    return outcome
+    except Exception as exc:  # noqa: BLE001 - RigOffline, ControlError: the trial stops here
+        rig_note(state, p, "start recording", f"not started: {exc}")
+        raise ControllerNotConfirmed(
+            f"the trial with {cond.blind_label} was not started: recording failed ({exc})"
+        ) from None
+    rig_note(state, p, "start recording", "started")
+    return "started"
 
 
 Action = Callable[[AppState, Session, Any, ActionInput], ActionResult]

@@ -95,6 +95,7 @@ class ControlSupervisor:
         self.on_ready: list[Callable[[], Any]] = []
         """Called (in the supervisor thread) each time the control process reports ready."""
         self._threads: list[threading.Thread] = []
+        self._keeper: threading.Thread | None = None
 
     # -- lifecycle ------------------------------------------------------------------------
     def start(self) -> None:
@@ -104,6 +105,8 @@ class ControlSupervisor:
             (self._poll_status, "control-status"),
         ):
             thread = threading.Thread(target=target, name=name, daemon=True)
+            if target == self._keep_alive:
+                self._keeper = thread
             thread.start()
             self._threads.append(thread)
 
@@ -148,7 +151,10 @@ class ControlSupervisor:
             self._state = "starting"
             ok = self._spawn_and_wait(log_path)
             if ok:
-                self._state = "ready"
+                # "restoring" until every on_ready callback ran: only this thread may
+                # command the rig meanwhile, so nobody engages it on the process's default
+                # controller before the study's is back.
+                self._state = "restoring"
                 self.ready_at = time.time()
                 self._event(f"ready (pid {self._proc.pid if self._proc else '?'})")
                 for callback in list(self.on_ready):
@@ -156,6 +162,7 @@ class ControlSupervisor:
                         callback()
                     except Exception:
                         log.exception("on_ready callback failed")
+                self._state = "ready"
                 proc = self._proc
                 if proc is not None:
                     self.last_exit_code = proc.wait()
@@ -241,7 +248,8 @@ class ControlSupervisor:
             RigOffline: no control process is serving.
             control.ipc.ControlError / ControlTimeout: refused or unanswered.
         """
-        if self._client_factory is None or self._state != "ready":
+        restoring = self._state == "restoring" and threading.current_thread() is self._keeper
+        if self._client_factory is None or not (self._state == "ready" or restoring):
             raise RigOffline(f"the rig is offline ({self.describe_state()})")
         with self._client_lock:
             if self._client is None:
@@ -254,6 +262,7 @@ class ControlSupervisor:
         return {
             "starting": "control process starting",
             "ready": "control process running",
+            "restoring": "control process running; putting the study's controller back",
             "restarting": "control process died; restarting",
             "stopped": "control process stopped",
         }.get(self._state, self._state)

@@ -35,15 +35,76 @@ def test_full_guided_sequence_reaches_done(authed: TestClient) -> None:
     assert listed[0]["next_step"]["kind"] == "done"
 
 
-def test_controller_switch_is_logged_as_rig_offline(authed: TestClient) -> None:
+def test_without_a_rig_the_console_says_so(authed: TestClient) -> None:
     sid = _study(authed)
     pid = _enroll(authed, sid, "P01")["id"]
     authed.post(f"/api/participants/{pid}/actions/consent", json={})
     resp = authed.post(f"/api/participants/{pid}/actions/start_practice", json={})
-    assert "controller: rig offline" in resp.json()["message"]
+    assert "controller: no rig attached" in resp.json()["message"]
     # The participant-facing label is blind: the message never names the controller law.
     assert "fp" not in resp.json()["message"] and "Controller" in resp.json()["message"]
     assert authed.app.state.gf.rig_target in {("none", 0.0), ("fp", 0.1)}
+
+
+def test_offline_rig_stops_the_step(authed: TestClient, monkeypatch) -> None:
+    """A server that owns a rig never starts a step the rig has not confirmed."""
+    sid = _study(authed)
+    pid = _enroll(authed, sid, "P01")["id"]
+    authed.post(f"/api/participants/{pid}/actions/consent", json={})
+    # The server is told it drives a rig, but no control process serves (not started).
+    monkeypatch.setattr(authed.app.state.gf.settings, "start_control", True)
+    resp = authed.post(f"/api/participants/{pid}/actions/start_practice", json={})
+    assert resp.status_code == 409, resp.text
+    assert "could not be applied" in resp.json()["detail"] and "fp" not in resp.json()["detail"]
+    step = authed.get(f"/api/participants/{pid}").json()["next_step"]
+    assert step["kind"] == "practice" and not step["in_progress"]
+
+
+def test_conditions_are_checked_against_the_rig_limits(authed: TestClient) -> None:
+    too_big = study_body(
+        condition_b={"blind_label": "Controller B", "feedback_law": "fp", "k_f": 0.5}
+    )
+    resp = authed.post("/api/studies", json=too_big)
+    assert resp.status_code == 422
+    detail = resp.json()["detail"]
+    assert "condition B" in detail and "[0, 0.1]" in detail and "0.02" in detail
+    none_with_gain = study_body(
+        name="Other",
+        condition_a={"blind_label": "Controller A", "feedback_law": "none", "k_f": 0.01},
+    )
+    resp = authed.post("/api/studies", json=none_with_gain)
+    assert resp.status_code == 422 and "k_f must be 0" in resp.json()["detail"]
+    assert authed.get("/api/studies").json() == []
+    # The form offers the stable maximum as condition B's default and names the range.
+    page = authed.get("/studies").text
+    assert 'name="b_kf" type="number" min="0" step="any" value="0.02"' in page
+    assert "0 to 0.1" in page
+
+
+def test_refused_study_form_keeps_what_was_typed(authed: TestClient) -> None:
+    from tests.app.conftest import page_csrf
+
+    form = {
+        "csrf_token": page_csrf(authed, "/studies"),
+        "name": "Nut study",
+        "task": "door_opening",
+        "protocol": "Greet, explain, practise twice.",
+        "practice_duration_s": "90",
+        "tlx_timing": "end",
+        "a_label": "Controller A",
+        "a_law": "none",
+        "a_kf": "0",
+        "b_label": "Controller B",
+        "b_law": "fp",
+        "b_kf": "0.5",
+    }
+    resp = authed.post("/studies", data=form, follow_redirects=False)
+    assert resp.status_code == 422
+    assert "study not created" in resp.text and "[0, 0.1]" in resp.text
+    assert "Greet, explain, practise twice.</textarea>" in resp.text
+    assert 'value="90"' in resp.text and 'value="0.5"' in resp.text
+    assert '<option value="door_opening" selected>' in resp.text
+    assert '<option value="end" selected>' in resp.text
 
 
 def test_out_of_order_step_gets_409_and_changes_nothing(authed: TestClient) -> None:

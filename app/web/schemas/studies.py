@@ -81,6 +81,8 @@ class StepPublic(BaseModel):
     condition_label: str | None = None
     in_progress: bool = False
     remaining_s: float | None = None
+    interrupted: str | None = None
+    """Why a step in progress must be restarted (e.g. the rig restarted mid-trial)."""
     description: str
 
 

@@ -28,6 +28,7 @@ def step_public(step: Any) -> StepPublic:
         condition_label=step.condition_label,
         in_progress=step.in_progress,
         remaining_s=step.remaining_s,
+        interrupted=step.interrupted,
         description=step.describe(),
     )
 
@@ -66,6 +67,15 @@ def study_spec(body: StudyCreate) -> Any:
     )
 
 
+def checked_study_spec(body: StudyCreate, state: Any) -> Any:
+    """The spec, with every condition checked against the rig's k_f limits (422 naming them)."""
+    from app.web.rig_limits import rig_limits
+
+    spec = study_spec(body)
+    rig_limits(state).check_conditions(spec.conditions)
+    return spec
+
+
 def enroll(db: Any, study: Any, body: ParticipantCreate) -> Any:
     from studies import DemographicsSpec, enroll_participant
     from studies.models import utcnow
@@ -84,10 +94,11 @@ def list_studies(user: CurrentUser, db: DbSession) -> list[StudyPublic]:
 
 
 @router.post("/studies", response_model=StudyPublic, status_code=201)
-def create_study(body: StudyCreate, user: CurrentUser, db: DbSession) -> StudyPublic:
+def create_study(body: StudyCreate, user: CurrentUser, db: DbSession, state: State) -> StudyPublic:
+    """Create a study; a condition the rig would refuse (k_f beyond its limits) is a 422."""
     from studies import create_study as _create
 
-    return StudyPublic.model_validate(_create(db, study_spec(body)))
+    return StudyPublic.model_validate(_create(db, checked_study_spec(body, state)))
 
 
 @router.get("/studies/{study_id}", response_model=StudyPublic)

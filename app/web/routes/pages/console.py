@@ -10,8 +10,9 @@ from fastapi.responses import Response
 
 from app.web.deps import CurrentUser, DbSession, Form, Id, State
 from app.web.guided import ACTIONS, ActionInput, perform
+from app.web.rig_limits import rig_limits
 from app.web.routes.api.results import result_dict
-from app.web.routes.api.studies import enroll, study_spec, tlx_url
+from app.web.routes.api.studies import checked_study_spec, enroll, tlx_url
 from app.web.routes.pages.common import flash, form_float, form_int, form_str, redirect, render
 from app.web.schemas.studies import (
     ConditionCreate,
@@ -38,15 +39,34 @@ def home(request: Request, user: CurrentUser, state: State) -> Response:
     return render(request, "home.html", {"health": state.rig.health()})
 
 
-@router.get("/studies")
-def studies_page(request: Request, user: CurrentUser, db: DbSession) -> Response:
+STUDY_FORM_FIELDS = (
+    "name", "task", "protocol", "practice_duration_s", "tlx_timing",
+    "a_label", "a_law", "a_kf", "b_label", "b_law", "b_kf",
+)  # fmt: skip
+
+
+def _studies_page(
+    request: Request,
+    db: Any,
+    state: Any,
+    form: dict[str, str] | None = None,
+    status_code: int = 200,
+) -> Response:
     from studies import list_studies
 
-    return render(request, "studies.html", {"studies": list_studies(db)})
+    context = {"studies": list_studies(db), "limits": rig_limits(state), "form": form}
+    return render(request, "studies.html", context, status_code=status_code)
+
+
+@router.get("/studies")
+def studies_page(request: Request, user: CurrentUser, db: DbSession, state: State) -> Response:
+    return _studies_page(request, db, state)
 
 
 @router.post("/studies")
-def create_study_form(request: Request, form: Form, user: CurrentUser, db: DbSession) -> Response:
+def create_study_form(
+    request: Request, form: Form, user: CurrentUser, db: DbSession, state: State
+) -> Response:
     from pydantic import ValidationError
 
     from studies import create_study
@@ -70,10 +90,13 @@ def create_study_form(request: Request, form: Form, user: CurrentUser, db: DbSes
                 k_f=form_float(form, "b_kf", 0.0),
             ),
         )
-        study = create_study(db, study_spec(body))
+        study = create_study(db, checked_study_spec(body, state))
     except (ValidationError, StudyError) as exc:
+        db.rollback()
+        # Re-render with what was typed (protocol text, practice time, ...), not a reset form.
         flash(request, f"study not created: {_pydantic_message(exc)}", "error")
-        return redirect("/studies")
+        typed = {name: form_str(form, name) for name in STUDY_FORM_FIELDS}
+        return _studies_page(request, db, state, form=typed, status_code=422)
     flash(request, f"study {study.name!r} created")
     return redirect(f"/studies/{study.id}")
 
@@ -113,8 +136,9 @@ def enroll_form(
     except (ValidationError, StudyError) as exc:
         flash(request, f"participant not enrolled: {_pydantic_message(exc)}", "error")
         return redirect(f"/studies/{study_id}")
+    # Back to the study page, ready for the next enrolment; the row links to the session.
     flash(request, f"participant {participant.code} enrolled")
-    return redirect(f"/participants/{participant.id}/session")
+    return redirect(f"/studies/{study_id}")
 
 
 def _qr_svg(url: str) -> str:
@@ -129,6 +153,11 @@ def _qr_svg(url: str) -> str:
     return text[text.find("<svg") :]
 
 
+def _tlx_link_key(participant: Any, step: Any) -> str:
+    """One link per TLX step: the second step never shows the first (used) link."""
+    return f"{participant.id}:{step.period}:{step.condition_key}"
+
+
 @router.get("/participants/{participant_id}/session")
 def session_page(
     request: Request, participant_id: Id, user: CurrentUser, db: DbSession, state: State
@@ -138,7 +167,7 @@ def session_page(
     participant = get_participant_by_id(db, participant_id)
     step = next_step(participant)
     link = None
-    token = request.session.get(TLX_LINKS_KEY, {}).get(str(participant.id))
+    token = request.session.get(TLX_LINKS_KEY, {}).get(_tlx_link_key(participant, step))
     if step.kind == "tlx" and token:
         url = tlx_url(request, state, token)
         link = {"url": url, "qr_svg": _qr_svg(url)}
@@ -148,10 +177,8 @@ def session_page(
         "step": step,
         "link": link,
         "health": state.rig.health(),
-        # This participant's rig actions, plus re-applications after a control restart.
-        "rig_log": [e for e in state.rig_log if e["participant"] in (participant.code, "restart")][
-            -8:
-        ],
+        # This participant's rig actions (by id: codes repeat across studies).
+        "rig_log": [e for e in state.rig_log if e.get("participant_id") == participant.id][-8:],
     }
     return render(request, "session.html", context)
 
@@ -166,10 +193,11 @@ def session_action_form(
     db: DbSession,
     state: State,
 ) -> Response:
-    from studies import get_participant_by_id
+    from studies import get_participant_by_id, next_step
     from studies.errors import StudyError
 
     participant = get_participant_by_id(db, participant_id)
+    link_key = _tlx_link_key(participant, next_step(participant))
     success_text = form_str(form, "success")
     try:
         data = ActionInput(
@@ -187,7 +215,7 @@ def session_action_form(
         return redirect(f"/participants/{participant_id}/session")
     if result.tlx_token:
         links = dict(request.session.get(TLX_LINKS_KEY, {}))
-        links[str(participant.id)] = result.tlx_token
+        links[link_key] = result.tlx_token
         request.session[TLX_LINKS_KEY] = links
     flash(request, result.message)
     return redirect(f"/participants/{participant_id}/session")

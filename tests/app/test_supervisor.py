@@ -64,7 +64,7 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         pid = client.post(
             f"/api/studies/{sid}/participants", json={"code": "P01", "consent": True}
         ).json()["id"]
-        assert "controller: applied" in _act(client, pid, "start_practice")
+        assert "controller: confirmed" in _act(client, pid, "start_practice")
         _act(client, pid, "end_practice")
         assert "recording: started" in _act(client, pid, "start_trial")
         law, k_f = client.app.state.gf.rig_target
@@ -92,17 +92,19 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
                 and abs(h["status"]["k_f"] - k_f) < 1e-9
             ),
         )
-        assert (
-            "controller switch (after a control restart): applied"
-            in client.get(f"/participants/{pid}/session").text
-        )
+        page = client.get(f"/participants/{pid}/session").text
+        assert "controller switch (after a rig restart): confirmed" in page
         log = client.app.state.gf.rig_log
-        assert any(e["participant"] == "restart" and e["outcome"] == "applied" for e in log)
+        assert any(e.get("restart") and e["outcome"] == "confirmed" for e in log)
 
-        # The session resumes where it was: the trial is still in progress in the database.
-        after = client.get(f"/api/participants/{pid}").json()
-        assert after["next_step"] == before["next_step"] and after["next_step"]["in_progress"]
-        # The recording died with the old process; the experimenter restarts the trial.
+        # The session resumes where it was, but the trial's recording died with the old
+        # process: the trial is marked interrupted and cannot simply be ended.
+        after = client.get(f"/api/participants/{pid}").json()["next_step"]
+        assert after["kind"] == before["next_step"]["kind"] == "trial" and after["in_progress"]
+        assert "recording was lost" in after["interrupted"]
+        assert "Restart the trial" in page and 'data-action="end_trial"' not in page
+        refused = client.post(f"/api/participants/{pid}/actions/end_trial", json={})
+        assert refused.status_code == 409 and "interrupted" in refused.json()["detail"]
         assert "recording: started" in _act(client, pid, "start_trial", restart=True)
         assert "episode saved" in _act(client, pid, "end_trial")
         run_session(client, pid, {1: dict.fromkeys(TLX_KEYS, 35), 2: dict.fromkeys(TLX_KEYS, 65)})
@@ -118,7 +120,14 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         assert all(s.practice_started_at and s.trial_ended_at and s.success for s in sessions)
         assert len(participant.tlx_responses) == 2
         assert sum(len(s.recordings) for s in sessions) == 2
+        recorded = [(s.condition, r.path) for s in sessions for r in s.recordings]
     engine.dispose()
+    from learning.episode import load_episode
+
+    for condition, path in recorded:  # the controller the rig ran, and the entered outcome
+        meta = load_episode(path, load_images=False).metadata
+        assert (meta["controller"], meta["k_f"]) == (condition.feedback_law, condition.k_f)
+        assert meta["success"] is True and meta["success_labelled"] is True
 
 
 @pytest.mark.parametrize(

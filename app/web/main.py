@@ -81,6 +81,7 @@ def build_state(settings: Settings):  # noqa: ANN201 - AppState imported lazily
         settings.jobs_dir,
         max_concurrent=settings.max_concurrent_jobs,
         cancel_grace_s=settings.job_cancel_grace_s,
+        data_dir=settings.data_dir,
     )
     config = SupervisorConfig(
         command_endpoint=settings.control_command,

@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import logging
-import os
 import signal
 import subprocess
 import sys
@@ -27,7 +26,6 @@ log = logging.getLogger(__name__)
 
 READY_LINE = "control ready"
 _PR_SET_PDEATHSIG = 1
-_PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
 
 class RigOffline(RuntimeError):
@@ -182,11 +180,9 @@ class ControlSupervisor:
             backoff = min(backoff * 2, self.config.backoff_max_s)
 
     def _spawn_and_wait(self, log_path: Path) -> bool:
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(
-            filter(None, [str(_PROJECT_ROOT), env.get("PYTHONPATH")])
-        )
-        env["PYTHONUNBUFFERED"] = "1"
+        from app.web.child_env import child_env
+
+        env = child_env()  # no secrets of the web process (GELLOFORCE_*)
         try:
             proc = subprocess.Popen(
                 self.config.argv(),

@@ -22,9 +22,7 @@ def _settle(client: TestClient, job_id: int, timeout_s: float = 90) -> dict:
 def test_launch_follow_and_refuse_cancel_of_a_finished_job(authed: TestClient, tmp_path) -> None:
     kinds = {k["name"] for k in authed.get("/api/jobs/kinds").json()}
     assert kinds == {"train", "eval", "experiment"}
-    resp = authed.post(
-        "/api/jobs", json={"kind": "train", "params": {"data": str(tmp_path / "none")}}
-    )
+    resp = authed.post("/api/jobs", json={"kind": "train", "params": {"data": "episodes/none"}})
     assert resp.status_code == 201, resp.text
     job = _settle(authed, resp.json()["id"])
     assert job["status"] == "failed" and "does not exist" in job["reason"]

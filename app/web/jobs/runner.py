@@ -22,7 +22,15 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.web.jobs.kinds import PROGRESS_FILE, RUN_DIR_NAME, build_argv, validate_params
+from app.web.child_env import child_env
+from app.web.jobs.kinds import (
+    PROGRESS_FILE,
+    RUN_DIR_NAME,
+    JobParamsError,
+    build_argv,
+    validate_params,
+)
+from app.web.jobs.paths import confine_params
 from app.web.jobs.procinfo import is_running, process_start_ticks
 from app.web.jobs.progress import read_progress, summarize
 from app.web.models import Job
@@ -31,9 +39,6 @@ ACTIVE_STATUSES = ("queued", "running")
 FINAL_STATUSES = ("succeeded", "failed", "cancelled", "lost")
 LOG_FILE = "log.txt"
 EXIT_FILE = "exit_code"
-
-#: The repository root, put on the job's PYTHONPATH so ``-m app.cli`` resolves the same code.
-_PROJECT_ROOT = Path(__file__).resolve().parents[3]
 
 
 def _now() -> datetime:
@@ -58,9 +63,12 @@ class JobRunner:
         *,
         max_concurrent: int = 1,
         cancel_grace_s: float = 5.0,
+        data_dir: Path | None = None,
     ) -> None:
         self._sessions = sessions
         self.jobs_dir = jobs_dir
+        self.data_dir = data_dir if data_dir is not None else jobs_dir.parent
+        """Jobs read their inputs only from here (``app/web/jobs/paths.py``)."""
         self.max_concurrent = max_concurrent
         self.cancel_grace_s = cancel_grace_s
         self._children: dict[int, subprocess.Popen[bytes]] = {}
@@ -82,7 +90,7 @@ class JobRunner:
         Raises:
             JobParamsError: unknown kind or bad parameters (nothing is written).
         """
-        clean = validate_params(kind, params)
+        clean = confine_params(validate_params(kind, params), self.data_dir)
         with self._sessions.begin() as db:
             job = Job(kind=kind, params_json=json.dumps(clean), status="queued", created_by=user_id)
             db.add(job)
@@ -187,7 +195,13 @@ class JobRunner:
     def _start(self, job: Job) -> None:
         job_dir = self.job_dir(job.id)
         (job_dir / RUN_DIR_NAME).mkdir(parents=True, exist_ok=True)
-        argv = build_argv(job.kind, json.loads(job.params_json), job_dir / RUN_DIR_NAME)
+        try:
+            # Again at launch: a folder may have become a symlink since it was queued.
+            params = confine_params(json.loads(job.params_json), self.data_dir)
+        except JobParamsError as exc:
+            job.status, job.ended_at, job.reason = "failed", _now(), f"not started: {exc}"
+            return
+        argv = build_argv(job.kind, params, job_dir / RUN_DIR_NAME)
         wrapped = [
             sys.executable,
             "-m",
@@ -196,11 +210,7 @@ class JobRunner:
             "--",
             *argv,
         ]
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(
-            filter(None, [str(_PROJECT_ROOT), env.get("PYTHONPATH")])
-        )
-        env["PYTHONUNBUFFERED"] = "1"
+        env = child_env()  # no secrets of the web process (GELLOFORCE_*)
         job.argv_json = json.dumps(argv)
         try:
             with self.log_path(job.id).open("ab") as log:

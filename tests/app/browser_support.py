@@ -33,9 +33,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@contextmanager
-def serve(data_dir: Path, password: str, *, control: bool, viser: bool = False) -> Iterator[str]:
-    """Run ``gelloforce serve`` on free ports; yields the base URL; SIGTERM at the end."""
+def start_serve(
+    data_dir: Path,
+    password: str,
+    *,
+    control: bool,
+    viser: bool = False,
+    log_name: str = "serve.log",
+) -> tuple[subprocess.Popen, str]:
+    """Start ``gelloforce serve`` on free ports and wait until it answers; returns (process, base URL)."""
     port = free_port()
     env = dict(os.environ)
     env.update(
@@ -58,31 +64,47 @@ def serve(data_dir: Path, password: str, *, control: bool, viser: bool = False) 
     argv += ["--viser-port", str(free_port()) if viser else "0"]
     if not control:
         argv.append("--no-control")
-    log = (data_dir.parent / "serve.log").open("w")
-    proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=PROJECT_ROOT)
+    log_path = data_dir.parent / log_name
+    with log_path.open("w") as log:
+        proc = subprocess.Popen(
+            argv, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=PROJECT_ROOT
+        )
     base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 90
+    while True:
+        if proc.poll() is not None:
+            raise RuntimeError(
+                f"serve exited with {proc.returncode}: {log_path.read_text()[-2000:]}"
+            )
+        try:
+            with urllib.request.urlopen(base + "/login", timeout=2) as resp:
+                if resp.status == 200:
+                    return proc, base
+        except OSError:
+            pass
+        if time.monotonic() > deadline:
+            stop_serve(proc)
+            raise RuntimeError("serve did not come up")
+        time.sleep(0.3)
+
+
+def stop_serve(proc: subprocess.Popen) -> None:
+    """SIGTERM (a clean shutdown), SIGKILL after 20 s."""
+    if proc.poll() is not None:
+        return
+    proc.send_signal(signal.SIGTERM)
     try:
-        deadline = time.monotonic() + 90
-        while True:
-            if proc.poll() is not None:
-                raise RuntimeError(
-                    f"serve exited with {proc.returncode}: {(data_dir.parent / 'serve.log').read_text()[-2000:]}"
-                )
-            try:
-                with urllib.request.urlopen(base + "/login", timeout=2) as resp:
-                    if resp.status == 200:
-                        break
-            except OSError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError("serve did not come up")
-            time.sleep(0.3)
+        proc.wait(20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+@contextmanager
+def serve(data_dir: Path, password: str, *, control: bool, viser: bool = False) -> Iterator[str]:
+    """Run ``gelloforce serve`` on free ports; yields the base URL; SIGTERM at the end."""
+    proc, base = start_serve(data_dir, password, control=control, viser=viser)
+    try:
         yield base
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
+        stop_serve(proc)

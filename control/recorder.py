@@ -45,8 +45,18 @@ class EpisodeRecorder:
     """Start/stop/discard episodes; feed it every loop tick via :meth:`on_sample`."""
 
     def __init__(
-        self, loop_rate_hz: float, config: RecordingConfig, renderer: Renderer | None = None
+        self,
+        loop_rate_hz: float,
+        config: RecordingConfig,
+        renderer: Renderer | None = None,
+        *,
+        env_state: Callable[[], np.ndarray] | None = None,
+        label_offset: Callable[[], np.ndarray | None] | None = None,
     ) -> None:
+        """``env_state`` (simulation) returns the task objects' state to store with each
+        step; ``label_offset`` returns a (7,) joint offset the operator added on purpose
+        this tick (DART noise, :mod:`sim.dart`) that the stored ``action`` must not
+        contain: the label is what the operator meant, the leader shows what it did."""
         ratio = loop_rate_hz / config.record_hz
         if abs(ratio - round(ratio)) > 1e-6 or ratio < 1:
             raise ValueError(
@@ -57,6 +67,8 @@ class EpisodeRecorder:
         self.decimation = round(ratio)
         self.config = config
         self.renderer = renderer
+        self.env_state = env_state
+        self.label_offset = label_offset
         self._writer: Any = None
         self._t0: float | None = None
         self._ticks = 0
@@ -115,11 +127,15 @@ class EpisodeRecorder:
                 writer.discard()
                 return
             q_leader = np.append(sample.q_leader, sample.gripper_leader)
+            q_target = np.asarray(sample.q_target, dtype=float)
+            offset = None if self.label_offset is None else self.label_offset()
+            if offset is not None:
+                q_target = q_target - np.asarray(offset, dtype=float)
             self._writer.append(
                 qpos=q_leader,
                 qvel=np.append(sample.dq_leader, 0.0),
                 tau_ext_nm=sample.tau_ext,
-                action=np.append(sample.q_target, sample.gripper_leader),
+                action=np.append(q_target, sample.gripper_leader),
                 follower_qpos=np.append(sample.q_follower, sample.gripper_follower),
                 follower_qvel=np.append(sample.dq_follower, 0.0),
                 leader_current_ma=sample.leader_current_ma,
@@ -127,6 +143,7 @@ class EpisodeRecorder:
                 timestamp_s=sample.t_s - self._t0,
                 images=images,
                 tau_ext_true_nm=sample.tau_ext_true,
+                env_state=None if self.env_state is None else self.env_state(),
             )
 
     def stop(self, success: bool | None, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:

@@ -10,6 +10,7 @@ from typing import Any
 from control.clock import CLOCKS
 from control.loop import LoopConfig, TeleopLoop
 from control.recorder import EpisodeRecorder, RecordingConfig
+from sim.dart import DartConfig, DartOperator
 from sim.episode_runner import EpisodeResult, run_episode
 
 SUMMARY_NAME = "recording_summary.json"
@@ -27,10 +28,20 @@ class DemonstrationSettings:
     clock: str = "stepped"
     cameras: dict[str, tuple[int, int]] | None = None
     seed_start: int = 0
+    expert_variation: bool = False
+    """Operator-like variation in the expert (random speed, pauses, missed first grasps);
+    off by default: randomness a policy cannot observe is label noise to it."""
+    dart_fraction: float = 0.0
+    """Share of episodes recorded with DART noise in free-space phases (:mod:`sim.dart`)."""
+    dart_sigma_rad: float = 0.03
+    env_state: bool = True
+    """Store the task objects' state with every step (for the diagnostic learner)."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError("episodes must be >= 1")
+        if not 0.0 <= self.dart_fraction <= 1.0:
+            raise ValueError(f"dart_fraction must be in [0, 1], got {self.dart_fraction}")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {sorted(CLOCKS)}")
         self.cameras = dict(self.cameras or {})
@@ -75,10 +86,22 @@ def record_demonstrations(
             done[int(meta["seed"])] = bool(meta.get("success"))
     rig = build_sim_rig(SimRigConfig(task=settings.task, seed=settings.seed_start))
     loop = make_loop(rig, settings.controller, settings.k_f, settings.rate_hz, settings.clock)
+    dart = DartConfig(fraction=settings.dart_fraction, sigma_rad=settings.dart_sigma_rad)
+    operator: list[Any] = [None]  # the current episode's operator, for the label hook
+
+    def label_offset() -> Any:
+        current = operator[0]
+        return current.label_offset() if isinstance(current, DartOperator) else None
+
+    def env_state() -> Any:
+        return rig.task.env_state(rig.follower.model, rig.follower.data)
+
     recorder = EpisodeRecorder(
         settings.rate_hz,
         RecordingConfig(cameras=settings.cameras),
         rig.render if settings.cameras else None,
+        env_state=env_state if settings.env_state else None,
+        label_offset=label_offset if settings.dart_fraction > 0 else None,
     )
     loop.listeners.append(recorder.on_sample)
     meta = {
@@ -97,9 +120,23 @@ def record_demonstrations(
         for seed in bar:
             if seed in done:
                 continue
-            result = run_episode(
-                rig, loop, make_expert(settings.task, seed), seed, recorder, out_dir, meta
+            expert = make_expert(settings.task, seed, vary=settings.expert_variation)
+            operator[0] = (
+                DartOperator(expert, settings.task, dart, settings.rate_hz)
+                if settings.dart_fraction > 0
+                else expert
             )
+            episode_meta = {**meta, "expert_variation": settings.expert_variation}
+            if isinstance(operator[0], DartOperator):
+                # reset() below decides; the same seed always draws the same answer.
+                episode_meta["dart"] = {
+                    "fraction": dart.fraction,
+                    "sigma_rad": dart.sigma_rad,
+                    "correlation_s": dart.correlation_s,
+                    "phases": list(operator[0].phases),
+                    "noisy": operator[0].noisy(seed),
+                }
+            result = run_episode(rig, loop, operator[0], seed, recorder, out_dir, episode_meta)
             results.append(result)
             done[seed] = result.success
             bar.set_postfix(success=f"{sum(done.values())}/{len(done)}")

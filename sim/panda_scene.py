@@ -65,6 +65,14 @@ TCP_BODY = "panda_hand_tcp"
 WRIST_CAMERA = "wrist"
 SCENE_CAMERA = "scene"
 CAMERAS: tuple[str, ...] = (WRIST_CAMERA, SCENE_CAMERA)
+#: The scene camera: above the robot's right shoulder, looking down across the workspace
+#: where the tasks put their objects, narrow enough that they fill the frame. The first
+#: camera (at x 1.6 m, facing the robot) saw the nut as 3 px and the door handle as 0 px
+#: at the policy's 24x32 input (it looked at the back of the door); this one sees the
+#: nut as ~24 px, the peg 6 px and the lever 3-7 px at 24x32 (tests/sim/test_cameras_see_tasks.py).
+SCENE_CAMERA_POS = np.array([0.25, -0.35, TABLE_TOP_Z + 0.6])
+SCENE_CAMERA_TARGET = np.array([0.58, 0.0, TABLE_TOP_Z + 0.03])
+SCENE_CAMERA_FOVY_DEG = 40.0
 MAX_RENDER_SIZE = (1280, 960)
 """Offscreen framebuffer (width, height): the largest image ``render`` can return."""
 
@@ -144,12 +152,11 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
             )
     world.add_light(pos=[0.5, 0.0, 3.0], dir=[0, 0, -1], diffuse=[0.7, 0.7, 0.7])
     world.add_light(pos=[1.5, -1.5, 2.5], dir=[-1, 1, -1.5], diffuse=[0.3, 0.3, 0.3])
-    scene_cam_pos = np.array([1.6, 0.55, TABLE_TOP_Z + 0.85])
     world.add_camera(
         name=SCENE_CAMERA,
-        pos=scene_cam_pos.tolist(),
-        quat=look_at_quat(scene_cam_pos, np.array([0.3, 0.0, TABLE_TOP_Z + 0.3])).tolist(),
-        fovy=55,
+        pos=SCENE_CAMERA_POS.tolist(),
+        quat=look_at_quat(SCENE_CAMERA_POS, SCENE_CAMERA_TARGET).tolist(),
+        fovy=SCENE_CAMERA_FOVY_DEG,
     )
 
 

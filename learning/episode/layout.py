@@ -30,6 +30,7 @@ TAU_EXT_TRUE = "/follower/tau_ext_true_nm"  # (T, dof) optional: simulation grou
 LEADER_CURRENT = "/leader/current_ma"  # (T, dof) commanded goal current (mA)
 LEADER_TORQUE = "/leader/torque_nm"  # (T, dof) feedback torque tau_l (Nm)
 TIMESTAMP = "/timestamp_s"  # (T,) seconds since the episode started
+ENV_STATE = "/task/env_state"  # (T, n) optional, simulation: the task objects' state
 
 #: Root attributes written by every episode. ``complete`` is written last of all.
 ATTR_COMPLETE = "complete"

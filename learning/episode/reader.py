@@ -41,6 +41,8 @@ class Episode:
     images: dict[str, np.ndarray] = field(default_factory=dict)
     """Camera -> (T, H, W, 3) uint8; empty when loaded with ``load_images=False``."""
     tau_ext_true_nm: np.ndarray | None = None
+    env_state: np.ndarray | None = None
+    """(T, n) the task objects' state (simulated episodes recorded with it), or None."""
 
     @property
     def num_steps(self) -> int:
@@ -113,6 +115,7 @@ def load_episode(path: str | os.PathLike[str], *, load_images: bool = True) -> E
             metadata=read_metadata(file),
             images=images,
             tau_ext_true_nm=read(layout.TAU_EXT_TRUE) if layout.TAU_EXT_TRUE in file else None,
+            env_state=read(layout.ENV_STATE) if layout.ENV_STATE in file else None,
         )
 
 

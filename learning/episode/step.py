@@ -40,3 +40,6 @@ class EpisodeStep:
     """Camera name -> uint8 image (H, W, 3), one entry per camera of the writer."""
     tau_ext_true_nm: np.ndarray | None = None
     """Exact contact torques (simulation only), (effort_dof,); all steps or none."""
+    env_state: np.ndarray | None = None
+    """The task objects' state (simulation only, ``SimTask.env_state``), any fixed width;
+    all steps or none."""

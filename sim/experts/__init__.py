@@ -22,10 +22,12 @@ class UnknownExpertError(KeyError):
         return str(self.args[0])
 
 
-def make_expert(task_name: str, seed: int | None = None) -> ScriptedExpert:
+def make_expert(task_name: str, seed: int | None = None, *, vary: bool = False) -> ScriptedExpert:
     """A fresh expert for ``task_name``; call ``reset(rig, seed)`` before each episode.
 
     ``seed`` is the default for a ``reset(rig)`` without one (else the rig's seed is used).
+    ``vary`` gives the operator-like variation (:meth:`ExpertConfig.human_like`: random
+    speed, offsets, pauses, some missed first grasps) instead of the deterministic default.
     """
     try:
         factory = EXPERTS[task_name]
@@ -34,7 +36,11 @@ def make_expert(task_name: str, seed: int | None = None) -> ScriptedExpert:
         raise UnknownExpertError(
             f"no scripted expert for task {task_name!r}; experts exist for: {names}"
         ) from None
-    expert = factory()
+    if vary:
+        defaults = factory().config  # the task's own limits (e.g. its time-out)
+        expert = factory(ExpertConfig.human_like(max_duration_s=defaults.max_duration_s))
+    else:
+        expert = factory()
     expert.default_seed = seed
     return expert
 

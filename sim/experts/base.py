@@ -15,6 +15,7 @@ machines: a dict from phase name to a handler, each handler deciding when to mov
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
@@ -55,7 +56,20 @@ class Expert(Protocol):
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    """Variation and limits shared by the scripted experts (units in names)."""
+    """Variation and limits shared by the scripted experts (units in names).
+
+    By default the experts are **deterministic given the scene**: every plan parameter
+    takes the middle of its range, there are no hesitations and no deliberate misses, so
+    the only thing that differs between two episodes is what a camera can see (the
+    objects' poses). Randomness a policy cannot observe is label noise to it: the first
+    ACT runs learned nothing from datasets where 3/25 nut and 7/25 door episodes began
+    with a deliberate miss and each had its own speed (``results/table1_small_cpu_v2``).
+    ``vary=True`` (:meth:`human_like`) brings the operator-like variation back, for
+    studying robustness or the force signal of recoveries.
+    """
+
+    vary: bool = False
+    """Draw speed, plan offsets and pauses at random per episode (else: mid-range, none)."""
 
     speed_range_mps: tuple[float, float] = (0.12, 0.2)
     """TCP cruise speed, drawn once per episode: some operators are quicker."""
@@ -69,10 +83,10 @@ class ExpertConfig:
     converge_timeout_s: float = 2.0
     max_retries: int = 3
     """Failed grasps tried again before the expert gives up."""
-    miss_probability: float = 0.15
+    miss_probability: float = 0.0
     """Chance that an episode's first grasp is deliberately misplaced, as a person's
     sometimes is, so datasets contain recoveries (and the force signal that goes with
-    them). Zero makes every first attempt a clean one."""
+    them). Zero (the default) makes every first attempt a clean one."""
     max_duration_s: float = 40.0
 
     def __post_init__(self) -> None:
@@ -91,6 +105,15 @@ class ExpertConfig:
             raise ValueError(f"miss_probability must be in [0, 1], got {self.miss_probability}")
         if not self.max_duration_s > 0.0:
             raise ValueError(f"max_duration_s must be > 0, got {self.max_duration_s}")
+
+    @classmethod
+    def human_like(cls, **overrides: Any) -> ExpertConfig:
+        """The first experts' operator-like variation: random speed, offsets, pauses and
+        15 % deliberately missed first grasps (recoveries in the data)."""
+        return cls(**{"vary": True, "miss_probability": 0.15, **overrides})
+
+    def replace(self, **changes: Any) -> ExpertConfig:
+        return dataclasses.replace(self, **changes)
 
 
 @dataclass
@@ -156,7 +179,7 @@ class ScriptedExpert:
         self.done = False
         self.log = ExpertLog()
         self.speed_factor = float(
-            self._rng.uniform(*self.config.speed_range_mps) / max(self.config.speed_range_mps)
+            self.draw(*self.config.speed_range_mps) / max(self.config.speed_range_mps)
         )
         self.plan(rig)
         self.enter(self.first_phase)
@@ -205,11 +228,21 @@ class ScriptedExpert:
         """Seconds since the current phase began."""
         return self._t_s - self._phase_t0_s
 
+    def draw(self, low: float, high: float, size: int | None = None) -> Any:
+        """A plan parameter in [low, high]: random with ``config.vary``, else the middle."""
+        if self.config.vary:
+            return self._rng.uniform(low, high, size)
+        mid = 0.5 * (low + high)
+        return mid if size is None else np.full(size, mid)
+
     def pause(self, low_s: float | None = None, high_s: float | None = None) -> None:
-        """Hesitate: handlers are not called for a random short while."""
+        """Hesitate: handlers are not called for a random short while (with
+        ``config.vary``; a deterministic expert waits only the shortest time, ``low_s``,
+        because a policy cannot tell from its inputs when a pause of random length ends)."""
         lo = self.config.pause_range_s[0] if low_s is None else low_s
         hi = self.config.pause_range_s[1] if high_s is None else high_s
-        self._wait_until_s = self._t_s + float(self._rng.uniform(lo, hi))
+        wait = float(self._rng.uniform(lo, hi)) if self.config.vary else lo
+        self._wait_until_s = self._t_s + wait
 
     def move_to(self, target: Pose, speed_scale: float = 1.0) -> None:
         """Start a straight motion from the commanded pose, timed by distance and speed."""

@@ -37,6 +37,12 @@ closed on it: the lever has slipped out of the grasp."""
 MISSED_DISTANCE_M = 0.025
 """Right after closing, a TCP this far from the grasp point has closed beside the lever."""
 
+#: The deterministic expert's one branch: the configuration the full candidate search
+#: picks for a door at the middle of its range (the commonest of the four it found).
+REFERENCE_PREGRASP_Q_RAD = (-1.25, -1.32, 1.65, -2.55, 2.41, 2.46, 1.16)
+REFERENCE_TILT_RAD = 0.6
+REFERENCE_CLOSING_SIGN = -1.0
+
 
 class DoorOpeningExpert(ScriptedExpert):
     """Front pinch of the lever, turned about the spindle, then pulled about the hinge."""
@@ -64,12 +70,12 @@ class DoorOpeningExpert(ScriptedExpert):
         }
         self.attempts = 0
         self._held_offset_m = 0.0
-        self.standoff_m = float(rng.uniform(0.08, 0.12))
-        self.insert_depth_m = float(rng.uniform(0.0, 0.008))
-        self.turn_margin_rad = float(rng.uniform(0.3, 0.4))
-        self.open_goal_rad = float(rng.uniform(0.34, 0.38))
-        self.turn_time_s = float(rng.uniform(1.2, 1.8)) / self.speed_factor
-        self.pull_time_s = float(rng.uniform(2.2, 3.2)) / self.speed_factor
+        self.standoff_m = float(self.draw(0.08, 0.12))
+        self.insert_depth_m = float(self.draw(0.0, 0.008))
+        self.turn_margin_rad = float(self.draw(0.3, 0.4))
+        self.open_goal_rad = float(self.draw(0.34, 0.38))
+        self.turn_time_s = float(self.draw(1.2, 1.8)) / self.speed_factor
+        self.pull_time_s = float(self.draw(2.2, 3.2)) / self.speed_factor
         self.plan_miss = bool(rng.random() < self.config.miss_probability)
         self.tilt_rad, self.closing_sign = 0.5, 1.0
         self.q_pregrasp = np.zeros(7)
@@ -100,48 +106,74 @@ class DoorOpeningExpert(ScriptedExpert):
         """Pick approach tilt, finger direction and arm configuration for the episode.
 
         Pointing the hand at a lever 16 cm above the table is awkward for a Panda (the
-        wrist joint 6 nears its lower limit), so each candidate is walked through the
-        whole task (pre-grasp, grasp, lever turned, door pulled open) from a few seed
-        postures, and the one that stays furthest inside the joint limits wins. The arm
-        then moves to its pre-grasp configuration in joint space.
-        """
-        from control.follower.panda_constants import HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD
+        wrist joint 6 nears its lower limit). A deterministic expert (the default) uses
+        one branch for every door pose: tilt :data:`REFERENCE_TILT_RAD`, fingers
+        :data:`REFERENCE_CLOSING_SIGN`, IK seeded from and pulled toward
+        :data:`REFERENCE_PREGRASP_Q_RAD`, so pre-grasp postures vary smoothly with the
+        door's pose. (The first expert chose the best-scoring of 18 candidates per
+        episode, which put the arm in one of four configurations depending on the sign of
+        the door's yaw; a policy trained on those averages them and reaches nowhere.)
 
-        t = self._targets(rig)
-        home = np.asarray(HOME_Q_RAD, dtype=float)
-        seeds = [home]
-        for q5 in (2.6, -2.6):
-            flipped = home.copy()
-            flipped[4], flipped[5] = q5, 2.4
-            seeds.append(flipped)
-        turn = float(t["latch_release_rad"]) + self.turn_margin_rad
+        With ``config.vary`` each candidate (three tilts, both finger directions, three
+        seed postures) is walked through the whole task (pre-grasp, grasp, lever turned,
+        door pulled open) and the one that stays furthest inside the joint limits wins.
+        The arm then moves to its pre-grasp configuration in joint space.
+        """
+        from control.follower.panda_constants import HOME_Q_RAD
+
+        if self.config.vary:
+            home = np.asarray(HOME_Q_RAD, dtype=float)
+            seeds = [home]
+            for q5 in (2.6, -2.6):
+                flipped = home.copy()
+                flipped[4], flipped[5] = q5, 2.4
+                seeds.append(flipped)
+            jitter = float(self.draw(-0.05, 0.05))
+            tilts = (0.35 + jitter, 0.5 + jitter, 0.65 + jitter)
+            signs = (1.0, -1.0)
+        else:
+            seeds = [np.asarray(REFERENCE_PREGRASP_Q_RAD, dtype=float)]
+            self.set_rest_posture(seeds[0])
+            tilts, signs = (REFERENCE_TILT_RAD,), (REFERENCE_CLOSING_SIGN,)
         best_score = -np.inf
-        jitter = float(self._rng.uniform(-0.05, 0.05))
-        for tilt in (0.35 + jitter, 0.5 + jitter, 0.65 + jitter):
-            for sign in (1.0, -1.0):
-                grasp = self._grasp_pose(rig, tilt, sign)
-                pre = grasp.translated(-self.standoff_m * grasp.rot[:, 2])
-                turned = [
-                    grasp.rotated_about(t["handle_axis"], t["spindle_pos"], turn * k / 4)
-                    for k in range(1, 5)
-                ]
-                pulled = [
-                    turned[-1].rotated_about(t["hinge_axis"], t["hinge_pos"], 0.38 * k / 4)
-                    for k in range(1, 5)
-                ]
+        for tilt in tilts:
+            for sign in signs:
                 for seed in seeds:
-                    first = self.solve_ik(pre, seed, rounds=8)
-                    q, score = first.q_rad, np.inf
-                    for pose in [pre, grasp, *turned, *pulled]:
-                        result = self.solve_ik(pose, q, rounds=2)
-                        q = result.q_rad
-                        margin = float(np.min(np.minimum(q - Q_MIN_RAD, Q_MAX_RAD - q)))
-                        error = result.position_error_m + 0.1 * result.rotation_error_rad
-                        score = min(score, margin - 20.0 * error)
+                    q, score = self._walk_task(rig, tilt, sign, seed)
                     if score > best_score:
                         best_score = score
                         self.tilt_rad, self.closing_sign = tilt, sign
-                        self.q_pregrasp = first.q_rad
+                        self.q_pregrasp = q
+        self.branch_score = float(best_score)
+
+    def _walk_task(
+        self, rig: Any, tilt: float, sign: float, seed: np.ndarray
+    ) -> tuple[np.ndarray, float]:
+        """Pre-grasp joints of a candidate branch, and its worst joint-limit margin (rad)
+        over the whole task minus a penalty for poses the IK cannot reach."""
+        from control.follower.panda_constants import Q_MAX_RAD, Q_MIN_RAD
+
+        t = self._targets(rig)
+        turn = float(t["latch_release_rad"]) + self.turn_margin_rad
+        grasp = self._grasp_pose(rig, tilt, sign)
+        pre = grasp.translated(-self.standoff_m * grasp.rot[:, 2])
+        turned = [
+            grasp.rotated_about(t["handle_axis"], t["spindle_pos"], turn * k / 4)
+            for k in range(1, 5)
+        ]
+        pulled = [
+            turned[-1].rotated_about(t["hinge_axis"], t["hinge_pos"], 0.38 * k / 4)
+            for k in range(1, 5)
+        ]
+        first = self.solve_ik(pre, seed, rounds=8)
+        q, score = first.q_rad, np.inf
+        for pose in [pre, grasp, *turned, *pulled]:
+            result = self.solve_ik(pose, q, rounds=2)
+            q = result.q_rad
+            margin = float(np.min(np.minimum(q - Q_MIN_RAD, Q_MAX_RAD - q)))
+            error = result.position_error_m + 0.1 * result.rotation_error_rad
+            score = min(score, margin - 20.0 * error)
+        return first.q_rad, score
 
     def _grasp_offset_m(self, sample: Any, rig: Any) -> float:
         grasp = self._targets(rig)["handle_pos"]
@@ -167,7 +199,7 @@ class DoorOpeningExpert(ScriptedExpert):
             self.move_joints(self.q_pregrasp)  # to the chosen arm configuration
             self.set_rest_posture(self.q_pregrasp)
         else:
-            jitter = self._rng.uniform(-0.008, 0.008, 3)
+            jitter = self.draw(-0.008, 0.008, 3)
             back = -self.standoff_m * self._grasp.rot[:, 2]
             self.move_to(self._grasp.translated(back + jitter))
         self.enter("reach")

@@ -65,11 +65,11 @@ class NutAssemblyExpert(ScriptedExpert):
             "gave_up": _idle,
         }
         self.attempts = 0
-        self.pregrasp_height_m = float(rng.uniform(0.08, 0.13))
-        self.lift_height_m = float(rng.uniform(0.14, 0.17))
-        self.hover_clearance_m = float(rng.uniform(0.02, 0.04))
-        self.drop_height_m = float(rng.uniform(0.008, 0.02))
-        self.retreat_height_m = float(rng.uniform(0.08, 0.12))
+        self.pregrasp_height_m = float(self.draw(0.08, 0.13))
+        self.lift_height_m = float(self.draw(0.14, 0.17))
+        self.hover_clearance_m = float(self.draw(0.02, 0.04))
+        self.drop_height_m = float(self.draw(0.008, 0.02))
+        self.retreat_height_m = float(self.draw(0.08, 0.12))
         self.plan_miss = bool(rng.random() < self.config.miss_probability)
         self._nut_in_tcp = np.zeros(3)
         self._close_z_m = 0.0
@@ -84,15 +84,14 @@ class NutAssemblyExpert(ScriptedExpert):
     def _grasp_pose(self, rig: Any) -> Pose:
         """Fingers across the handle, pointing down, at the handle's centre (with jitter)."""
         t = self._targets(rig)
-        rng = self._rng
         closing = np.asarray(t["grasp_closing_axis"], dtype=float)
         if closing @ HOME_CLOSING_AXIS < 0.0:  # the finger direction nearer the wrist's home
             closing = -closing
-        closing = axis_rotation(UP, float(rng.uniform(-0.05, 0.05))) @ closing
+        closing = axis_rotation(UP, float(self.draw(-0.05, 0.05))) @ closing
         rot = np.column_stack([np.cross(closing, DOWN), closing, DOWN])
         along = np.asarray(t["handle_axis"], dtype=float)
-        pos = t["handle_pos"] + float(rng.uniform(-0.006, 0.006)) * along
-        pos = pos + np.array([0.0, 0.0, float(rng.uniform(-0.002, 0.004))])
+        pos = t["handle_pos"] + float(self.draw(-0.006, 0.006)) * along
+        pos = pos + np.array([0.0, 0.0, float(self.draw(-0.002, 0.004))])
         if self.plan_miss and self.attempts == 0:
             pos = pos + np.array([0.0, 0.0, 0.04])  # closes above the handle: a miss
         return Pose(pos, rot)
@@ -106,7 +105,7 @@ class NutAssemblyExpert(ScriptedExpert):
 
     def _go_reach(self, rig: Any) -> None:
         self._grasp = self._grasp_pose(rig)
-        jitter = np.append(self._rng.uniform(-0.01, 0.01, 2), self.pregrasp_height_m)
+        jitter = np.append(self.draw(-0.01, 0.01, 2), self.pregrasp_height_m)
         self.move_to(self._grasp.translated(jitter))
         self.enter("reach")
 

@@ -94,6 +94,16 @@ class SimTask(Task):
     def targets(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """World-frame poses and states a scripted expert plans with (units in keys)."""
 
+    #: Names of the entries of :meth:`env_state`, in order (units in names).
+    env_state_names: ClassVar[tuple[str, ...]] = ()
+
+    def env_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """The task objects' state as a flat vector (``env_state_names``), recorded with
+        simulated episodes so a diagnostic policy can read it in place of images: if a
+        policy that *knows* where the objects are cannot do the task, the problem is the
+        data or the controller, not vision."""
+        raise NotImplementedError(f"{type(self).__name__} has no env_state")
+
     # --- helpers for subclasses -------------------------------------------------------
 
     def _remember_table(self, table_top_z: float) -> None:

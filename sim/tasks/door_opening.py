@@ -407,6 +407,24 @@ class DoorOpening(SimTask):
             "open_fraction": min(hinge / self.config.success_hinge_rad, 1.0),
         }
 
+    env_state_names: ClassVar[tuple[str, ...]] = (
+        "handle_x_m",
+        "handle_y_m",
+        "handle_z_m",
+        "frame_yaw_cos",
+        "frame_yaw_sin",
+        "hinge_rad",
+        "handle_rad",
+    )
+
+    def env_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Lever grasp point (world, m), the frame's heading, hinge and handle angles."""
+        hinge, handle, _latched = self._angles(model, data)
+        grasp = data.site_xpos[self._grasp_site]
+        x_axis = data.xmat[self._frame_body].reshape(3, 3)[:, 0]
+        yaw = float(np.arctan2(x_axis[1], x_axis[0]))
+        return np.array([*grasp, np.cos(yaw), np.sin(yaw), hinge, handle])
+
     def targets(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """Keys: ``handle_pos`` (grasp/press point on the lever), ``handle_axis`` (unit,
         spindle axis; turning positively about it frees the latch), ``handle_press_dir``

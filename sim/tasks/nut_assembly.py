@@ -334,6 +334,21 @@ class NutAssembly(SimTask):
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
         return self._state(model, data)
 
+    env_state_names: ClassVar[tuple[str, ...]] = (
+        "nut_x_m",
+        "nut_y_m",
+        "nut_z_m",
+        "nut_yaw_cos",
+        "nut_yaw_sin",
+    )
+
+    def env_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Nut centre (world, m) and the handle's heading as (cos, sin): the peg is fixed."""
+        self._check_model(model)
+        nut_pos = data.xpos[self._nut_body]
+        yaw = yaw_of_axis(data.xmat[self._nut_body].reshape(3, 3)[:, 0])
+        return np.array([*nut_pos, np.cos(yaw), np.sin(yaw)])
+
     def targets(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """Keys: ``nut_pos`` (ring centre), ``nut_quat`` (w, x, y, z), ``nut_yaw_rad`` (heading
         of the handle),

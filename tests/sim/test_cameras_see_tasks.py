@@ -1,0 +1,42 @@
+"""The scene camera shows each task's objects at the policy's input size (24x32)."""
+
+from __future__ import annotations
+
+import mujoco
+import pytest
+
+from sim.camera_coverage import pixel_counts
+from sim.rig import SimRigConfig, build_sim_rig
+
+#: (task, objects, least pixels each must cover at 24x32 in every scene tried)
+CASES = [
+    ("nut_assembly", {"nut": ("nut",), "peg": ("peg",)}, {"nut": 12, "peg": 4}),
+    ("door_opening", {"lever": ("lever",), "panel": ("panel",)}, {"lever": 2, "panel": 40}),
+]
+
+
+@pytest.mark.parametrize(("task", "objects", "least"), CASES, ids=[c[0] for c in CASES])
+def test_scene_camera_sees_the_task_objects_at_model_resolution(task, objects, least):
+    rig = build_sim_rig(SimRigConfig(task=task, seed=0))
+    model, data = rig.follower.model, rig.follower.data
+    try:
+        for seed in (0, 3, 8, 12, 1000, 1007):
+            rig.reset(seed)
+            mujoco.mj_forward(model, data)
+            counts = pixel_counts(model, data, "scene", 24, 32, objects)
+            for name, minimum in least.items():
+                assert counts[name] >= minimum, (seed, counts)
+    finally:
+        rig.close()
+
+
+def test_segmentation_counts_only_the_named_object():
+    rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
+    model, data = rig.follower.model, rig.follower.data
+    try:
+        mujoco.mj_forward(model, data)
+        counts = pixel_counts(model, data, "scene", 48, 64, {"nut": ("nut",), "none": ("zzz",)})
+        assert counts["none"] == 0
+        assert counts["nut"] > 0
+    finally:
+        rig.close()

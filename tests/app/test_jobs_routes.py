@@ -47,11 +47,14 @@ def test_bad_job_requests_get_clear_4xx(authed: TestClient) -> None:
 def test_jobs_page_launches_through_the_form(authed: TestClient, tmp_path) -> None:
     page = authed.get("/jobs")
     assert page.status_code == 200 and 'id="launch-train"' in page.text
+    # An optional field without a value is empty, not the text "None" (refused as steps).
+    assert 'value="None"' not in page.text
+    assert re.search(r'name="train.steps" value=""', page.text)
     csrf = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
     form = {
         "csrf_token": csrf,
         "kind": "train",
-        "train.data": str(tmp_path / "x"),
+        "train.data": "episodes/x",
         "train.seed": "3",
     }
     resp = authed.post("/jobs", data=form, follow_redirects=False)

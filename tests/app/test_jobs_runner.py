@@ -67,6 +67,24 @@ def test_train_on_a_missing_dataset_fails_with_the_reason(sessions, tmp_path) ->
     assert "does not exist" in text
 
 
+def test_relative_data_dir_gives_the_jobs_own_failure_reason(
+    sessions, tmp_path, monkeypatch
+) -> None:
+    """F5: with the default ./data a job runs in data/jobs/N; nothing may be relative to that."""
+    monkeypatch.chdir(tmp_path)
+    runner = JobRunner(sessions, Path("data/jobs"), cancel_grace_s=2.0)
+    job = runner.submit("train", {"data": "data/episodes/operator"})
+    argv = json.loads(job.argv_json)
+    out = Path(argv[argv.index("--out") + 1])
+    assert out.is_absolute() and out == tmp_path / "data" / "jobs" / str(job.id) / "run"
+    assert Path(argv[argv.index("--data") + 1]).is_absolute()
+    job = _wait(runner, job.id, lambda j: j.status in FINAL)
+    assert job.status == "failed"
+    assert "does not exist" in job.reason and "exit_code" not in job.reason, job.reason
+    assert (tmp_path / "data" / "jobs" / str(job.id) / "exit_code").exists()
+    assert not (tmp_path / "data" / "jobs" / str(job.id) / "data").exists()
+
+
 def test_tiny_real_training_succeeds_with_progress(sessions, tmp_path) -> None:
     from learning.episode.synthetic import write_synthetic_dataset
 

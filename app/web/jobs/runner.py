@@ -66,8 +66,10 @@ class JobRunner:
         data_dir: Path | None = None,
     ) -> None:
         self._sessions = sessions
-        self.jobs_dir = jobs_dir
-        self.data_dir = data_dir if data_dir is not None else jobs_dir.parent
+        # Absolute: a job runs with its own folder as working directory, so a relative
+        # path (the default ./data) would point inside itself (data/jobs/9/data/jobs/9/run).
+        self.jobs_dir = Path(jobs_dir).resolve()
+        self.data_dir = Path(data_dir).resolve() if data_dir is not None else self.jobs_dir.parent
         """Jobs read their inputs only from here (``app/web/jobs/paths.py``)."""
         self.max_concurrent = max_concurrent
         self.cancel_grace_s = cancel_grace_s

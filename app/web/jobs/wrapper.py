@@ -23,7 +23,8 @@ def main(argv: list[str]) -> int:
     if len(argv) < 3 or argv[1] != "--":
         print("usage: python -m app.web.jobs.wrapper EXIT_FILE -- ARGV...", file=sys.stderr)
         return 2
-    exit_file = Path(argv[0])
+    # Absolute before anything runs: the job may be started in another working directory.
+    exit_file = Path(argv[0]).resolve()
     signal.signal(signal.SIGTERM, _keep_waiting)
     signal.signal(signal.SIGINT, _keep_waiting)
     try:
@@ -32,8 +33,11 @@ def main(argv: list[str]) -> int:
         print(f"could not start {argv[2]!r}: {exc}", file=sys.stderr)
         code = 127
     tmp = exit_file.with_suffix(".tmp")
-    tmp.write_text(f"{code}\n")
-    os.replace(tmp, exit_file)  # atomic: a reader sees no file or the whole number
+    try:
+        tmp.write_text(f"{code}\n")
+        os.replace(tmp, exit_file)  # atomic: a reader sees no file or the whole number
+    except OSError as exc:  # say so, but keep the job's own exit status and log last line
+        print(f"(wrapper could not write {exit_file}: {exc})", file=sys.stderr)
     return code if code >= 0 else 128 - code
 
 

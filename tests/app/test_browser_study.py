@@ -77,7 +77,26 @@ def _wait_step_change(page, kind: str, timeout_s: float = 30) -> None:
     raise AssertionError(f"step stayed {kind}")
 
 
-def _run_session(page, participant_browser, ratings: dict[int, dict[str, int]]) -> list[str]:
+REVEALING = re.compile(r"\b(fp|fp_jacobian|k_f|force|feedback law)\b|0\.02", re.IGNORECASE)
+
+
+def _assert_blind(page) -> None:
+    """What the participant may see of the console (the step and its messages) stays blind."""
+    from playwright.sync_api import Error
+
+    try:
+        texts = [page.locator("#step").inner_text(timeout=5_000)]
+        texts += page.locator(".flash").all_inner_texts()
+        texts += page.locator("#rig-log").all_inner_texts()
+    except Error:
+        return  # mid-reload (the TLX wait reloads the page)
+    for text in texts:
+        assert not REVEALING.search(text), text
+
+
+def _run_session(
+    page, participant_browser, ratings: dict[int, dict[str, int]], tlx_urls: list[str]
+) -> list[str]:
     kinds: list[str] = []
     first_tlx = True
     for _ in range(40):
@@ -106,9 +125,13 @@ def _run_session(page, participant_browser, ratings: dict[int, dict[str, int]]) 
             period = int(
                 re.search(r"period (\d)", page.locator("#step-title").inner_text()).group(1)
             )
+            # Each TLX step starts without a link: never the previous step's, used one.
+            assert page.locator("#tlx-link").count() == 0 and page.locator("#qr").count() == 0
             page.click('[data-action="tlx_link"]')
             url = page.locator("#tlx-link").get_attribute("href")
             assert page.locator("#qr svg").count() == 1
+            assert url not in tlx_urls
+            tlx_urls.append(url)
             _answer_tlx(participant_browser, url, ratings[period], first_tlx)
             first_tlx = False
             _wait_step_change(page, "tlx")
@@ -120,6 +143,7 @@ def _run_session(page, participant_browser, ratings: dict[int, dict[str, int]]) 
         page.wait_for_load_state()
         error = page.locator(".flash.error")
         assert error.count() == 0, error.first.inner_text()
+        _assert_blind(page)
     raise AssertionError(f"session did not finish: {kinds}")
 
 
@@ -149,8 +173,23 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
             page.wait_for_url(re.compile(r"/studies$"))
             _wait_rig_ready(page)
 
+            # Condition B with a k_f the rig would refuse: refused, naming the limit, and
+            # the form comes back with what was typed.
             page.fill('#new-study input[name="name"]', "Nut study")
-            page.fill('#new-study input[name="b_kf"]', "0.1")
+            page.fill('#new-study textarea[name="protocol"]', "Greet, consent, practise, trial.")
+            page.fill('#new-study input[name="b_kf"]', "0.5")
+            page.click('#new-study button[type="submit"]')
+            page.wait_for_load_state()
+            refused = page.locator(".flash.error").inner_text()
+            assert "study not created" in refused and "condition B" in refused
+            assert "[0, 0.1]" in refused and "0.02" in refused
+            assert page.locator('#new-study input[name="name"]').input_value() == "Nut study"
+            assert "Greet" in page.locator('#new-study textarea[name="protocol"]').input_value()
+            page.goto("/studies")
+            assert page.locator("table.list tbody").inner_text().strip() == "No studies yet."
+            # The default offered for B is the stable maximum, which the rig accepts.
+            assert page.locator('#new-study input[name="b_kf"]').input_value() == "0.02"
+            page.fill('#new-study input[name="name"]', "Nut study")
             page.click('#new-study button[type="submit"]')
             page.wait_for_url(re.compile(r"/studies/\d+$"))
             study_url = page.url
@@ -159,17 +198,22 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
                 "P01": {1: dict.fromkeys(TLX_KEYS, 30), 2: dict.fromkeys(TLX_KEYS, 70)},
                 "P02": {1: dict.fromkeys(TLX_KEYS, 45), 2: dict.fromkeys(TLX_KEYS, 20)},
             }
+            tlx_urls: list[str] = []
             for code, answers in ratings.items():
                 page.goto(study_url)
                 page.fill('#enroll input[name="code"]', code)
                 page.fill('#enroll input[name="age_years"]', "29")
                 page.select_option('#enroll select[name="robot_experience"]', "little")
                 page.click('#enroll button[type="submit"]')
+                page.wait_for_url(study_url)  # back on the study page, ready for the next one
+                assert f"participant {code} enrolled" in page.locator(".flash").inner_text()
+                page.click(f'tr[data-code="{code}"] a')
                 page.wait_for_url(re.compile(r"/participants/\d+/session$"))
-                kinds = _run_session(page, participant_browser, answers)
+                kinds = _run_session(page, participant_browser, answers, tlx_urls)
                 assert kinds[0] == "consent" and kinds.count("tlx") == 2
                 log = page.locator("#rig-log").inner_text()
-                assert "controller switch: applied" in log and "start recording: started" in log
+                assert "controller switch: confirmed" in log and "start recording: started" in log
+            assert len(set(tlx_urls)) == 4  # a fresh link for each of the four TLX steps
 
             page.goto(study_url)
             assert page.locator("#progress").inner_text() == "2 of 2 done"
@@ -179,6 +223,13 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
             page.wait_for_function(
                 "() => { const i = document.querySelector('#boxplot'); return i.complete && i.naturalWidth > 0; }"
             )
+            # The plot fits its container (it is 1536 px wide as a PNG).
+            fits = page.evaluate(
+                "() => { const i = document.querySelector('#boxplot');"
+                " return [i.getBoundingClientRect().right, document.querySelector('main').getBoundingClientRect().right,"
+                " document.documentElement.scrollWidth, window.innerWidth]; }"
+            )
+            assert fits[0] <= fits[1] + 1 and fits[2] <= fits[3], fits
             with page.expect_download() as download:
                 page.click("#export-csv")
             text = Path(download.value.path()).read_text()
@@ -187,5 +238,14 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
         finally:
             participant_browser.close()
             experimenter.close()
+    from learning.episode import load_episode
+
     episodes = list((data_dir / "episodes" / "studies").rglob("*.h5"))
     assert len(episodes) == 4  # one recorded trial per participant and condition
+    # Every trial ran under its condition, as the control process confirmed and recorded it,
+    # and carries the outcome the experimenter entered.
+    expected = {"A": ("none", 0.0), "B": ("fp", 0.02)}
+    for path in episodes:
+        meta = load_episode(path, load_images=False).metadata
+        assert (meta["controller"], meta["k_f"]) == expected[meta["condition"]], meta
+        assert meta["success"] is True and meta["outcome_notes"] == "placed the nut"

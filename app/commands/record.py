@@ -219,9 +219,10 @@ def dataset_info_cmd(args: argparse.Namespace) -> int:
 
     if not Path(args.dir).is_dir():
         raise CommandError(f"{args.dir} is not a directory")
-    info = dataset_info(args.dir)
+    info = dataset_info(args.dir, verify=args.verify)
     print(json.dumps(info.to_dict(), indent=2, default=str) if args.json else info.format())
-    return 0
+    # Damaged episodes make the command fail, so a script notices before training.
+    return 1 if info.damaged_files else 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -278,4 +279,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     info = dsub.add_parser("info", help="summarise a dataset directory")
     info.add_argument("dir")
     info.add_argument("--json", action="store_true")
+    info.add_argument(
+        "--verify",
+        action="store_true",
+        help="read every episode in full and check its checksums (exit 1 if any is damaged)",
+    )
     info.set_defaults(func=dataset_info_cmd)

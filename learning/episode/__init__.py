@@ -2,6 +2,7 @@
 
 from learning.episode.info import DatasetInfo, EpisodeSummary, dataset_info
 from learning.episode.reader import (
+    DamagedEpisodeError,
     Episode,
     IncompleteEpisodeError,
     list_episodes,
@@ -9,11 +10,13 @@ from learning.episode.reader import (
     list_partial_episodes,
     load_episode,
     next_episode_index,
+    verify_episode,
 )
 from learning.episode.step import EpisodeStep
 from learning.episode.writer import EpisodeWriter
 
 __all__ = [
+    "DamagedEpisodeError",
     "DatasetInfo",
     "Episode",
     "EpisodeStep",
@@ -26,4 +29,5 @@ __all__ = [
     "list_partial_episodes",
     "load_episode",
     "next_episode_index",
+    "verify_episode",
 ]

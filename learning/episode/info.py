@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from collections import Counter
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -13,10 +13,12 @@ import numpy as np
 
 from learning.episode import layout
 from learning.episode.reader import (
+    IncompleteEpisodeError,
     list_episodes,
     list_invalid_episodes,
     list_partial_episodes,
     read_metadata,
+    verify_episode,
 )
 
 
@@ -53,6 +55,10 @@ class DatasetInfo:
     partial_files: list[str]
     invalid_files: list[str]
     episodes: list[EpisodeSummary]
+    damaged_files: dict[str, str] = field(default_factory=dict)
+    """File name -> one-line reason; damaged episodes are not counted above."""
+    verified: list[str] | None = None
+    """With ``verify``: the episodes whose checksums were checked (older ones have none)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -79,6 +85,14 @@ class DatasetInfo:
             lines.append(f"  partial (ignored): {', '.join(self.partial_files)}")
         if self.invalid_files:
             lines.append(f"  invalid (ignored): {', '.join(self.invalid_files)}")
+        if self.verified is not None:
+            unchecked = self.num_episodes - len(self.verified)
+            lines.append(
+                f"  verified: {len(self.verified)} episodes match their checksums"
+                + (f", {unchecked} written without checksums (read in full)" if unchecked else "")
+            )
+        for reason in self.damaged_files.values():
+            lines.append(f"  DAMAGED: {reason}")
         return "\n".join(lines)
 
 
@@ -103,8 +117,12 @@ def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], Any]:
     return summary, cameras, metadata.get("rate_hz")
 
 
-def dataset_info(directory: str | os.PathLike[str]) -> DatasetInfo:
+def dataset_info(directory: str | os.PathLike[str], *, verify: bool = False) -> DatasetInfo:
     """Summarise the finished episodes of ``directory`` (partial files reported apart).
+
+    Args:
+        verify: read every dataset of every episode and check its checksum; damaged
+            episodes are listed in ``damaged_files`` instead of being summarised.
 
     Raises:
         FileNotFoundError: the directory does not exist.
@@ -113,8 +131,19 @@ def dataset_info(directory: str | os.PathLike[str]) -> DatasetInfo:
     summaries: list[EpisodeSummary] = []
     cameras: dict[str, list[int]] = {}
     rates: set[float] = set()
+    damaged: dict[str, str] = {}
+    verified: list[str] = []
     for path in list_episodes(root):
-        summary, episode_cameras, rate = _summarise(path)
+        try:
+            if verify and verify_episode(path):
+                verified.append(path.name)
+            summary, episode_cameras, rate = _summarise(path)
+        except IncompleteEpisodeError as exc:
+            damaged[path.name] = str(exc)
+            continue
+        except Exception as exc:  # noqa: BLE001 - h5py reports damage as many error types
+            damaged[path.name] = f"{path}: damaged ({type(exc).__name__}: {exc})"
+            continue
         summaries.append(summary)
         for cam, hw in episode_cameras.items():
             cameras.setdefault(cam, hw)
@@ -136,4 +165,6 @@ def dataset_info(directory: str | os.PathLike[str]) -> DatasetInfo:
         partial_files=[p.name for p in list_partial_episodes(root)],
         invalid_files=[p.name for p in list_invalid_episodes(root)],
         episodes=summaries,
+        damaged_files=damaged,
+        verified=verified if verify else None,
     )

@@ -38,7 +38,8 @@ ATTR_METADATA_JSON = "metadata_json"
 ATTR_NUM_STEPS = "num_steps"
 ATTR_SUCCESS = "success"
 ATTR_FORMAT_VERSION = "format_version"
-FORMAT_VERSION = 1
+#: 2 added the content checksums (``sha256_json``, learning/episode/checksum.py).
+FORMAT_VERSION = 2
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _INDEX_RE = re.compile(rf"^{EPISODE_PREFIX}(\d+)$")

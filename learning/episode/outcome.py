@@ -21,6 +21,7 @@ from typing import Any
 import h5py
 
 from learning.episode import layout
+from learning.episode.checksum import restamp_metadata
 from learning.episode.metadata import scalar_attrs, to_json
 from learning.episode.reader import check_complete
 
@@ -49,7 +50,9 @@ def set_outcome(
             metadata["success_labelled"] = True
             for key, value in scalar_attrs(metadata).items():
                 file.attrs[key] = value
-            file.attrs[layout.ATTR_METADATA_JSON] = to_json(metadata)
+            metadata_json = to_json(metadata)
+            file.attrs[layout.ATTR_METADATA_JSON] = metadata_json
+            restamp_metadata(file, metadata_json)
         with open(tmp, "rb+") as raw:
             os.fsync(raw.fileno())
         os.replace(tmp, path)

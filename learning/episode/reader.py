@@ -12,13 +12,21 @@ from typing import Any
 import h5py
 import numpy as np
 
-from learning.episode import layout
+from learning.episode import checksum, layout
 
 log = logging.getLogger(__name__)
 
 
 class IncompleteEpisodeError(ValueError):
     """The file is a partial recording (or not an episode): never train on it."""
+
+
+class DamagedEpisodeError(IncompleteEpisodeError):
+    """A finished episode whose bytes changed since it was written (checksum or HDF5 error).
+
+    The message is one line naming the file and the dataset, e.g.
+    ``data/nut/episode_3.h5: dataset /observations/images/wrist is damaged: ...``.
+    """
 
 
 @dataclass(frozen=True)
@@ -92,31 +100,90 @@ def load_episode(path: str | os.PathLike[str], *, load_images: bool = True) -> E
     except OSError as exc:
         raise IncompleteEpisodeError(f"{path} is not a readable HDF5 episode ({exc})") from None
     with file:
-        check_complete(file, path)
+        try:
+            return _read_episode(file, path, load_images)
+        except IncompleteEpisodeError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - h5py reports damage as many error types
+            raise DamagedEpisodeError(
+                f"{path}: damaged HDF5 structure ({type(exc).__name__}: {exc})"
+            ) from None
 
-        def read(name: str) -> np.ndarray:
-            return np.asarray(file[name][()])
 
-        images: dict[str, np.ndarray] = {}
-        if load_images and layout.IMAGES_GROUP in file:
-            for cam in file[layout.IMAGES_GROUP]:
-                images[cam] = read(f"{layout.IMAGES_GROUP}/{cam}")
-        return Episode(
-            path=path,
-            qpos=read(layout.QPOS),
-            qvel=read(layout.QVEL),
-            effort=read(layout.EFFORT),
-            action=read(layout.ACTION),
-            follower_qpos=read(layout.FOLLOWER_QPOS),
-            follower_qvel=read(layout.FOLLOWER_QVEL),
-            leader_current_ma=read(layout.LEADER_CURRENT),
-            leader_torque_nm=read(layout.LEADER_TORQUE),
-            timestamp_s=read(layout.TIMESTAMP),
-            metadata=read_metadata(file),
-            images=images,
-            tau_ext_true_nm=read(layout.TAU_EXT_TRUE) if layout.TAU_EXT_TRUE in file else None,
-            env_state=read(layout.ENV_STATE) if layout.ENV_STATE in file else None,
+def verify_episode(path: str | os.PathLike[str]) -> bool:
+    """Read every dataset of ``path`` and check it against the stored checksums.
+
+    Returns:
+        True if verified, False for an episode written before checksums existed
+        (it was still read completely, so HDF5-level damage is found either way).
+
+    Raises:
+        DamagedEpisodeError / IncompleteEpisodeError: one line naming file and dataset.
+    """
+    load_episode(path, load_images=True)
+    with h5py.File(path, "r") as file:
+        return checksum.has_checksums(file)
+
+
+def _read_episode(file: h5py.File, path: Path, load_images: bool) -> Episode:
+    check_complete(file, path)
+    metadata_json = file.attrs[layout.ATTR_METADATA_JSON]
+    image_names = [f"{layout.IMAGES_GROUP}/{cam}" for cam in file.get(layout.IMAGES_GROUP, {})]
+    # Images that are loaded are checked as they are read; all else is hashed here
+    # (images too when they are not loaded: the training set reads them lazily later).
+    skip = tuple(image_names) if load_images else ()
+    try:
+        version = file.attrs.get(layout.ATTR_FORMAT_VERSION, 1)
+        required = not isinstance(version, (int, np.integer)) or (
+            version >= checksum.CHECKSUMS_SINCE_VERSION
         )
+        verified = checksum.verify(file, metadata_json, skip=skip, required=required)
+    except checksum.ChecksumMismatch as exc:
+        raise DamagedEpisodeError(
+            f"{path}: dataset {exc.dataset} is damaged: {exc.reason}"
+        ) from None
+    digests = checksum.stored_digests(file) if verified else {}
+    try:
+        metadata = json.loads(metadata_json)
+    except ValueError as exc:
+        raise DamagedEpisodeError(f"{path}: metadata is damaged ({exc})") from None
+
+    def read(name: str) -> np.ndarray:
+        try:
+            values = np.asarray(file[name][()])
+        except Exception as exc:  # noqa: BLE001 - OSError, KeyError, ValueError from h5py
+            raise DamagedEpisodeError(
+                f"{path}: dataset {name} is damaged ({type(exc).__name__}: {exc})"
+            ) from None
+        if name in digests and name in skip:
+            try:
+                checksum.check_dataset(file, name, digests[name], values=values)
+            except checksum.ChecksumMismatch as exc:
+                raise DamagedEpisodeError(
+                    f"{path}: dataset {exc.dataset} is damaged: {exc.reason}"
+                ) from None
+        return values
+
+    images: dict[str, np.ndarray] = {}
+    if load_images:
+        for name in image_names:
+            images[name.rsplit("/", 1)[1]] = read(name)
+    return Episode(
+        path=path,
+        qpos=read(layout.QPOS),
+        qvel=read(layout.QVEL),
+        effort=read(layout.EFFORT),
+        action=read(layout.ACTION),
+        follower_qpos=read(layout.FOLLOWER_QPOS),
+        follower_qvel=read(layout.FOLLOWER_QVEL),
+        leader_current_ma=read(layout.LEADER_CURRENT),
+        leader_torque_nm=read(layout.LEADER_TORQUE),
+        timestamp_s=read(layout.TIMESTAMP),
+        metadata=metadata,
+        images=images,
+        tau_ext_true_nm=read(layout.TAU_EXT_TRUE) if layout.TAU_EXT_TRUE in file else None,
+        env_state=read(layout.ENV_STATE) if layout.ENV_STATE in file else None,
+    )
 
 
 def _is_complete(path: Path) -> bool:

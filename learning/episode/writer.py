@@ -23,6 +23,7 @@ import h5py
 import numpy as np
 
 from learning.episode import layout
+from learning.episode.checksum import ATTR_CHECKSUMS, RunningDigests
 from learning.episode.metadata import scalar_attrs, to_json, with_defaults
 from learning.episode.step import EpisodeStep
 
@@ -127,6 +128,7 @@ class EpisodeWriter:
         self._capacity = 0
         self._last_timestamp_s = -math.inf
         self._has_true_tau: bool | None = None
+        self._digests = RunningDigests()  # SHA-256 per dataset, fed as rows are appended
         self._state = "open"
         self._create_datasets(image_compression)
 
@@ -157,9 +159,12 @@ class EpisodeWriter:
         i = self._num_steps
         for path, row in rows.items():
             file[path][i] = row
+            self._digests.update(path, row, _STATE_DTYPE)
         for cam, image in images.items():
             file[f"{layout.IMAGES_GROUP}/{cam}"][i] = image
+            self._digests.update(f"{layout.IMAGES_GROUP}/{cam}", image, np.uint8)
         file[layout.TIMESTAMP][i] = step.timestamp_s
+        self._digests.update(layout.TIMESTAMP, np.float64(step.timestamp_s), np.float64)
         self._last_timestamp_s = float(step.timestamp_s)
         self._num_steps += 1
 
@@ -190,8 +195,11 @@ class EpisodeWriter:
         self._resize(self._num_steps)
         for key, value in scalar_attrs(metadata).items():
             file.attrs[key] = value
-        file.attrs[layout.ATTR_METADATA_JSON] = to_json(metadata)
+        metadata_json = to_json(metadata)
+        file.attrs[layout.ATTR_METADATA_JSON] = metadata_json
         file.attrs[layout.ATTR_NUM_STEPS] = self._num_steps
+        # Digests of every dataset and of the metadata: readers refuse a damaged file.
+        file.attrs[ATTR_CHECKSUMS] = self._digests.to_json(metadata_json)
         file.attrs[layout.ATTR_FORMAT_VERSION] = layout.FORMAT_VERSION
         file.flush()
         # The marker goes in only after everything else is on its way to disk.

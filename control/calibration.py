@@ -114,30 +114,29 @@ class GelloCalibration:
 
     @classmethod
     def load(cls, path: str | Path) -> GelloCalibration:
+        """Read and schema-check a calibration file (``control/calibration_file.py``).
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: not readable, not TOML, or a key that breaks the schema (named).
+        """
+        from control.calibration_file import parse_calibration
+
         path = Path(path)
         try:
-            doc = tomllib.loads(path.read_text(encoding="utf-8"))
+            text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise FileNotFoundError(
                 f"calibration file {path} not found; run `gelloforce calibrate`"
             ) from None
+        except (OSError, UnicodeDecodeError) as exc:  # a directory, no permission, binary
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+            raise ValueError(f"calibration file {path} cannot be read: {reason}") from None
+        try:
+            doc = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"calibration file {path} is not valid TOML: {exc}") from None
-        try:
-            joints, gripper = doc["joints"], doc["gripper"]
-            tc = joints.get("torque_constants_nm_per_a")
-            return cls(
-                joint_ids=tuple(int(x) for x in joints["ids"]),
-                joint_signs=tuple(int(x) for x in joints["signs"]),
-                joint_offsets_rad=tuple(float(x) for x in joints["offsets_rad"]),
-                gripper_id=int(gripper["id"]),
-                gripper_open_rad=float(gripper["open_rad"]),
-                gripper_closed_rad=float(gripper["closed_rad"]),
-                torque_constants_nm_per_a=tuple(float(x) for x in tc) if tc else None,
-                notes=str(doc.get("notes", "")),
-            )
-        except KeyError as exc:
-            raise ValueError(f"calibration file {path} lacks the key {exc}") from None
+        return cls(**parse_calibration(doc, path))
 
 
 class CalibrationError(ValueError):

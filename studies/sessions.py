@@ -18,7 +18,9 @@ from studies.errors import StepOrderError, StudyValidationError
 from studies.models import Condition, ConditionSession, Participant, Recording, utcnow
 from studies.schemas import Step
 
-RECORDING_KINDS: tuple[str, ...] = ("episode", "telemetry")
+#: "episode" is the measured trial; "practice" the free practice before it (kept apart so
+#: the trial's outcome never labels the practice).
+RECORDING_KINDS: tuple[str, ...] = ("episode", "practice", "telemetry")
 
 
 def condition_of(participant: Participant, condition: Condition | str) -> Condition:

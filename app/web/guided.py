@@ -181,6 +181,20 @@ def restore_rig(state: AppState) -> None:
                 code,
                 "the control process restarted during the trial and its recording was lost",
             )
+        elif _rig_attached(state):
+            _restart_practice_recording(state, pid)
+
+
+def _restart_practice_recording(state: AppState, pid: int) -> None:
+    """A practice that goes on after a restart records anew (the old file died with the process)."""
+    from studies import get_participant_by_id, next_step
+
+    with state.sessions() as db:
+        p = get_participant_by_id(db, pid)
+        step = next_step(p)
+        cond = p.study.condition(step.condition_key)
+        db.commit()
+        _start_recording(state, p, cond, step.period, phase="practice", required=False)
 
 
 @dataclass(frozen=True)
@@ -223,9 +237,20 @@ def _start_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> 
     restart = _check_restart(step, data)
     cond = _condition(p, key)
     db.commit()  # release the SQLite write lock while the rig is being talked to
+    if restart and _rig_attached(state):
+        _discard_recording(state, p)
     outcome = apply_condition(state, p, cond)
-    start_practice(db, p, key, restart=restart)
-    return ActionResult(f"practice with {cond.blind_label} started (controller: {outcome})")
+    # The practice is recorded too (same controller check in its metadata), but a recording
+    # that fails does not stop the practice: it is not a measurement.
+    recording = _start_recording(state, p, cond, step.period, phase="practice", required=False)
+    try:
+        start_practice(db, p, key, restart=restart)
+    except Exception:
+        _discard_recording(state, p)
+        raise
+    return ActionResult(
+        f"practice with {cond.blind_label} started (controller: {outcome}; recording: {recording})"
+    )
 
 
 def _end_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
@@ -233,7 +258,8 @@ def _end_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> Ac
 
     key = _require_key(_current(p), "practice")
     end_practice(db, p, key)
-    return ActionResult("practice ended")
+    saved = _stop_recording(state, db, p, key, "practice")
+    return ActionResult(f"practice ended; {saved}")
 
 
 def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
@@ -259,23 +285,30 @@ def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Act
 
 
 def _end_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import end_trial, link_recording
+    from studies import end_trial
 
     key = _require_key(_current(p), "trial")
     end_trial(db, p, key)  # commits: the trial's end is stored before the rig is asked
+    return ActionResult(f"trial ended; {_stop_recording(state, db, p, key, 'episode')}")
+
+
+def _stop_recording(state: AppState, db: Session, p: Any, key: str, kind: str) -> str:
+    """Finish the step's episode and link it to the session as ``kind``; says what happened."""
+    from studies import link_recording
+
     if not _rig_attached(state):
         saved = f"{NO_RIG}, no episode"
     else:
         try:
             episode = state.rig.call("stop_episode", None)
-            link_recording(db, p, key, "episode", episode["path"])
+            link_recording(db, p, key, kind, episode["path"])
             saved = f"episode saved ({episode.get('steps', '?')} steps)"
         except RigOffline:
             saved = "rig offline, no episode"
-        except Exception as exc:  # noqa: BLE001 - e.g. the control process restarted mid-trial
+        except Exception as exc:  # noqa: BLE001 - e.g. the control process restarted mid-step
             saved = f"no episode: {exc}"
     rig_note(state, p, "stop recording", saved)
-    return ActionResult(f"trial ended; {saved}")
+    return saved
 
 
 def _outcome(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
@@ -345,29 +378,42 @@ def _discard_recording(state: AppState, p: Any) -> None:
         pass
 
 
-def _start_recording(state: AppState, p: Any, cond: Any, period: int | None) -> str:
-    """Start the trial's episode; the control process writes the controller it runs.
+def _start_recording(
+    state: AppState,
+    p: Any,
+    cond: Any,
+    period: int | None,
+    phase: str = "trial",
+    required: bool = True,
+) -> str:
+    """Start the step's episode; the control process writes the controller it runs.
 
     Raises:
-        ControllerNotConfirmed: the rig could not start recording (the trial is not started).
+        ControllerNotConfirmed: ``required`` and the rig could not start recording (the
+            trial is not started).
     """
     if not _rig_attached(state):
         rig_note(state, p, "start recording", NO_RIG)
         return NO_RIG
     out_dir = state.settings.episodes_dir / "studies" / str(p.study_id) / p.code
+    if phase != "trial":
+        out_dir = out_dir / phase
     metadata = {
         "study_id": p.study_id,
         "participant": p.code,
         "condition": cond.key,
         "condition_label": cond.blind_label,
         "period": period,
+        "phase": phase,
     }
     try:
         state.rig.call("start_episode", str(out_dir), metadata)
     except Exception as exc:  # noqa: BLE001 - RigOffline, ControlError: the trial stops here
         rig_note(state, p, "start recording", f"not started: {exc}")
+        if not required:
+            return "not started"
         raise ControllerNotConfirmed(
-            f"the trial with {cond.blind_label} was not started: recording failed ({exc})"
+            f"the {phase} with {cond.blind_label} was not started: recording failed ({exc})"
         ) from None
     rig_note(state, p, "start recording", "started")
     return "started"

@@ -241,11 +241,13 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
     from learning.episode import load_episode
 
     episodes = list((data_dir / "episodes" / "studies").rglob("*.h5"))
-    assert len(episodes) == 4  # one recorded trial per participant and condition
-    # Every trial ran under its condition, as the control process confirmed and recorded it,
-    # and carries the outcome the experimenter entered.
+    metas = [load_episode(path, load_images=False).metadata for path in episodes]
+    # One practice and one trial per participant and condition.
+    assert sorted(m["phase"] for m in metas) == ["practice"] * 4 + ["trial"] * 4
+    # Every practice and trial ran under its condition, as the control process confirmed
+    # and recorded it; each trial carries the outcome the experimenter entered.
     expected = {"A": ("none", 0.0), "B": ("fp", 0.02)}
-    for path in episodes:
-        meta = load_episode(path, load_images=False).metadata
+    for meta in metas:
         assert (meta["controller"], meta["k_f"]) == expected[meta["condition"]], meta
-        assert meta["success"] is True and meta["outcome_notes"] == "placed the nut"
+        if meta["phase"] == "trial":
+            assert meta["success"] is True and meta["outcome_notes"] == "placed the nut"

@@ -122,8 +122,15 @@ def test_server_sigkilled_mid_trial_restores_the_condition(tmp_path: Path) -> No
 
     from learning.episode import load_episode
 
-    episodes = sorted((data_dir / "episodes" / "studies").rglob("*.h5"))
-    assert len(episodes) == 2  # the killed trial left no file, the restarted one did
-    first_trial = load_episode(episodes[0], load_images=False).metadata
+    metas = [
+        load_episode(path, load_images=False).metadata
+        for path in sorted((data_dir / "episodes" / "studies").rglob("*.h5"))
+    ]
+    trials = [m for m in metas if m["phase"] == "trial"]
+    assert len(trials) == 2  # the killed trial left no file, the restarted one did
+    assert len(metas) == 4  # and one practice per condition
+    first_trial = next(m for m in trials if m["period"] == 1)
     assert (first_trial["controller"], first_trial["k_f"]) == (law, k_f)
     assert first_trial["success"] is True and first_trial["success_labelled"] is True
+    expected = {"A": ("none", 0.0), "B": ("fp", 0.02)}
+    assert all((m["controller"], m["k_f"]) == expected[m["condition"]] for m in metas)

@@ -119,15 +119,18 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         sessions = sorted(participant.sessions, key=lambda s: s.period)
         assert all(s.practice_started_at and s.trial_ended_at and s.success for s in sessions)
         assert len(participant.tlx_responses) == 2
-        assert sum(len(s.recordings) for s in sessions) == 2
-        recorded = [(s.condition, r.path) for s in sessions for r in s.recordings]
+        kinds = sorted(r.kind for s in sessions for r in s.recordings)
+        assert kinds == ["episode", "episode", "practice", "practice"]
+        recorded = [(s.condition, r.kind, r.path) for s in sessions for r in s.recordings]
     engine.dispose()
     from learning.episode import load_episode
 
-    for condition, path in recorded:  # the controller the rig ran, and the entered outcome
+    for condition, kind, path in recorded:  # the controller the rig ran, the entered outcome
         meta = load_episode(path, load_images=False).metadata
         assert (meta["controller"], meta["k_f"]) == (condition.feedback_law, condition.k_f)
-        assert meta["success"] is True and meta["success_labelled"] is True
+        assert meta["phase"] == ("trial" if kind == "episode" else "practice")
+        if kind == "episode":
+            assert meta["success"] is True and meta["success_labelled"] is True
 
 
 @pytest.mark.parametrize(

@@ -107,13 +107,22 @@ def _build_create(p: argparse.ArgumentParser) -> None:
     proto = p.add_mutually_exclusive_group()
     proto.add_argument("--protocol", default="", help="protocol text")
     proto.add_argument("--protocol-file", type=Path, help="read the protocol text from a file")
-    p.add_argument(
-        "--practice-min",
+    practice = p.add_mutually_exclusive_group()
+    practice.add_argument(
+        "--practice-s",
         type=float,
-        default=2.0,
-        help="practice per condition, minutes (default 2)",
+        default=None,
+        help="practice per condition, seconds, as on the web form (default 120)",
     )
-    p.add_argument("--tlx-timing", choices=("per-condition", "end"), default="per-condition")
+    # Older spelling in minutes, kept so existing scripts still run.
+    practice.add_argument("--practice-min", type=float, default=None, help=argparse.SUPPRESS)
+    p.add_argument(
+        "--tlx-timing",
+        type=lambda text: text.replace("-", "_"),  # "per-condition" still accepted
+        choices=("per_condition", "end"),  # studies.schemas.TLX_TIMINGS (kept cheap)
+        default="per_condition",
+        help="per_condition (after each condition) or end (default per_condition)",
+    )
     p.add_argument(
         "--block-size", type=int, default=4, help="permuted block size, even (default 4)"
     )
@@ -159,8 +168,12 @@ def _create(args: argparse.Namespace, session: Session) -> int:
             _parse_condition("B", args.condition[1]),
         ),
         protocol=protocol,
-        practice_duration_s=args.practice_min * 60.0,
-        tlx_timing=args.tlx_timing.replace("-", "_"),
+        practice_duration_s=(
+            args.practice_s
+            if args.practice_s is not None
+            else (args.practice_min * 60.0 if args.practice_min is not None else 120.0)
+        ),
+        tlx_timing=args.tlx_timing,
         block_size=args.block_size,
         allocation_seed=args.seed,
     )

@@ -155,3 +155,29 @@ def test_help_has_examples_and_stays_light(capsys):
         [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
     )
     assert done.stdout.strip() == "[]"
+
+
+def test_practice_in_seconds_and_one_spelling_of_per_condition(db, capsys):
+    """The CLI speaks the web form's units and names (issue 11); old spellings still work."""
+    from studies.db import make_engine, session_factory
+    from studies.service import get_study
+
+    base = [
+        "--task",
+        "t",
+        "--condition",
+        "Controller A=none:0",
+        "--condition",
+        "Controller B=fp:0.02",
+    ]
+    assert main(["study", "create", "s1", *db, *base, "--practice-s", "90"]) == 0
+    assert main(["study", "create", "s2", *db, *base, "--practice-min", "1.5",
+                 "--tlx-timing", "per-condition"]) == 0  # fmt: skip
+    assert main(["study", "create", "s3", *db, *base, "--tlx-timing", "end"]) == 0
+    engine = make_engine(db[1])
+    with session_factory(engine)() as session:
+        s1, s2, s3 = (get_study(session, name) for name in ("s1", "s2", "s3"))
+        assert s1.practice_duration_s == s2.practice_duration_s == 90.0
+        assert s3.practice_duration_s == 120.0
+        assert s1.tlx_timing == s2.tlx_timing == "per_condition" and s3.tlx_timing == "end"
+    engine.dispose()

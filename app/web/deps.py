@@ -13,11 +13,11 @@ from starlette.datastructures import FormData
 from app.web.errors import CsrfFailed, LoginRequired
 from app.web.models import ApiToken, User
 from app.web.security.csrf import FORM_FIELD, HEADER, csrf_matches
+from app.web.security.sessions import SESSION_ID_KEY, session_user
 from app.web.security.tokens import hash_api_token
 from app.web.state import AppState
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
-SESSION_USER_KEY = "uid"
 
 
 def get_state(request: Request) -> AppState:
@@ -71,7 +71,7 @@ async def _cookie_write_guard(request: Request) -> None:
     """
     if _has_bearer(request) or request.method in SAFE_METHODS:
         return
-    if not isinstance(request.session.get(SESSION_USER_KEY), int):
+    if not isinstance(request.session.get(SESSION_ID_KEY), str):
         raise LoginRequired("login required")
     await _check_csrf(request)
 
@@ -89,8 +89,8 @@ def require_user(
     if user is None:
         if _has_bearer(request):
             raise LoginRequired("unknown bearer token")
-        uid = request.session.get(SESSION_USER_KEY)
-        user = db.get(User, uid) if isinstance(uid, int) else None
+        # The cookie names a server-side session; logout deleted it (F8).
+        user = session_user(db, request.session.get(SESSION_ID_KEY))
         # End the read transaction now: the route may open sessions of its own.
         db.commit()
         if user is None:

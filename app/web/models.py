@@ -79,3 +79,19 @@ class Job(AppBase):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class WebSession(AppBase):
+    """A logged-in browser. The cookie holds only a random id; this row is the login.
+
+    Logout deletes the row, so a cookie copied before logout is worthless after it (a
+    signed-cookie session stayed valid for its whole 12 h lifetime). Only the SHA-256 of
+    the id is stored, like API tokens: a copy of the database opens no session.
+    """
+
+    __tablename__ = "app_sessions"
+
+    id_hash: Mapped[str] = mapped_column(String(64), primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("app_users.id", ondelete="CASCADE"))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(UTCDateTime)

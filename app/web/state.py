@@ -9,6 +9,7 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.web.jobs import JobRunner
+from app.web.security.sessions import LoginThrottle
 from app.web.settings import Settings
 from app.web.supervisor import ControlSupervisor
 from app.web.telemetry import TelemetryHub
@@ -32,3 +33,5 @@ class AppState:
     """Controller switches made for study sessions, with their outcome ("rig offline", ...)."""
     rig_target: tuple[str, float] | None = None
     """(controller, k_f) the current study step wants; re-applied after a control restart."""
+    login_throttle: LoginThrottle = field(default_factory=LoginThrottle)
+    """Failed logins per user and per address (``app/web/security/sessions.py``)."""

@@ -21,13 +21,14 @@ def test_both_chains_share_the_file_and_keep_their_own_versions(tmp_path: Path) 
             "app_users",
             "app_api_tokens",
             "app_jobs",
+            "app_sessions",
             "studies",
             "study_tlx_responses",
         } <= tables
         assert {VERSION_TABLE, "alembic_version_studies"} <= tables
         with engine.connect() as conn:
             assert (
-                conn.execute(text(f"SELECT version_num FROM {VERSION_TABLE}")).scalar() == "app0001"
+                conn.execute(text(f"SELECT version_num FROM {VERSION_TABLE}")).scalar() == "app0002"
             )
         from alembic import command
 

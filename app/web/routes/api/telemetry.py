@@ -13,7 +13,7 @@ from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from app.web.deps import SESSION_USER_KEY
+from app.web.security.sessions import SESSION_ID_KEY, session_user
 
 router = APIRouter(tags=["telemetry"])
 
@@ -30,10 +30,25 @@ def slim(sample: dict[str, Any]) -> dict[str, Any]:
     return {k: sample.get(k) for k in FIELDS}
 
 
+async def _logged_in(websocket: WebSocket) -> bool:
+    """A live server-side session (checked in a thread: SQLite may wait on a lock)."""
+    import asyncio
+
+    raw = websocket.session.get(SESSION_ID_KEY)
+    if not isinstance(raw, str):
+        return False
+
+    def lookup() -> bool:
+        with websocket.app.state.gf.sessions() as db:
+            return session_user(db, raw) is not None
+
+    return await asyncio.to_thread(lookup)
+
+
 @router.websocket("/ws/telemetry")
 async def telemetry(websocket: WebSocket, rate_hz: float = 30.0) -> None:
     """Send at most ``rate_hz`` samples per second; a slow socket only fills its own queue."""
-    if not isinstance(websocket.session.get(SESSION_USER_KEY), int):
+    if not await _logged_in(websocket):
         await websocket.close(code=1008, reason="login required")
         return
     if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):

@@ -9,6 +9,7 @@ cannot hit the deadlock SQLite answers with an immediate SQLITE_BUSY).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sqlite3
 from pathlib import Path
@@ -73,11 +74,28 @@ def make_engine(url: str | None = None, *, echo: bool = False) -> Engine:
     is_sqlite, path = _is_sqlite_file(url)
     if path is not None:
         path.expanduser().parent.mkdir(parents=True, exist_ok=True)
+        make_private(path.expanduser())
     connect_args = {"timeout": SQLITE_BUSY_TIMEOUT_MS / 1000} if is_sqlite else {}
     engine = create_engine(url, echo=echo, connect_args=connect_args)
     if is_sqlite:
         _configure_sqlite(engine, wal=path is not None)
     return engine
+
+
+def make_private(path: Path) -> None:
+    """Create the SQLite file 0600 (its WAL and SHM files inherit that mode), or tighten it.
+
+    The file holds demographics, free-text feedback and password hashes; created with
+    the process umask it was 0644, readable by every user on the machine.
+    """
+    if not path.exists():
+        with contextlib.suppress(FileExistsError):
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    for candidate in (path, path.with_name(path.name + "-wal"), path.with_name(path.name + "-shm")):
+        with contextlib.suppress(OSError):  # absent, or not ours to change
+            mode = candidate.stat().st_mode & 0o777
+            if mode & 0o077:
+                os.chmod(candidate, mode & 0o700)
 
 
 def _configure_sqlite(engine: Engine, *, wal: bool) -> None:

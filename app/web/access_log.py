@@ -10,10 +10,34 @@ from __future__ import annotations
 
 import copy
 import logging
+import re
 from typing import Any
 
 #: Paths the pages poll on a timer (GET only).
 POLLED_PATHS = frozenset({"/api/control/health"})
+
+
+#: Participant link paths: the token in them is the credential (the database keeps only
+#: its hash), so the access log must not keep it either.
+_TOKEN_PATH = re.compile(r"^(/(?:api/)?tlx/)[^/?#]+")
+REDACTED = "<redacted>"
+
+
+def redact_path(full_path: str) -> str:
+    """``/tlx/<token>?x`` -> ``/tlx/<redacted>?x``; any other path unchanged."""
+    return _TOKEN_PATH.sub(lambda m: m.group(1) + REDACTED, full_path)
+
+
+class TokenRedactingFilter(logging.Filter):
+    """Replace participant link tokens in access-log records (``/tlx/<token>``)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if isinstance(args, tuple) and len(args) == 5 and isinstance(args[2], str):
+            redacted = redact_path(args[2])
+            if redacted != args[2]:
+                record.args = (args[0], args[1], redacted, args[3], args[4])
+        return True
 
 
 class PollingRequestFilter(logging.Filter):
@@ -38,6 +62,8 @@ def uvicorn_log_config() -> dict[str, Any]:
     from uvicorn.config import LOGGING_CONFIG
 
     config = copy.deepcopy(LOGGING_CONFIG)
-    config.setdefault("filters", {})["skip_polling"] = {"()": PollingRequestFilter}
-    config["handlers"]["access"].setdefault("filters", []).append("skip_polling")
+    filters = config.setdefault("filters", {})
+    filters["skip_polling"] = {"()": PollingRequestFilter}
+    filters["redact_tokens"] = {"()": TokenRedactingFilter}
+    config["handlers"]["access"].setdefault("filters", []).extend(["skip_polling", "redact_tokens"])
     return config

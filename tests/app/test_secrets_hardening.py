@@ -1,0 +1,52 @@
+"""Issue 12, F10: link tokens never reach the access log; the database is private (0600)."""
+
+from __future__ import annotations
+
+import stat
+import time
+from pathlib import Path
+
+from fastapi.testclient import TestClient
+
+from app.web.access_log import redact_path
+from tests.app.test_access_log import _get
+from tests.app.test_access_log import access_log as _access_log_fixture  # noqa: F401
+from tests.app.test_access_log import server as _server_fixture  # noqa: F401
+
+
+def test_f10_tlx_tokens_are_redacted_in_the_access_log(server, access_log) -> None:
+    token = "Zk3v9-secret-participant-token"
+    _get(server + f"/tlx/{token}")
+    _get(server + f"/api/tlx/{token}", method="POST")
+    _get(server + f"/tlx/{token}?lang=en")
+    _get(server + "/api/jobs")
+    time.sleep(0.2)
+    log = access_log.read_text()
+    assert token not in log
+    assert "/tlx/<redacted>" in log and "/api/tlx/<redacted>" in log
+    assert '"GET /api/jobs HTTP/1.1" 200' in log
+
+
+def test_f10_redact_path_leaves_other_paths_alone() -> None:
+    assert redact_path("/tlx/abc?x=1") == "/tlx/<redacted>?x=1"
+    assert redact_path("/participants/3/session") == "/participants/3/session"
+    assert redact_path("/static/tlx/x.js") == "/static/tlx/x.js"
+
+
+def test_f10_database_and_wal_are_created_0600(client: TestClient, settings) -> None:
+    db = Path(settings.data_dir) / "gelloforce.sqlite3"
+    client.get("/login")  # the app has written through the engine: the WAL exists
+    for path in (db, db.with_name(db.name + "-wal"), db.with_name(db.name + "-shm")):
+        if path.exists():
+            assert stat.S_IMODE(path.stat().st_mode) == 0o600, path
+    assert db.with_name(db.name + "-wal").exists()
+
+
+def test_f10_an_existing_world_readable_database_is_tightened(tmp_path: Path) -> None:
+    from studies.db import make_engine
+
+    path = tmp_path / "old.sqlite3"
+    path.write_bytes(b"")
+    path.chmod(0o644)
+    make_engine(f"sqlite:///{path}").dispose()
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600

@@ -32,6 +32,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--viser-port", type=int, help="3D viewer port (default 8080; 0 = off)")
     parser.add_argument("--task", help="simulated task (default nut_assembly)")
     parser.add_argument(
+        "--cameras",
+        help="cameras recorded from the operator view, e.g. wrist:96x128,scene:96x128 "
+        "(default wrist:48x64,scene:48x64; '' for none)",
+    )
+    parser.add_argument(
         "--no-control", action="store_true", help="do not start the control process (rig offline)"
     )
     parser.add_argument("--public-url", help="base URL for participant links (QR codes)")
@@ -51,6 +56,7 @@ def settings_from_args(args: argparse.Namespace):  # noqa: ANN201 - Settings imp
         "port": args.port,
         "viser_port": args.viser_port,
         "control_task": args.task,
+        "control_cameras": args.cameras,
         "public_base_url": args.public_url,
     }
     if args.no_control:

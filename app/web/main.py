@@ -88,6 +88,7 @@ def build_state(settings: Settings):  # noqa: ANN201 - AppState imported lazily
         telemetry_endpoint=settings.control_telemetry,
         data_dir=settings.data_dir,
         task=settings.control_task,
+        cameras=settings.control_cameras,
     )
     client_factory = _control_client_factory(settings) if settings.start_control else None
     rig = ControlSupervisor(config, client_factory)

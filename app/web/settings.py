@@ -30,6 +30,10 @@ class Settings(BaseSettings):
     start_control: bool = True
     """Start and supervise ``gelloforce control --sim``; False runs the app with the rig offline."""
     control_task: str = "nut_assembly"
+    control_cameras: str = "wrist:48x64,scene:48x64"
+    """Cameras the simulated rig records (``NAME:HxW,...`` as ``gelloforce record --cameras``;
+    empty for none). Default: the scene's two cameras (``sim.panda_scene.CAMERAS``), so
+    demonstrations recorded from the operator view can be trained on."""
     control_timeout_s: float = Field(default=1.0, gt=0)
     admin_user: str = "admin"
     """Experimenter account created on the first run when no account exists."""

@@ -40,6 +40,8 @@ class SupervisorConfig:
     telemetry_endpoint: str
     data_dir: Path
     task: str = "nut_assembly"
+    cameras: str = ""
+    """``--cameras`` of the control process (what it records); empty records none."""
     ready_timeout_s: float = 60.0
     backoff_initial_s: float = 0.5
     backoff_max_s: float = 10.0
@@ -61,7 +63,7 @@ class SupervisorConfig:
             "--command", self.command_endpoint,
             "--telemetry", self.telemetry_endpoint,
             "--data-dir", str(self.data_dir),
-        ]  # fmt: skip
+        ] + (["--cameras", self.cameras] if self.cameras else [])  # fmt: skip
 
 
 def _die_with_parent() -> None:
@@ -183,6 +185,7 @@ class ControlSupervisor:
         from app.web.child_env import child_env
 
         env = child_env()  # no secrets of the web process (GELLOFORCE_*)
+        env.setdefault("MUJOCO_GL", "egl")  # recorded cameras render offscreen, display or not
         try:
             proc = subprocess.Popen(
                 self.config.argv(),

@@ -9,7 +9,8 @@
   const result = document.getElementById("cmd-result");
   const kf = document.getElementById("kf"), kfValue = document.getElementById("kf-value");
   const controller = document.getElementById("controller");
-  let last = null;
+  const kfNumber = document.getElementById("kf-number"), kfWarning = document.getElementById("kf-warning");
+  let last = null, limits = null;
 
   function connect() {
     const proto = location.protocol === "https:" ? "wss" : "ws";
@@ -41,7 +42,9 @@
       document.getElementById("recording").textContent = s ? String(s.recording) : "—";
       if (s) {
         // The control process refuses k_f beyond k_f_max; k_f_safe_max is its stable range.
+        limits = { max: s.k_f_max, safe: s.k_f_safe_max ?? s.k_f_max, guard: s.passivity_guard };
         kf.max = s.k_f_max;
+        if (document.activeElement !== kfNumber) kfNumber.value = s.k_f;
         document.getElementById("kf-range").textContent =
           `0 – ${fmt(s.k_f_max, 3)} (stable up to ${fmt(s.k_f_safe_max ?? s.k_f_max, 3)})`;
         if (document.activeElement !== kf) { kf.value = s.k_f; kfValue.textContent = fmt(s.k_f, 3); }
@@ -63,7 +66,25 @@
     run(b.dataset.cmd, b.dataset.body ? JSON.parse(b.dataset.body) : (b.dataset.cmd.startsWith("episode/") ? {} : undefined))));
   controller.addEventListener("change", () => run("controller", { controller: controller.value }));
   kf.addEventListener("input", () => { kfValue.textContent = fmt(parseFloat(kf.value), 3); });
-  kf.addEventListener("change", () => run("kf", { k_f: parseFloat(kf.value) }));
+  // Never clamp silently: a value outside the rig's range is refused here with the range,
+  // and one above the stable maximum is sent with a warning.
+  function setKf(value) {
+    kfWarning.hidden = true;
+    if (!Number.isFinite(value)) return;
+    if (limits && (value < 0 || value > limits.max)) {
+      kfWarning.textContent = `k_f ${value} is outside the range the rig allows (0 – ${fmt(limits.max, 3)}): not applied`;
+      kfWarning.hidden = false;
+      return;
+    }
+    if (limits && value > limits.safe) {
+      kfWarning.textContent = `k_f ${value} is above the stable maximum ${fmt(limits.safe, 3)}` +
+        (limits.guard ? ": the passivity guard keeps it stable" : "");
+      kfWarning.hidden = false;
+    }
+    run("kf", { k_f: value });
+  }
+  kf.addEventListener("change", () => setKf(parseFloat(kf.value)));
+  kfNumber.addEventListener("change", () => setKf(parseFloat(kfNumber.value)));
 
   async function loadEpisodes() {
     const tbody = document.querySelector("#episodes tbody");

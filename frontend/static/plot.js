@@ -22,10 +22,19 @@ class TimePlot {
     if (!(hi > lo)) { hi = lo + 1; lo -= 1; }
     const pad = 0.05 * (hi - lo); lo -= pad; hi += pad;
     const t1 = this.t[this.t.length - 1], t0 = t1 - this.windowS;
+    const axisH = 16, plotH = h - axisH;
     const x = (t) => ((t - t0) / this.windowS) * (w - 40) + 40;
-    const y = (v) => h - ((v - lo) / (hi - lo)) * h;
+    const y = (v) => plotH - ((v - lo) / (hi - lo)) * plotH;
     ctx.fillStyle = "#66707a"; ctx.font = "11px sans-serif";
-    ctx.fillText(hi.toFixed(1), 2, 11); ctx.fillText(lo.toFixed(1), 2, h - 3);
+    ctx.fillText(hi.toFixed(1), 2, 11); ctx.fillText(lo.toFixed(1), 2, plotH - 3);
+    // Time axis: seconds of loop time, a tick every 1, 2 or 5 s.
+    const step = this.windowS <= 5 ? 1 : this.windowS <= 10 ? 2 : 5;
+    ctx.strokeStyle = "#d9dee3"; ctx.textAlign = "center";
+    for (let t = Math.ceil(t0 / step) * step; t <= t1; t += step) {
+      ctx.beginPath(); ctx.moveTo(x(t), plotH); ctx.lineTo(x(t), plotH + 4); ctx.stroke();
+      ctx.fillText(`${t.toFixed(0)} s`, x(t), h - 2);
+    }
+    ctx.textAlign = "start";
     if (lo < 0 && hi > 0) { ctx.strokeStyle = "#d9dee3"; ctx.beginPath(); ctx.moveTo(40, y(0)); ctx.lineTo(w, y(0)); ctx.stroke(); }
     for (let j = 0; j < this.n; j++) {
       ctx.strokeStyle = PLOT_COLORS[j % PLOT_COLORS.length]; ctx.lineWidth = 1.3; ctx.beginPath();

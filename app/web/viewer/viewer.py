@@ -143,15 +143,29 @@ class Viewer:
         from viser import uplot
 
         plots = {}
-        for key, title, n in (("tau", "tau_ext (Nm)", 7), ("current", "leader current (mA)", 8)):
-            data = tuple(np.zeros(1) for _ in range(n + 1))
-            series = (uplot.Series(label="t (s)"),) + tuple(
-                uplot.Series(
-                    label=f"j{i + 1}", stroke=f"hsl({int(360 * i / n)}, 70%, 45%)", width=1.5
+        # Collapsed by default: expanded, viser's GUI panel covers most of the arm. The
+        # operator page draws the same two series at full width below the 3D view.
+        with self.server.gui.add_folder("Torque plots", expand_by_default=False):
+            for key, title, n in (
+                ("tau", "tau_ext (Nm)", 7),
+                ("current", "leader current (mA)", 8),
+            ):
+                data = tuple(np.zeros(1) for _ in range(n + 1))
+                series = (uplot.Series(label="t (s)"),) + tuple(
+                    uplot.Series(
+                        label=f"j{i + 1}", stroke=f"hsl({int(360 * i / n)}, 70%, 45%)", width=1.5
+                    )
+                    for i in range(n)
                 )
-                for i in range(n)
-            )
-            plots[key] = self.server.gui.add_uplot(data, series, title=title, aspect=2.0)
+                plots[key] = self.server.gui.add_uplot(
+                    data,
+                    series,
+                    title=title,
+                    aspect=2.0,
+                    # Seconds of loop time, not a date (uPlot's default reads x as Unix time).
+                    scales={"x": uplot.Scale(time=False)},
+                    axes=(uplot.Axis(label="t (s)"), uplot.Axis()),
+                )
         return plots
 
     # -- inputs -----------------------------------------------------------------------------

@@ -19,6 +19,9 @@ from app.web.schemas.control import (
     TaskReset,
 )
 
+#: Folder (inside data_dir) of the demonstrations recorded from the operator view.
+OPERATOR_DATASET = "episodes/operator"
+
 router = APIRouter(prefix="/api/control", tags=["control"])
 
 EPISODE_SUFFIXES = (".h5", ".hdf5")
@@ -84,7 +87,7 @@ def reset_task(body: TaskReset, user: CurrentUser, state: State) -> ControlReply
 
 @router.post("/episode/start", response_model=ControlReply)
 def start_episode(body: EpisodeStart, user: CurrentUser, state: State) -> ControlReply:
-    out_dir = state.settings.episodes_dir / "operator"
+    out_dir = state.settings.data_dir / OPERATOR_DATASET
     metadata = {"operator": user.username, "note": body.note, "started_unix_s": time.time()}
     return _reply(state.rig.call("start_episode", str(out_dir), metadata))
 

@@ -20,7 +20,10 @@ def jobs_page(request: Request, user: CurrentUser, state: State) -> Response:
         {"name": k.name, "title": k.title, "schema": k.params_model.model_json_schema()}
         for k in JOB_KINDS.values()
     ]
-    return render(request, "jobs.html", {"jobs": state.jobs.list(), "kinds": kinds})
+    # ?kind=train&train.data=episodes/operator pre-fills a form (the operator page links so).
+    prefill = {k: v for k, v in request.query_params.items() if "." in k}
+    context = {"jobs": state.jobs.list(), "kinds": kinds, "prefill": prefill}
+    return render(request, "jobs.html", context)
 
 
 @router.post("/jobs")

@@ -6,6 +6,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
 from app.web.deps import CurrentUser, State
+from app.web.routes.api.control import OPERATOR_DATASET
 from app.web.routes.pages.common import render
 
 router = APIRouter(include_in_schema=False)
@@ -18,4 +19,12 @@ def operator_page(request: Request, user: CurrentUser, state: State) -> Response
     if state.viewer is not None:
         host = request.url.hostname or settings.host
         viser_url = f"http://{host}:{state.viewer.port}"
-    return render(request, "operator.html", {"viser_url": viser_url, "health": state.rig.health()})
+    context = {
+        "viser_url": viser_url,
+        "health": state.rig.health(),
+        "cameras": settings.control_cameras if settings.start_control else "",
+        # Where the Record button writes (see routes/api/control.py), relative to data_dir:
+        # the train form takes it as it is.
+        "dataset": OPERATOR_DATASET,
+    }
+    return render(request, "operator.html", context)

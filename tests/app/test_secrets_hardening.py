@@ -4,14 +4,58 @@ from __future__ import annotations
 
 import stat
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
+import pytest
 from fastapi.testclient import TestClient
 
 from app.web.access_log import redact_path
-from tests.app.test_access_log import _get
-from tests.app.test_access_log import access_log as _access_log_fixture  # noqa: F401
-from tests.app.test_access_log import server as _server_fixture  # noqa: F401
+from tests.app.test_access_log import _app, _get
+
+
+@pytest.fixture
+def access_log(tmp_path: Path) -> Path:
+    return tmp_path / "access.log"
+
+
+@pytest.fixture
+def server(access_log: Path) -> Iterator[str]:
+    """A real uvicorn with ``serve``'s log config, its access log going to a file."""
+    import threading
+
+    import uvicorn
+
+    from app.web.access_log import uvicorn_log_config
+    from tests.app.browser_support import free_port
+
+    port = free_port()
+    log_config = uvicorn_log_config()
+    handler = log_config["handlers"]["access"]
+    handler.pop("stream")
+    handler.update({"class": "logging.FileHandler", "filename": str(access_log)})
+    app = _app()
+
+    @app.get("/tlx/{token}")
+    def page(token: str) -> dict[str, str]:
+        return {}
+
+    @app.post("/api/tlx/{token}")
+    def submit(token: str) -> dict[str, str]:
+        return {}
+
+    srv = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_config=log_config, log_level="info")
+    )
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not srv.started:
+        assert time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}"
+    srv.should_exit = True
+    thread.join(timeout=10)
 
 
 def test_f10_tlx_tokens_are_redacted_in_the_access_log(server, access_log) -> None:

@@ -22,6 +22,7 @@ JOB_TICK_S = 0.5
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the FastAPI app; nothing connects or starts until the lifespan runs."""
+    from app.web.api_docs import install_api_docs
     from app.web.errors import install_error_handlers
     from app.web.json_guard import NonFiniteJsonGuard
     from app.web.routes.api import auth, control, jobs, results, studies, telemetry, tlx
@@ -37,6 +38,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         title="gelloforce",
         summary="Force-feedback teleoperation workbench: studies, TLX, jobs, rig control.",
         lifespan=_lifespan,
+        docs_url=None,  # served from installed assets by install_api_docs (no CDN)
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.templates = build_templates()
@@ -53,6 +56,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Outermost: a JSON body with NaN/Infinity is refused before anything parses it.
     app.add_middleware(NonFiniteJsonGuard)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+    install_api_docs(app)
     for module in (auth, studies, tlx, results, jobs, control, telemetry):
         app.include_router(module.router)
     for module in (auth_pages, console, tlx_pages, job_pages, operator):

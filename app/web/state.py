@@ -13,6 +13,7 @@ from app.web.security.sessions import LoginThrottle
 from app.web.settings import Settings
 from app.web.supervisor import ControlSupervisor
 from app.web.telemetry import TelemetryHub
+from app.web.tlx_links import TlxLinkStore
 
 if TYPE_CHECKING:
     from app.web.viewer import Viewer
@@ -34,4 +35,6 @@ class AppState:
     rig_target: tuple[str, float] | None = None
     """(controller, k_f) the current study step wants; re-applied after a control restart."""
     login_throttle: LoginThrottle = field(default_factory=LoginThrottle)
+    tlx_links: TlxLinkStore = field(default_factory=TlxLinkStore)
+    """Live participant links by TLX step, for the session page (not in the cookie)."""
     """Failed logins per user and per address (``app/web/security/sessions.py``)."""

@@ -23,6 +23,7 @@ from app.web.schemas.studies import (
 
 router = APIRouter(include_in_schema=False)
 
+#: Where links were kept in the session cookie before issue 12 (F12); now only removed.
 TLX_LINKS_KEY = "tlx_links"
 
 
@@ -167,7 +168,11 @@ def session_page(
     participant = get_participant_by_id(db, participant_id)
     step = next_step(participant)
     link = None
-    token = request.session.get(TLX_LINKS_KEY, {}).get(_tlx_link_key(participant, step))
+    # Cookies from before F12 carried every link; drop them (the links live on the server).
+    request.session.pop(TLX_LINKS_KEY, None)
+    key = _tlx_link_key(participant, step)
+    state.tlx_links.drop_participant(participant.id, keep=key if step.kind == "tlx" else None)
+    token = state.tlx_links.get(key)
     if step.kind == "tlx" and token:
         url = tlx_url(request, state, token)
         link = {"url": url, "qr_svg": _qr_svg(url)}
@@ -214,9 +219,7 @@ def session_action_form(
         flash(request, str(exc), "error")
         return redirect(f"/participants/{participant_id}/session")
     if result.tlx_token:
-        links = dict(request.session.get(TLX_LINKS_KEY, {}))
-        links[link_key] = result.tlx_token
-        request.session[TLX_LINKS_KEY] = links
+        state.tlx_links.put(link_key, result.tlx_token)
     flash(request, result.message)
     return redirect(f"/participants/{participant_id}/session")
 

@@ -2,7 +2,8 @@
 
 Small preset: one 24x32 camera; paper preset: two cameras at 240x320. Inference runs
 through ACTPolicy.act, temporal ensembling included (a model query every step). Uses
-CUDA when available, else the CPU. Run: ``python benchmarks/act_speed.py [--threads N]``.
+CUDA when available, else the CPU. Run: ``python benchmarks/act_speed.py [--threads N]``;
+``--data`` compares the training data paths (per-sample loop vs contiguous tensors).
 """
 
 from __future__ import annotations
@@ -92,8 +93,47 @@ def bench(name: str, device: torch.device, train_steps: int, infer_steps: int) -
     )
 
 
+def bench_data(episodes: int, steps: int, batch: int, repeats: int) -> None:
+    """Samples/s of the two data paths on the same synthetic dataset, in this process:
+    the first (a Python loop per sample: ``batch_per_sample``) and the contiguous one
+    (``batch``). Two 48x64 cameras, chunk 50, the small preset's shapes."""
+    import tempfile
+    from pathlib import Path
+
+    from learning.dataset import ChunkDataset, compute_stats
+    from learning.episode.synthetic import write_synthetic_dataset
+
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = write_synthetic_dataset(
+            Path(tmp), episodes, num_steps=steps, cameras=("wrist", "scene"), image_hw=(48, 64)
+        )
+        config = preset("small").model.replace(camera_names=("scene", "wrist"))
+        data = ChunkDataset(paths, config, compute_stats(paths, config))
+        generator = torch.Generator().manual_seed(0)
+        device = torch.device("cpu")
+        rates: dict[str, list[float]] = {"per_sample": [], "contiguous": []}
+        for _ in range(3):  # alternate, so load changes hit both alike
+            for name, make in (("per_sample", data.batch_per_sample), ("contiguous", data.batch)):
+                start = time.perf_counter()
+                for _ in range(repeats):
+                    make(torch.randint(len(data), (batch,), generator=generator), device)
+                rates[name].append(batch * repeats / (time.perf_counter() - start))
+        data.close()
+    old, new = np.median(rates["per_sample"]), np.median(rates["contiguous"])
+    print(
+        f"data path ({episodes} episodes x {steps} steps, 2 cams 48x64, chunk 50, batch {batch}): "
+        f"per-sample {old:9.0f} samples/s  contiguous {new:9.0f} samples/s  "
+        f"ratio {new / old:5.1f}x (medians of 3 alternating runs: "
+        f"{', '.join(f'{r:.0f}' for r in rates['per_sample'])} vs "
+        f"{', '.join(f'{r:.0f}' for r in rates['contiguous'])})"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument(
+        "--data", action="store_true", help="only compare the two data paths (no model)"
+    )
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     parser.add_argument("--device", default="auto")
     parser.add_argument("--presets", default="small,paper")
@@ -103,6 +143,9 @@ def main() -> None:
     logging.basicConfig(level=logging.ERROR)
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.data:
+        bench_data(episodes=20, steps=300, batch=8, repeats=200)
+        return
     device = resolve_device(args.device)
     print(f"device {device}, torch threads {torch.get_num_threads()}, torch {torch.__version__}")
     for name in args.presets.split(","):

@@ -65,7 +65,12 @@ class PolicyOperator:
             self.frames.append(
                 frame if frame is not None else rig.render(self.video_camera, 320, 240)
             )
-        action = self.policy.act(loop_state(sample, self.policy.config), images, sample.tau_ext)
+        env_state = None
+        if self.policy.config.env_state_dim:
+            env_state = rig.task.env_state(rig.follower.model, rig.follower.data)
+        action = self.policy.act(
+            loop_state(sample, self.policy.config), images, sample.tau_ext, env_state
+        )
         done = bool(rig.task.success(rig.follower.model, rig.follower.data))
         return OperatorAction(
             q_hand_rad=action[:7], gripper=float(action[7]), done=done, phase="policy"
@@ -112,6 +117,9 @@ def evaluate(
     video_path: str | Path | None = None,
     progress: bool = True,
     max_duration_s: float = 25.0,
+    ensemble_decay: float = 0.01,
+    query_period: int | None = None,
+    which: str = "best",
 ) -> EvaluationResult:
     """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes."""
     from tqdm import tqdm
@@ -122,10 +130,18 @@ def evaluate(
 
     if rollouts < 1:
         raise ValueError("rollouts must be >= 1")
-    policy = ACTPolicy.load(run_dir, execution=execution)
-    cameras = {
-        name: hw for name, hw in camera_sizes(run_dir).items() if name in policy.camera_names
-    }
+    policy = ACTPolicy.load(
+        run_dir,
+        which=which,
+        execution=execution,
+        ensemble_decay=ensemble_decay,
+        query_period=query_period,
+    )
+    cameras = (
+        {name: hw for name, hw in camera_sizes(run_dir).items() if name in policy.camera_names}
+        if policy.camera_names
+        else {}
+    )
     rig = build_sim_rig(SimRigConfig(task=task, seed=seed_offset))
     loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=50.0, controller=controller, k_f=k_f))
     result = EvaluationResult(run_dir=str(run_dir), task=task)

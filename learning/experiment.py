@@ -36,17 +36,43 @@ class ExperimentConfig:
     k_f: float = 0.015
     #: Time limit of one rollout (simulated seconds).
     rollout_seconds: float = 25.0
+    #: Share of demonstrations recorded with DART noise (sim.dart); 0 = clean only.
+    dart_fraction: float = 0.0
+    #: Operator-like randomness in the experts (speed, pauses, misses); off = deterministic.
+    expert_variation: bool = False
+    #: Also train and roll out the diagnostic learner (objects' poses in place of images,
+    #: position inputs) per task and seed: it separates "cannot see" from "cannot act".
+    diagnostic: bool = False
+    execution: str = "temporal_ensembling"
+    ensemble_decay: float = 0.01
+    query_period: int | None = None
+    #: Which policy of a run is rolled out: ``last`` or ``best`` (lowest validation loss,
+    #: a loss that uses the CVAE latent of the true future, so a weak criterion).
+    policy: str = "last"
+    #: Processes recording demonstrations at once (one simulated rig each).
+    record_workers: int = 1
 
     def __post_init__(self) -> None:
         from learning.act.config import INPUTS
+        from learning.act.ensembling import SCHEDULERS
 
         if self.seeds < 1 or self.rollouts < 1 or self.episodes < 2:
             raise ValueError("seeds and rollouts must be >= 1 and episodes >= 2")
+        if self.execution not in SCHEDULERS:
+            raise ValueError(f"execution must be one of {sorted(SCHEDULERS)}")
+        if self.policy not in ("last", "best"):
+            raise ValueError(f"policy must be 'last' or 'best', got {self.policy!r}")
+        if not 0.0 <= self.dart_fraction <= 1.0:
+            raise ValueError(f"dart_fraction must be in [0, 1], got {self.dart_fraction}")
         bad = [i for i in self.inputs if i not in INPUTS]
         if bad:
             raise ValueError(f"unknown inputs {bad}; choose from {list(INPUTS)}")
         if not self.cameras:
             raise ValueError("ACT needs at least one camera")
+
+
+#: Column label of the diagnostic learner (env_state in place of images).
+DIAGNOSTIC = "diagnostic"
 
 
 def _done_training(run_dir: Path) -> bool:
@@ -74,6 +100,7 @@ def run_experiment(
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     results: dict[str, dict[str, list[float]]] = {}
+    counts: dict[str, dict[str, list[int]]] = {}  # task -> label -> [successes, rollouts]
     for task in config.tasks:
         data_dir = out / "data" / task
         start = time.perf_counter()
@@ -84,17 +111,23 @@ def run_experiment(
                 controller=config.controller,
                 k_f=config.k_f,
                 cameras=config.cameras,
+                dart_fraction=config.dart_fraction,
+                expert_variation=config.expert_variation,
             ),
             data_dir,
             progress=progress,
+            workers=config.record_workers,
         )
         timings[f"record/{task}"] = time.perf_counter() - start
         print(f"{task}: demonstrations {summary['successes']}/{summary['episodes']} successful")
         results[task] = {}
-        for inputs in config.inputs:
+        legs = [(inputs, inputs) for inputs in config.inputs]
+        if config.diagnostic:
+            legs.append((DIAGNOSTIC, "position"))
+        for label, inputs in legs:
             rates = []
             for seed in range(config.seeds):
-                tag = f"{task}/{inputs.replace('+', '_')}/seed{seed}"
+                tag = f"{task}/{label.replace('+', '_')}/seed{seed}"
                 run_dir = out / "runs" / tag
                 eval_path = out / "eval" / f"{tag.replace('/', '__')}.json"
                 if not _done_training(run_dir):
@@ -103,9 +136,16 @@ def run_experiment(
                     overrides = dict(chosen.train_overrides)
                     if config.steps is not None:
                         overrides["steps"] = config.steps
-                    model_cfg = chosen.model.replace(
-                        inputs=inputs, camera_names=tuple(sorted(config.cameras))
-                    )
+                    if label == DIAGNOSTIC:
+                        model_cfg = chosen.model.replace(
+                            inputs=inputs,
+                            camera_names=(),
+                            env_state_dim=env_state_width(data_dir),
+                        )
+                    else:
+                        model_cfg = chosen.model.replace(
+                            inputs=inputs, camera_names=tuple(sorted(config.cameras))
+                        )
                     train_cfg = TrainConfig(
                         data_dir=str(data_dir),
                         out_dir=str(run_dir),
@@ -127,6 +167,10 @@ def run_experiment(
                         k_f=config.k_f,
                         progress=progress,
                         max_duration_s=config.rollout_seconds,
+                        execution=config.execution,
+                        ensemble_decay=config.ensemble_decay,
+                        query_period=config.query_period,
+                        which=config.policy,
                     )
                     evaluation = result.to_dict()
                     eval_path.parent.mkdir(parents=True, exist_ok=True)
@@ -135,9 +179,13 @@ def run_experiment(
                     tmp.replace(eval_path)
                     timings[f"eval/{tag}"] = time.perf_counter() - start
                 rates.append(float(evaluation["success_rate"]))
+                counts.setdefault(task, {}).setdefault(label, [0, 0])
+                counts[task][label][0] += sum(bool(r["success"]) for r in evaluation["rollouts"])
+                counts[task][label][1] += len(evaluation["rollouts"])
                 print(f"{tag}: success {100 * evaluation['success_rate']:.0f}%")
-            results[task][inputs] = rates
-    table = write_table(results, config, out)
+            results[task][label] = rates
+    tests = fisher_tests(counts, config.inputs)
+    table = write_table(results, config, out, tests)
     # Keep the timings of stages finished by earlier (interrupted) calls: a resumed
     # experiment reports the cost of the whole experiment, not only of its last leg.
     previous_path = out / "experiment_results.json"
@@ -159,13 +207,60 @@ def run_experiment(
         #: The stages this call actually ran (the rest was reused from disk).
         "stages_run": sorted(timings),
         "table": table,
+        "rollout_counts": counts,
+        "fisher_exact": tests,
     }
     (out / "experiment_results.json").write_text(json.dumps(report, indent=2))
     return report
 
 
+def env_state_width(data_dir: Path) -> int:
+    """Width of the task objects' state recorded with the demonstrations."""
+    from learning.episode import list_episodes, load_episode
+
+    episode = load_episode(list_episodes(data_dir)[0], load_images=False)
+    if episode.env_state is None:
+        raise ValueError(
+            f"{data_dir}: the demonstrations have no env_state (recorded before it existed); "
+            "record them again for the diagnostic learner"
+        )
+    return int(episode.env_state.shape[1])
+
+
+def fisher_tests(
+    counts: dict[str, dict[str, list[int]]], inputs: tuple[str, ...]
+) -> dict[str, dict[str, float]]:
+    """Two-sided Fisher's exact test per task between the first two input sets, on the
+    rollouts pooled over seeds (success/failure counts; scipy.stats.fisher_exact)."""
+    from scipy.stats import fisher_exact
+
+    if len(inputs) < 2:
+        return {}
+    a, b = inputs[0], inputs[1]
+    tests = {}
+    for task, by_label in counts.items():
+        if a not in by_label or b not in by_label:
+            continue
+        (sa, na), (sb, nb) = by_label[a], by_label[b]
+        odds, p_value = fisher_exact([[sa, na - sa], [sb, nb - sb]])
+        tests[task] = {
+            "a": a,
+            "b": b,
+            "successes_a": sa,
+            "rollouts_a": na,
+            "successes_b": sb,
+            "rollouts_b": nb,
+            "odds_ratio": float(odds),
+            "p_value": float(p_value),
+        }
+    return tests
+
+
 def write_table(
-    results: dict[str, dict[str, list[float]]], config: ExperimentConfig, out: Path
+    results: dict[str, dict[str, list[float]]],
+    config: ExperimentConfig,
+    out: Path,
+    tests: dict[str, dict[str, float]] | None = None,
 ) -> str:
     """Table I layout (success rate %, mean ± std over seeds) as Markdown, CSV and a bar plot."""
     import matplotlib
@@ -173,8 +268,9 @@ def write_table(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    header = "| Task | " + " | ".join(config.inputs) + " |"
-    lines = [header, "|" + "---|" * (len(config.inputs) + 1)]
+    columns = list(config.inputs) + ([DIAGNOSTIC] if config.diagnostic else [])
+    header = "| Task | " + " | ".join(columns) + " |"
+    lines = [header, "|" + "---|" * (len(columns) + 1)]
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(
@@ -182,7 +278,10 @@ def write_table(
     )
     for task, by_inputs in results.items():
         cells = []
-        for inputs in config.inputs:
+        for inputs in columns:
+            if inputs not in by_inputs:
+                cells.append("—")
+                continue
             rates = 100 * np.asarray(by_inputs[inputs])
             cells.append(f"{rates.mean():.1f} ± {rates.std():.1f}")
             writer.writerow(
@@ -200,17 +299,25 @@ def write_table(
         f"\n\nSuccess rate (%) over {config.rollouts} rollouts, mean ± std over {config.seeds} seed(s); "
         f"ACT preset `{config.preset}`, {config.episodes} demonstrations per task.\n"
     )
+    for task, test in (tests or {}).items():
+        markdown += (
+            f"\n{task}: {test['a']} {test['successes_a']}/{test['rollouts_a']} vs "
+            f"{test['b']} {test['successes_b']}/{test['rollouts_b']}, Fisher's exact test "
+            f"(two-sided) p = {test['p_value']:.3g}"
+        )
+    if tests:
+        markdown += "\n"
     (out / "table1.md").write_text(markdown)
     (out / "table1.csv").write_text(buffer.getvalue())
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    width = 0.8 / len(config.inputs)
+    width = 0.8 / len(columns)
     tasks = list(results)
-    for k, inputs in enumerate(config.inputs):
-        means = [100 * np.mean(results[t][inputs]) for t in tasks]
-        stds = [100 * np.std(results[t][inputs]) for t in tasks]
+    for k, inputs in enumerate(columns):
+        means = [100 * np.mean(results[t].get(inputs, [np.nan])) for t in tasks]
+        stds = [100 * np.std(results[t].get(inputs, [np.nan])) for t in tasks]
         ax.bar(np.arange(len(tasks)) + k * width, means, width, yerr=stds, capsize=4, label=inputs)
-    ax.set_xticks(np.arange(len(tasks)) + width * (len(config.inputs) - 1) / 2, tasks)
+    ax.set_xticks(np.arange(len(tasks)) + width * (len(columns) - 1) / 2, tasks)
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 100)
     ax.legend()

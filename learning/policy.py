@@ -17,7 +17,7 @@ import torch
 
 from learning import checkpoint as ckpt
 from learning.act.config import ACTConfig
-from learning.act.ensembling import SCHEDULERS, ActionScheduler
+from learning.act.ensembling import ActionScheduler, make_scheduler
 from learning.act.model import ACTModel
 from learning.act.normalization import NormStats
 
@@ -29,8 +29,10 @@ class ACTPolicy:
         model: the network (put in eval mode here).
         stats: normalisation statistics of its training data.
         execution: ``temporal_ensembling`` (query every step, ACT's default at
-            deployment) or ``chunk`` (query every k steps, play the chunk open-loop).
+            deployment), ``receding_horizon`` (query every ``query_period`` steps) or
+            ``chunk`` (query every k steps, play the chunk open-loop).
         ensemble_decay: m in ``w_i = exp(-m * i)``, i = 0 the oldest prediction.
+        query_period: n of receding horizon (default k // 5).
     """
 
     def __init__(
@@ -40,16 +42,15 @@ class ACTPolicy:
         *,
         execution: str = "temporal_ensembling",
         ensemble_decay: float = 0.01,
+        query_period: int | None = None,
     ) -> None:
-        if execution not in SCHEDULERS:
-            raise ValueError(f"execution must be one of {sorted(SCHEDULERS)}, got {execution!r}")
+        self.scheduler: ActionScheduler = make_scheduler(
+            execution, model.config.chunk_size, decay=ensemble_decay, query_period=query_period
+        )
         self.model = model.eval()
         self.stats = stats
         self.execution = execution
         self.device = next(model.parameters()).device
-        self.scheduler: ActionScheduler = SCHEDULERS[execution](
-            model.config.chunk_size, ensemble_decay
-        )
 
     @classmethod
     def load(
@@ -60,6 +61,7 @@ class ACTPolicy:
         device: str = "cpu",
         execution: str = "temporal_ensembling",
         ensemble_decay: float = 0.01,
+        query_period: int | None = None,
     ) -> ACTPolicy:
         """Load ``policy_best.pt`` (or ``policy_last.pt``) of a training run."""
         payload = ckpt.load(ckpt.policy_path(Path(run_dir), which), device)
@@ -71,6 +73,7 @@ class ACTPolicy:
             NormStats.from_dict(payload["norm_stats"]),
             execution=execution,
             ensemble_decay=ensemble_decay,
+            query_period=query_period,
         )
 
     @property
@@ -84,6 +87,19 @@ class ACTPolicy:
     def reset(self) -> None:
         """Forget previous chunks: call at the start of every rollout."""
         self.scheduler.reset()
+
+    def _env_tensor(self, env_state: np.ndarray | None) -> torch.Tensor | None:
+        cfg = self.config
+        if not cfg.env_state_dim:
+            return None
+        if env_state is None:
+            raise ValueError("this policy reads the task's env_state: pass env_state")
+        env = np.asarray(env_state, dtype=np.float64)
+        if env.shape != (cfg.env_state_dim,):
+            raise ValueError(f"env_state must be ({cfg.env_state_dim},), got {env.shape}")
+        return torch.tensor(
+            self.stats.normalize("env_state", env), dtype=torch.float32, device=self.device
+        ).unsqueeze(0)
 
     def _inputs(
         self,
@@ -106,9 +122,13 @@ class ACTPolicy:
                     f"camera {cam!r}: expected uint8 (H, W, 3), got {image.dtype} {image.shape}"
                 )
             views.append(image)
-        image_tensor = (
-            torch.from_numpy(np.stack(views)).to(self.device).permute(0, 3, 1, 2).float() / 255.0
-        ).unsqueeze(0)  # (1, N, 3, H, W)
+        if views:
+            image_tensor = (
+                torch.from_numpy(np.stack(views)).to(self.device).permute(0, 3, 1, 2).float()
+                / 255.0
+            ).unsqueeze(0)  # (1, N, 3, H, W)
+        else:
+            image_tensor = torch.zeros((1, 0, 3, 1, 1), device=self.device)
         qpos_tensor = torch.tensor(
             self.stats.normalize("qpos", qpos), dtype=torch.float32, device=self.device
         ).unsqueeze(0)
@@ -135,10 +155,11 @@ class ACTPolicy:
         qpos: np.ndarray,
         images: Mapping[str, np.ndarray],
         effort: np.ndarray | None = None,
+        env_state: np.ndarray | None = None,
     ) -> np.ndarray:
         """One model query: the next k leader joint targets, (k, action_dim), raw units."""
         qpos_t, images_t, effort_t = self._inputs(qpos, images, effort)
-        out = self.model(qpos_t, images_t, effort_t)
+        out = self.model(qpos_t, images_t, effort_t, env_state=self._env_tensor(env_state))
         return self.stats.denormalize("action", out.actions[0].double().cpu().numpy())
 
     def act(
@@ -146,6 +167,7 @@ class ACTPolicy:
         qpos: np.ndarray,
         images: Mapping[str, np.ndarray],
         effort: np.ndarray | None = None,
+        env_state: np.ndarray | None = None,
     ) -> np.ndarray:
         """Leader joint targets for this control step, (action_dim,).
 
@@ -154,9 +176,10 @@ class ACTPolicy:
             images: camera name -> uint8 (H, W, 3), the cameras of the training data.
             effort: tau_ext (Nm), (effort_dim,) or zero-padded (state_dim,); needed for
                 ``position+force`` policies, ignored by ``position`` ones.
+            env_state: the task objects' state, for diagnostic policies trained on it.
         """
         if self.scheduler.needs_query():
-            self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort))
+            self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort, env_state))
         return self.scheduler.step()
 
 

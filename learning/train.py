@@ -20,9 +20,11 @@ import numpy as np
 import torch
 
 from learning import checkpoint as ckpt
+from learning.act.backbone import resolve_norm
 from learning.act.config import ACTConfig
 from learning.act.model import ACTModel, act_loss
 from learning.act.normalization import NormStats
+from learning.augment import random_shift
 from learning.dataset import ChunkDataset, compute_stats
 from learning.episode.reader import list_episodes
 from learning.plot import plot_loss_curve
@@ -79,6 +81,7 @@ def evaluate(
             batch["actions"],
             batch["is_pad"],
             sample_latent=False,
+            env_state=batch.get("env_state"),
         )
         losses = act_loss(out, batch["actions"], batch["is_pad"], model.config.kl_weight)
         for key in totals:
@@ -123,6 +126,10 @@ def train(
     run_dir = Path(train_cfg.out_dir)
     checkpoint_file = run_dir / ckpt.CHECKPOINT_NAME
     payload: dict[str, Any] | None = None
+    # Decide "auto" now, so the saved config says which layers the weights belong to.
+    model_cfg = model_cfg.replace(
+        backbone_norm=resolve_norm(model_cfg.backbone_norm, model_cfg.pretrained_backbone_path)
+    )
     if resume:
         payload = ckpt.load(checkpoint_file)
         _check_resume(payload, train_cfg, model_cfg)
@@ -249,7 +256,7 @@ def _run(
         train_episodes=len(train_data.paths),
         val_episodes=len(val_data.paths),
         train_samples=len(train_data),
-        backbone_weights=model.backbone.weights_path,
+        backbone_weights=model.backbone_weights_path,
     )
     from tqdm import tqdm
 
@@ -267,8 +274,14 @@ def _run(
             indices = torch.randint(len(train_data), (train_cfg.batch_size,), generator=sampler)
             batch = train_data.batch(indices, device)
             model.train()
+            images = random_shift(batch["images"], train_cfg.augment_shift_px)
             out = model(
-                batch["qpos"], batch["images"], batch["effort"], batch["actions"], batch["is_pad"]
+                batch["qpos"],
+                images,
+                batch["effort"],
+                batch["actions"],
+                batch["is_pad"],
+                env_state=batch.get("env_state"),
             )
             losses = act_loss(out, batch["actions"], batch["is_pad"], model_cfg.kl_weight)
             optimizer.zero_grad(set_to_none=True)

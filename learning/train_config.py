@@ -33,8 +33,10 @@ class TrainConfig:
     log_every_steps: int = 10
     device: str = "cpu"
     """``cpu``, ``cuda`` or ``auto``."""
-    max_preload_bytes: int = 2 * 1024**3
+    max_preload_bytes: int = 8 * 1024**3
     progress_bar: bool = True
+    augment_shift_px: int = 0
+    """Random-shift augmentation of training images (+- pixels, see learning/augment.py)."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -51,6 +53,10 @@ class TrainConfig:
         for name in ("lr", "lr_backbone"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not isinstance(self.augment_shift_px, int) or self.augment_shift_px < 0:
+            raise ValueError(
+                f"augment_shift_px must be an integer >= 0, got {self.augment_shift_px}"
+            )
         if self.weight_decay < 0:
             raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
         if not 0 < self.val_fraction < 1:

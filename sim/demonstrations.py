@@ -59,91 +59,172 @@ def make_loop(
     return TeleopLoop.for_rig(rig, config, clock=CLOCKS[clock](rate_hz))
 
 
+class _Station:
+    """One rig, loop and recorder that records episodes one seed at a time."""
+
+    def __init__(self, settings: DemonstrationSettings) -> None:
+        from learning.episode.metadata import software_version
+        from sim.rig import SimRigConfig, build_sim_rig
+
+        self.settings = settings
+        self.rig = rig = build_sim_rig(SimRigConfig(task=settings.task, seed=settings.seed_start))
+        self.loop = make_loop(
+            rig, settings.controller, settings.k_f, settings.rate_hz, settings.clock
+        )
+        self.dart = DartConfig(fraction=settings.dart_fraction, sigma_rad=settings.dart_sigma_rad)
+        self.operator: Any = None
+
+        def label_offset() -> Any:
+            current = self.operator
+            return current.label_offset() if isinstance(current, DartOperator) else None
+
+        def env_state() -> Any:
+            return rig.task.env_state(rig.follower.model, rig.follower.data)
+
+        self.recorder = EpisodeRecorder(
+            settings.rate_hz,
+            RecordingConfig(cameras=settings.cameras),
+            rig.render if settings.cameras else None,
+            env_state=env_state if settings.env_state else None,
+            label_offset=label_offset if settings.dart_fraction > 0 else None,
+        )
+        self.loop.listeners.append(self.recorder.on_sample)
+        self.meta = {
+            "task": settings.task,
+            "operator": "scripted",
+            "controller": settings.controller,
+            "k_f": settings.k_f,
+            "rate_hz": settings.rate_hz,
+            "software_version": software_version(),
+            "calibration": rig.calibration.to_toml(),
+            "expert_variation": settings.expert_variation,
+        }
+
+    def record(self, seed: int, out_dir: Path) -> EpisodeResult:
+        from sim.experts import make_expert
+
+        settings = self.settings
+        expert = make_expert(settings.task, seed, vary=settings.expert_variation)
+        self.operator = expert
+        meta = dict(self.meta)
+        if settings.dart_fraction > 0:
+            self.operator = DartOperator(expert, settings.task, self.dart, settings.rate_hz)
+            meta["dart"] = {
+                "fraction": self.dart.fraction,
+                "sigma_rad": self.dart.sigma_rad,
+                "correlation_s": self.dart.correlation_s,
+                "phases": list(self.operator.phases),
+                "noisy": self.operator.noisy(seed),  # the draw reset() will make
+            }
+        # Named after the seed, unless an older dataset already uses that name.
+        taken = (out_dir / f"episode_{seed}.h5").exists() or (
+            out_dir / f"episode_{seed}.h5.partial"
+        ).exists()
+        try:
+            return run_episode(
+                self.rig,
+                self.loop,
+                self.operator,
+                seed,
+                self.recorder,
+                out_dir,
+                meta,
+                episode_index=None if taken else seed,
+            )
+        finally:
+            if self.recorder.recording:
+                self.recorder.discard()
+
+    def close(self) -> None:
+        self.rig.close()
+
+
+_WORKER_STATION: _Station | None = None
+
+
+def _worker_record(settings: DemonstrationSettings, seed: int, out_dir: str) -> EpisodeResult:
+    """Pool task: each worker process builds its station once and keeps it."""
+    global _WORKER_STATION
+    if _WORKER_STATION is None:
+        _WORKER_STATION = _Station(settings)
+    return _WORKER_STATION.record(seed, Path(out_dir))
+
+
 def record_demonstrations(
-    settings: DemonstrationSettings, out_dir: str | Path, progress: bool = True
+    settings: DemonstrationSettings,
+    out_dir: str | Path,
+    progress: bool = True,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """Record ``settings.episodes`` scripted episodes into ``out_dir``; returns the summary.
 
     Episodes already present (a previous, interrupted call) are kept and counted: the
-    call records only the missing seeds, so it can be re-run to finish a dataset.
+    call records only the missing seeds, so it can be re-run to finish a dataset. Each
+    episode is ``episode_<seed>.h5``. ``workers`` > 1 records seeds in that many
+    processes at once (one simulated rig each; the episodes are the same as with one:
+    a scene depends on its seed only), so a 2-core machine records twice as fast.
     """
     from tqdm import tqdm
 
     from learning.episode import list_episodes, load_episode
-    from learning.episode.metadata import software_version
-    from sim.experts import EXPERTS, make_expert
-    from sim.rig import SimRigConfig, build_sim_rig
+    from sim.experts import EXPERTS
 
     if settings.task not in EXPERTS:
         raise ValueError(
             f"no scripted expert for {settings.task!r}; experts exist for {sorted(EXPERTS)}"
         )
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     out_dir = Path(out_dir)
     done: dict[int, bool] = {}
     if out_dir.is_dir():
         for path in list_episodes(out_dir):
             meta = load_episode(path, load_images=False).metadata
             done[int(meta["seed"])] = bool(meta.get("success"))
-    rig = build_sim_rig(SimRigConfig(task=settings.task, seed=settings.seed_start))
-    loop = make_loop(rig, settings.controller, settings.k_f, settings.rate_hz, settings.clock)
-    dart = DartConfig(fraction=settings.dart_fraction, sigma_rad=settings.dart_sigma_rad)
-    operator: list[Any] = [None]  # the current episode's operator, for the label hook
-
-    def label_offset() -> Any:
-        current = operator[0]
-        return current.label_offset() if isinstance(current, DartOperator) else None
-
-    def env_state() -> Any:
-        return rig.task.env_state(rig.follower.model, rig.follower.data)
-
-    recorder = EpisodeRecorder(
-        settings.rate_hz,
-        RecordingConfig(cameras=settings.cameras),
-        rig.render if settings.cameras else None,
-        env_state=env_state if settings.env_state else None,
-        label_offset=label_offset if settings.dart_fraction > 0 else None,
-    )
-    loop.listeners.append(recorder.on_sample)
-    meta = {
-        "task": settings.task,
-        "operator": "scripted",
-        "controller": settings.controller,
-        "k_f": settings.k_f,
-        "rate_hz": settings.rate_hz,
-        "software_version": software_version(),
-        "calibration": rig.calibration.to_toml(),
-    }
     results: list[EpisodeResult] = []
     seeds = [settings.seed_start + i for i in range(settings.episodes)]
-    bar = tqdm(seeds, desc=f"record {settings.task}", unit="ep", disable=not progress)
+    todo = [seed for seed in seeds if seed not in done]
+    bar = tqdm(
+        total=len(seeds),
+        initial=len(seeds) - len(todo),
+        desc=f"record {settings.task}",
+        unit="ep",
+        disable=not progress,
+    )
+
+    def finished(result: EpisodeResult) -> None:
+        results.append(result)
+        done[result.seed] = result.success
+        bar.update(1)
+        bar.set_postfix(success=f"{sum(done.values())}/{len(done)}")
+
     try:
-        for seed in bar:
-            if seed in done:
-                continue
-            expert = make_expert(settings.task, seed, vary=settings.expert_variation)
-            operator[0] = (
-                DartOperator(expert, settings.task, dart, settings.rate_hz)
-                if settings.dart_fraction > 0
-                else expert
-            )
-            episode_meta = {**meta, "expert_variation": settings.expert_variation}
-            if isinstance(operator[0], DartOperator):
-                # reset() below decides; the same seed always draws the same answer.
-                episode_meta["dart"] = {
-                    "fraction": dart.fraction,
-                    "sigma_rad": dart.sigma_rad,
-                    "correlation_s": dart.correlation_s,
-                    "phases": list(operator[0].phases),
-                    "noisy": operator[0].noisy(seed),
-                }
-            result = run_episode(rig, loop, operator[0], seed, recorder, out_dir, episode_meta)
-            results.append(result)
-            done[seed] = result.success
-            bar.set_postfix(success=f"{sum(done.values())}/{len(done)}")
+        if workers == 1 or len(todo) <= 1:
+            station = _Station(settings)
+            try:
+                for seed in todo:
+                    finished(station.record(seed, out_dir))
+            finally:
+                station.close()
+        else:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            context = multiprocessing.get_context("spawn")  # MuJoCo/GL state is per process
+            with ProcessPoolExecutor(min(workers, len(todo)), mp_context=context) as pool:
+                futures = [
+                    pool.submit(_worker_record, settings, seed, str(out_dir)) for seed in todo
+                ]
+                try:
+                    for future in as_completed(futures):
+                        finished(future.result())
+                except BaseException:
+                    for future in futures:
+                        future.cancel()
+                    raise
     finally:
-        if recorder.recording:
-            recorder.discard()
-        rig.close()
+        bar.close()
+    results.sort(key=lambda r: r.seed)
     outcomes = [done[s] for s in seeds]
     summary = {
         "settings": asdict(settings),

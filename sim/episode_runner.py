@@ -74,13 +74,15 @@ def run_episode(
     engage_ticks: int = 25,
     linger_s: float = 0.5,
     on_tick: Callable[[LoopSample, Any], None] | None = None,
+    episode_index: int | str | None = None,
 ) -> EpisodeResult:
     """Reset the task to ``seed``, engage, let the operator act until done or time-out.
 
     The episode is recorded from the moment the loop is engaged. After the operator says
     it is done, the loop runs ``linger_s`` more so the success check sees a settled scene
     (0 stops at once). ``on_tick(sample, action)`` sees every engaged tick, for tests and
-    diagnostics. The success check is told whether the operator's last trigger command
+    diagnostics. ``episode_index`` names the recorded file (default: the next free
+    index). The success check is told whether the operator's last trigger command
     was open, so a nut still held on the peg does not count as placed.
     """
     wall0 = time.perf_counter()
@@ -94,7 +96,7 @@ def run_episode(
     sample = settle(loop, engage_ticks)
     loop.engage()
     if recorder is not None:
-        recorder.start(out_dir, {**(metadata or {}), "seed": seed})
+        recorder.start(out_dir, {**(metadata or {}), "seed": seed}, episode_index)
     rate = loop.config.rate_hz
     max_ticks = int(operator.max_duration_s * rate)
     phases: Counter[str] = Counter()

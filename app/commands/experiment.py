@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from app.cli import CommandError
@@ -41,6 +42,9 @@ def run_eval(args: argparse.Namespace) -> int:
             video_path=args.video,
             progress=not args.no_progress_bar,
             max_duration_s=args.max_seconds,
+            ensemble_decay=args.ensemble_decay,
+            query_period=args.query_period,
+            which=args.policy,
         )
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise CommandError(str(exc)) from None
@@ -76,7 +80,13 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     if not sys.stdin.isatty():
         raise CommandError("evaluation on a robot is interactive; run it in a terminal")
     try:
-        policy = ACTPolicy.load(args.run, execution=args.execution)
+        policy = ACTPolicy.load(
+            args.run,
+            which=args.policy,
+            execution=args.execution,
+            ensemble_decay=args.ensemble_decay,
+            query_period=args.query_period,
+        )
         sizes = {name: camera_sizes(args.run)[name] for name in policy.camera_names}
     except (FileNotFoundError, KeyError, ValueError) as exc:
         raise CommandError(str(exc)) from None
@@ -150,6 +160,8 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
     from app.commands.options import parse_cameras
     from learning.experiment import ExperimentConfig, run_experiment
 
+    if args.paper_protocol:
+        args.seeds, args.rollouts = 3, 15
     try:
         config = ExperimentConfig(
             tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
@@ -161,6 +173,14 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             steps=args.steps,
             cameras=parse_cameras(args.cameras),
             rollout_seconds=args.max_seconds,
+            dart_fraction=args.dart,
+            expert_variation=args.expert_variation,
+            diagnostic=args.diagnostic,
+            execution=args.execution,
+            ensemble_decay=args.ensemble_decay,
+            query_period=args.query_period,
+            policy=args.policy,
+            record_workers=args.workers,
         )
         report = run_experiment(config, args.out, progress=not args.no_progress_bar)
     except (ValueError, FileNotFoundError) as exc:
@@ -184,9 +204,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rollouts", type=int, default=15)
     p.add_argument("--controller", default="fp")
     p.add_argument("--k-f", type=float, default=0.015)
-    p.add_argument(
-        "--execution", choices=["temporal_ensembling", "chunk"], default="temporal_ensembling"
-    )
+    _execution_options(p)
     p.add_argument("--video", help="save the first rollout as an animated GIF")
     p.add_argument("--max-seconds", type=float, default=25.0, help="time limit of a rollout (s)")
     p.add_argument("--out", help="write per-rollout results as JSON")
@@ -212,6 +230,48 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, help="training steps (default: the preset's)")
     p.add_argument("--cameras", default="wrist:48x64,scene:48x64")
     p.add_argument("--max-seconds", type=float, default=25.0, help="time limit of a rollout (s)")
+    p.add_argument(
+        "--dart", type=float, default=0.0, metavar="FRACTION", help="demos with DART noise"
+    )
+    p.add_argument("--expert-variation", action="store_true", help="operator-like experts")
+    p.add_argument(
+        "--diagnostic",
+        action="store_true",
+        help="also train/roll out the learner that reads object poses instead of images",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="processes recording demonstrations at once (default: CPU count)",
+    )
+    p.add_argument(
+        "--paper-protocol",
+        action="store_true",
+        help="3 training seeds x 15 rollouts per cell (overrides --seeds/--rollouts)",
+    )
+    _execution_options(p)
     p.add_argument("--out", required=True)
     p.add_argument("--no-progress-bar", action="store_true")
-    p.set_defaults(func=run_experiment_cmd)
+    p.set_defaults(func=run_experiment_cmd, policy="last")
+
+
+def _execution_options(p: argparse.ArgumentParser) -> None:
+    from learning.act.ensembling import SCHEDULERS
+
+    p.add_argument(
+        "--execution",
+        choices=sorted(SCHEDULERS),
+        default="temporal_ensembling",
+        help="; ".join(f"{k}: {v}" for k, v in SCHEDULERS.items()),
+    )
+    p.add_argument(
+        "--ensemble-decay", type=float, default=0.01, help="temporal ensembling's m (ACT: 0.01)"
+    )
+    p.add_argument("--query-period", type=int, help="receding horizon's n (default k // 5)")
+    p.add_argument(
+        "--policy",
+        choices=["best", "last"],
+        default="best",
+        help="which policy of the run (best: lowest validation loss)",
+    )

@@ -44,6 +44,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="how tau_ext enters the model (default: its own token)",
     )
     parser.add_argument("--cameras", help="comma-separated cameras (default: all in the data)")
+    parser.add_argument(
+        "--env-state",
+        action="store_true",
+        help="diagnostic learner: read the recorded object poses instead of any camera",
+    )
+    parser.add_argument(
+        "--augment-shift", type=int, help="random-shift augmentation, +- px (default: preset's)"
+    )
     parser.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
     parser.add_argument(
         "--backbone-weights",
@@ -89,15 +97,31 @@ def run_train(args: argparse.Namespace) -> int:
         raise CommandError(f"data directory {args.data} does not exist")
     chosen = preset(args.preset)
     overrides: dict[str, Any] = dict(chosen.train_overrides)
-    for name, value in (("steps", args.steps), ("batch_size", args.batch_size), ("lr", args.lr)):
+    for name, value in (
+        ("steps", args.steps),
+        ("batch_size", args.batch_size),
+        ("lr", args.lr),
+        ("augment_shift_px", args.augment_shift),
+    ):
         if value is not None:
             overrides[name] = value
+    if args.lr is not None:
+        overrides["lr_backbone"] = args.lr
     try:
+        if args.env_state:
+            from learning.experiment import env_state_width
+
+            observation: dict[str, Any] = {
+                "camera_names": (),
+                "env_state_dim": env_state_width(Path(args.data)),
+            }
+        else:
+            observation = {"camera_names": _cameras(args)}
         model_cfg = chosen.model.replace(
             inputs=args.inputs,
             force_mode=args.force_mode,
-            camera_names=_cameras(args),
             pretrained_backbone_path=args.backbone_weights,
+            **observation,
         )
         train_cfg = TrainConfig(
             data_dir=args.data,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import threading
 from pathlib import Path
@@ -66,8 +67,12 @@ def _record_scripted(args: argparse.Namespace, cameras: dict) -> int:
             clock=args.clock,
             cameras=cameras,
             seed_start=args.seed_start,
+            expert_variation=args.expert_variation,
+            dart_fraction=args.dart,
         )
-        summary = record_demonstrations(settings, args.out, progress=not args.no_progress_bar)
+        summary = record_demonstrations(
+            settings, args.out, progress=not args.no_progress_bar, workers=args.workers
+        )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     for seed, ok in zip(summary["seeds"], summary["outcomes"], strict=True):
@@ -243,6 +248,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--cameras", help="e.g. wrist:96x128,scene:96x128 (default: none)")
     p.add_argument("--seed-start", type=int, default=0)
+    p.add_argument(
+        "--dart",
+        type=float,
+        default=0.0,
+        metavar="FRACTION",
+        help="scripted: share of episodes with DART noise in free-space phases, labels clean",
+    )
+    p.add_argument(
+        "--expert-variation",
+        action="store_true",
+        help="scripted: operator-like random speed, pauses and missed first grasps",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="scripted: episodes recorded at once, one process each (default: CPU count)",
+    )
     p.add_argument("--out", required=True, help="dataset directory")
     p.add_argument("--leader-port", help="real GELLO (human operator)")
     p.add_argument("--calibration", help="GELLO calibration file (real GELLO)")

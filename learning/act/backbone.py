@@ -38,14 +38,46 @@ def find_imagenet_weights(explicit_path: str | os.PathLike[str] | None = None) -
     return found[0] if found else None
 
 
-class ResNet18Backbone(nn.Module):
-    """ResNet18 trunk up to ``stages`` residual stages; returns (B, C, h, w) features."""
+def group_norm(channels: int) -> nn.GroupNorm:
+    """GroupNorm with groups of 16 channels (4 groups in ResNet18's first stage): per
+    image, so a batch of 8 normalises exactly as a single deployment frame does."""
+    return nn.GroupNorm(max(1, channels // 16), channels)
 
-    def __init__(self, stages: int = 4, weights_path: str | os.PathLike[str] | None = None):
+
+def resolve_norm(norm: str, weights_path: str | os.PathLike[str] | None = None) -> str:
+    """``auto`` -> ``frozen_bn`` where ImageNet weights exist here, else ``group``."""
+    if norm != "auto":
+        return norm
+    return "frozen_bn" if find_imagenet_weights(weights_path) is not None else "group"
+
+
+class ResNet18Backbone(nn.Module):
+    """ResNet18 trunk up to ``stages`` residual stages; returns (B, C, h, w) features.
+
+    ``norm`` is ``frozen_bn`` (for ImageNet weights), ``group`` (from scratch) or
+    ``auto`` (see :func:`resolve_norm`). GroupNorm cannot take ImageNet's batch-norm
+    weights, so ``group`` always starts from random weights.
+    """
+
+    def __init__(
+        self,
+        stages: int = 4,
+        weights_path: str | os.PathLike[str] | None = None,
+        norm: str = "frozen_bn",
+    ):
         super().__init__()
-        net = resnet18(weights=None, norm_layer=FrozenBatchNorm2d)
-        found = find_imagenet_weights(weights_path)
-        if found is None:
+        norm = resolve_norm(norm, weights_path)
+        self.norm = norm
+        if norm == "group":
+            net = resnet18(weights=None, norm_layer=group_norm)
+        elif norm == "frozen_bn":
+            net = resnet18(weights=None, norm_layer=FrozenBatchNorm2d)
+        else:
+            raise ValueError(f"unknown backbone norm {norm!r}")
+        found = find_imagenet_weights(weights_path) if norm == "frozen_bn" else None
+        if norm == "group":
+            log.info("backbone: GroupNorm, random initial weights (from-scratch recipe)")
+        elif found is None:
             log.warning(
                 "no ImageNet ResNet18 weights in %s (or config); backbone starts from random "
                 "weights (place resnet18-*.pth there to use them; nothing is downloaded)",

@@ -10,6 +10,8 @@ from typing import Any
 INPUTS: tuple[str, ...] = ("position", "position+force")
 #: How tau_ext enters the model (see docs/learning.md for why ``token`` is the default).
 FORCE_MODES: tuple[str, ...] = ("token", "concat")
+#: Normalisation layers of the ResNet18 backbone (see ACTConfig.backbone_norm).
+BACKBONE_NORMS: tuple[str, ...] = ("auto", "frozen_bn", "group")
 #: Whose joints the model reads as its state: the follower's (ACT's convention, and the
 #: only state that exists when a policy drives a real robot with no operator at the
 #: leader) or the leader's (what the first version of this project trained on).
@@ -61,6 +63,17 @@ class ACTConfig:
     """Resize camera images to (H, W) inside the model; None keeps the recorded size."""
     pretrained_backbone_path: str | None = None
     """ImageNet ResNet18 state dict to load; None looks in torchvision's cache only."""
+    backbone_norm: str = "auto"
+    """One of :data:`BACKBONE_NORMS`. ``frozen_bn`` is DETR/ACT's choice, right for
+    ImageNet weights (their statistics are kept). From random weights frozen batch norms
+    are identities and the backbone has no trainable normalisation at all; ``group``
+    (GroupNorm, batch-independent, so training and deployment compute the same features)
+    is the from-scratch choice. ``auto`` resolves when the model is built for training:
+    ``frozen_bn`` if ImageNet weights are found, else ``group``; a saved policy records
+    the resolved value."""
+    env_state_dim: int = 0
+    """Width of the task objects' state read as one more encoder token (the diagnostic
+    learner: ``SimTask.env_state`` in place of, or beside, images); 0 = not used."""
 
     def __post_init__(self) -> None:
         if self.inputs not in INPUTS:
@@ -71,8 +84,14 @@ class ACTConfig:
             )
         if self.force_mode not in FORCE_MODES:
             raise ValueError(f"force_mode must be one of {FORCE_MODES}, got {self.force_mode!r}")
-        if not self.camera_names:
-            raise ValueError("ACT needs at least one camera")
+        if not self.camera_names and self.env_state_dim == 0:
+            raise ValueError("ACT needs at least one camera (or env_state_dim > 0)")
+        if self.backbone_norm not in BACKBONE_NORMS:
+            raise ValueError(
+                f"backbone_norm must be one of {BACKBONE_NORMS}, got {self.backbone_norm!r}"
+            )
+        if not isinstance(self.env_state_dim, int) or self.env_state_dim < 0:
+            raise ValueError(f"env_state_dim must be an integer >= 0, got {self.env_state_dim}")
         if len(set(self.camera_names)) != len(self.camera_names):
             raise ValueError(f"duplicate camera names: {self.camera_names}")
         positive = (
@@ -124,6 +143,8 @@ class ACTConfig:
         data = dict(data)
         # Policies saved before the option existed were trained on the leader's joints.
         data.setdefault("state_source", "leader")
+        # ... and before GroupNorm existed, with frozen batch norm.
+        data.setdefault("backbone_norm", "frozen_bn")
         data["camera_names"] = tuple(data["camera_names"])
         if data.get("image_resize_hw") is not None:
             data["image_resize_hw"] = tuple(data["image_resize_hw"])
@@ -169,6 +190,21 @@ PRESETS: dict[str, Preset] = {
         description="CPU-sized: 24x32 images, ResNet18 up to layer2, hidden 64, chunk 50",
     ),
 }
+#: The from-scratch CPU recipe (docs/learning.md, "The recipe"): the small network with
+#: a GroupNorm backbone (no ImageNet weights here), one learning rate for all of it
+#: (a backbone learning 10x slower only makes sense for pretrained weights), random-shift
+#: augmentation, and enough steps to see every scene many times.
+PRESETS["cpu"] = Preset(
+    model=PRESETS["small"].model.replace(backbone_norm="auto"),
+    train_overrides={
+        "lr": 1e-3,
+        "lr_backbone": 1e-3,
+        "batch_size": 8,
+        "steps": 20000,
+        "augment_shift_px": 4,
+    },
+    description="small network, GroupNorm backbone, one lr, +-4 px shifts, 20k steps",
+)
 
 
 def preset(name: str) -> Preset:

@@ -4,8 +4,11 @@ Temporal ensembling (ACT): query the model every step; the action for step t is 
 weighted mean of every chunk that covers t, with weights ``w_i = exp(-m * i)`` where
 i = 0 is the **oldest** prediction (ACT's code stacks chunks by query time and applies
 ``exp(-k * arange(n))`` in that order, so older predictions weigh more, m = 0.01). The
-weights are normalised to sum to 1. Plain chunk execution queries every k steps and
-plays the chunk out open-loop.
+weights are normalised to sum to 1; m = 0 is a plain mean, and the larger m the more
+the oldest predictions dominate (m < 0 is not allowed: ACT's convention). Receding
+horizon queries every n steps and plays the first n actions of each chunk (closed loop
+every n ticks, smooth within); plain chunk execution queries every k steps and plays the
+chunk out open-loop.
 """
 
 from __future__ import annotations
@@ -110,8 +113,28 @@ class ChunkExecutor:
         return action.copy()
 
 
-#: Registry of execution modes for :class:`learning.policy.ACTPolicy`.
-SCHEDULERS = {
-    "temporal_ensembling": lambda chunk_size, decay: TemporalEnsembler(chunk_size, decay),
-    "chunk": lambda chunk_size, decay: ChunkExecutor(chunk_size),
+def make_scheduler(
+    execution: str, chunk_size: int, *, decay: float = 0.01, query_period: int | None = None
+) -> ActionScheduler:
+    """The scheduler for an execution mode (see :data:`SCHEDULERS`).
+
+    ``decay`` is temporal ensembling's m; ``query_period`` is receding horizon's n (query
+    every n steps, play the first n actions of each chunk; default k // 5 = 10 for
+    k = 50); plain ``chunk`` plays whole chunks.
+    """
+    if execution not in SCHEDULERS:
+        raise ValueError(f"execution must be one of {sorted(SCHEDULERS)}, got {execution!r}")
+    if execution == "temporal_ensembling":
+        return TemporalEnsembler(chunk_size, decay)
+    if execution == "receding_horizon":
+        period = max(1, chunk_size // 5) if query_period is None else query_period
+        return ChunkExecutor(chunk_size, period)
+    return ChunkExecutor(chunk_size)
+
+
+#: Execution modes for :class:`learning.policy.ACTPolicy`: what each does.
+SCHEDULERS: dict[str, str] = {
+    "temporal_ensembling": "query every step, weighted mean of all chunks covering it",
+    "receding_horizon": "query every n steps, play the first n actions of each chunk",
+    "chunk": "query every k steps, play the whole chunk open-loop",
 }

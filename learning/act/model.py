@@ -33,8 +33,13 @@ class ACTModel(nn.Module):
         super().__init__()
         self.config = config
         dim = config.hidden_dim
-        self.backbone = ResNet18Backbone(config.backbone_stages, config.pretrained_backbone_path)
-        self.input_proj = nn.Conv2d(self.backbone.num_channels, dim, kernel_size=1)
+        self.backbone: ResNet18Backbone | None = None
+        self.input_proj: nn.Conv2d | None = None
+        if config.camera_names:
+            self.backbone = ResNet18Backbone(
+                config.backbone_stages, config.pretrained_backbone_path, config.backbone_norm
+            )
+            self.input_proj = nn.Conv2d(self.backbone.num_channels, dim, kernel_size=1)
 
         # CVAE encoder: [CLS, qpos, a_1..a_k] with a fixed sine table as positions.
         self.cls_embed = nn.Embedding(1, dim)
@@ -58,7 +63,8 @@ class ACTModel(nn.Module):
             if config.uses_force and config.force_mode == "token"
             else None
         )
-        self.num_extra_tokens = 2 + (self.force_proj is not None)
+        self.env_proj = nn.Linear(config.env_state_dim, dim) if config.env_state_dim else None
+        self.num_extra_tokens = 2 + (self.force_proj is not None) + (self.env_proj is not None)
         self.extra_pos = nn.Embedding(self.num_extra_tokens, dim)
         self.encoder = Encoder(
             config.encoder_layers, dim, config.num_heads, config.dim_feedforward, config.dropout
@@ -69,11 +75,17 @@ class ACTModel(nn.Module):
         self.query_embed = nn.Embedding(config.chunk_size, dim)
         self.action_head = nn.Linear(dim, config.action_dim)
 
+    @property
+    def backbone_weights_path(self) -> str | None:
+        return None if self.backbone is None else self.backbone.weights_path
+
     def backbone_parameters(self) -> list[nn.Parameter]:
+        if self.backbone is None:
+            return []
         return [p for p in self.backbone.parameters() if p.requires_grad]
 
     def other_parameters(self) -> list[nn.Parameter]:
-        backbone = {id(p) for p in self.backbone.parameters()}
+        backbone = {id(p) for p in self.backbone_parameters()}
         return [p for p in self.parameters() if id(p) not in backbone and p.requires_grad]
 
     def _encode_style(
@@ -97,6 +109,7 @@ class ACTModel(nn.Module):
             flat = F.interpolate(
                 flat, size=self.config.image_resize_hw, mode="bilinear", align_corners=False
             )
+        assert self.backbone is not None and self.input_proj is not None
         features = self.input_proj(self.backbone(flat))  # (B*N, D, h, w)
         dim, height, width = features.shape[1:]
         # As ACT: views side by side along the width, each with the same 2-D positions.
@@ -115,6 +128,7 @@ class ACTModel(nn.Module):
         is_pad: torch.Tensor | None = None,
         *,
         sample_latent: bool = True,
+        env_state: torch.Tensor | None = None,
     ) -> ACTOutput:
         """Predict a chunk of k normalised actions.
 
@@ -126,6 +140,8 @@ class ACTModel(nn.Module):
             actions: (B, k, action_dim) normalised targets: runs the CVAE encoder.
             is_pad: (B, k) True where the chunk runs past the episode end.
             sample_latent: draw z from the posterior (training) or use its mean.
+            env_state: (B, env_state_dim) normalised object state; required when the
+                model was configured with ``env_state_dim`` > 0.
         """
         cfg = self.config
         batch = qpos.shape[0]
@@ -146,10 +162,18 @@ class ACTModel(nn.Module):
         extra = [self.latent_proj(z), self.state_proj(state_in)]
         if self.force_proj is not None:
             extra.append(self.force_proj(effort))
-        extra_tokens = torch.stack(extra, dim=1)  # (B, 2 or 3, D)
-        image_tokens, image_pos = self._image_tokens(images)
-        tokens = torch.cat([extra_tokens, image_tokens], dim=1)  # (B, S, D)
-        pos = torch.cat([self.extra_pos.weight.unsqueeze(0).expand(batch, -1, -1), image_pos], 1)
+        if self.env_proj is not None:
+            if env_state is None:
+                raise ValueError("this model reads the task's env_state: pass env_state")
+            extra.append(self.env_proj(env_state))
+        extra_tokens = torch.stack(extra, dim=1)  # (B, 2..4, D)
+        extra_pos = self.extra_pos.weight.unsqueeze(0).expand(batch, -1, -1)
+        if self.backbone is not None:
+            image_tokens, image_pos = self._image_tokens(images)
+            tokens = torch.cat([extra_tokens, image_tokens], dim=1)  # (B, S, D)
+            pos = torch.cat([extra_pos, image_pos], 1)
+        else:
+            tokens, pos = extra_tokens, extra_pos
         memory = self.encoder(tokens, pos)
         query_pos = self.query_embed.weight.unsqueeze(0).expand(batch, -1, -1)  # (B, k, D)
         hidden = self.decoder(torch.zeros_like(query_pos), memory, pos, query_pos)

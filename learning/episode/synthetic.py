@@ -89,6 +89,7 @@ def write_synthetic_episode(
                     timestamp_s=t_s,
                     images=images,
                     tau_ext_true_nm=tau * 0.9,
+                    env_state=np.array([np.cos(phase), np.sin(phase), amplitude[0]]),
                 )
             )
         return writer.finish(success=success)

@@ -129,6 +129,7 @@ class EpisodeWriter:
         self._last_timestamp_s = -math.inf
         self._has_true_tau: bool | None = None
         self._digests = RunningDigests()  # SHA-256 per dataset, fed as rows are appended
+        self._env_state_width: int | None = None  # None: not decided yet, 0: none
         self._state = "open"
         self._create_datasets(image_compression)
 
@@ -282,6 +283,8 @@ class EpisodeWriter:
         paths += [f"{layout.IMAGES_GROUP}/{cam}" for cam in self._cameras]
         if self._has_true_tau:
             paths.append(layout.TAU_EXT_TRUE)
+        if self._env_state_width:
+            paths.append(layout.ENV_STATE)
         return [file[p] for p in paths]
 
     def _resize(self, rows: int) -> None:
@@ -324,6 +327,25 @@ class EpisodeWriter:
             rows[layout.TAU_EXT_TRUE] = self._vector(
                 "tau_ext_true_nm", step.tau_ext_true_nm, self.effort_dof, True
             )
+        env_state = None if step.env_state is None else np.asarray(step.env_state).ravel()
+        width = 0 if env_state is None else int(env_state.size)
+        if self._env_state_width is None:
+            self._env_state_width = width
+            if width:
+                self._h5().create_dataset(
+                    layout.ENV_STATE,
+                    shape=(self._capacity, width),
+                    maxshape=(None, width),
+                    chunks=(self._growth, width),
+                    dtype=_STATE_DTYPE,
+                )
+        elif width != self._env_state_width:
+            raise ValueError(
+                f"env_state must have the same width in every step ({self._env_state_width}),"
+                f" got {width}"
+            )
+        if width:
+            rows[layout.ENV_STATE] = self._vector("env_state", env_state, width, False)
         timestamp = float(step.timestamp_s)
         if not math.isfinite(timestamp) or timestamp < self._last_timestamp_s:
             raise ValueError(

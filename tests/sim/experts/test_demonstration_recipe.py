@@ -152,3 +152,20 @@ def test_dart_labels_are_the_clean_expert_targets(rigs, tmp_path) -> None:
     # Executed (leader) and label differ by the noise while it is on.
     gap = np.abs(episode.qpos[:, :7] - episode.action[:, :7]).max(axis=1)
     assert gap[np.abs(offsets).max(axis=1) > 0.03].mean() > 0.02
+
+
+@pytest.mark.timeout(280)
+def test_recording_uses_several_processes_and_names_episodes_by_seed(tmp_path) -> None:
+    from sim.demonstrations import DemonstrationSettings, record_demonstrations
+
+    settings = DemonstrationSettings(task="door_opening", episodes=2, seed_start=7)
+    summary = record_demonstrations(settings, tmp_path, progress=False, workers=2)
+    assert summary["successes"] == 2, summary
+    names = sorted(p.name for p in list_episodes(tmp_path))
+    assert names == ["episode_7.h5", "episode_8.h5"]
+    episode = load_episode(tmp_path / "episode_8.h5", load_images=False)
+    assert episode.metadata["seed"] == 8 and not episode.metadata["expert_variation"]
+    assert episode.env_state is not None and episode.env_state.shape[1] == 7
+    # Re-running finds both and records nothing.
+    again = record_demonstrations(settings, tmp_path, progress=False, workers=2)
+    assert again["new_episodes"] == [] and again["successes"] == 2

@@ -1,0 +1,110 @@
+"""Take the screenshots in docs/web.md from a real `gelloforce serve` (simulated rig, Viser).
+
+    MUJOCO_GL=egl .venv/bin/python docs/screenshots.py        # writes docs/img/*.png
+
+Runs a two-participant study through the API (the guided session as the console drives
+it), records two demonstrations, then photographs the operator view, one session page
+(practice running) and the results page in headless Chromium. Uses the test suite's
+helpers for starting the server and logging in, so it exercises the same paths.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import httpx  # noqa: E402
+
+from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve  # noqa: E402
+from tests.app.conftest import TLX_KEYS, login, run_session, study_body  # noqa: E402
+
+PASSWORD = "screenshots"
+OUT = ROOT / "docs" / "img"
+
+
+def _wait_ready(client: httpx.Client) -> None:
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        health = client.get("/api/control/health").json()
+        if health["state"] == "ready" and health["status"]:
+            return
+        time.sleep(0.5)
+    raise SystemExit("rig never became ready")
+
+
+def _prepare(base: str) -> tuple[int, int]:
+    """A finished two-participant study and a third participant mid-practice: (study, participant)."""
+    with httpx.Client(base_url=base, timeout=30) as client:
+        client.headers["X-CSRF-Token"] = login(client, password=PASSWORD)
+        _wait_ready(client)
+        body = study_body(name="Nut assembly, FP vs original", practice_duration_s=120)
+        body["condition_b"]["k_f"] = 0.02
+        sid = client.post("/api/studies", json=body).json()["id"]
+        ratings = {
+            "P01": ({k: 35 for k in TLX_KEYS}, {k: 60 for k in TLX_KEYS}),
+            "P02": ({k: 50 for k in TLX_KEYS}, {k: 25 for k in TLX_KEYS}),
+        }
+        for code, (first, second) in ratings.items():
+            pid = client.post(
+                f"/api/studies/{sid}/participants", json={"code": code, "consent": True}
+            ).json()["id"]
+            run_session(client, pid, {1: first, 2: second})
+        for _ in range(2):  # before P03's practice, which records too (one episode at a time)
+            client.post("/api/control/episode/start", json={})
+            time.sleep(1.0)
+            client.post("/api/control/episode/stop", json={"success": True})
+        pid = client.post(
+            f"/api/studies/{sid}/participants", json={"code": "P03", "consent": True}
+        ).json()["id"]
+        client.post(f"/api/participants/{pid}/actions/start_practice", json={})
+        return sid, pid
+
+
+def main() -> int:
+    from playwright.sync_api import sync_playwright
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        data_dir = Path(tmp) / "data"
+        with serve(data_dir, PASSWORD, control=True, viser=True) as base, sync_playwright() as pw:
+            sid, pid = _prepare(base)
+            browser = pw.chromium.launch(
+                executable_path=str(CHROMIUM),
+                args=[a for a in CHROMIUM_ARGS if a != "--disable-gpu"] + ["--use-gl=swiftshader"],
+            )
+            page = browser.new_page(viewport={"width": 1280, "height": 900}, base_url=base)
+            page.goto("/login")
+            page.fill('input[name="username"]', "admin")
+            page.fill('input[name="password"]', PASSWORD)
+            page.click('button[type="submit"]')
+            page.wait_for_load_state()
+
+            page.goto("/operator")
+            page.wait_for_function(
+                "document.querySelector('#ws-state').textContent.includes('live')"
+            )
+            time.sleep(8)  # Viser loads its meshes; the plots fill their window
+            page.screenshot(path=str(OUT / "operator.png"), full_page=True)
+
+            page.goto(f"/participants/{pid}/session")
+            time.sleep(1.5)
+            page.screenshot(path=str(OUT / "session.png"), full_page=True)
+
+            page.goto(f"/studies/{sid}/results")
+            page.wait_for_function(
+                "() => { const i = document.querySelector('#boxplot'); return i && i.complete && i.naturalWidth > 0; }"
+            )
+            page.screenshot(path=str(OUT / "results.png"), full_page=True)
+            browser.close()
+    for name in ("operator", "session", "results"):
+        print(OUT / f"{name}.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -33,8 +33,32 @@ def load(path: Path, device: torch.device | str = "cpu") -> dict[str, Any]:
     return payload
 
 
+SNAPSHOT_DIR = "snapshots"  # policy_step<N>.pt every TrainConfig.snapshot_every_steps
+
+
+def snapshot_name(step: int) -> str:
+    return f"policy_step{step}.pt"
+
+
+def snapshot_steps(run_dir: Path) -> list[int]:
+    """Steps of the policy snapshots a run kept, ascending."""
+    folder = Path(run_dir) / SNAPSHOT_DIR
+    steps = []
+    for path in folder.glob("policy_step*.pt"):
+        digits = path.stem.removeprefix("policy_step")
+        if digits.isdigit():
+            steps.append(int(digits))
+    return sorted(steps)
+
+
 def policy_path(run_dir: Path, which: str = "best") -> Path:
-    """The policy file to deploy: ``best`` (falls back to ``last``) or ``last``."""
+    """The policy file to deploy: ``best`` (falls back to ``last``), ``last``, or
+    ``step<N>`` (a snapshot kept during training)."""
+    if which.startswith("step") and which[4:].isdigit():
+        path = Path(run_dir) / SNAPSHOT_DIR / snapshot_name(int(which[4:]))
+        if not path.is_file():
+            raise FileNotFoundError(f"no snapshot {path} (kept: {snapshot_steps(run_dir)})")
+        return path
     names = {"best": [BEST_POLICY_NAME, LAST_POLICY_NAME], "last": [LAST_POLICY_NAME]}
     if which not in names:
         raise ValueError(f"which must be one of {sorted(names)}, got {which!r}")

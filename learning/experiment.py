@@ -51,6 +51,13 @@ class ExperimentConfig:
     policy: str = "last"
     #: Processes recording demonstrations at once (one simulated rig each).
     record_workers: int = 1
+    #: Choose each run's policy by rollouts: keep ``snapshots`` policies during training
+    #: (evenly spaced, the last one included) and roll each out ``select_rollouts``
+    #: times on selection seeds (500+, neither demonstrations nor the held-out
+    #: evaluation seeds); the one with most successes (ties: the later) is evaluated.
+    #: 0 keeps ``policy``.
+    select_rollouts: int = 0
+    snapshots: int = 4
 
     def __post_init__(self) -> None:
         from learning.act.config import INPUTS
@@ -146,6 +153,10 @@ def run_experiment(
                         model_cfg = chosen.model.replace(
                             inputs=inputs, camera_names=tuple(sorted(config.cameras))
                         )
+                    if config.select_rollouts:
+                        overrides["snapshot_every_steps"] = max(
+                            1, int(overrides.get("steps", 300)) // config.snapshots
+                        )
                     train_cfg = TrainConfig(
                         data_dir=str(data_dir),
                         out_dir=str(run_dir),
@@ -155,6 +166,13 @@ def run_experiment(
                     )
                     train(train_cfg, model_cfg, resume=(run_dir / "checkpoint_last.pt").exists())
                     timings[f"train/{tag}"] = time.perf_counter() - start
+                which = config.policy
+                if config.select_rollouts and not eval_path.exists():
+                    start = time.perf_counter()
+                    which = select_policy(
+                        run_dir, task, config, out / "selection" / eval_path.name, progress
+                    )
+                    timings[f"select/{tag}"] = time.perf_counter() - start
                 if eval_path.exists():
                     evaluation = json.loads(eval_path.read_text())
                 else:
@@ -170,9 +188,9 @@ def run_experiment(
                         execution=config.execution,
                         ensemble_decay=config.ensemble_decay,
                         query_period=config.query_period,
-                        which=config.policy,
+                        which=which,
                     )
-                    evaluation = result.to_dict()
+                    evaluation = {**result.to_dict(), "policy": which}
                     eval_path.parent.mkdir(parents=True, exist_ok=True)
                     tmp = eval_path.with_suffix(".tmp")
                     tmp.write_text(json.dumps(evaluation, indent=2, default=str))
@@ -212,6 +230,49 @@ def run_experiment(
     }
     (out / "experiment_results.json").write_text(json.dumps(report, indent=2))
     return report
+
+
+#: Rollout seeds that choose a policy among a run's snapshots: neither the
+#: demonstrations' (0..) nor the held-out evaluation seeds (1000..).
+SELECTION_SEED_OFFSET = 500
+
+
+def select_policy(
+    run_dir: Path, task: str, config: ExperimentConfig, record: Path, progress: bool
+) -> str:
+    """The run's policy with most successes over ``config.select_rollouts`` selection
+    rollouts (ties: the later one), as a ``which`` for :func:`learning.evaluate.evaluate`.
+    Each candidate's outcome is stored in ``record`` as it finishes (resumable)."""
+    from learning import checkpoint as ckpt
+    from learning.evaluate import evaluate
+
+    done = json.loads(record.read_text()) if record.exists() else {}
+    candidates = [f"step{step}" for step in ckpt.snapshot_steps(run_dir)] or ["last"]
+    for which in candidates:
+        if which in done:
+            continue
+        result = evaluate(
+            run_dir,
+            task,
+            config.select_rollouts,
+            controller=config.controller,
+            k_f=config.k_f,
+            seed_offset=SELECTION_SEED_OFFSET,
+            progress=progress,
+            max_duration_s=config.rollout_seconds,
+            execution=config.execution,
+            ensemble_decay=config.ensemble_decay,
+            query_period=config.query_period,
+            which=which,
+        )
+        done[which] = sum(bool(r["success"]) for r in result.rollouts)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        tmp = record.with_suffix(".tmp")
+        tmp.write_text(json.dumps(done, indent=2))
+        tmp.replace(record)
+    best = max(candidates, key=lambda w: (done[w], candidates.index(w)))
+    print(f"{run_dir}: selection successes {done} -> {best}")
+    return best
 
 
 def env_state_width(data_dir: Path) -> int:

@@ -326,6 +326,12 @@ def _run(
                     eta_s=(total - step) / rate if rate > 0 else None,
                     samples_per_s=rate * train_cfg.batch_size,
                 )
+            if train_cfg.snapshot_every_steps and step % train_cfg.snapshot_every_steps == 0:
+                (run_dir / ckpt.SNAPSHOT_DIR).mkdir(exist_ok=True)
+                ckpt.save_atomic(
+                    _policy_payload(model, stats, step, float("nan")),
+                    run_dir / ckpt.SNAPSHOT_DIR / ckpt.snapshot_name(step),
+                )
             if step % train_cfg.checkpoint_every_steps == 0 or step == total:
                 save_checkpoint()
                 plot_loss_curve(history, run_dir / PLOT_NAME)

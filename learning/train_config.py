@@ -9,7 +9,7 @@ from typing import Any
 from learning.split import VAL_FRACTION
 
 #: Fields that may differ between a run and its resumption (they do not change the maths).
-RESUMABLE_CHANGES = frozenset({"steps", "progress_bar", "log_every_steps"})
+RESUMABLE_CHANGES = frozenset({"steps", "progress_bar", "log_every_steps", "snapshot_every_steps"})
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,9 @@ class TrainConfig:
     """``cpu``, ``cuda`` or ``auto``."""
     max_preload_bytes: int = 8 * 1024**3
     progress_bar: bool = True
+    snapshot_every_steps: int = 0
+    """Keep the policy every this many steps in ``snapshots/`` (0: none), so a policy
+    can be chosen by rollouts instead of by validation loss."""
     augment_shift_px: int = 0
     """Random-shift augmentation of training images (+- pixels, see learning/augment.py)."""
 
@@ -53,6 +56,10 @@ class TrainConfig:
         for name in ("lr", "lr_backbone"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not isinstance(self.snapshot_every_steps, int) or self.snapshot_every_steps < 0:
+            raise ValueError(
+                f"snapshot_every_steps must be an integer >= 0, got {self.snapshot_every_steps}"
+            )
         if not isinstance(self.augment_shift_px, int) or self.augment_shift_px < 0:
             raise ValueError(
                 f"augment_shift_px must be an integer >= 0, got {self.augment_shift_px}"

@@ -181,6 +181,8 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             query_period=args.query_period,
             policy=args.policy,
             record_workers=args.workers,
+            select_rollouts=args.select_rollouts,
+            snapshots=args.snapshots,
         )
         report = run_experiment(config, args.out, progress=not args.no_progress_bar)
     except (ValueError, FileNotFoundError) as exc:
@@ -245,6 +247,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=os.cpu_count() or 1,
         help="processes recording demonstrations at once (default: CPU count)",
     )
+    p.add_argument(
+        "--select-rollouts",
+        type=int,
+        default=0,
+        help="choose each run's policy among --snapshots by this many rollouts (0: --policy)",
+    )
+    p.add_argument("--snapshots", type=int, default=4, help="policies kept per run for it")
     p.add_argument(
         "--paper-protocol",
         action="store_true",

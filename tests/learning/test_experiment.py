@@ -73,3 +73,46 @@ def test_experiment_runs_end_to_end_and_resumes(tmp_path):
     )
     assert gif.stat().st_size > 1000
     assert json.loads(out.read_text())["rollouts"][0]["seed"] == 1000
+
+
+def test_diagnostic_leg_selection_by_rollouts_and_fisher_test(tmp_path):
+    """The recipe's experiment options at toy size: DART demonstrations, the diagnostic
+    learner as a third column, each run's policy chosen among snapshots by rollouts on
+    the selection seeds, Fisher's exact test per task in the report and the table."""
+    from learning.checkpoint import snapshot_steps
+
+    config = ExperimentConfig(
+        tasks=("door_opening",),
+        inputs=("position", "position+force"),
+        seeds=1,
+        rollouts=1,
+        episodes=2,
+        preset="small",
+        steps=8,
+        cameras={"wrist": (24, 32)},
+        rollout_seconds=0.5,
+        dart_fraction=0.5,
+        diagnostic=True,
+        select_rollouts=1,
+        snapshots=2,
+        execution="receding_horizon",
+    )
+    report = run_experiment(config, tmp_path, progress=False)
+    assert set(report["results"]["door_opening"]) == {"position", "position+force", "diagnostic"}
+    diag_run = tmp_path / "runs" / "door_opening" / "diagnostic" / "seed0"
+    assert snapshot_steps(diag_run) == [4, 8]
+    saved = json.loads((diag_run / "config.json").read_text())["model"]
+    assert saved["camera_names"] == [] and saved["env_state_dim"] == 7
+    choice = json.loads(
+        (tmp_path / "selection" / "door_opening__diagnostic__seed0.json").read_text()
+    )
+    assert set(choice) == {"step4", "step8"}
+    evaluation = json.loads(
+        (tmp_path / "eval" / "door_opening__diagnostic__seed0.json").read_text()
+    )
+    assert evaluation["policy"] in {"step4", "step8"}
+    assert evaluation["rollouts"][0]["seed"] == 1000
+    fisher = report["fisher_exact"]["door_opening"]
+    assert fisher["rollouts_a"] == fisher["rollouts_b"] == 1 and 0.0 <= fisher["p_value"] <= 1.0
+    assert "Fisher's exact test" in (tmp_path / "table1.md").read_text()
+    assert (tmp_path / "table1.md").read_text().splitlines()[0].endswith("| diagnostic |")

@@ -25,7 +25,11 @@ CAMERAS = {"wrist": (24, 32)}
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    return train_small_on_reach(tmp_path_factory.mktemp("robot_eval"))[1]
+    # 100 steps, not the helper's 250: these tests need a policy that reaches, not the
+    # overfit one (test_overfit_recorded_episode.py checks that). Here the follower gets
+    # 0.78 of the reach (needed: 0.4) and setup takes ~30 s instead of ~2 min, which on a
+    # loaded machine ran past the 300 s pytest timeout.
+    return train_small_on_reach(tmp_path_factory.mktemp("robot_eval"), steps=100)[1]
 
 
 @pytest.fixture
@@ -86,7 +90,7 @@ def test_the_policy_leads_the_follower_and_each_rollout_is_labelled(rig, run_dir
     # results/table1_small_cpu/README.md, so the peak is not compared in time).
     reach = episode.follower_qpos[:, :7] - HOME
     along = reach @ REACH / np.dot(REACH, REACH)
-    assert along.max() > 0.4
+    assert along.max() > 0.4, along.max()
     assert leader.queries > 2 * 80
 
 

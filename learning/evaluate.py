@@ -11,6 +11,7 @@ success check holding at any point, confirmed after a short settle.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -106,6 +107,53 @@ def save_gif(frames: list[np.ndarray], path: str | Path, fps: float = 25.0) -> P
     return path
 
 
+class _TickProgress:
+    """Control ticks across all rollouts: the tick bar, and ``progress.jsonl`` once a second.
+
+    The total is every rollout's time limit; a rollout that succeeds early counts as its
+    whole limit when it ends, so the ETA only ever gets shorter.
+    """
+
+    def __init__(self, total_ticks: int, ticks_per_rollout: int, log: Any) -> None:
+        self.total_ticks = total_ticks
+        self.ticks_per_rollout = ticks_per_rollout
+        self.log = log
+        self.done = 0
+        self.rollout = 0
+        self._base = 0
+        self._bar: Any = None
+        self._wall0 = time.monotonic()
+
+    def start_rollout(self, index: int, bar: Any) -> None:
+        self.rollout, self._base, self._bar = index, self.done, bar
+
+    def __call__(self, _sample: Any, _action: Any) -> None:
+        """``run_episode``'s on_tick: one engaged tick."""
+        if self.done >= self._base + self.ticks_per_rollout:
+            return  # the settling ticks after the operator is done
+        self.done += 1
+        self._bar.update(1)
+        if self.done % 50 == 0:  # about once a simulated second
+            self._write("rollout")
+
+    def end_rollout(self, **fields: Any) -> None:
+        self.done = self._base + self.ticks_per_rollout
+        self._write("rollout_end", **fields)
+
+    def _write(self, event: str, **fields: Any) -> None:
+        if self.log is None:
+            return
+        rate = self.done / max(time.monotonic() - self._wall0, 1e-9)
+        self.log.write(
+            event,
+            step=self.done,
+            total_steps=self.total_ticks,
+            rollout=self.rollout,
+            eta_s=(self.total_ticks - self.done) / rate,
+            **fields,
+        )
+
+
 def evaluate(
     run_dir: str | Path,
     task: str,
@@ -120,12 +168,20 @@ def evaluate(
     ensemble_decay: float = 0.01,
     query_period: int | None = None,
     which: str = "best",
+    progress_dir: str | Path | None = None,
 ) -> EvaluationResult:
-    """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes."""
+    """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes.
+
+    Progress moves with the control ticks, not only per rollout (one rollout can take
+    minutes on a CPU): a tick bar under the rollout bar, and with ``progress_dir`` a
+    ``progress.jsonl`` there (step = ticks so far, total_steps = the time limit of every
+    rollout, eta_s), which the web app's jobs page shows.
+    """
     from tqdm import tqdm
 
     from control.loop import LoopConfig, TeleopLoop
     from learning.policy import ACTPolicy
+    from learning.progress import ProgressLog
     from sim.rig import SimRigConfig, build_sim_rig
 
     if rollouts < 1:
@@ -151,16 +207,31 @@ def evaluate(
         unit="rollout",
         disable=not progress,
     )
+    ticks_per_rollout = max(1, int(max_duration_s * loop.config.rate_hz))
+    log = ProgressLog(Path(progress_dir)) if progress_dir is not None else None
+    counter = _TickProgress(rollouts * ticks_per_rollout, ticks_per_rollout, log)
     for i in bar:
         frames: list[np.ndarray] | None = [] if (video_path is not None and i == 0) else None
         operator = PolicyOperator(policy, cameras, max_duration_s=max_duration_s, frames=frames)
-        episode: EpisodeResult = run_episode(rig, loop, operator, seed_offset + i)
+        ticks = tqdm(
+            total=ticks_per_rollout,
+            desc=f"rollout {i + 1}/{rollouts}",
+            unit="tick",
+            leave=False,
+            position=1,
+            disable=not progress,
+        )
+        counter.start_rollout(i, ticks)
+        episode: EpisodeResult = run_episode(rig, loop, operator, seed_offset + i, on_tick=counter)
+        ticks.close()
         outcome = asdict(episode)
         if frames:
             outcome["video"] = str(save_gif(frames, video_path))  # type: ignore[arg-type]
         result.rollouts.append(outcome)
-        bar.set_postfix(
-            success=f"{sum(r['success'] for r in result.rollouts)}/{len(result.rollouts)}"
-        )
+        successes = sum(r["success"] for r in result.rollouts)
+        bar.set_postfix(success=f"{successes}/{len(result.rollouts)}")
+        counter.end_rollout(success=bool(outcome["success"]), successes=successes)
+    if log is not None:
+        log.close()
     rig.close()
     return result

@@ -45,6 +45,7 @@ def run_eval(args: argparse.Namespace) -> int:
             ensemble_decay=args.ensemble_decay,
             query_period=args.query_period,
             which=args.policy,
+            progress_dir=_eval_progress_dir(args.out),
         )
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise CommandError(str(exc)) from None
@@ -192,6 +193,15 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
         f"wall time {report['wall_s'] / 60:.1f} min; results in {args.out}/table1.md, table1.csv, table1.png"
     )
     return 0
+
+
+def _eval_progress_dir(out: str | None) -> Path | None:
+    """progress.jsonl goes beside ``--out`` (the jobs page reads it there), unless that folder
+    is a training run, whose own progress.jsonl must not be overwritten."""
+    if not out:
+        return None
+    folder = Path(out).parent
+    return None if (folder / "config.json").exists() else folder
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -155,3 +155,26 @@ def test_missing_things_are_404(authed: TestClient) -> None:
     assert authed.get("/api/studies/999").status_code == 404
     assert authed.get("/api/participants/999").status_code == 404
     assert authed.get("/api/studies/0").status_code == 422
+
+
+def test_operator_cannot_change_the_condition_during_a_study_step(authed: TestClient) -> None:
+    sid = _study(authed)
+    pid = _enroll(authed, sid, "P01")["id"]
+    authed.post(f"/api/participants/{pid}/actions/consent", json={})
+    assert (
+        authed.post(f"/api/participants/{pid}/actions/start_practice", json={}).status_code == 200
+    )
+    for path, body in (
+        ("/api/control/kf", {"k_f": 0.05}),
+        ("/api/control/controller", {"controller": "fp_jacobian"}),
+        ("/api/control/episode/start", {}),
+        ("/api/control/episode/stop", {}),
+        ("/api/control/episode/discard", None),
+    ):
+        resp = authed.post(path, json=body) if body is not None else authed.post(path)
+        assert resp.status_code == 409, (path, resp.text)
+        assert "study step is in progress (P01's practice" in resp.json()["detail"]
+    authed.post(f"/api/participants/{pid}/actions/end_practice", json={})
+    # Between steps the operator view is free again (here: no rig, so 409 "offline").
+    resp = authed.post("/api/control/kf", json={"k_f": 0.05})
+    assert resp.status_code == 409 and "offline" in resp.json()["detail"]

@@ -69,14 +69,39 @@ def clear_estop(user: CurrentUser, state: State) -> ControlReply:
     return _reply(state.rig.call("clear_estop"))
 
 
+def refuse_during_study_step(state: Any, what: str) -> None:
+    """409 while a study practice or trial runs: its controller and recording are the study's.
+
+    Engage, disengage and e-stop stay free (safety); changing the controller, the gain or
+    the recording from the operator view would put the participant under another
+    condition than the allocated one, or cut the trial's episode.
+    """
+    from studies import steps_in_progress
+    from studies.errors import StepOrderError
+
+    with state.sessions() as db:
+        active = [(p.code, step.kind, step.condition_label) for p, step in steps_in_progress(db)]
+        db.commit()
+    if active:
+        code, kind, label = active[0]
+        raise StepOrderError(
+            f"cannot {what}: a study step is in progress ({code}'s {kind} with {label}); "
+            "the controller and the recording are the study's until the step ends"
+        )
+
+
 @router.post("/controller", response_model=ControlReply)
 def set_controller(body: ControllerSet, user: CurrentUser, state: State) -> ControlReply:
+    """Refused (409) while a study step is in progress."""
+    refuse_during_study_step(state, "change the controller")
     return _reply(state.rig.call("set_controller", body.controller))
 
 
 @router.post("/kf", response_model=ControlReply)
 def set_kf(body: GainSet, user: CurrentUser, state: State) -> ControlReply:
-    """k_f beyond the control process's k_f_max is refused with 409 and its reason."""
+    """k_f beyond the control process's k_f_max is refused with 409 and its reason, and so
+    is any k_f while a study step is in progress."""
+    refuse_during_study_step(state, "change k_f")
     return _reply(state.rig.call("set_kf", body.k_f))
 
 
@@ -87,6 +112,7 @@ def reset_task(body: TaskReset, user: CurrentUser, state: State) -> ControlReply
 
 @router.post("/episode/start", response_model=ControlReply)
 def start_episode(body: EpisodeStart, user: CurrentUser, state: State) -> ControlReply:
+    refuse_during_study_step(state, "record from the operator view")
     out_dir = state.settings.data_dir / OPERATOR_DATASET
     metadata = {"operator": user.username, "note": body.note, "started_unix_s": time.time()}
     return _reply(state.rig.call("start_episode", str(out_dir), metadata))
@@ -94,11 +120,13 @@ def start_episode(body: EpisodeStart, user: CurrentUser, state: State) -> Contro
 
 @router.post("/episode/stop", response_model=ControlReply)
 def stop_episode(body: EpisodeStop, user: CurrentUser, state: State) -> ControlReply:
+    refuse_during_study_step(state, "stop the recording")
     return _reply(state.rig.call("stop_episode", body.success))
 
 
 @router.post("/episode/discard", response_model=ControlReply)
 def discard_episode(user: CurrentUser, state: State) -> ControlReply:
+    refuse_during_study_step(state, "discard the recording")
     return _reply(state.rig.call("discard_episode"))
 
 

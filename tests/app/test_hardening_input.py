@@ -120,3 +120,13 @@ def test_f3_replay_name_with_nul_or_too_long_gets_4xx(authed: TestClient, name: 
     resp = authed.post("/api/control/episodes/replay", params={"name": name})
     assert 400 <= resp.status_code < 500, (resp.status_code, resp.text[:200])
     assert "detail" in resp.json()
+
+
+@pytest.mark.parametrize("text", ["nan", "inf", "-Infinity", "1e999"])
+def test_f1_page_form_numbers_must_be_finite(text: str) -> None:
+    from app.web.routes.pages.common import form_float
+    from studies.errors import StudyValidationError
+
+    with pytest.raises(StudyValidationError, match="a kf must be a finite number"):
+        form_float({"a_kf": text}, "a_kf")
+    assert form_float({"a_kf": "0.02"}, "a_kf") == 0.02

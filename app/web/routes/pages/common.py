@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from fastapi import Request
@@ -44,11 +45,16 @@ def form_float(form: Any, name: str, default: float | None = None) -> float | No
     if not text:
         return default
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise StudyValidationError(
-            f"{name.replace('_', ' ')} must be a number, got {text!r}"
+            f"{name.replace('_', ' ')} must be a number, got {text[:40]!r}"
         ) from None
+    if not math.isfinite(value):  # "nan", "inf", "1e999" all parse
+        raise StudyValidationError(
+            f"{name.replace('_', ' ')} must be a finite number, got {text[:40]!r}"
+        )
+    return value
 
 
 def form_int(form: Any, name: str, default: int | None = None) -> int | None:
@@ -61,5 +67,5 @@ def form_int(form: Any, name: str, default: int | None = None) -> int | None:
         return int(text)
     except ValueError:
         raise StudyValidationError(
-            f"{name.replace('_', ' ')} must be a whole number, got {text!r}"
+            f"{name.replace('_', ' ')} must be a whole number, got {text[:40]!r}"
         ) from None

@@ -168,6 +168,12 @@ def install_error_handlers(app: FastAPI) -> None:
         table[ControlTimeout] = 504
     except ImportError:  # the control package is optional for the console
         pass
+    try:  # a damaged or partial episode (replay, datasets): its one-line reason, not a 500
+        from learning.episode.reader import IncompleteEpisodeError
+
+        table[IncompleteEpisodeError] = 422
+    except ImportError:  # pragma: no cover - h5py missing
+        pass
     for exc_type, status in table.items():
         app.add_exception_handler(exc_type, _handler(status))
     app.add_exception_handler(Exception, _unexpected)

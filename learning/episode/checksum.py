@@ -97,6 +97,31 @@ def _all_datasets(file: h5py.File) -> list[str]:
     return names
 
 
+def verify_structure(
+    file: h5py.File, metadata_json: str | bytes, *, required: bool = False
+) -> bool:
+    """The cheap part of :func:`verify`: the metadata digest and the set of datasets.
+
+    Returns:
+        False for an older episode written without checksums, else True.
+    """
+    if not has_checksums(file):
+        if required:
+            raise ChecksumMismatch(ATTR_CHECKSUMS, "checksums missing from a format-2 episode")
+        return False
+    digests = stored_digests(file)
+    if digests.get(METADATA_KEY) != text_digest(metadata_json):
+        raise ChecksumMismatch("metadata", "metadata attribute does not match its checksum")
+    present = set(_all_datasets(file))
+    for name in sorted(set(digests) - {METADATA_KEY}):
+        if name not in present:
+            raise ChecksumMismatch(name, "dataset is missing")
+    extra = sorted(present - set(digests))
+    if extra:
+        raise ChecksumMismatch(extra[0], "dataset has no checksum (added after writing?)")
+    return True
+
+
 def verify(
     file: h5py.File,
     metadata_json: str | bytes,
@@ -116,25 +141,19 @@ def verify(
     Returns:
         False for an older episode written without checksums (nothing to verify), else True.
     """
-    if not has_checksums(file):
-        if required:
-            raise ChecksumMismatch(ATTR_CHECKSUMS, "checksums missing from a format-2 episode")
+    if not verify_structure(file, metadata_json, required=required):
         return False
     digests = stored_digests(file)
-    if digests.get(METADATA_KEY) != text_digest(metadata_json):
-        raise ChecksumMismatch("metadata", "metadata attribute does not match its checksum")
-    present = set(_all_datasets(file))
-    for name in sorted(set(digests) - {METADATA_KEY}):
-        if name not in present:
-            raise ChecksumMismatch(name, "dataset is missing")
-    extra = sorted(present - set(digests))
-    if extra:
-        raise ChecksumMismatch(extra[0], "dataset has no checksum (added after writing?)")
-    for name in sorted(present):
+    for name in sorted(_all_datasets(file)):
         if name in skip:
             continue
         check_dataset(file, name, digests[name])
     return True
+
+
+def checksums_required(version: object) -> bool:
+    """Whether an episode of format ``version`` must carry checksums."""
+    return not isinstance(version, int | np.integer) or version >= CHECKSUMS_SINCE_VERSION
 
 
 def check_dataset(

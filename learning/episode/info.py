@@ -11,8 +11,9 @@ from typing import Any
 import h5py
 import numpy as np
 
-from learning.episode import layout
+from learning.episode import checksum, layout
 from learning.episode.reader import (
+    DamagedEpisodeError,
     IncompleteEpisodeError,
     list_episodes,
     list_invalid_episodes,
@@ -98,6 +99,13 @@ class DatasetInfo:
 
 def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], Any]:
     with h5py.File(path, "r") as file:
+        # The cheap checks even without --verify: metadata digest and the dataset list.
+        metadata_json = file.attrs[layout.ATTR_METADATA_JSON]
+        required = checksum.checksums_required(file.attrs.get(layout.ATTR_FORMAT_VERSION, 1))
+        try:
+            checksum.verify_structure(file, metadata_json, required=required)
+        except checksum.ChecksumMismatch as exc:
+            raise DamagedEpisodeError(f"{path}: {exc.dataset} is damaged: {exc.reason}") from None
         metadata = read_metadata(file)
         cameras = {}
         if layout.IMAGES_GROUP in file:

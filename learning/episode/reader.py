@@ -133,10 +133,7 @@ def _read_episode(file: h5py.File, path: Path, load_images: bool) -> Episode:
     # (images too when they are not loaded: the training set reads them lazily later).
     skip = tuple(image_names) if load_images else ()
     try:
-        version = file.attrs.get(layout.ATTR_FORMAT_VERSION, 1)
-        required = not isinstance(version, (int, np.integer)) or (
-            version >= checksum.CHECKSUMS_SINCE_VERSION
-        )
+        required = checksum.checksums_required(file.attrs.get(layout.ATTR_FORMAT_VERSION, 1))
         verified = checksum.verify(file, metadata_json, skip=skip, required=required)
     except checksum.ChecksumMismatch as exc:
         raise DamagedEpisodeError(

@@ -130,3 +130,30 @@ def test_f1_page_form_numbers_must_be_finite(text: str) -> None:
     with pytest.raises(StudyValidationError, match="a kf must be a finite number"):
         form_float({"a_kf": text}, "a_kf")
     assert form_float({"a_kf": "0.02"}, "a_kf") == 0.02
+
+
+def test_f6_replaying_a_damaged_episode_is_422_naming_the_dataset(
+    authed: TestClient, settings
+) -> None:
+    import h5py
+
+    from learning.episode import load_episode
+    from learning.episode.synthetic import write_synthetic_episode
+
+    class LoadingViewer:  # what the real viewer does first: load the episode
+        def replay(self, path):  # noqa: ANN001, ANN202
+            return load_episode(path, load_images=False).num_steps
+
+        def stop(self) -> None:
+            pass
+
+    path = write_synthetic_episode(settings.episodes_dir / "operator", 0, num_steps=5)
+    with h5py.File(path, "r") as file:
+        offset = file["/observations/images/top"].id.get_chunk_info(2).byte_offset
+    with open(path, "r+b") as raw:  # damage one frame's image data
+        raw.seek(offset)
+        raw.write(b"\xff" * 1000)
+    authed.app.state.gf.viewer = LoadingViewer()
+    resp = authed.post("/api/control/episodes/replay", params={"name": "operator/episode_0.h5"})
+    assert resp.status_code == 422, resp.text
+    assert "episode_0.h5" in resp.json()["detail"] and "damaged" in resp.json()["detail"]

@@ -135,3 +135,13 @@ def test_f6_metadata_tampering_is_refused_and_a_relabel_is_not(tmp_path: Path) -
         file.attrs["metadata_json"] = text.replace('"k_f": 0.5', '"k_f": 0.05')
     with pytest.raises(DamagedEpisodeError, match="metadata"):
         load_episode(path)
+
+
+def test_f6_info_without_verify_catches_tampered_metadata(tmp_path: Path) -> None:
+    path = write_synthetic_episode(tmp_path, 0, num_steps=5, image_hw=(8, 8))
+    with h5py.File(path, "r+") as file:
+        file.attrs["metadata_json"] = file.attrs["metadata_json"].replace(
+            '"success": true', '"success": false'
+        )
+    info = dataset_info(tmp_path)
+    assert info.num_episodes == 0 and "metadata" in info.damaged_files["episode_0.h5"]

@@ -95,7 +95,7 @@ def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: P
             page.wait_for_url(re.compile(r"/jobs/\d+$"))
 
             seen: dict[str, set[str]] = {"step": set(), "loss": set(), "eta": set()}
-            deadline = time.monotonic() + 540
+            deadline = time.monotonic() + 200  # a clear failure before the 300 s pytest timeout
             status = ""
             while time.monotonic() < deadline:
                 status = page.locator("#job-status").inner_text()

@@ -222,6 +222,18 @@ def _consent(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionR
     return ActionResult("consent recorded")
 
 
+def _check_rig_free(db: Session, p: Any) -> None:
+    """One rig, one step: another participant's practice or trial in progress owns it."""
+    from studies import steps_in_progress
+
+    for other, step in steps_in_progress(db):
+        if other.id != p.id:
+            raise StepOrderError(
+                f"{other.code}'s {step.kind} with {step.condition_label} is still in progress "
+                "on the rig; end it (or restart it later) before starting another step"
+            )
+
+
 def _check_restart(step: Any, data: ActionInput) -> bool:
     """A step in progress may only be started again as an explicit restart."""
     if step.in_progress and not data.restart:
@@ -235,6 +247,7 @@ def _start_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> 
     step = _current(p)
     key = _require_key(step, "practice")
     restart = _check_restart(step, data)
+    _check_rig_free(db, p)
     cond = _condition(p, key)
     db.commit()  # release the SQLite write lock while the rig is being talked to
     if restart and _rig_attached(state):
@@ -268,6 +281,7 @@ def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Act
     step = _current(p)
     key = _require_key(step, "trial")
     restart = _check_restart(step, data)
+    _check_rig_free(db, p)
     cond = _condition(p, key)
     db.commit()  # release the SQLite write lock while the rig is being talked to
     if restart and _rig_attached(state):

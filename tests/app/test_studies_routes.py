@@ -178,3 +178,26 @@ def test_operator_cannot_change_the_condition_during_a_study_step(authed: TestCl
     # Between steps the operator view is free again (here: no rig, so 409 "offline").
     resp = authed.post("/api/control/kf", json={"k_f": 0.05})
     assert resp.status_code == 409 and "offline" in resp.json()["detail"]
+
+
+def test_one_step_at_a_time_on_the_one_rig(authed: TestClient) -> None:
+    """Starting P02 while P01 practises would switch P01's controller under them."""
+    sid = _study(authed)
+    first = _enroll(authed, sid, "P01")["id"]
+    second = _enroll(authed, sid, "P02")["id"]
+    for pid in (first, second):
+        authed.post(f"/api/participants/{pid}/actions/consent", json={})
+    assert (
+        authed.post(f"/api/participants/{first}/actions/start_practice", json={}).status_code == 200
+    )
+    resp = authed.post(f"/api/participants/{second}/actions/start_practice", json={})
+    assert resp.status_code == 409
+    assert (
+        "P01's practice" in resp.json()["detail"] and "still in progress" in resp.json()["detail"]
+    )
+    assert authed.get(f"/api/participants/{second}").json()["next_step"]["in_progress"] is False
+    authed.post(f"/api/participants/{first}/actions/end_practice", json={})
+    assert (
+        authed.post(f"/api/participants/{second}/actions/start_practice", json={}).status_code
+        == 200
+    )

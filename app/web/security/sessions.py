@@ -15,6 +15,7 @@ import secrets
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from functools import cache
@@ -84,7 +85,7 @@ class LoginThrottle:
     max_per_user: int = 5
     max_per_address: int = 20
     window_s: float = 300.0
-    clock: object = field(default=time.monotonic, repr=False)
+    clock: Callable[[], float] = field(default=time.monotonic, repr=False)
     _failures: dict[tuple[str, str], deque[float]] = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -99,7 +100,7 @@ class LoginThrottle:
 
     def retry_after_s(self, username: str, address: str) -> float:
         """0 if a login may be tried now, else the seconds until one may."""
-        now = self.clock()  # type: ignore[operator]
+        now = self.clock()
         waits = []
         with self._lock:
             limits = (
@@ -113,7 +114,7 @@ class LoginThrottle:
         return max(waits, default=0.0)
 
     def failed(self, username: str, address: str) -> None:
-        now = self.clock()  # type: ignore[operator]
+        now = self.clock()
         with self._lock:
             if len(self._failures) > 10_000:  # bounded memory under a spray of names
                 self._failures.clear()

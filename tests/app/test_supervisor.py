@@ -155,3 +155,56 @@ def test_commands_without_a_rig_say_it_is_offline(tmp_path: Path) -> None:
     with pytest.raises(RigOffline, match="start_control is off"):
         rig.call("engage")
     assert rig.health()["state"] == "offline"
+
+
+def test_practice_goes_on_after_a_control_restart(tmp_path: Path) -> None:
+    """A practice has no measurement to lose: back on its controller, it records anew."""
+    settings = Settings(
+        data_dir=tmp_path / "data",
+        viser_port=0,
+        admin_password=ADMIN_PASSWORD,
+        control_command=f"tcp://127.0.0.1:{free_port()}",
+        control_telemetry=f"tcp://127.0.0.1:{free_port()}",
+    )
+    body = study_body(
+        condition_a={"blind_label": "Controller A", "feedback_law": "none", "k_f": 0.0},
+        condition_b={"blind_label": "Controller B", "feedback_law": "fp", "k_f": 0.02},
+    )
+    with TestClient(create_app(settings)) as client:
+        client.headers["X-CSRF-Token"] = login(client)
+        ready = _wait_health(client, lambda h: h["state"] == "ready" and h["status"])
+        sid = client.post("/api/studies", json=body).json()["id"]
+        pid = client.post(
+            f"/api/studies/{sid}/participants", json={"code": "P01", "consent": True}
+        ).json()["id"]
+        assert "recording: started" in _act(client, pid, "start_practice")
+        conditions = {("none", 0.0), ("fp", 0.02)}  # either differs from the default
+        running = _wait_health(  # the status poll runs every 0.5 s
+            client,
+            lambda h: (
+                ((h["status"] or {}).get("controller"), (h["status"] or {}).get("k_f"))
+                in conditions
+            ),
+        )
+        law, k_f = running["status"]["controller"], running["status"]["k_f"]
+        os.kill(ready["pid"], signal.SIGKILL)
+        _wait_health(
+            client,
+            lambda h: (
+                h["state"] == "ready"
+                and h["pid"] != ready["pid"]
+                and h["status"]
+                and (h["status"]["controller"], h["status"]["k_f"]) == (law, k_f)
+                and h["status"]["recording"]
+            ),
+        )
+        step = client.get(f"/api/participants/{pid}").json()["next_step"]
+        assert step["kind"] == "practice" and step["in_progress"] and step["interrupted"] is None
+        assert "episode saved" in _act(client, pid, "end_practice")
+    from learning.episode import list_episodes, load_episode
+
+    (path,) = list_episodes(
+        settings.data_dir / "episodes" / "studies" / str(sid) / "P01" / "practice"
+    )
+    meta = load_episode(path, load_images=False).metadata
+    assert (meta["controller"], meta["k_f"], meta["phase"]) == (law, k_f, "practice")

@@ -173,7 +173,10 @@ class ControlProcess:
         q = np.asarray(q_rad, dtype=float)
         if q.shape != (7,) or not np.all(np.isfinite(q)):
             raise ValueError("q_rad must be 7 finite joint angles")
-        self.rig.set_hand_target(q, float(np.clip(gripper, 0.0, 1.0)))
+        grip = float(gripper)
+        if not np.isfinite(grip):  # np.clip keeps NaN: the hand would chase it
+            raise ValueError(f"gripper must be a finite fraction in [0, 1], got {gripper!r}")
+        self.rig.set_hand_target(q, float(np.clip(grip, 0.0, 1.0)))
         return {"hand_target": q}
 
     def _cmd_reset_task(self, seed: int | None) -> dict[str, Any]:

@@ -108,6 +108,10 @@ def test_f9_control_process_confines_episodes_and_enforces_k_f(tmp_path):
             with pytest.raises(ControlError, match="k_f"):
                 client.set_kf(k_f)
         assert client.status()["k_f"] <= client.status()["k_f_max"]
+        with pytest.raises(ControlError, match="gripper must be a finite"):
+            client.set_hand_target([0.0] * 7, math.nan)
+        with pytest.raises(ControlError, match="7 finite"):
+            client.set_hand_target([math.inf] * 7, 0.5)
     finally:
         proc.kill()
         proc.wait()

@@ -187,17 +187,20 @@ class ControlProcess:
         return {"seed": self.rig.reset(seed)}
 
     def _cmd_start_episode(self, out_dir: str, metadata: dict[str, Any]) -> dict[str, Any]:
+        metadata = dict(metadata or {})
+        # ``record_images: false`` records this episode without the cameras.
+        images = bool(metadata.pop("record_images", True))
         meta = {
             "task": self.task_name,
             "rate_hz": self.config.loop.rate_hz,
             "seed": getattr(self.rig, "seed", None),
             "calibration": self.rig.calibration.to_toml(),
-            **(metadata or {}),
+            **metadata,
             # What the loop runs, never what a caller says it should run.
             "controller": self.loop.controller,
             "k_f": self.loop.k_f,
         }
-        path = self.recorder.start(self._confined(out_dir), meta)
+        path = self.recorder.start(self._confined(out_dir), meta, images=images)
         return {"path": str(path)}
 
     def _confined(self, out_dir: str) -> Path:

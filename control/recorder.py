@@ -70,6 +70,8 @@ class EpisodeRecorder:
         self.env_state = env_state
         self.label_offset = label_offset
         self._writer: Any = None
+        self._cameras: dict[str, tuple[int, int]] = {}
+        """The cameras of the episode being recorded (all configured, or none)."""
         self._t0: float | None = None
         self._ticks = 0
         self._lock = threading.Lock()
@@ -85,8 +87,15 @@ class EpisodeRecorder:
         return 0 if self._writer is None else self._writer.num_steps
 
     def start(
-        self, out_dir: str | Path, metadata: Mapping[str, Any], episode: int | str | None = None
+        self,
+        out_dir: str | Path,
+        metadata: Mapping[str, Any],
+        episode: int | str | None = None,
+        *,
+        images: bool = True,
     ) -> Path:
+        """Open the next episode; ``images=False`` records it without the cameras (no
+        rendering in the tick, e.g. a study trial, where only the loop's rate matters)."""
         from learning.episode import EpisodeWriter, next_episode_index
 
         with self._lock:
@@ -95,8 +104,9 @@ class EpisodeRecorder:
             out_dir = Path(out_dir)
             index = next_episode_index(out_dir) if episode is None else episode
             meta = {**metadata, "record_hz": self.config.record_hz}
+            self._cameras = dict(self.config.cameras or {}) if images else {}
             self._writer = EpisodeWriter(
-                out_dir, index, cameras=self.config.cameras, dof=8, metadata=meta
+                out_dir, index, cameras=self._cameras, dof=8, metadata=meta
             )
             self._t0 = None
             self._ticks = 0
@@ -116,7 +126,7 @@ class EpisodeRecorder:
             try:
                 images = {
                     name: self.renderer(name, hw[1], hw[0])  # type: ignore[misc]
-                    for name, hw in self.config.cameras.items()  # type: ignore[union-attr]
+                    for name, hw in self._cameras.items()
                 }
             except Exception as exc:  # noqa: BLE001 - any camera failure ends the episode
                 # This runs inside the control loop's tick: raising would stop the loop

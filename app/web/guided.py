@@ -314,7 +314,9 @@ def _stop_recording(state: AppState, db: Session, p: Any, key: str, kind: str) -
         saved = f"{NO_RIG}, no episode"
     else:
         try:
-            episode = state.rig.call("stop_episode", None)
+            episode = state.rig.call(
+                "stop_episode", None, timeout_s=state.settings.episode_stop_timeout_s
+            )
             link_recording(db, p, key, kind, episode["path"])
             saved = f"episode saved ({episode.get('steps', '?')} steps)"
         except RigOffline:
@@ -419,6 +421,7 @@ def _start_recording(
         "condition_label": cond.blind_label,
         "period": period,
         "phase": phase,
+        "record_images": state.settings.study_images,  # read (and dropped) by the recorder
     }
     try:
         state.rig.call("start_episode", str(out_dir), metadata)

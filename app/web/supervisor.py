@@ -240,8 +240,11 @@ class ControlSupervisor:
                 self._client.close()
             self._client = None
 
-    def call(self, method: str, *args: Any, **kwargs: Any) -> Any:
+    def call(self, method: str, *args: Any, timeout_s: float | None = None, **kwargs: Any) -> Any:
         """Call ``ControlClient.<method>`` with one request at a time (REQ sockets are strict).
+
+        ``timeout_s`` replaces the client's timeout for this call (finishing an episode
+        with camera images, fsync included, can take longer than a status poll may).
 
         Raises:
             RigOffline: no control process is serving.
@@ -253,7 +256,14 @@ class ControlSupervisor:
         with self._client_lock:
             if self._client is None:
                 self._client = self._client_factory()
-            return getattr(self._client, method)(*args, **kwargs)
+            client = self._client
+            if timeout_s is None:
+                return getattr(client, method)(*args, **kwargs)
+            saved, client.timeout_s = client.timeout_s, timeout_s
+            try:
+                return getattr(client, method)(*args, **kwargs)
+            finally:
+                client.timeout_s = saved
 
     def describe_state(self) -> str:
         if self._client_factory is None:

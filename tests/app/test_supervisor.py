@@ -206,5 +206,7 @@ def test_practice_goes_on_after_a_control_restart(tmp_path: Path) -> None:
     (path,) = list_episodes(
         settings.data_dir / "episodes" / "studies" / str(sid) / "P01" / "practice"
     )
-    meta = load_episode(path, load_images=False).metadata
+    episode = load_episode(path)
+    meta = episode.metadata
     assert (meta["controller"], meta["k_f"], meta["phase"]) == (law, k_f, "practice")
+    assert episode.images == {} and "record_images" not in meta  # study_images is off

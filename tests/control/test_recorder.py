@@ -95,6 +95,29 @@ def test_discard_leaves_nothing(rig, tmp_path):
         EpisodeRecorder(75.0, RecordingConfig())
 
 
+def test_an_episode_can_be_recorded_without_the_cameras(rig, tmp_path):
+    """images=False: nothing is rendered in the tick (a study trial), the next episode has them."""
+    renders = []
+
+    def render(camera, width, height):
+        renders.append(camera)
+        return rig.render(camera, width, height)
+
+    loop = make_loop(rig)
+    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=CAMERAS), render)
+    loop.listeners.append(recorder.on_sample)
+    recorder.start(tmp_path, {"task": "study"}, images=False)
+    for _ in range(10):
+        loop.tick()
+    plain = load_episode(recorder.stop(True)["path"])
+    assert renders == [] and plain.images == {} and plain.metadata["cameras"] == {}
+    recorder.start(tmp_path, {"task": "demo"})
+    for _ in range(10):
+        loop.tick()
+    demo = load_episode(recorder.stop(True)["path"])
+    assert set(demo.images) == set(CAMERAS) and len(renders) == 20
+
+
 def test_sigkilled_recorder_leaves_no_file_that_looks_complete(tmp_path):
     proc, endpoints = spawn_control("--cameras", "wrist:24x32", "--data-dir", str(tmp_path))
     try:

@@ -121,7 +121,8 @@ def start_episode(body: EpisodeStart, user: CurrentUser, state: State) -> Contro
 @router.post("/episode/stop", response_model=ControlReply)
 def stop_episode(body: EpisodeStop, user: CurrentUser, state: State) -> ControlReply:
     refuse_during_study_step(state, "stop the recording")
-    return _reply(state.rig.call("stop_episode", body.success))
+    timeout_s = state.settings.episode_stop_timeout_s
+    return _reply(state.rig.call("stop_episode", body.success, timeout_s=timeout_s))
 
 
 @router.post("/episode/discard", response_model=ControlReply)

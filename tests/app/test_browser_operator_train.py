@@ -26,7 +26,7 @@ pytestmark = [
 
 PASSWORD = "operator-train-pass"
 EPISODES = 3
-TRAIN_STEPS = 60
+TRAIN_STEPS = 120  # logged every 10 steps: enough updates to see them move
 
 
 def _result_after(page, previous: str) -> str:

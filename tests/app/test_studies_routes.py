@@ -201,3 +201,11 @@ def test_one_step_at_a_time_on_the_one_rig(authed: TestClient) -> None:
         authed.post(f"/api/participants/{second}/actions/start_practice", json={}).status_code
         == 200
     )
+
+
+def test_session_page_does_not_show_a_revealing_study_name(authed: TestClient) -> None:
+    """The participant may see the console; study names often name the controllers."""
+    sid = _study(authed, name="FP vs original GELLO, pilot")
+    pid = _enroll(authed, sid, "P01")["id"]
+    page = authed.get(f"/participants/{pid}/session").text
+    assert "FP vs original" not in page and f'href="/studies/{sid}"' in page

@@ -72,7 +72,14 @@ class PolicyOperator:
         action = self.policy.act(
             loop_state(sample, self.policy.config), images, sample.tau_ext, env_state
         )
-        done = bool(rig.task.success(rig.follower.model, rig.follower.data))
+        # Done by the criterion the episode is judged by, the policy's own trigger
+        # included: a nut seated on the peg but still held is not done yet (stopping
+        # there left 0.5 s to let go, and policies that would have released failed).
+        done = bool(
+            rig.task.success(
+                rig.follower.model, rig.follower.data, gripper_open=bool(action[7] < 0.5)
+            )
+        )
         return OperatorAction(
             q_hand_rad=action[:7], gripper=float(action[7]), done=done, phase="policy"
         )

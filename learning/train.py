@@ -89,6 +89,12 @@ def evaluate(
     return {key: value / len(indices) for key, value in totals.items()}
 
 
+def _succeeded(path: Path) -> bool:
+    from learning.episode.reader import load_episode
+
+    return load_episode(path, load_images=False).success
+
+
 def _check_resume(payload: dict, train_cfg: TrainConfig, model_cfg: ACTConfig) -> None:
     saved_model = ACTConfig.from_dict(payload["model_config"])
     if saved_model != model_cfg:
@@ -139,6 +145,16 @@ def train(
 
     if payload is None:
         episodes = list_episodes(train_cfg.data_dir)
+        if train_cfg.successful_only:
+            failed = [p for p in episodes if not _succeeded(p)]
+            if failed:
+                log.info(
+                    "leaving out %d unsuccessful episode(s) of %d: %s",
+                    len(failed),
+                    len(episodes),
+                    ", ".join(p.name for p in failed[:5]),
+                )
+            episodes = [p for p in episodes if p not in failed]
         train_paths, val_paths = split_episodes(episodes, train_cfg.seed, train_cfg.val_fraction)
         stats = compute_stats(train_paths, model_cfg)
     else:

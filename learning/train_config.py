@@ -35,6 +35,9 @@ class TrainConfig:
     """``cpu``, ``cuda`` or ``auto``."""
     max_preload_bytes: int = 8 * 1024**3
     progress_bar: bool = True
+    successful_only: bool = True
+    """Train on the episodes labelled successful only (a failed demonstration teaches the
+    failure); False uses every finished episode."""
     snapshot_every_steps: int = 0
     """Keep the policy every this many steps in ``snapshots/`` (0: none), so a policy
     can be chosen by rollouts instead of by validation loss."""

@@ -205,7 +205,14 @@ class DoorOpeningExpert(ScriptedExpert):
         self.enter("reach")
 
     def _reach(self, sample: Any, rig: Any) -> None:
-        if self.settled(sample):
+        # The deterministic expert flows through the pre-grasp point: it starts inserting
+        # when the planned motion ends instead of waiting for the follower to come to
+        # rest there. A rest in free space is a state whose next action nothing in the
+        # observation tells apart from "arriving" (a policy trained with it stopped 9 cm
+        # in front of the lever in 4 of 10 rollouts); the insert starts from the planned
+        # pose, so the follower's lag is absorbed on the way in.
+        ready = self.motion_finished() if not self.config.vary else self.settled(sample)
+        if ready:
             self.pause()
             self.move_to(self._grasp, speed_scale=0.3)
             self.enter("insert")

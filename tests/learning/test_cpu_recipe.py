@@ -166,3 +166,38 @@ def test_ensembling_decay_is_tunable(decay: float) -> None:
     assert action[0] == pytest.approx(expected)
     with pytest.raises(ValueError, match="execution"):
         make_scheduler("nope", k)
+
+
+def test_a_rollout_is_done_only_once_the_policy_lets_go() -> None:
+    """A nut seated on the peg while the policy still squeezes the trigger is not done:
+    the rollout goes on so the policy can release it (ending there failed rollouts that
+    would have succeeded)."""
+    from types import SimpleNamespace
+
+    from learning.evaluate import PolicyOperator
+    from sim.rig import SimRigConfig, build_sim_rig
+
+    class Holding:
+        config = SimpleNamespace(state_source="follower", env_state_dim=0)
+        camera_names: tuple[str, ...] = ()
+        trigger = 1.0
+
+        def reset(self) -> None:
+            pass
+
+        def act(self, qpos, images, effort, env_state=None):
+            return np.append(np.zeros(7), self.trigger)
+
+    rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
+    try:
+        task, model, data = rig.task, rig.follower.model, rig.follower.data
+        peg = task.targets(model, data)["peg_top"][:2]
+        task.place_nut(model, data, np.array([*peg, task.table_top_z + 0.01]), 0.0)
+        policy = Holding()
+        operator = PolicyOperator(policy, {})
+        sample = SimpleNamespace(q_follower=np.zeros(7), gripper_follower=0.0, tau_ext=np.zeros(7))
+        assert not operator.act(sample, rig).done
+        policy.trigger = 0.0
+        assert operator.act(sample, rig).done
+    finally:
+        rig.close()

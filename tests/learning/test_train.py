@@ -85,7 +85,9 @@ def test_run_files_progress_and_refusals(synthetic_dataset: Path, tmp_path: Path
     assert last_step["step"] == 4 and last_step["val_loss"] is not None
     assert last_step["eta_s"] == 0.0 and last_step["loss"] > 0
     split = json.loads((run / "config.json").read_text())["split"]
-    assert (len(split["train"]), len(split["val"])) == (4, 1)
+    # Episode 4 of the synthetic set is labelled unsuccessful: it is not trained on.
+    assert (len(split["train"]), len(split["val"])) == (3, 1)
+    assert not any(p.endswith("episode_4.h5") for p in split["train"] + split["val"])
     stats = NormStats.from_dict(json.loads((run / "normalization.json").read_text()))
     saved = NormStats.from_dict(ckpt.load(result.policy_path)["norm_stats"])
     for name in ("qpos", "effort", "action"):

@@ -96,7 +96,7 @@ def run_experiment(
     config: ExperimentConfig, out_dir: str | Path, progress: bool = True
 ) -> dict[str, Any]:
     from learning.act.config import preset
-    from learning.evaluate import evaluate
+    from learning.evaluate import EVAL_SEED_OFFSET
     from learning.train import train
     from learning.train_config import TrainConfig
     from sim.demonstrations import DemonstrationSettings, record_demonstrations
@@ -177,18 +177,8 @@ def run_experiment(
                     evaluation = json.loads(eval_path.read_text())
                 else:
                     start = time.perf_counter()
-                    result = evaluate(
-                        run_dir,
-                        task,
-                        config.rollouts,
-                        controller=config.controller,
-                        k_f=config.k_f,
-                        progress=progress,
-                        max_duration_s=config.rollout_seconds,
-                        execution=config.execution,
-                        ensemble_decay=config.ensemble_decay,
-                        query_period=config.query_period,
-                        which=which,
+                    result = roll_out(
+                        run_dir, task, config, config.rollouts, EVAL_SEED_OFFSET, which, progress
                     )
                     evaluation = {**result.to_dict(), "policy": which}
                     eval_path.parent.mkdir(parents=True, exist_ok=True)
@@ -237,6 +227,35 @@ def run_experiment(
 SELECTION_SEED_OFFSET = 500
 
 
+def roll_out(
+    run_dir: Path,
+    task: str,
+    config: ExperimentConfig,
+    rollouts: int,
+    seed_offset: int,
+    which: str,
+    progress: bool,
+) -> Any:
+    """Rollouts of one of a run's policies with the experiment's controller, time limit
+    and execution settings (:func:`learning.evaluate.evaluate`)."""
+    from learning.evaluate import evaluate
+
+    return evaluate(
+        run_dir,
+        task,
+        rollouts,
+        controller=config.controller,
+        k_f=config.k_f,
+        seed_offset=seed_offset,
+        progress=progress,
+        max_duration_s=config.rollout_seconds,
+        execution=config.execution,
+        ensemble_decay=config.ensemble_decay,
+        query_period=config.query_period,
+        which=which,
+    )
+
+
 def select_policy(
     run_dir: Path, task: str, config: ExperimentConfig, record: Path, progress: bool
 ) -> str:
@@ -244,26 +263,14 @@ def select_policy(
     rollouts (ties: the later one), as a ``which`` for :func:`learning.evaluate.evaluate`.
     Each candidate's outcome is stored in ``record`` as it finishes (resumable)."""
     from learning import checkpoint as ckpt
-    from learning.evaluate import evaluate
 
     done = json.loads(record.read_text()) if record.exists() else {}
     candidates = [f"step{step}" for step in ckpt.snapshot_steps(run_dir)] or ["last"]
     for which in candidates:
         if which in done:
             continue
-        result = evaluate(
-            run_dir,
-            task,
-            config.select_rollouts,
-            controller=config.controller,
-            k_f=config.k_f,
-            seed_offset=SELECTION_SEED_OFFSET,
-            progress=progress,
-            max_duration_s=config.rollout_seconds,
-            execution=config.execution,
-            ensemble_decay=config.ensemble_decay,
-            query_period=config.query_period,
-            which=which,
+        result = roll_out(
+            run_dir, task, config, config.select_rollouts, SELECTION_SEED_OFFSET, which, progress
         )
         done[which] = sum(bool(r["success"]) for r in result.rollouts)
         record.parent.mkdir(parents=True, exist_ok=True)

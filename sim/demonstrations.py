@@ -163,6 +163,8 @@ def record_demonstrations(
     episode is ``episode_<seed>.h5``. ``workers`` > 1 records seeds in that many
     processes at once (one simulated rig each; the episodes are the same as with one:
     a scene depends on its seed only), so a 2-core machine records twice as fast.
+    The workers are started with ``spawn``: a script that calls this with ``workers`` > 1
+    must do so under ``if __name__ == "__main__":`` (the CLI does).
     """
     from tqdm import tqdm
 

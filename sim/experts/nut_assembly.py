@@ -180,7 +180,11 @@ class NutAssemblyExpert(ScriptedExpert):
             self.enter("lower")
 
     def _lower(self, sample: Any, rig: Any) -> None:
-        if self.settled(sample):
+        # The deterministic expert lets go when the planned lowering ends rather than
+        # after the follower has come to rest over the peg: a rest whose end nothing
+        # observable announces is where policies stop (see the door's pre-grasp point).
+        ready = self.motion_finished() if not self.config.vary else self.settled(sample)
+        if ready:
             self.pause()
             self.gripper = 0.0
             self.enter("release")

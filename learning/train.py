@@ -90,9 +90,9 @@ def evaluate(
 
 
 def _succeeded(path: Path) -> bool:
-    from learning.episode.reader import load_episode
+    from learning.episode.reader import load_metadata
 
-    return load_episode(path, load_images=False).success
+    return bool(load_metadata(path).get("success", False))
 
 
 def _check_resume(payload: dict, train_cfg: TrainConfig, model_cfg: ACTConfig) -> None:

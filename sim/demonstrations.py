@@ -168,7 +168,8 @@ def record_demonstrations(
     """
     from tqdm import tqdm
 
-    from learning.episode import list_episodes, load_episode
+    from learning.episode import list_episodes
+    from learning.episode.reader import load_metadata
     from sim.experts import EXPERTS
 
     if settings.task not in EXPERTS:
@@ -181,7 +182,7 @@ def record_demonstrations(
     done: dict[int, bool] = {}
     if out_dir.is_dir():
         for path in list_episodes(out_dir):
-            meta = load_episode(path, load_images=False).metadata
+            meta = load_metadata(path)
             done[int(meta["seed"])] = bool(meta.get("success"))
     results: list[EpisodeResult] = []
     seeds = [settings.seed_start + i for i in range(settings.episodes)]

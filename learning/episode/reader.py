@@ -79,6 +79,15 @@ def read_metadata(file: h5py.File) -> dict[str, Any]:
     return json.loads(file.attrs[layout.ATTR_METADATA_JSON])
 
 
+def load_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The metadata of a finished episode without reading its arrays (for listings that
+    need only seed or success; the data are verified when the episode is loaded)."""
+    path = Path(path)
+    with h5py.File(path, "r") as file:
+        check_complete(file, path)
+        return read_metadata(file)
+
+
 def load_episode(path: str | os.PathLike[str], *, load_images: bool = True) -> Episode:
     """Load a finished episode.
 

@@ -15,7 +15,6 @@ machines: a dict from phase name to a handler, each handler deciding when to mov
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
@@ -111,9 +110,6 @@ class ExpertConfig:
         """The first experts' operator-like variation: random speed, offsets, pauses and
         15 % deliberately missed first grasps (recoveries in the data)."""
         return cls(**{"vary": True, "miss_probability": 0.15, **overrides})
-
-    def replace(self, **changes: Any) -> ExpertConfig:
-        return dataclasses.replace(self, **changes)
 
 
 @dataclass

@@ -3,7 +3,10 @@
 Small preset: one 24x32 camera; paper preset: two cameras at 240x320. Inference runs
 through ACTPolicy.act, temporal ensembling included (a model query every step). Uses
 CUDA when available, else the CPU. Run: ``python benchmarks/act_speed.py [--threads N]``;
-``--data`` compares the training data paths (per-sample loop vs contiguous tensors).
+``--data`` compares the training data paths (per-sample loop vs contiguous tensors);
+``--against lerobot`` times gelloforce's ACT and LeRobot's side by side, alternating, at
+the paper configuration and at 96x128 (LeRobot from ``benchmarks/install_lerobot.sh``;
+without it our figures alone); ``--profile`` prints where a training step's time goes.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import argparse
 import logging
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -129,6 +133,162 @@ def bench_data(episodes: int, steps: int, batch: int, repeats: int) -> None:
     )
 
 
+def _pct(values: np.ndarray, q: float) -> float:
+    return float(np.percentile(values, q))
+
+
+def bench_against(
+    sizes: list[tuple[int, int]],
+    pairs: int,
+    train_steps: int,
+    infer_steps: int,
+    precisions: tuple[str, ...],
+) -> None:
+    """gelloforce (at each precision) and LeRobot, alternating within each pair."""
+    from _act_sides import (
+        gelloforce_side,
+        lerobot_available,
+        lerobot_side,
+        time_inference,
+        time_training,
+    )
+
+    from learning.act.precision import resolve_precision
+
+    have_lerobot = lerobot_available()
+    if not have_lerobot:
+        print("LeRobot is not installed (benchmarks/install_lerobot.sh): our figures alone")
+    for hw in sizes:
+        sides = [gelloforce_side(hw, resolve_precision(p, "cpu")) for p in precisions]
+        if have_lerobot:
+            sides.append(lerobot_side(hw))
+        params = {side.name: side.parameters for side in sides}
+        print(f"\n== 2 cameras {hw[0]}x{hw[1]}, batch 8, parameters {params}")
+        train: dict[str, list[float]] = {side.name: [] for side in sides}
+        infer: dict[str, list[np.ndarray]] = {side.name: [] for side in sides}
+        for pair in range(pairs):
+            order = sides if pair % 2 == 0 else sides[::-1]  # alternate who goes first
+            for side in order:
+                train[side.name].append(time_training(side, train_steps))
+                infer[side.name].append(time_inference(side, infer_steps))
+        for side in sides:
+            rates = ", ".join(f"{r:.2f}" for r in train[side.name])
+            p50 = [float(np.median(lat)) for lat in infer[side.name]]
+            p90 = [_pct(lat, 90) for lat in infer[side.name]]
+            print(
+                f"{side.name:18s} train samples/s {rates:24s} | act() p50 ms "
+                f"{', '.join(f'{v:.1f}' for v in p50):20s} p90 ms "
+                f"{', '.join(f'{v:.1f}' for v in p90)}"
+            )
+        if have_lerobot:
+            for side in sides[:-1]:
+                train_ratio = [
+                    a / b for a, b in zip(train[side.name], train["lerobot"], strict=True)
+                ]
+                lat_ratio = [
+                    float(np.median(a)) / float(np.median(b))
+                    for a, b in zip(infer[side.name], infer["lerobot"], strict=True)
+                ]
+                print(
+                    f"{side.name} / lerobot: training x{np.median(train_ratio):.2f} "
+                    f"({', '.join(f'{r:.2f}' for r in train_ratio)}), inference p50 "
+                    f"x{np.median(lat_ratio):.2f} ({', '.join(f'{r:.2f}' for r in lat_ratio)})"
+                )
+
+
+def profile_stages(hw: tuple[int, int], precision: str, repeats: int) -> None:
+    """Forward + backward of each stage of the paper model on its real input shapes,
+    timed in isolation (median of ``repeats``), beside a whole training step."""
+    from _act_sides import BATCH, CAMERAS, CHUNK, gelloforce_side
+
+    from learning.act.config import preset as get_preset
+    from learning.act.precision import autocast, resolve_precision
+
+    precision = resolve_precision(precision, "cpu")
+    config = get_preset("paper").model.replace(
+        camera_names=CAMERAS, inputs="position+force", backbone_norm="frozen_bn"
+    )
+    torch.manual_seed(0)
+    model = ACTModel(config).train()
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-5, fused=True)
+    height, width = hw
+    images = torch.rand(BATCH * len(CAMERAS), 3, height, width)
+    qpos = torch.randn(BATCH, config.state_dim)
+    actions = torch.randn(BATCH, CHUNK, config.action_dim)
+    is_pad = torch.zeros(BATCH, CHUNK, dtype=torch.bool)
+    with torch.no_grad():
+        feat = model.input_proj(model.backbone(images))
+    tokens = 3 + feat.shape[2] * feat.shape[3] * len(CAMERAS)
+    dim = config.hidden_dim
+
+    def backbone() -> torch.Tensor:
+        return model.input_proj(model.backbone(images)).float().sum()
+
+    def cvae() -> torch.Tensor:
+        mu, logvar = model._encode_style(qpos, actions, is_pad)
+        return mu.float().sum() + logvar.float().sum()
+
+    memory_in = torch.randn(BATCH, tokens, dim, requires_grad=True)
+    pos = torch.randn(BATCH, tokens, dim)
+
+    def encoder() -> torch.Tensor:
+        return model.encoder(memory_in, pos).float().sum()
+
+    query_pos = model.query_embed.weight.unsqueeze(0).expand(BATCH, -1, -1)
+
+    def decoder() -> torch.Tensor:
+        hidden = model.decoder(torch.zeros_like(query_pos), memory_in, pos, query_pos)
+        return model.action_head(hidden).float().sum()
+
+    def timed(fn: Callable[[], None]) -> float:
+        fn()
+        samples = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            samples.append(time.perf_counter() - start)
+        return 1e3 * float(np.median(samples))
+
+    def fwd_bwd(stage: Callable[[], torch.Tensor]) -> Callable[[], None]:
+        def run() -> None:
+            with autocast("cpu", precision):
+                out = stage()
+            out.backward()
+            model.zero_grad(set_to_none=True)
+
+        return run
+
+    pred = torch.randn(BATCH, CHUNK, config.action_dim, requires_grad=True)
+    mu = torch.randn(BATCH, config.latent_dim, requires_grad=True)
+
+    def loss() -> None:
+        from learning.act.model import ACTOutput
+
+        act_loss(ACTOutput(pred, mu, mu), actions, is_pad, config.kl_weight)["loss"].backward()
+
+    for p in model.parameters():
+        p.grad = torch.zeros_like(p)
+
+    def optim() -> None:
+        optimizer.step()
+
+    stages = {
+        f"backbone ({BATCH}x{len(CAMERAS)} images)": timed(fwd_bwd(backbone)),
+        "CVAE encoder": timed(fwd_bwd(cvae)),
+        f"encoder ({tokens} tokens)": timed(fwd_bwd(encoder)),
+        "decoder + head": timed(fwd_bwd(decoder)),
+        "loss": timed(loss),
+        "optimizer (AdamW, fused)": timed(optim),
+    }
+    side = gelloforce_side(hw, precision)
+    whole = timed(side.train_step)
+    print(f"\n== profile, paper model, 2 cameras {height}x{width}, batch {BATCH}, {precision}")
+    total = sum(stages.values())
+    for name, ms in stages.items():
+        print(f"  {name:32s} {ms:8.1f} ms  {100 * ms / total:5.1f} %")
+    print(f"  {'sum of stages':32s} {total:8.1f} ms;  whole training step {whole:.1f} ms")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument(
@@ -139,12 +299,40 @@ def main() -> None:
     parser.add_argument("--presets", default="small,paper")
     parser.add_argument("--train-steps", type=int, default=None)
     parser.add_argument("--infer-steps", type=int, default=None)
+    parser.add_argument(
+        "--against", choices=["lerobot"], help="side-by-side with another implementation"
+    )
+    parser.add_argument("--pairs", type=int, default=3, help="alternating runs (--against)")
+    parser.add_argument(
+        "--sizes", default="240x320,96x128", help="image sizes for --against / --profile"
+    )
+    parser.add_argument(
+        "--precisions", default="auto,fp32", help="our precisions to time (--against)"
+    )
+    parser.add_argument("--profile", action="store_true", help="per-stage training profile")
     args = parser.parse_args()
     logging.basicConfig(level=logging.ERROR)
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.data:
         bench_data(episodes=20, steps=300, batch=8, repeats=200)
+        return
+    sizes = [tuple(int(v) for v in size.split("x")) for size in args.sizes.split(",")]
+    if args.profile or args.against:
+        print(f"torch threads {torch.get_num_threads()}, torch {torch.__version__}, CPU")
+    if args.profile:
+        for hw in sizes:
+            for precision in ("fp32", "bf16"):
+                profile_stages(hw, precision, repeats=3)
+    if args.against:
+        bench_against(
+            sizes,
+            args.pairs,
+            args.train_steps or 4,
+            args.infer_steps or 20,
+            tuple(args.precisions.split(",")),
+        )
+    if args.profile or args.against:
         return
     device = resolve_device(args.device)
     print(f"device {device}, torch threads {torch.get_num_threads()}, torch {torch.__version__}")

@@ -176,6 +176,7 @@ def evaluate(
     query_period: int | None = None,
     which: str = "best",
     progress_dir: str | Path | None = None,
+    precision: str | None = None,
 ) -> EvaluationResult:
     """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes.
 
@@ -199,6 +200,7 @@ def evaluate(
         execution=execution,
         ensemble_decay=ensemble_decay,
         query_period=query_period,
+        precision=precision,
     )
     cameras = (
         {name: hw for name, hw in camera_sizes(run_dir).items() if name in policy.camera_names}

@@ -20,6 +20,7 @@ from learning.act.config import ACTConfig
 from learning.act.ensembling import ActionScheduler, make_scheduler
 from learning.act.model import ACTModel
 from learning.act.normalization import NormStats
+from learning.act.precision import autocast, fast_bf16, resolve_precision
 
 
 class ACTPolicy:
@@ -33,6 +34,9 @@ class ACTPolicy:
             ``chunk`` (query every k steps, play the chunk open-loop).
         ensemble_decay: m in ``w_i = exp(-m * i)``, i = 0 the oldest prediction.
         query_period: n of receding horizon (default k // 5).
+        precision: ``fp32``, ``bf16`` or ``auto`` (learning/act/precision.py): the
+            precision of each model query; ``auto`` is bf16 where the hardware has
+            bfloat16 units.
     """
 
     def __init__(
@@ -43,6 +47,7 @@ class ACTPolicy:
         execution: str = "temporal_ensembling",
         ensemble_decay: float = 0.01,
         query_period: int | None = None,
+        precision: str = "fp32",
     ) -> None:
         self.scheduler: ActionScheduler = make_scheduler(
             execution, model.config.chunk_size, decay=ensemble_decay, query_period=query_period
@@ -51,6 +56,7 @@ class ACTPolicy:
         self.stats = stats
         self.execution = execution
         self.device = next(model.parameters()).device
+        self.precision = resolve_precision(precision, self.device)
 
     @classmethod
     def load(
@@ -62,9 +68,17 @@ class ACTPolicy:
         execution: str = "temporal_ensembling",
         ensemble_decay: float = 0.01,
         query_period: int | None = None,
+        precision: str | None = None,
     ) -> ACTPolicy:
-        """Load ``policy_best.pt`` (or ``policy_last.pt``) of a training run."""
+        """Load ``policy_best.pt`` (or ``policy_last.pt``) of a training run.
+
+        ``precision`` None: the precision the policy was trained at, where this device
+        runs it fast (a bf16-trained policy runs in fp32 on hardware without bf16 units).
+        """
         payload = ckpt.load(ckpt.policy_path(Path(run_dir), which), device)
+        if precision is None:
+            trained = payload.get("precision", "fp32")
+            precision = "bf16" if trained == "bf16" and fast_bf16(device) else "fp32"
         config = ACTConfig.from_dict(payload["model_config"])
         model = _build_quietly(config)  # the weights come from the file
         model.load_state_dict(payload["model"])
@@ -74,6 +88,7 @@ class ACTPolicy:
             execution=execution,
             ensemble_decay=ensemble_decay,
             query_period=query_period,
+            precision=precision,
         )
 
     @property
@@ -149,7 +164,7 @@ class ACTPolicy:
             ).unsqueeze(0)
         return qpos_tensor, image_tensor, effort_tensor
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def predict_chunk(
         self,
         qpos: np.ndarray,
@@ -159,7 +174,8 @@ class ACTPolicy:
     ) -> np.ndarray:
         """One model query: the next k leader joint targets, (k, action_dim), raw units."""
         qpos_t, images_t, effort_t = self._inputs(qpos, images, effort)
-        out = self.model(qpos_t, images_t, effort_t, env_state=self._env_tensor(env_state))
+        with autocast(self.device, self.precision):
+            out = self.model(qpos_t, images_t, effort_t, env_state=self._env_tensor(env_state))
         return self.stats.denormalize("action", out.actions[0].double().cpu().numpy())
 
     def act(

@@ -24,6 +24,7 @@ from learning.act.backbone import resolve_norm
 from learning.act.config import ACTConfig
 from learning.act.model import ACTModel, act_loss
 from learning.act.normalization import NormStats
+from learning.act.precision import autocast, resolve_precision
 from learning.augment import random_shift
 from learning.dataset import ChunkDataset, compute_stats
 from learning.episode.reader import list_episodes
@@ -54,8 +55,11 @@ class RunExistsError(FileExistsError):
     """The run directory already holds a run and resume was not requested."""
 
 
-def _policy_payload(model: ACTModel, stats: NormStats, step: int, val_loss: float) -> dict:
+def _policy_payload(
+    model: ACTModel, stats: NormStats, step: int, val_loss: float, precision: str = "fp32"
+) -> dict:
     return {
+        "precision": precision,
         "model": model.state_dict(),
         "model_config": model.config.to_dict(),
         "norm_stats": stats.to_dict(),
@@ -207,7 +211,12 @@ def _run(
             {"params": model.backbone_parameters(), "lr": train_cfg.lr_backbone},
         ],
         weight_decay=train_cfg.weight_decay,
+        # One fused kernel per parameter group instead of a loop of small ops: the same
+        # update within float rounding (tests/learning/test_act_speed_equivalence.py).
+        fused=True,
     )
+    base_lrs = [group["lr"] for group in optimizer.param_groups]
+    precision = resolve_precision(train_cfg.precision, device)
     sampler = torch.Generator().manual_seed(train_cfg.seed)
     val_rng = np.random.default_rng(train_cfg.seed)
     val_indices = np.sort(
@@ -268,6 +277,7 @@ def _run(
         step=step,
         total_steps=total,
         device=str(device),
+        precision=precision,
         resumed=payload is not None,
         train_episodes=len(train_data.paths),
         val_episodes=len(val_data.paths),
@@ -291,17 +301,21 @@ def _run(
             batch = train_data.batch(indices, device)
             model.train()
             images = random_shift(batch["images"], train_cfg.augment_shift_px)
-            out = model(
-                batch["qpos"],
-                images,
-                batch["effort"],
-                batch["actions"],
-                batch["is_pad"],
-                env_state=batch.get("env_state"),
-            )
+            with autocast(device, precision):
+                out = model(
+                    batch["qpos"],
+                    images,
+                    batch["effort"],
+                    batch["actions"],
+                    batch["is_pad"],
+                    env_state=batch.get("env_state"),
+                )
             losses = act_loss(out, batch["actions"], batch["is_pad"], model_cfg.kl_weight)
             optimizer.zero_grad(set_to_none=True)
             losses["loss"].backward()
+            factor = train_cfg.lr_factor(step)
+            for group, base_lr in zip(optimizer.param_groups, base_lrs, strict=True):
+                group["lr"] = base_lr * factor
             optimizer.step()
             step += 1
             for key in ("loss", "l1", "kl"):
@@ -316,7 +330,7 @@ def _run(
                 if val["loss"] < best_val:
                     best_val = val["loss"]
                     ckpt.save_atomic(
-                        _policy_payload(model, stats, step, best_val),
+                        _policy_payload(model, stats, step, best_val, precision),
                         run_dir / ckpt.BEST_POLICY_NAME,
                     )
             if record is not None or step % train_cfg.log_every_steps == 0:
@@ -345,7 +359,7 @@ def _run(
             if train_cfg.snapshot_every_steps and step % train_cfg.snapshot_every_steps == 0:
                 (run_dir / ckpt.SNAPSHOT_DIR).mkdir(exist_ok=True)
                 ckpt.save_atomic(
-                    _policy_payload(model, stats, step, float("nan")),
+                    _policy_payload(model, stats, step, float("nan"), precision),
                     run_dir / ckpt.SNAPSHOT_DIR / ckpt.snapshot_name(step),
                 )
             if step % train_cfg.checkpoint_every_steps == 0 or step == total:
@@ -356,7 +370,8 @@ def _run(
             float("nan"),
         )
         ckpt.save_atomic(
-            _policy_payload(model, stats, step, last_val), run_dir / ckpt.LAST_POLICY_NAME
+            _policy_payload(model, stats, step, last_val, precision),
+            run_dir / ckpt.LAST_POLICY_NAME,
         )
         policy = ckpt.policy_path(run_dir)
         emit("done", step=step, best_val_loss=best_val, policy=str(policy))

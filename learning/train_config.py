@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
+from learning.act.precision import PRECISIONS
 from learning.split import VAL_FRACTION
+
+#: Learning-rate schedules: ``constant`` (ACT's) or ``cosine`` (linear warm-up, then a
+#: cosine decay to ``lr_final_fraction`` of the base rate at the last step).
+LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")
 
 #: Fields that may differ between a run and its resumption (they do not change the maths).
 RESUMABLE_CHANGES = frozenset({"steps", "progress_bar", "log_every_steps", "snapshot_every_steps"})
@@ -43,6 +49,18 @@ class TrainConfig:
     can be chosen by rollouts instead of by validation loss."""
     augment_shift_px: int = 0
     """Random-shift augmentation of training images (+- pixels, see learning/augment.py)."""
+    precision: str = "fp32"
+    """``fp32``, ``bf16`` or ``auto`` (see learning/act/precision.py): bf16 autocast pays
+    at the paper's image size on hardware with bf16 units; ``fp32`` is bitwise
+    reproducible on the CPU."""
+    lr_schedule: str = "constant"
+    """One of :data:`LR_SCHEDULES`. A constant rate leaves the weights jittering at the
+    scale of its last steps; decaying it lets the last part of a from-scratch run settle
+    on precise actions (docs/learning.md, "The recipe")."""
+    warmup_steps: int = 0
+    """Linear warm-up from 0 over this many steps (``cosine`` only)."""
+    lr_final_fraction: float = 0.05
+    """``cosine``: rate at the last step as a fraction of the base rate."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -67,12 +85,36 @@ class TrainConfig:
             raise ValueError(
                 f"augment_shift_px must be an integer >= 0, got {self.augment_shift_px}"
             )
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if not isinstance(self.warmup_steps, int) or not 0 <= self.warmup_steps < self.steps:
+            raise ValueError(
+                f"warmup_steps must be an integer in [0, steps), got {self.warmup_steps}"
+            )
+        if not 0.0 <= self.lr_final_fraction <= 1.0:
+            raise ValueError(f"lr_final_fraction must be in [0, 1], got {self.lr_final_fraction}")
         if self.weight_decay < 0:
             raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
+
+    def lr_factor(self, step: int) -> float:
+        """Multiplier of the base learning rates for optimiser step ``step`` (0-based).
+
+        A pure function of the step, so a resumed run follows the same schedule with no
+        scheduler state to save."""
+        if self.lr_schedule == "constant":
+            return 1.0
+        if step < self.warmup_steps:
+            return (step + 1) / self.warmup_steps
+        span = max(self.steps - self.warmup_steps - 1, 1)
+        progress = min((step - self.warmup_steps) / span, 1.0)
+        low = self.lr_final_fraction
+        return low + (1.0 - low) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
     def replace(self, **changes: Any) -> TrainConfig:
         return dataclasses.replace(self, **changes)

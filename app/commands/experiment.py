@@ -46,6 +46,7 @@ def run_eval(args: argparse.Namespace) -> int:
             query_period=args.query_period,
             which=args.policy,
             progress_dir=_eval_progress_dir(args.out),
+            precision=getattr(args, "precision", None),
         )
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise CommandError(str(exc)) from None
@@ -87,6 +88,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
             execution=args.execution,
             ensemble_decay=args.ensemble_decay,
             query_period=args.query_period,
+            precision=getattr(args, "precision", None),
         )
         sizes = {name: camera_sizes(args.run)[name] for name in policy.camera_names}
     except (FileNotFoundError, KeyError, ValueError) as exc:
@@ -288,6 +290,12 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
         "--ensemble-decay", type=float, default=0.01, help="temporal ensembling's m (ACT: 0.01)"
     )
     p.add_argument("--query-period", type=int, help="receding horizon's n (default k // 5)")
+    p.add_argument(
+        "--precision",
+        choices=["fp32", "bf16", "auto"],
+        help="precision of each model query (default: the one it was trained at, where "
+        "this machine runs it fast)",
+    )
     p.add_argument(
         "--policy",
         choices=["best", "last"],

@@ -54,6 +54,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
     parser.add_argument(
+        "--precision",
+        choices=["fp32", "bf16", "auto"],
+        help="fp32, bf16 autocast, or auto: bf16 where the hardware has bf16 units "
+        "(default: the preset's)",
+    )
+    parser.add_argument(
+        "--lr-schedule", choices=["constant", "cosine"], help="default: the preset's"
+    )
+    parser.add_argument("--warmup-steps", type=int, help="cosine: linear warm-up steps")
+    parser.add_argument(
         "--backbone-weights",
         help="ImageNet resnet18 .pth (default: torchvision's cache if present)",
     )
@@ -102,6 +112,9 @@ def run_train(args: argparse.Namespace) -> int:
         ("batch_size", args.batch_size),
         ("lr", args.lr),
         ("augment_shift_px", args.augment_shift),
+        ("precision", args.precision),
+        ("lr_schedule", args.lr_schedule),
+        ("warmup_steps", args.warmup_steps),
     ):
         if value is not None:
             overrides[name] = value

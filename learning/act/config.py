@@ -165,7 +165,14 @@ PRESETS: dict[str, Preset] = {
     "paper": Preset(
         model=ACTConfig(),
         # ACT's published optimisation: AdamW, lr 1e-5 (backbone 1e-5), batch 8.
-        train_overrides={"lr": 1e-5, "lr_backbone": 1e-5, "batch_size": 8, "steps": 6000},
+        # bf16 autocast where the hardware has bf16 units (~1.9x at 240x320 on AMX).
+        train_overrides={
+            "lr": 1e-5,
+            "lr_backbone": 1e-5,
+            "batch_size": 8,
+            "steps": 6000,
+            "precision": "auto",
+        },
         description="hidden 512, feed-forward 3200, chunk 50, beta 50, full ResNet18",
     ),
     "small": Preset(

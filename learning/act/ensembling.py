@@ -13,7 +13,6 @@ chunk out open-loop.
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Protocol
 
 import numpy as np
@@ -44,7 +43,12 @@ def ensemble_weights(count: int, decay: float) -> np.ndarray:
 
 
 class TemporalEnsembler:
-    """ACT's temporal ensembling over all chunks that cover the current step."""
+    """ACT's temporal ensembling over all chunks that cover the current step.
+
+    Chunks live in a preallocated ring of k slots (a chunk older than k steps covers
+    nothing), so a step allocates nothing per stored chunk: it gathers one row of each
+    covering chunk and takes their weighted mean, oldest first as in ACT.
+    """
 
     def __init__(self, chunk_size: int, decay: float = 0.01) -> None:
         if chunk_size < 1:
@@ -53,12 +57,14 @@ class TemporalEnsembler:
             raise ValueError(f"decay must be >= 0, got {decay}")
         self.chunk_size = chunk_size
         self.decay = decay
+        self._weights = np.exp(-decay * np.arange(chunk_size))  # oldest first, unnormalised
+        self._ring: np.ndarray | None = None  # (k slots, k steps, action_dim)
         self.reset()
 
     def reset(self) -> None:
         self._t = 0
-        # (query step, chunk) oldest first; a chunk older than k steps covers nothing.
-        self._chunks: deque[tuple[int, np.ndarray]] = deque(maxlen=self.chunk_size)
+        self._stored = 0  # chunks added since reset (slot of the i-th: i % k)
+        self._query_t = np.full(self.chunk_size, -(10**9), dtype=np.int64)  # per slot
         self._queried_at: int | None = None
 
     def needs_query(self) -> bool:
@@ -68,16 +74,24 @@ class TemporalEnsembler:
         chunk = np.asarray(chunk, dtype=np.float64)
         if chunk.ndim != 2 or chunk.shape[0] != self.chunk_size:
             raise ValueError(f"chunk must be ({self.chunk_size}, dim), got {chunk.shape}")
-        self._chunks.append((self._t, chunk))
+        if self._ring is None or self._ring.shape[2] != chunk.shape[1]:
+            self._ring = np.empty((self.chunk_size, self.chunk_size, chunk.shape[1]))
+        slot = self._stored % self.chunk_size
+        self._ring[slot] = chunk
+        self._query_t[slot] = self._t
+        self._stored += 1
         self._queried_at = self._t
 
     def step(self) -> np.ndarray:
-        covering = [c[self._t - t0] for t0, c in self._chunks if 0 <= self._t - t0 < len(c)]
-        if not covering:
+        offsets = self._t - self._query_t
+        covering = np.flatnonzero((offsets >= 0) & (offsets < self.chunk_size))
+        if covering.size == 0 or self._ring is None:
             raise RuntimeError("no chunk covers this step: call add_chunk first")
-        weights = ensemble_weights(len(covering), self.decay)
+        covering = covering[np.argsort(self._query_t[covering], kind="stable")]  # oldest first
+        weights = self._weights[: covering.size]
+        rows = self._ring[covering, offsets[covering]]  # (n, action_dim)
         self._t += 1
-        return np.tensordot(weights, np.stack(covering), axes=1)
+        return weights @ rows / weights.sum()
 
 
 class ChunkExecutor:

@@ -187,12 +187,15 @@ def act_loss(
 
     KL is summed over latent dimensions and averaged over the batch, as in ACT.
     """
+    # In float32 whatever precision the forward pass ran at (bf16 autocast).
+    predicted = output.actions.float()
     valid = (~is_pad).unsqueeze(-1).to(actions.dtype)  # (B, k, 1)
-    l1 = (torch.abs(output.actions - actions) * valid).sum() / (
+    l1 = (torch.abs(predicted - actions) * valid).sum() / (
         valid.sum() * actions.shape[-1]
     ).clamp_min(1.0)
     if output.mu is None or output.logvar is None:
         kl = torch.zeros((), device=actions.device)
     else:
-        kl = (-0.5 * (1 + output.logvar - output.mu.pow(2) - output.logvar.exp())).sum(-1).mean()
+        mu, logvar = output.mu.float(), output.logvar.float()
+        kl = (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp())).sum(-1).mean()
     return {"loss": l1 + kl_weight * kl, "l1": l1, "kl": kl}

@@ -266,10 +266,10 @@ def profile_stages(hw: tuple[int, int], precision: str, repeats: int) -> None:
 
         act_loss(ACTOutput(pred, mu, mu), actions, is_pad, config.kl_weight)["loss"].backward()
 
-    for p in model.parameters():
-        p.grad = torch.zeros_like(p)
-
     def optim() -> None:
+        for p in model.parameters():  # the stages above leave no gradients behind
+            if p.grad is None:
+                p.grad = torch.full_like(p, 1e-3)
         optimizer.step()
 
     stages = {

@@ -20,7 +20,7 @@ from learning.act.config import ACTConfig
 from learning.act.ensembling import ActionScheduler, make_scheduler
 from learning.act.model import ACTModel
 from learning.act.normalization import NormStats
-from learning.act.precision import autocast, fast_bf16, resolve_precision
+from learning.act.precision import fast_bf16, resolve_precision
 
 
 class ACTPolicy:
@@ -57,6 +57,11 @@ class ACTPolicy:
         self.execution = execution
         self.device = next(model.parameters()).device
         self.precision = resolve_precision(precision, self.device)
+        # What each query runs: the model itself in fp32; in bf16 a copy with bf16 weights
+        # and channels-last convolutions. Autocast would cast all 51 M weights again at
+        # every query (most of a 50 Hz tick at the paper's size); the copy casts once.
+        self._runner = model if self.precision == "fp32" else _bf16_inference_copy(model)
+        self._dtype = next(self._runner.parameters()).dtype
 
     @classmethod
     def load(
@@ -174,8 +179,12 @@ class ACTPolicy:
     ) -> np.ndarray:
         """One model query: the next k leader joint targets, (k, action_dim), raw units."""
         qpos_t, images_t, effort_t = self._inputs(qpos, images, effort)
-        with autocast(self.device, self.precision):
-            out = self.model(qpos_t, images_t, effort_t, env_state=self._env_tensor(env_state))
+        env_t = self._env_tensor(env_state)
+        if self._dtype != torch.float32:
+            qpos_t, images_t = qpos_t.to(self._dtype), images_t.to(self._dtype)
+            effort_t = None if effort_t is None else effort_t.to(self._dtype)
+            env_t = None if env_t is None else env_t.to(self._dtype)
+        out = self._runner(qpos_t, images_t, effort_t, env_state=env_t)
         return self.stats.denormalize("action", out.actions[0].double().cpu().numpy())
 
     def act(
@@ -197,6 +206,21 @@ class ACTPolicy:
         if self.scheduler.needs_query():
             self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort, env_state))
         return self.scheduler.step()
+
+
+def _bf16_inference_copy(model: ACTModel) -> ACTModel:
+    """An eval-mode copy of ``model`` in bfloat16 with channels-last convolutions (oneDNN's
+    and cuDNN's fast layout for bf16), for queries only: the trained weights stay as
+    they are. At the paper's size on an AMX CPU: about 40 ms per query against 110 ms in
+    float32 (docs/benchmarks.md), outputs within about 1 % of the float32 ones."""
+    import copy
+
+    fast = copy.deepcopy(model).eval().to(torch.bfloat16)
+    if fast.backbone is not None:
+        fast.backbone.to(memory_format=torch.channels_last)
+    for parameter in fast.parameters():
+        parameter.requires_grad_(False)
+    return fast
 
 
 def _build_quietly(config: ACTConfig) -> ACTModel:

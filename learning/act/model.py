@@ -115,7 +115,7 @@ class ACTModel(nn.Module):
         # As ACT: views side by side along the width, each with the same 2-D positions.
         features = features.view(batch, cams, dim, height, width).permute(0, 2, 3, 1, 4)
         tokens = features.reshape(batch, dim, height * cams * width).transpose(1, 2)
-        pos = sine_2d(height, width, dim).to(images.device).repeat(1, 1, cams)  # (D, h, N*w)
+        pos = sine_2d(height, width, dim).to(images.device, tokens.dtype).repeat(1, 1, cams)
         pos = pos.flatten(1).transpose(0, 1).unsqueeze(0).expand(batch, -1, -1)
         return tokens, pos
 

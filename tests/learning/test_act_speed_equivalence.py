@@ -152,6 +152,20 @@ def test_bf16_autocast_matches_float32_to_bf16_precision() -> None:
     assert error < 0.05, f"bf16 deviates by {error:.3f} of the output scale"
 
 
+def test_bf16_policy_queries_match_the_float32_policy_and_leave_its_weights_alone() -> None:
+    plain, model = _policy("fp32")
+    fast = ACTPolicy(model, plain.stats, precision="bf16")
+    rng = np.random.default_rng(2)
+    qpos, effort = rng.normal(size=8), rng.normal(size=7)
+    frame = {"top": rng.integers(0, 255, (24, 32, 3), dtype=np.uint8)}
+    a, b = plain.predict_chunk(qpos, frame, effort), fast.predict_chunk(qpos, frame, effort)
+    scale = np.abs(a).max()
+    assert np.abs(a - b).max() / scale < 0.05
+    assert next(model.parameters()).dtype == torch.float32  # the copy is bf16, not the model
+    for _ in range(3):  # and the ensembled per-tick path runs on it
+        assert fast.act(qpos, frame, effort).shape == (8,)
+
+
 def test_auto_precision_resolves_to_a_concrete_one_and_rejects_unknown() -> None:
     assert resolve_precision("auto", "cpu") in ("fp32", "bf16")
     assert resolve_precision("fp32", "cpu") == "fp32"

@@ -58,11 +58,16 @@ class ExperimentConfig:
     #: 0 keeps ``policy``.
     select_rollouts: int = 0
     snapshots: int = 4
+    #: Legs (train + choose + evaluate one policy) run at once, each in its own process
+    #: with its share of the cores (see :func:`_run_legs`); 1 = in this process.
+    parallel_runs: int = 1
 
     def __post_init__(self) -> None:
         from learning.act.config import INPUTS
         from learning.act.ensembling import SCHEDULERS
 
+        if self.parallel_runs < 1:
+            raise ValueError(f"parallel_runs must be >= 1, got {self.parallel_runs}")
         if self.seeds < 1 or self.rollouts < 1 or self.episodes < 2:
             raise ValueError("seeds and rollouts must be >= 1 and episodes >= 2")
         if self.execution not in SCHEDULERS:
@@ -95,10 +100,10 @@ def _done_training(run_dir: Path) -> bool:
 def run_experiment(
     config: ExperimentConfig, out_dir: str | Path, progress: bool = True
 ) -> dict[str, Any]:
-    from learning.act.config import preset
-    from learning.evaluate import EVAL_SEED_OFFSET
-    from learning.train import train
-    from learning.train_config import TrainConfig
+    # Import the training stack (torchvision -> torch._dynamo -> triton's bundled LLVM)
+    # before the recorder opens MuJoCo's EGL context (Mesa's llvmpipe, another LLVM):
+    # loaded in the other order, the two LLVMs collide and the process segfaults.
+    import learning.train  # noqa: F401
     from sim.demonstrations import DemonstrationSettings, record_demonstrations
 
     out = Path(out_dir)
@@ -127,71 +132,21 @@ def run_experiment(
         )
         timings[f"record/{task}"] = time.perf_counter() - start
         print(f"{task}: demonstrations {summary['successes']}/{summary['episodes']} successful")
-        results[task] = {}
-        legs = [(inputs, inputs) for inputs in config.inputs]
-        if config.diagnostic:
-            legs.append((DIAGNOSTIC, "position"))
-        for label, inputs in legs:
-            rates = []
-            for seed in range(config.seeds):
-                tag = f"{task}/{label.replace('+', '_')}/seed{seed}"
-                run_dir = out / "runs" / tag
-                eval_path = out / "eval" / f"{tag.replace('/', '__')}.json"
-                if not _done_training(run_dir):
-                    start = time.perf_counter()
-                    chosen = preset(config.preset)
-                    overrides = dict(chosen.train_overrides)
-                    if config.steps is not None:
-                        overrides["steps"] = config.steps
-                    if label == DIAGNOSTIC:
-                        model_cfg = chosen.model.replace(
-                            inputs=inputs,
-                            camera_names=(),
-                            env_state_dim=env_state_width(data_dir),
-                        )
-                    else:
-                        model_cfg = chosen.model.replace(
-                            inputs=inputs, camera_names=tuple(sorted(config.cameras))
-                        )
-                    if config.select_rollouts:
-                        overrides["snapshot_every_steps"] = max(
-                            1, int(overrides.get("steps", 300)) // config.snapshots
-                        )
-                    train_cfg = TrainConfig(
-                        data_dir=str(data_dir),
-                        out_dir=str(run_dir),
-                        seed=seed,
-                        progress_bar=progress,
-                        **overrides,
-                    )
-                    train(train_cfg, model_cfg, resume=(run_dir / "checkpoint_last.pt").exists())
-                    timings[f"train/{tag}"] = time.perf_counter() - start
-                which = config.policy
-                if config.select_rollouts and not eval_path.exists():
-                    start = time.perf_counter()
-                    which = select_policy(
-                        run_dir, task, config, out / "selection" / eval_path.name, progress
-                    )
-                    timings[f"select/{tag}"] = time.perf_counter() - start
-                if eval_path.exists():
-                    evaluation = json.loads(eval_path.read_text())
-                else:
-                    start = time.perf_counter()
-                    result = roll_out(
-                        run_dir, task, config, config.rollouts, EVAL_SEED_OFFSET, which, progress
-                    )
-                    evaluation = {**result.to_dict(), "policy": which}
-                    eval_path.parent.mkdir(parents=True, exist_ok=True)
-                    tmp = eval_path.with_suffix(".tmp")
-                    tmp.write_text(json.dumps(evaluation, indent=2, default=str))
-                    tmp.replace(eval_path)
-                    timings[f"eval/{tag}"] = time.perf_counter() - start
-                rates.append(float(evaluation["success_rate"]))
-                counts.setdefault(task, {}).setdefault(label, [0, 0])
-                counts[task][label][0] += sum(bool(r["success"]) for r in evaluation["rollouts"])
-                counts[task][label][1] += len(evaluation["rollouts"])
-                print(f"{tag}: success {100 * evaluation['success_rate']:.0f}%")
-            results[task][label] = rates
+    legs = [
+        Leg(task, label, inputs, seed)
+        for task in config.tasks
+        for label, inputs in _labels(config)
+        for seed in range(config.seeds)
+    ]
+    outcomes = _run_legs(legs, config, out, progress)
+    for leg in legs:  # in table order, whichever finished first
+        evaluation, leg_timings = outcomes[leg.tag]
+        timings.update(leg_timings)
+        results.setdefault(leg.task, {}).setdefault(leg.label, [])
+        results[leg.task][leg.label].append(float(evaluation["success_rate"]))
+        counts.setdefault(leg.task, {}).setdefault(leg.label, [0, 0])
+        counts[leg.task][leg.label][0] += sum(bool(r["success"]) for r in evaluation["rollouts"])
+        counts[leg.task][leg.label][1] += len(evaluation["rollouts"])
     tests = fisher_tests(counts, config.inputs)
     table = write_table(results, config, out, tests)
     # Keep the timings of stages finished by earlier (interrupted) calls: a resumed
@@ -220,6 +175,142 @@ def run_experiment(
     }
     (out / "experiment_results.json").write_text(json.dumps(report, indent=2))
     return report
+
+
+@dataclass(frozen=True)
+class Leg:
+    """One cell's run: train one policy on a task's demonstrations, choose, evaluate."""
+
+    task: str
+    label: str
+    """Table column: an input set, or :data:`DIAGNOSTIC`."""
+    inputs: str
+    seed: int
+
+    @property
+    def tag(self) -> str:
+        return f"{self.task}/{self.label.replace('+', '_')}/seed{self.seed}"
+
+
+def _labels(config: ExperimentConfig) -> list[tuple[str, str]]:
+    labels = [(inputs, inputs) for inputs in config.inputs]
+    if config.diagnostic:
+        labels.append((DIAGNOSTIC, "position"))
+    return labels
+
+
+def _run_legs(
+    legs: list[Leg], config: ExperimentConfig, out: Path, progress: bool
+) -> dict[str, tuple[dict[str, Any], dict[str, float]]]:
+    """Every leg's evaluation and stage timings, ``config.parallel_runs`` legs at a time.
+
+    Legs are independent once the demonstrations exist. On a CPU the small networks do
+    not keep two threads busy (matrices of 64-128 wide), so two one-thread processes do
+    about twice the work of one two-thread process; each worker gets its share of the
+    cores. Workers are spawned (not forked: torch and MuJoCo hold threads), write every
+    artefact themselves, and their progress goes to each run's progress.jsonl; the main
+    process shows one bar over the legs. Resuming works as with one process.
+    """
+    if config.parallel_runs <= 1 or len(legs) <= 1:
+        return {leg.tag: run_leg(leg, config, out, progress) for leg in legs}
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm import tqdm
+
+    workers = min(config.parallel_runs, len(legs))
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    outcomes: dict[str, tuple[dict[str, Any], dict[str, float]]] = {}
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = {pool.submit(run_leg, leg, config, out, False, threads): leg for leg in legs}
+        bar = tqdm(total=len(legs), desc="experiment legs", unit="leg", disable=not progress)
+        try:
+            for future in as_completed(futures):
+                leg = futures[future]
+                outcomes[leg.tag] = future.result()
+                bar.update(1)
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+        finally:
+            bar.close()
+    return outcomes
+
+
+def run_leg(
+    leg: Leg, config: ExperimentConfig, out: Path, progress: bool, threads: int | None = None
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """Train (or resume), choose and evaluate one leg; a finished stage is not redone.
+
+    Returns the evaluation (as stored in ``eval/``) and the wall time of each stage this
+    call ran. A module-level function so a worker process can run it.
+    """
+    from learning.act.config import preset
+    from learning.evaluate import EVAL_SEED_OFFSET
+    from learning.train import train
+    from learning.train_config import TrainConfig
+
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+    timings: dict[str, float] = {}
+    tag = leg.tag
+    data_dir = out / "data" / leg.task
+    run_dir = out / "runs" / tag
+    eval_path = out / "eval" / f"{tag.replace('/', '__')}.json"
+    if not _done_training(run_dir):
+        start = time.perf_counter()
+        chosen = preset(config.preset)
+        overrides = dict(chosen.train_overrides)
+        if config.steps is not None:
+            overrides["steps"] = config.steps
+        if leg.label == DIAGNOSTIC:
+            model_cfg = chosen.model.replace(
+                inputs=leg.inputs, camera_names=(), env_state_dim=env_state_width(data_dir)
+            )
+        else:
+            model_cfg = chosen.model.replace(
+                inputs=leg.inputs, camera_names=tuple(sorted(config.cameras))
+            )
+        if config.select_rollouts:
+            overrides["snapshot_every_steps"] = max(
+                1, int(overrides.get("steps", 300)) // config.snapshots
+            )
+        train_cfg = TrainConfig(
+            data_dir=str(data_dir),
+            out_dir=str(run_dir),
+            seed=leg.seed,
+            progress_bar=progress,
+            **overrides,
+        )
+        train(train_cfg, model_cfg, resume=(run_dir / "checkpoint_last.pt").exists())
+        timings[f"train/{tag}"] = time.perf_counter() - start
+    which = config.policy
+    if config.select_rollouts and not eval_path.exists():
+        start = time.perf_counter()
+        which = select_policy(
+            run_dir, leg.task, config, out / "selection" / eval_path.name, progress
+        )
+        timings[f"select/{tag}"] = time.perf_counter() - start
+    if eval_path.exists():
+        evaluation = json.loads(eval_path.read_text())
+    else:
+        start = time.perf_counter()
+        result = roll_out(
+            run_dir, leg.task, config, config.rollouts, EVAL_SEED_OFFSET, which, progress
+        )
+        evaluation = {**result.to_dict(), "policy": which}
+        eval_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = eval_path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(evaluation, indent=2, default=str))
+        tmp.replace(eval_path)
+        timings[f"eval/{tag}"] = time.perf_counter() - start
+    print(f"{tag}: success {100 * evaluation['success_rate']:.0f}%", flush=True)
+    return evaluation, timings
 
 
 #: Rollout seeds that choose a policy among a run's snapshots: neither the

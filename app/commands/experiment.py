@@ -184,6 +184,7 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             query_period=args.query_period,
             policy=args.policy,
             record_workers=args.workers,
+            parallel_runs=args.parallel_runs,
             select_rollouts=args.select_rollouts,
             snapshots=args.snapshots,
         )
@@ -258,6 +259,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=os.cpu_count() or 1,
         help="processes recording demonstrations at once (default: CPU count)",
+    )
+    p.add_argument(
+        "--parallel-runs",
+        type=int,
+        default=1,
+        help="legs (train + evaluate one policy) at once, one process each, the cores "
+        "shared among them (2 on a 2-core CPU with the small/cpu presets: about 2x)",
     )
     p.add_argument(
         "--select-rollouts",

@@ -116,3 +116,38 @@ def test_diagnostic_leg_selection_by_rollouts_and_fisher_test(tmp_path):
     assert fisher["rollouts_a"] == fisher["rollouts_b"] == 1 and 0.0 <= fisher["p_value"] <= 1.0
     assert "Fisher's exact test" in (tmp_path / "table1.md").read_text()
     assert (tmp_path / "table1.md").read_text().splitlines()[0].endswith("| diagnostic |")
+
+
+def test_parallel_legs_train_the_same_policies_as_sequential_ones(tmp_path):
+    """Two legs in two spawned worker processes: the same runs (loss curves bit for bit,
+    one thread each as here) and a complete table, as when they run one after another."""
+    from learning.progress import read_progress
+
+    base = dict(
+        tasks=("nut_assembly",),
+        inputs=("position", "position+force"),
+        seeds=1,
+        rollouts=1,
+        episodes=2,
+        preset="small",
+        steps=12,
+        cameras={"wrist": (24, 32)},
+        rollout_seconds=0.5,
+    )
+    sequential = run_experiment(ExperimentConfig(**base), tmp_path / "seq", progress=False)
+    parallel = run_experiment(
+        ExperimentConfig(**base, parallel_runs=2), tmp_path / "par", progress=False
+    )
+    assert set(parallel["results"]["nut_assembly"]) == set(sequential["results"]["nut_assembly"])
+    for leg in ("position", "position_force"):
+        curves = [
+            [
+                r["loss"]
+                for r in read_progress(out / "runs" / "nut_assembly" / leg / "seed0")
+                if r["event"] == "step"
+            ]
+            for out in (tmp_path / "seq", tmp_path / "par")
+        ]
+        assert curves[0] and curves[0] == curves[1], leg
+    assert len([k for k in parallel["timings_s"] if k.startswith("eval/")]) == 2
+    assert (tmp_path / "par" / "table1.md").exists()

@@ -197,20 +197,29 @@ PRESETS: dict[str, Preset] = {
         description="CPU-sized: 24x32 images, ResNet18 up to layer2, hidden 64, chunk 50",
     ),
 }
-#: The from-scratch CPU recipe (docs/learning.md, "The recipe"): the small network with
-#: a GroupNorm backbone (no ImageNet weights here), one learning rate for all of it
-#: (a backbone learning 10x slower only makes sense for pretrained weights), random-shift
-#: augmentation, and enough steps to see every scene many times.
+#: The from-scratch CPU recipe (docs/learning.md, "The recipe"): the small network made
+#: twice as wide (hidden 128, feed-forward 512), a GroupNorm backbone (no ImageNet
+#: weights here), one learning rate for all of it (a backbone learning 10x slower only
+#: makes sense for pretrained weights), batches of 24, a cosine decay after a short
+#: warm-up, and random-shift augmentation. Measured on 100 demonstrations per task
+#: (results/cpu_v3_probes): the diagnostic learner went from 12/20 (nut) and 13/20 (door)
+#: with hidden 64, batch 8 and a constant rate to 20/20 and 17/20; the image policies
+#: from 2/20 and 1/20 to 15/20 and 7/20, in 6000 steps (21 min on one core).
 PRESETS["cpu"] = Preset(
-    model=PRESETS["small"].model.replace(backbone_norm="auto"),
+    model=PRESETS["small"].model.replace(
+        backbone_norm="auto", hidden_dim=128, dim_feedforward=512
+    ),
     train_overrides={
         "lr": 1e-3,
         "lr_backbone": 1e-3,
-        "batch_size": 8,
-        "steps": 20000,
+        "batch_size": 24,
+        "steps": 6000,
+        "lr_schedule": "cosine",
+        "warmup_steps": 300,
         "augment_shift_px": 4,
     },
-    description="small network, GroupNorm backbone, one lr, +-4 px shifts, 20k steps",
+    description="hidden 128, GroupNorm backbone, one lr with cosine decay, batch 24, "
+    "+-4 px shifts, 6000 steps",
 )
 
 

@@ -1,4 +1,5 @@
-"""`gelloforce record`, `replay` and `dataset info`: demonstrations with force, at 50 Hz."""
+"""`gelloforce record`, `replay` and `dataset info/export/import`: demonstrations with force,
+at 50 Hz."""
 
 from __future__ import annotations
 
@@ -230,6 +231,54 @@ def dataset_info_cmd(args: argparse.Namespace) -> int:
     return 1 if info.damaged_files else 0
 
 
+def _convert(args: argparse.Namespace, convert) -> Any:
+    """Run an export/import, turning input and output problems into one-line errors."""
+    from learning.episode import IncompleteEpisodeError
+    from learning.lerobot_format import LeRobotFormatError
+
+    if not Path(args.data).is_dir():
+        raise CommandError(f"--data {args.data} is not a directory")
+    try:
+        return convert()
+    except (FileNotFoundError, FileExistsError, LeRobotFormatError, IncompleteEpisodeError) as exc:
+        raise CommandError(str(exc)) from None
+
+
+def dataset_export_cmd(args: argparse.Namespace) -> int:
+    from learning.lerobot_format import export_lerobot
+
+    summary = _convert(
+        args,
+        lambda: export_lerobot(
+            args.data, args.out, overwrite=args.overwrite, pix_fmt=args.pix_fmt, crf=args.crf
+        ),
+    )
+    cameras = ", ".join(summary.cameras) or "none"
+    print(
+        f"exported {summary.episodes} episodes ({summary.frames} frames at {summary.fps} Hz, "
+        f"cameras: {cameras}) as LeRobot v3.0 to {summary.out}"
+    )
+    print("tasks: " + "; ".join(summary.tasks))
+    return 0
+
+
+def dataset_import_cmd(args: argparse.Namespace) -> int:
+    from learning.lerobot_format import import_lerobot
+
+    summary = _convert(args, lambda: import_lerobot(args.data, args.out, overwrite=args.overwrite))
+    cameras = ", ".join(summary.cameras) or "none"
+    print(
+        f"imported {summary.episodes} episodes ({summary.frames} frames, cameras: {cameras}) "
+        f"to {summary.out}"
+    )
+    if not summary.effort:
+        print(
+            "no observation.effort in the dataset: torques are zero, train position-only "
+            "(gelloforce train --inputs position)"
+        )
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "record",
@@ -294,8 +343,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "dataset",
-        help="inspect a dataset of episodes",
-        epilog="example:\n  gelloforce dataset info data/nut\n",
+        help="inspect a dataset of episodes; export it to / import it from LeRobot v3",
+        epilog="examples:\n  gelloforce dataset info data/nut\n"
+        "  gelloforce dataset export --format lerobot --data data/nut --out data/nut_lerobot\n"
+        "  gelloforce dataset import --format lerobot --data data/nut_lerobot --out data/nut2\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     dsub = p.add_subparsers(dest="dataset_command", metavar="ACTION")
@@ -308,3 +359,40 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="read every episode in full and check its checksums (exit 1 if any is damaged)",
     )
     info.set_defaults(func=dataset_info_cmd)
+
+    from learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT, PIX_FMTS
+
+    export = dsub.add_parser(
+        "export",
+        help="write the episodes as a LeRobotDataset v3.0 (parquet + MP4 videos)",
+        epilog="example:\n  gelloforce dataset export --format lerobot --data data/nut "
+        "--out data/nut_lerobot\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    export.add_argument("--format", choices=["lerobot"], required=True)
+    export.add_argument("--data", required=True, help="directory of episode_*.h5 files")
+    export.add_argument("--out", required=True, help="new LeRobot dataset directory")
+    export.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    export.add_argument(
+        "--pix-fmt",
+        choices=PIX_FMTS,
+        default=DEFAULT_PIX_FMT,
+        help="H.264 pixel format (yuv444p keeps full colour resolution)",
+    )
+    export.add_argument(
+        "--crf", type=int, default=DEFAULT_CRF, help="H.264 quality, 0 = lossless (default 18)"
+    )
+    export.set_defaults(func=dataset_export_cmd)
+
+    imp = dsub.add_parser(
+        "import",
+        help="turn a LeRobotDataset v3.0 into episodes `gelloforce train` reads",
+        epilog="example:\n  gelloforce dataset import --format lerobot --data data/nut_lerobot "
+        "--out data/nut_back\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    imp.add_argument("--format", choices=["lerobot"], required=True)
+    imp.add_argument("--data", required=True, help="LeRobot v3.0 dataset directory")
+    imp.add_argument("--out", required=True, help="new directory for the episode_*.h5 files")
+    imp.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    imp.set_defaults(func=dataset_import_cmd)

@@ -5,6 +5,6 @@
 # Usage: bash benchmarks/install_lerobot.sh [path/to/python]   (default: .venv/bin/python)
 set -euo pipefail
 PY="${1:-.venv/bin/python}"
-"$PY" -m pip install --no-deps "lerobot==0.4.4"
-"$PY" -m pip install -e ".[lerobot-bench]"
+"$PY" -m pip install -q -e ".[lerobot-bench]"
+"$PY" -m pip install -q --no-deps "lerobot==0.4.4"
 "$PY" -c "import lerobot.policies.act.modeling_act; print('LeRobot ACT importable')"

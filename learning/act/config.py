@@ -206,9 +206,7 @@ PRESETS: dict[str, Preset] = {
 #: with hidden 64, batch 8 and a constant rate to 20/20 and 17/20; the image policies
 #: from 2/20 and 1/20 to 15/20 and 7/20, in 6000 steps (21 min on one core).
 PRESETS["cpu"] = Preset(
-    model=PRESETS["small"].model.replace(
-        backbone_norm="auto", hidden_dim=128, dim_feedforward=512
-    ),
+    model=PRESETS["small"].model.replace(backbone_norm="auto", hidden_dim=128, dim_feedforward=512),
     train_overrides={
         "lr": 1e-3,
         "lr_backbone": 1e-3,

@@ -90,12 +90,12 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
     from sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task=None))
-    cameras = CameraSet(
-        {"wrist": str(_video(tmp_path / "cam.avi", frames=30))},  # 1.5 s, then it stops
-        CameraConfig(stale_after_s=0.3),
-    )
+    video = _video(tmp_path / "cam.avi", frames=40)  # 2 s, then it stops
+    loop = make_loop(rig, clock="realtime")
+    # The file plays in real time from the moment it is opened: open it last, so a slow
+    # (loaded) machine building the rig does not use up the frames before the first tick.
+    cameras = CameraSet({"wrist": str(video)}, CameraConfig(stale_after_s=0.3))
     try:
-        loop = make_loop(rig, clock="realtime")
         recorder = EpisodeRecorder(
             50.0, RecordingConfig(cameras={"wrist": (24, 32)}), cameras.render
         )
@@ -111,8 +111,8 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
         assert episode.images["wrist"][:, 12, 16, 0].min() > 200  # red frames were kept
         # Then the file ends mid-episode: the loop keeps ticking, the episode is aborted.
         recorder.start(out, {"task": "camera test"})
-        loop.run(lambda: False, max_ticks=loop.tick_count + 150)  # 3 s
-        assert loop.tick_count >= 170 and loop.last_sample is not None
+        loop.run(lambda: False, max_ticks=loop.tick_count + 200)  # 4 s
+        assert loop.tick_count >= 220 and loop.last_sample is not None
         assert not recorder.recording
         assert "camera 'wrist'" in (recorder.aborted or "")
         with pytest.raises(RuntimeError, match="recording aborted after .* stopped delivering"):

@@ -6,19 +6,20 @@ import json
 
 from learning.experiment import ExperimentConfig, run_experiment
 
+#: The smallest complete experiment: one task, both input sets, one seed, one rollout.
+TOY = dict(
+    tasks=("nut_assembly",),
+    inputs=("position", "position+force"),
+    seeds=1,
+    rollouts=1,
+    episodes=2,
+    preset="small",
+    cameras={"wrist": (24, 32)},
+)
+
 
 def test_experiment_runs_end_to_end_and_resumes(tmp_path):
-    config = ExperimentConfig(
-        tasks=("nut_assembly",),
-        inputs=("position", "position+force"),
-        seeds=1,
-        rollouts=1,
-        episodes=2,
-        preset="small",
-        steps=20,
-        cameras={"wrist": (24, 32)},
-        rollout_seconds=1.0,
-    )
+    config = ExperimentConfig(**TOY, steps=20, rollout_seconds=1.0)
     first = run_experiment(config, tmp_path, progress=False)
     assert set(first["results"]["nut_assembly"]) == {"position", "position+force"}
     assert any(k.startswith("train/") for k in first["timings_s"])
@@ -123,17 +124,7 @@ def test_parallel_legs_train_the_same_policies_as_sequential_ones(tmp_path):
     one thread each as here) and a complete table, as when they run one after another."""
     from learning.progress import read_progress
 
-    base = dict(
-        tasks=("nut_assembly",),
-        inputs=("position", "position+force"),
-        seeds=1,
-        rollouts=1,
-        episodes=2,
-        preset="small",
-        steps=12,
-        cameras={"wrist": (24, 32)},
-        rollout_seconds=0.5,
-    )
+    base = dict(TOY, steps=12, rollout_seconds=0.5)
     sequential = run_experiment(ExperimentConfig(**base), tmp_path / "seq", progress=False)
     parallel = run_experiment(
         ExperimentConfig(**base, parallel_runs=2), tmp_path / "par", progress=False

@@ -34,8 +34,12 @@ def test_form_shows_official_wording_and_no_numbers(authed: TestClient) -> None:
     ):
         assert text in html
     assert html.count('type="range" min="0" max="100" step="5"') == 6
+    # Random tokens (the link's and the CSRF one) can spell anything: leave them
+    # out before looking for the participant's code or the feedback law's name.
+    csrf = re.search(r'name="csrf_token" value="([^"]+)"', html).group(1)
+    visible = html.replace(token, "").replace(csrf, "")
     assert (
-        "P07" not in html and "fp" not in html.split("<main>")[1]
+        "P07" not in visible and "fp" not in visible.split("<main>")[1]
     )  # nothing about who or which law
     assert not re.search(r"<output|>\s*\d{1,3}\s*</", html.split("<main>")[1])
 

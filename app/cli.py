@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.commands.record",  # record, replay, dataset
     "app.commands.learn",  # train
     "app.commands.experiment",  # eval, experiment
+    "app.commands.figure",  # figure
     "studies.cli",  # study ...
     "app.commands.serve",  # serve
 )

@@ -31,6 +31,11 @@ TURN_CLEARANCE_RAD = 0.1
 """Handle turned this far past the latch's release angle before pulling: with less, the
 lever's spring and the grip's compliance let the bolt drop back onto the strike."""
 OPEN_TIME_S = 0.4
+OPEN_GOAL_RAD = (0.44, 0.48)
+"""How far the expert swings the door open (the task succeeds at 0.3 rad). Well past the
+threshold: a policy undershoots the demonstrated pull (with the goal at 0.34-0.38 rad,
+every failed rollout of the diagnostic learner stopped at 96-100 % of 0.3 rad), so the
+demonstrations carry the margin the policy loses."""
 SLIP_DISTANCE_M = 0.02
 """The lever's grasp point this much further from the measured TCP than when the fingers
 closed on it: the lever has slipped out of the grasp."""
@@ -73,7 +78,7 @@ class DoorOpeningExpert(ScriptedExpert):
         self.standoff_m = float(self.draw(0.08, 0.12))
         self.insert_depth_m = float(self.draw(0.0, 0.008))
         self.turn_margin_rad = float(self.draw(0.3, 0.4))
-        self.open_goal_rad = float(self.draw(0.34, 0.38))
+        self.open_goal_rad = float(self.draw(OPEN_GOAL_RAD[0], OPEN_GOAL_RAD[1]))
         self.turn_time_s = float(self.draw(1.2, 1.8)) / self.speed_factor
         self.pull_time_s = float(self.draw(2.2, 3.2)) / self.speed_factor
         self.plan_miss = bool(rng.random() < self.config.miss_probability)
@@ -162,7 +167,7 @@ class DoorOpeningExpert(ScriptedExpert):
             for k in range(1, 5)
         ]
         pulled = [
-            turned[-1].rotated_about(t["hinge_axis"], t["hinge_pos"], 0.38 * k / 4)
+            turned[-1].rotated_about(t["hinge_axis"], t["hinge_pos"], self.open_goal_rad * k / 4)
             for k in range(1, 5)
         ]
         first = self.solve_ik(pre, seed, rounds=8)

@@ -114,7 +114,7 @@ class DoorOpeningConfig:
     frame_y_range_m: tuple[float, float] = (-0.10, 0.10)
     nominal_yaw_rad: float = 0.0
     yaw_half_range_rad: float = math.radians(15.0)
-    hinge_range_rad: tuple[float, float] = (0.0, 0.4)
+    hinge_range_rad: tuple[float, float] = (0.0, 0.6)
     hinge_damping_nms: float = 1.0
     hinge_frictionloss_nm: float = 0.05
     handle_range_rad: tuple[float, float] = (0.0, 1.0)

@@ -197,6 +197,7 @@ class ControlProcess:
             "calibration": self.rig.calibration.to_toml(),
             **metadata,
             # What the loop runs, never what a caller says it should run.
+            "sim": self.sim,
             "controller": self.loop.controller,
             "k_f": self.loop.k_f,
         }

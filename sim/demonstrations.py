@@ -92,6 +92,7 @@ class _Station:
         self.meta = {
             "task": settings.task,
             "operator": "scripted",
+            "sim": True,  # ACT's loader aligns actions by this attribute
             "controller": settings.controller,
             "k_f": settings.k_f,
             "rate_hz": settings.rate_hz,
@@ -101,6 +102,7 @@ class _Station:
         }
 
     def record(self, seed: int, out_dir: Path) -> EpisodeResult:
+        from learning.episode import layout
         from sim.experts import make_expert
 
         settings = self.settings
@@ -117,9 +119,10 @@ class _Station:
                 "noisy": self.operator.noisy(seed),  # the draw reset() will make
             }
         # Named after the seed, unless an older dataset already uses that name.
-        taken = (out_dir / f"episode_{seed}.h5").exists() or (
-            out_dir / f"episode_{seed}.h5.partial"
-        ).exists()
+        taken = any(
+            (out_dir / f"episode_{seed}{suffix}").exists()
+            for suffix in (*layout.EPISODE_SUFFIXES, *layout.PARTIAL_SUFFIXES)
+        )
         try:
             return run_episode(
                 self.rig,
@@ -160,7 +163,7 @@ def record_demonstrations(
 
     Episodes already present (a previous, interrupted call) are kept and counted: the
     call records only the missing seeds, so it can be re-run to finish a dataset. Each
-    episode is ``episode_<seed>.h5``. ``workers`` > 1 records seeds in that many
+    episode is ``episode_<seed>.hdf5``. ``workers`` > 1 records seeds in that many
     processes at once (one simulated rig each; the episodes are the same as with one:
     a scene depends on its seed only), so a 2-core machine records twice as fast.
     The workers are started with ``spawn``: a script that calls this with ``workers`` > 1

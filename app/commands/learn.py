@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--data", required=True, help="directory of episode_*.h5 files")
+    parser.add_argument("--data", required=True, help="directory of episode_*.hdf5 files")
     parser.add_argument("--out", required=True, help="run directory to create (or resume)")
     parser.add_argument("--inputs", choices=INPUTS, default="position+force")
     parser.add_argument("--seed", type=int, default=0)

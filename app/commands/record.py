@@ -124,7 +124,8 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         loop.submit(loop.engage)
         for i in range(args.episodes):
             input(f"Episode {i + 1}/{args.episodes}: press Enter to start recording... ")
-            loop.submit(lambda: recorder.start(args.out, _metadata(args, "human")))
+            meta = {**_metadata(args, "human"), "sim": not args.leader_port}
+            loop.submit(lambda meta=meta: recorder.start(args.out, meta))
             input("Recording. Press Enter to stop... ")
             answer = input("Success? [y]es / [n]o / [d]iscard: ").strip().lower()[:1]
             if answer == "d":
@@ -328,8 +329,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "replay",
         help="play an episode's actions back through the simulated follower; report tracking error",
-        epilog="examples:\n  gelloforce replay data/nut/episode_0.h5\n"
-        "  gelloforce replay --through-loop data/nut/episode_0.h5\n",
+        epilog="examples:\n  gelloforce replay data/nut/episode_0.hdf5\n"
+        "  gelloforce replay --through-loop data/nut/episode_0.hdf5\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("episode")
@@ -370,7 +371,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     export.add_argument("--format", choices=["lerobot"], required=True)
-    export.add_argument("--data", required=True, help="directory of episode_*.h5 files")
+    export.add_argument("--data", required=True, help="directory of episode_*.hdf5 files")
     export.add_argument("--out", required=True, help="new LeRobot dataset directory")
     export.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     export.add_argument(
@@ -393,6 +394,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     imp.add_argument("--format", choices=["lerobot"], required=True)
     imp.add_argument("--data", required=True, help="LeRobot v3.0 dataset directory")
-    imp.add_argument("--out", required=True, help="new directory for the episode_*.h5 files")
+    imp.add_argument("--out", required=True, help="new directory for the episode_*.hdf5 files")
     imp.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     imp.set_defaults(func=dataset_import_cmd)

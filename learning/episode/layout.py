@@ -1,9 +1,12 @@
 """Where each field lives in an episode file, and how episode files are named.
 
 The first five paths are the layout the original ACT code (``record_sim_episodes.py`` /
-``utils.py`` of tonyzhaozhao/act) reads, so its loader opens our files unchanged (only
-the file suffix differs: ``.h5`` instead of ``.hdf5``). Everything else is extra and
-lives outside ``/observations`` where it cannot confuse that loader.
+``utils.py`` of tonyzhaozh/act) reads, and the files are named as it opens them
+(``episode_<i>.hdf5``), so its loader reads our datasets as recorded. Everything else is
+extra and lives outside ``/observations`` where it cannot confuse that loader.
+
+Datasets recorded before the switch to ``.hdf5`` (``episode_<i>.h5``) are still read:
+every reader lists both suffixes; the writer only ever writes ``.hdf5``.
 """
 
 from __future__ import annotations
@@ -12,10 +15,16 @@ import re
 from pathlib import Path
 
 #: Suffix of a finished episode; a file only gets it by an atomic rename after fsync.
-EPISODE_SUFFIX = ".h5"
+EPISODE_SUFFIX = ".hdf5"
+#: The suffix of datasets recorded before the writer used ACT's name; still read.
+LEGACY_EPISODE_SUFFIX = ".h5"
+#: Every suffix a finished episode may have, the current one first.
+EPISODE_SUFFIXES = (EPISODE_SUFFIX, LEGACY_EPISODE_SUFFIX)
 #: Suffix of an episode being written (or left behind by a killed recorder).
-PARTIAL_SUFFIX = ".h5.partial"
-#: Episode files are ``episode_<index>.h5`` unless the caller names them.
+PARTIAL_SUFFIX = ".hdf5.partial"
+#: Every suffix a partial episode may have, the current one first.
+PARTIAL_SUFFIXES = (PARTIAL_SUFFIX, LEGACY_EPISODE_SUFFIX + ".partial")
+#: Episode files are ``episode_<index>.hdf5`` unless the caller names them.
 EPISODE_PREFIX = "episode_"
 
 QPOS = "/observations/qpos"  # (T, dof) leader joints (rad) + gripper fraction
@@ -53,7 +62,7 @@ def episode_name(episode: int | str) -> str:
         if episode < 0:
             raise ValueError(f"episode index must be >= 0, got {episode}")
         return f"{EPISODE_PREFIX}{episode}"
-    if not _NAME_RE.match(episode) or episode.endswith((EPISODE_SUFFIX, ".partial")):
+    if not _NAME_RE.match(episode) or episode.endswith((*EPISODE_SUFFIXES, ".partial")):
         raise ValueError(
             f"invalid episode name {episode!r}: use letters, digits, '_', '-', '.', "
             "no path separators and no suffix"
@@ -63,8 +72,24 @@ def episode_name(episode: int | str) -> str:
 
 def sort_key(path: Path) -> tuple[int, int, str]:
     """Order ``episode_2`` before ``episode_10`` (numeric), other names after, by name."""
-    stem = path.name.removesuffix(PARTIAL_SUFFIX).removesuffix(EPISODE_SUFFIX)
+    stem = strip_suffix(path.name)
     match = _INDEX_RE.match(stem)
     if match:
         return (0, int(match.group(1)), stem)
     return (1, 0, stem)
+
+
+def strip_suffix(name: str) -> str:
+    """``episode_3.hdf5``, ``episode_3.h5``, ``episode_3.hdf5.partial`` -> ``episode_3``."""
+    for suffix in (*PARTIAL_SUFFIXES, *EPISODE_SUFFIXES):
+        if name.endswith(suffix):
+            return name.removesuffix(suffix)
+    return name
+
+
+def episode_files(directory: Path, *, partial: bool = False) -> list[Path]:
+    """Files in ``directory`` with a finished (or, with ``partial``, an in-progress)
+    episode suffix, current and legacy, in index order."""
+    suffixes = PARTIAL_SUFFIXES if partial else EPISODE_SUFFIXES
+    found = {p for suffix in suffixes for p in directory.glob(f"*{suffix}") if p.is_file()}
+    return sorted(found, key=sort_key)

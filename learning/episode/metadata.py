@@ -50,6 +50,8 @@ def with_defaults(
     merged: dict[str, Any] = {
         "software_version": software_version(),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        # ACT's loader reads this attribute: a real recording's actions are taken one
+        # step earlier (``utils.py``). Simulated recorders set True.
         "sim": False,
     }
     merged.update(metadata)

@@ -25,7 +25,7 @@ class DamagedEpisodeError(IncompleteEpisodeError):
     """A finished episode whose bytes changed since it was written (checksum or HDF5 error).
 
     The message is one line naming the file and the dataset, e.g.
-    ``data/nut/episode_3.h5: dataset /observations/images/wrist is damaged: ...``.
+    ``data/nut/episode_3.hdf5: dataset /observations/images/wrist is damaged: ...``.
     """
 
 
@@ -205,34 +205,35 @@ def _is_complete(path: Path) -> bool:
 def list_episodes(directory: str | os.PathLike[str]) -> list[Path]:
     """Finished episodes in ``directory``, in index order.
 
-    ``.partial`` files are never listed (see :func:`list_partial_episodes`); an ``.h5``
-    without the completion marker or that HDF5 cannot open is skipped with a warning.
+    ``.partial`` files are never listed (see :func:`list_partial_episodes`); an episode
+    file (``.hdf5``, or a legacy ``.h5``) without the completion marker or that HDF5
+    cannot open is skipped with a warning.
     """
     root = Path(directory)
     if not root.is_dir():
         raise FileNotFoundError(f"dataset directory {root} does not exist")
-    candidates = sorted(root.glob(f"*{layout.EPISODE_SUFFIX}"), key=layout.sort_key)
-    return [p for p in candidates if _is_complete(p)]
+    return [p for p in layout.episode_files(root) if _is_complete(p)]
 
 
 def list_partial_episodes(directory: str | os.PathLike[str]) -> list[Path]:
     """Partial recordings (in progress, or left by a killed recorder) in ``directory``."""
     root = Path(directory)
-    return sorted(root.glob(f"*{layout.PARTIAL_SUFFIX}"), key=layout.sort_key)
+    return layout.episode_files(root, partial=True)
 
 
 def list_invalid_episodes(directory: str | os.PathLike[str]) -> list[Path]:
-    """``.h5`` files that are not finished episodes (no marker, unreadable)."""
+    """Episode files (``.hdf5``/``.h5``) that are not finished episodes (no marker,
+    unreadable)."""
     root = Path(directory)
     complete = set(list_episodes(root))
-    return [p for p in sorted(root.glob(f"*{layout.EPISODE_SUFFIX}")) if p not in complete]
+    return [p for p in layout.episode_files(root) if p not in complete]
 
 
 def next_episode_index(directory: str | os.PathLike[str]) -> int:
     """The first ``episode_<i>`` index not taken by a finished or partial file."""
     root = Path(directory)
     taken = set()
-    for path in list(root.glob(f"*{layout.EPISODE_SUFFIX}")) + list_partial_episodes(root):
+    for path in layout.episode_files(root) + list_partial_episodes(root):
         kind, index, _stem = layout.sort_key(path)
         if kind == 0:
             taken.add(index)

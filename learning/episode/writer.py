@@ -2,10 +2,10 @@
 
 Why this shape: the recorder runs inside the 50 Hz control loop and may be killed at
 any moment (e-stop, crash, power loss). So each step goes straight to chunked,
-resizable datasets of ``<name>.h5.partial`` (memory stays bounded however long the
+resizable datasets of ``<name>.hdf5.partial`` (memory stays bounded however long the
 episode and however many cameras), and the file only gets its final name by an atomic
 ``os.replace`` after the data are flushed and fsynced and the ``complete`` attribute
-has been written last. A file named ``*.h5`` is therefore always complete; anything a
+has been written last. A file named ``*.hdf5`` is therefore always complete; anything a
 killed recorder leaves behind ends in ``.partial``, which every reader refuses.
 """
 
@@ -65,7 +65,7 @@ class EpisodeWriter:
 
     Args:
         path_dir: Dataset directory (created if missing).
-        episode: Episode index (file ``episode_<i>.h5``) or a file stem.
+        episode: Episode index (file ``episode_<i>.hdf5``) or a file stem.
         cameras: Camera name -> (height, width) of its uint8 RGB images.
         dof: Width of qpos/qvel/effort/action (7 joints + 1 gripper = 8).
         metadata: JSON-serialisable facts about the episode: task, controller, k_f,
@@ -116,8 +116,10 @@ class EpisodeWriter:
         self.directory.mkdir(parents=True, exist_ok=True)
         self.final_path = self.directory / f"{name}{layout.EPISODE_SUFFIX}"
         self.partial_path = self.directory / f"{name}{layout.PARTIAL_SUFFIX}"
-        if self.final_path.exists():
-            raise FileExistsError(f"episode {self.final_path} already exists; pick another index")
+        for suffix in layout.EPISODE_SUFFIXES:  # a legacy ``.h5`` of that name counts too
+            existing = self.directory / f"{name}{suffix}"
+            if existing.exists():
+                raise FileExistsError(f"episode {existing} already exists; pick another index")
         if self.partial_path.exists():
             raise FileExistsError(
                 f"{self.partial_path} exists (a recording in progress, or left by a killed "
@@ -173,7 +175,7 @@ class EpisodeWriter:
         """Publish the episode: trim, write metadata, fsync, mark complete, rename.
 
         Returns:
-            The path of the finished ``.h5`` file.
+            The path of the finished ``.hdf5`` file.
 
         Raises:
             ValueError: no step was recorded (the writer stays open, so the caller can

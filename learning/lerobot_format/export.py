@@ -225,7 +225,7 @@ def export_lerobot(
     check_distinct(data, out)
     paths = list_episodes(data)
     if not paths:
-        raise LeRobotFormatError(f"{data} holds no finished episode_*.h5 files")
+        raise LeRobotFormatError(f"{data} holds no finished episode_*.hdf5 files")
     with atomic_directory(out, overwrite=overwrite) as root:
         summary = _export(paths, root, pix_fmt=pix_fmt, crf=crf)
     return ExportSummary(Path(out), *summary)

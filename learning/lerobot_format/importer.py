@@ -1,6 +1,6 @@
 """A LeRobotDataset v3.0 directory -> gelloforce episodes (``gelloforce dataset import``).
 
-Each LeRobot episode becomes one ``episode_<i>.h5`` written by the real
+Each LeRobot episode becomes one ``episode_<i>.hdf5`` written by the real
 :class:`~learning.episode.writer.EpisodeWriter`. ``observation.state`` becomes the
 follower's joints (the state ACT reads), ``action`` the action, ``observation.effort`` (if
 there is one) tau_ext, and each ``video`` or ``image`` feature a camera. A dataset this

@@ -90,7 +90,7 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
             time.sleep(1.0)  # record ~50 ticks
             page.click('[data-cmd="episode/stop"][data-body*="true"]')
             last = _result(page, last)
-            assert last.startswith("episode/stop: ok") and ".h5" in last
+            assert last.startswith("episode/stop: ok") and ".hdf5" in last
             page.wait_for_selector("#episodes tbody button")
             page.click("#episodes tbody button")
             replay = _result(page, last)

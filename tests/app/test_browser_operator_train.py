@@ -82,7 +82,7 @@ def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: P
                 time.sleep(1.5)  # ~75 ticks at 50 Hz
                 page.click('[data-cmd="episode/stop"][data-body*="true"]')
                 last = _result_after(page, last)
-                assert last.startswith("episode/stop: ok") and ".h5" in last, last
+                assert last.startswith("episode/stop: ok") and ".hdf5" in last, last
 
             # The page's link opens the train form on the operator's demonstrations.
             page.click("#train-link")

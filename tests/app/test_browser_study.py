@@ -240,7 +240,7 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
             experimenter.close()
     from learning.episode import load_episode
 
-    episodes = list((data_dir / "episodes" / "studies").rglob("*.h5"))
+    episodes = list((data_dir / "episodes" / "studies").rglob("*.hdf5"))
     metas = [load_episode(path, load_images=False).metadata for path in episodes]
     # One practice and one trial per participant and condition.
     assert sorted(m["phase"] for m in metas) == ["practice"] * 4 + ["trial"] * 4

@@ -114,7 +114,7 @@ def test_f2_tlx_form_odd_integers_get_422_and_link_stays_usable(
 
 
 @pytest.mark.parametrize(
-    "name", ["a\x00b", "a" * 2000, "a" * 2000 + ".h5", "x/" + "b" * 300 + ".h5", "../../etc/passwd"]
+    "name", ["a\x00b", "a" * 2000, "a" * 2000 + ".hdf5", "x/" + "b" * 300 + ".hdf5", "../../etc/passwd"]
 )
 def test_f3_replay_name_with_nul_or_too_long_gets_4xx(authed: TestClient, name: str) -> None:
     resp = authed.post("/api/control/episodes/replay", params={"name": name})
@@ -154,6 +154,6 @@ def test_f6_replaying_a_damaged_episode_is_422_naming_the_dataset(
         raw.seek(offset)
         raw.write(b"\xff" * 1000)
     authed.app.state.gf.viewer = LoadingViewer()
-    resp = authed.post("/api/control/episodes/replay", params={"name": "operator/episode_0.h5"})
+    resp = authed.post("/api/control/episodes/replay", params={"name": "operator/episode_0.hdf5"})
     assert resp.status_code == 422, resp.text
-    assert "episode_0.h5" in resp.json()["detail"] and "damaged" in resp.json()["detail"]
+    assert "episode_0.hdf5" in resp.json()["detail"] and "damaged" in resp.json()["detail"]

@@ -37,7 +37,7 @@ def test_record_info_replay(tmp_path, capsys):
     info = capsys.readouterr().out
     assert "1" in info and "wrist" in info
 
-    assert main(["replay", str(out / "episode_0.h5")]) == 0
+    assert main(["replay", str(out / "episode_0.hdf5")]) == 0
     replay = capsys.readouterr().out
     assert "joint tracking error" in replay
     rms = [float(v) for v in replay.split("rms")[1].splitlines()[0].split()]
@@ -45,7 +45,7 @@ def test_record_info_replay(tmp_path, capsys):
 
     # The recorded actions as hand targets, through GELLO, the bus and the FP loop: the path
     # a policy's outputs take. An exact copy of the demonstration must still succeed.
-    assert main(["replay", "--through-loop", str(out / "episode_0.h5")]) == 0
+    assert main(["replay", "--through-loop", str(out / "episode_0.hdf5")]) == 0
     through = capsys.readouterr().out
     assert "fault: none" in through
     assert "replay success: True" in through
@@ -66,7 +66,7 @@ def test_record_info_replay(tmp_path, capsys):
         )
         == 0
     )
-    assert sorted(p.name for p in out.glob("*.h5")) == ["episode_0.h5"]
+    assert sorted(p.name for p in out.glob("*.hdf5")) == ["episode_0.hdf5"]
 
 
 def test_record_refuses_bad_input(tmp_path, capsys):
@@ -75,5 +75,5 @@ def test_record_refuses_bad_input(tmp_path, capsys):
     assert (
         main(["record", "--task", "nut_assembly", "--episodes", "0", "--out", str(tmp_path)]) == 2
     )
-    assert main(["replay", str(tmp_path / "missing.h5")]) == 2
-    assert "missing.h5" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path / "missing.hdf5")]) == 2
+    assert "missing.hdf5" in capsys.readouterr().err

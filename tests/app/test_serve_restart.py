@@ -124,7 +124,7 @@ def test_server_sigkilled_mid_trial_restores_the_condition(tmp_path: Path) -> No
 
     metas = [
         load_episode(path, load_images=False).metadata
-        for path in sorted((data_dir / "episodes" / "studies").rglob("*.h5"))
+        for path in sorted((data_dir / "episodes" / "studies").rglob("*.hdf5"))
     ]
     trials = [m for m in metas if m["phase"] == "trial"]
     assert len(trials) == 2  # the killed trial left no file, the restarted one did

@@ -48,7 +48,7 @@ def train_small_on_reach(root: Path, steps: int = 250) -> tuple[str, Path]:
 
     data = root / "data"
     path = record_reach_episode(data)
-    shutil.copy(path, data / "episode_1.h5")
+    shutil.copy(path, data / "episode_1.hdf5")
     small = preset("small")
     cfg = TrainConfig(
         data_dir=str(data),

@@ -50,7 +50,7 @@ def test_f6_xored_image_data_is_refused_by_load_info_verify_and_replay(
         _one_line(str(caught.value), path)
         assert IMAGES in str(caught.value)
     info = dataset_info(tmp_path, verify=True)
-    assert info.num_episodes == 0 and IMAGES in info.damaged_files["episode_0.h5"]
+    assert info.num_episodes == 0 and IMAGES in info.damaged_files["episode_0.hdf5"]
     capsys.readouterr()
     assert main(["dataset", "info", "--verify", str(tmp_path)]) == 1
     assert f"DAMAGED: {path}: dataset {IMAGES} is damaged" in capsys.readouterr().out
@@ -65,14 +65,14 @@ def test_f6_train_refuses_a_damaged_dataset_in_one_line(
     data = tmp_path / "data"
     for i in range(2):
         write_synthetic_episode(data, i, num_steps=20, seed=i)
-    _xor_image_bytes(data / "episode_1.h5")
+    _xor_image_bytes(data / "episode_1.hdf5")
     code = main(
         ["train", "--data", str(data), "--preset", "small", "--steps", "1"]
         + ["--out", str(tmp_path / "run"), "--no-progress-bar"]
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2, err
-    assert "episode_1.h5" in err[-1] and IMAGES in err[-1]
+    assert "episode_1.hdf5" in err[-1] and IMAGES in err[-1]
 
 
 def test_f6_random_bit_flips_never_pass_as_valid_nor_give_a_traceback(tmp_path: Path) -> None:
@@ -82,7 +82,7 @@ def test_f6_random_bit_flips_never_pass_as_valid_nor_give_a_traceback(tmp_path: 
     rng = np.random.default_rng(12)
     outcomes = {"refused": 0, "unchanged": 0}
     for trial in range(60):
-        path = tmp_path / f"flip_{trial}" / "episode_0.h5"
+        path = tmp_path / f"flip_{trial}" / "episode_0.hdf5"
         path.parent.mkdir()
         shutil.copyfile(original, path)
         data = bytearray(path.read_bytes())
@@ -144,4 +144,4 @@ def test_f6_info_without_verify_catches_tampered_metadata(tmp_path: Path) -> Non
             '"success": true', '"success": false'
         )
     info = dataset_info(tmp_path)
-    assert info.num_episodes == 0 and "metadata" in info.damaged_files["episode_0.h5"]
+    assert info.num_episodes == 0 and "metadata" in info.damaged_files["episode_0.hdf5"]

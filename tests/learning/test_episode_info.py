@@ -12,7 +12,7 @@ from learning.episode.synthetic import write_synthetic_dataset
 
 def test_summary_counts_lengths_and_success(tmp_path: Path) -> None:
     write_synthetic_dataset(tmp_path, 5, num_steps=6, cameras=("top", "wrist"), image_hw=(8, 10))
-    (tmp_path / "episode_5.h5.partial").write_bytes(b"junk")
+    (tmp_path / "episode_5.hdf5.partial").write_bytes(b"junk")
     info = dataset_info(tmp_path)
     assert info.num_episodes == 5
     assert info.lengths == [6] * 5
@@ -23,10 +23,10 @@ def test_summary_counts_lengths_and_success(tmp_path: Path) -> None:
     assert info.k_f_values == [0.5]
     assert info.rate_hz == [50.0]
     assert info.durations_s == pytest.approx([0.1] * 5)
-    assert info.partial_files == ["episode_5.h5.partial"]
+    assert info.partial_files == ["episode_5.hdf5.partial"]
     text = info.format()
     assert "5 episodes" in text and "80%" in text and "partial" in text
-    assert info.to_dict()["episodes"][0]["name"] == "episode_0.h5"
+    assert info.to_dict()["episodes"][0]["name"] == "episode_0.hdf5"
 
 
 def test_empty_directory(tmp_path: Path) -> None:

@@ -52,7 +52,7 @@ def test_layout_dtypes_and_shapes(tmp_path: Path) -> None:
         for i in range(10):  # more than growth_rows: the datasets must grow and be trimmed
             writer.append(make_step(i, true_tau=True))
         path = writer.finish(True, {"operator": "p01"})
-    assert path == tmp_path / "episode_0.h5"
+    assert path == tmp_path / "episode_0.hdf5"
     with h5py.File(path, "r") as f:
         for name in ("/observations/qpos", "/observations/qvel", "/observations/effort", "/action"):
             assert f[name].shape == (10, DOF)
@@ -84,7 +84,7 @@ def test_keyword_append_matches_step(tmp_path: Path) -> None:
         step = make_step(1)
         writer.append(**{f: getattr(step, f) for f in step.__slots__})
         path = writer.finish(False)
-    assert path.name == "named-run.h5"
+    assert path.name == "named-run.hdf5"
     assert not load_episode(path).success
 
 
@@ -147,7 +147,7 @@ def test_refuses_to_overwrite_and_to_finish_empty(tmp_path: Path) -> None:
         EpisodeWriter(tmp_path, 6, CAMERAS, DOF, {"calibration": object()})
     with pytest.raises(ValueError, match="invalid episode name"):
         EpisodeWriter(tmp_path, "../escape", CAMERAS, DOF, METADATA)
-    assert [p.name for p in tmp_path.iterdir()] == ["episode_0.h5"]
+    assert [p.name for p in tmp_path.iterdir()] == ["episode_0.hdf5"]
 
 
 _KILLED_WRITER = textwrap.dedent(
@@ -186,18 +186,18 @@ def test_sigkill_leaves_only_a_partial_file_the_reader_refuses(tmp_path: Path) -
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert [p.name for p in tmp_path.iterdir()] == ["episode_0.h5.partial"]
+    assert [p.name for p in tmp_path.iterdir()] == ["episode_0.hdf5.partial"]
     assert list_episodes(tmp_path) == []
-    assert list_partial_episodes(tmp_path) == [tmp_path / "episode_0.h5.partial"]
+    assert list_partial_episodes(tmp_path) == [tmp_path / "episode_0.hdf5.partial"]
     with pytest.raises((IncompleteEpisodeError, OSError)):
-        load_episode(tmp_path / "episode_0.h5.partial")
+        load_episode(tmp_path / "episode_0.hdf5.partial")
     info = dataset_info(tmp_path)
     assert info.num_episodes == 0
-    assert info.partial_files == ["episode_0.h5.partial"]
+    assert info.partial_files == ["episode_0.hdf5.partial"]
     # A partial renamed by hand still lacks the marker and is still refused.
-    renamed = tmp_path / "episode_0.h5"
-    (tmp_path / "episode_0.h5.partial").rename(renamed)
+    renamed = tmp_path / "episode_0.hdf5"
+    (tmp_path / "episode_0.hdf5.partial").rename(renamed)
     assert list_episodes(tmp_path) == []
     with pytest.raises((IncompleteEpisodeError, OSError)):
         load_episode(renamed)
-    assert dataset_info(tmp_path).invalid_files == ["episode_0.h5"]
+    assert dataset_info(tmp_path).invalid_files == ["episode_0.hdf5"]

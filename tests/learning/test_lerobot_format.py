@@ -168,7 +168,7 @@ def test_import_of_a_plain_lerobot_dataset_fills_what_it_lacks(source, exported,
     summary = import_lerobot(copy, tmp_path / "episodes")
     assert summary.effort is effort and not summary.gelloforce_export
     paths = list_episodes(tmp_path / "episodes")
-    assert [p.name for p in paths] == ["episode_0.h5", "episode_1.h5"]
+    assert [p.name for p in paths] == ["episode_0.hdf5", "episode_1.hdf5"]
     original, imported = load_episode(list_episodes(source)[1]), load_episode(paths[1])
     assert np.array_equal(imported.follower_qpos, original.follower_qpos)
     assert np.array_equal(imported.action, original.action)

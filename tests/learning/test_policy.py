@@ -45,7 +45,7 @@ def test_small_preset_overfits_one_episode(tmp_path: Path) -> None:
         progress_bar=False,
     )
     train(cfg, small.model.replace(inputs="position+force"))
-    episode = load_episode(data / "episode_0.h5")
+    episode = load_episode(data / "episode_0.hdf5")
     amplitude = np.abs(episode.action).mean()
     for execution in ("temporal_ensembling", "chunk"):
         policy = ACTPolicy.load(tmp_path / "run", which="last", execution=execution)

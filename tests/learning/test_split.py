@@ -8,7 +8,7 @@ import pytest
 
 from learning.split import split_episodes
 
-EPISODES = [Path(f"episode_{i}.h5") for i in range(25)]
+EPISODES = [Path(f"episode_{i}.hdf5") for i in range(25)]
 
 
 def test_paper_split_is_seeded_and_disjoint() -> None:
@@ -21,7 +21,7 @@ def test_paper_split_is_seeded_and_disjoint() -> None:
 
 @pytest.mark.parametrize(("count", "num_val"), [(2, 1), (5, 1), (10, 1), (50, 6), (100, 12)])
 def test_other_counts_keep_the_ratio(count: int, num_val: int) -> None:
-    _train, val = split_episodes([Path(f"episode_{i}.h5") for i in range(count)], seed=3)
+    _train, val = split_episodes([Path(f"episode_{i}.hdf5") for i in range(count)], seed=3)
     assert len(val) == num_val
 
 

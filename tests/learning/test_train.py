@@ -87,7 +87,7 @@ def test_run_files_progress_and_refusals(synthetic_dataset: Path, tmp_path: Path
     split = json.loads((run / "config.json").read_text())["split"]
     # Episode 4 of the synthetic set is labelled unsuccessful: it is not trained on.
     assert (len(split["train"]), len(split["val"])) == (3, 1)
-    assert not any(p.endswith("episode_4.h5") for p in split["train"] + split["val"])
+    assert not any(p.endswith("episode_4.hdf5") for p in split["train"] + split["val"])
     stats = NormStats.from_dict(json.loads((run / "normalization.json").read_text()))
     saved = NormStats.from_dict(ckpt.load(result.policy_path)["norm_stats"])
     for name in ("qpos", "effort", "action"):

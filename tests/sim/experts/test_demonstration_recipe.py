@@ -162,8 +162,8 @@ def test_recording_uses_several_processes_and_names_episodes_by_seed(tmp_path) -
     summary = record_demonstrations(settings, tmp_path, progress=False, workers=2)
     assert summary["successes"] == 2, summary
     names = sorted(p.name for p in list_episodes(tmp_path))
-    assert names == ["episode_7.h5", "episode_8.h5"]
-    episode = load_episode(tmp_path / "episode_8.h5", load_images=False)
+    assert names == ["episode_7.hdf5", "episode_8.hdf5"]
+    episode = load_episode(tmp_path / "episode_8.hdf5", load_images=False)
     assert episode.metadata["seed"] == 8 and not episode.metadata["expert_variation"]
     assert episode.env_state is not None and episode.env_state.shape[1] == 7
     # Re-running finds both and records nothing.

@@ -18,13 +18,13 @@ from app.web.schemas.control import (
     Health,
     TaskReset,
 )
+from learning.episode.layout import EPISODE_SUFFIXES
 
 #: Folder (inside data_dir) of the demonstrations recorded from the operator view.
 OPERATOR_DATASET = "episodes/operator"
 
 router = APIRouter(prefix="/api/control", tags=["control"])
 
-EPISODE_SUFFIXES = (".h5", ".hdf5")
 #: Longest episode name accepted (a relative path under ``episodes/``); NAME_MAX per part.
 EPISODE_NAME_MAX = 1024
 EPISODE_PART_MAX = 255

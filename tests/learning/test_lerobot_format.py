@@ -330,6 +330,17 @@ def test_dataset_written_by_lerobot_imports_for_training(lerobot, tmp_path, effo
     chunks = ChunkDataset(paths, config, compute_stats(paths, config))
     batch = chunks.batch([0, STEPS + 3], device=__import__("torch").device("cpu"))
     assert batch["images"].shape == (2, 1, 3, *HW) and batch["actions"].shape == (2, 5, 8)
+    # And `gelloforce train` trains on it: 20 optimiser steps of the small preset.
+    run = tmp_path / "run"
+    inputs = "position+force" if effort else "position"
+    train = ["train", "--data", str(tmp_path / "episodes"), "--inputs", inputs]
+    train += ["--preset", "small", "--steps", "20", "--val-every", "10", "--device", "cpu"]
+    assert main([*train, "--no-progress-bar", "--out", str(run)]) == 0
+    events = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
+    losses = [e["loss"] for e in events if e["event"] == "step" and e.get("loss") is not None]
+    assert losses and np.all(np.isfinite(losses)) and events[-1]["event"] == "done"
+    assert events[-1]["step"] == 20
+    assert (run / "policy_last.pt").is_file()
 
 
 # --- bad input and output ----------------------------------------------------------------

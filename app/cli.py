@@ -16,15 +16,15 @@ from collections.abc import Sequence
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
-    "app.commands.virtual_gello",  # virtual-gello
-    "app.commands.leader",  # doctor, calibrate
-    "app.commands.control",  # control
-    "app.commands.record",  # record, replay, dataset
-    "app.commands.learn",  # train
-    "app.commands.experiment",  # eval, experiment
-    "app.commands.figure",  # figure
-    "studies.cli",  # study ...
-    "app.commands.serve",  # serve
+    "gelloforce.app.commands.virtual_gello",  # virtual-gello
+    "gelloforce.app.commands.leader",  # doctor, calibrate
+    "gelloforce.app.commands.control",  # control
+    "gelloforce.app.commands.record",  # record, replay, dataset
+    "gelloforce.app.commands.learn",  # train
+    "gelloforce.app.commands.experiment",  # eval, experiment
+    "gelloforce.app.commands.figure",  # figure
+    "gelloforce.app.commands.study",  # study ...
+    "gelloforce.app.commands.serve",  # serve
 )
 
 
@@ -79,6 +79,6 @@ if __name__ == "__main__":
     # Run as `python -m app.cli` this module is `__main__`, a second copy of app.cli:
     # a CommandError raised by a command module would be the *other* class and escape
     # the handler. Delegate to the importable module so there is only one.
-    from app.cli import main as _main
+    from gelloforce.app.cli import main as _main
 
     sys.exit(_main())

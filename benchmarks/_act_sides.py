@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from learning.act.config import preset
-from learning.act.model import ACTModel, act_loss
-from learning.act.normalization import NormStats
-from learning.act.precision import autocast
-from learning.policy import ACTPolicy
+from gelloforce.learning.act.config import preset
+from gelloforce.learning.act.model import ACTModel, act_loss
+from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.act.precision import autocast
+from gelloforce.learning.policy import ACTPolicy
 
 CAMERAS = ("top", "wrist")
 STATE_DIM, EXTRA_DIM, ACTION_DIM, CHUNK = 8, 7, 8, 50

@@ -19,7 +19,7 @@ def percentiles_ms(samples_s: list[float]) -> tuple[float, float]:
 def virtual_gello_process(baud: int = 4_000_000):
     """`gelloforce virtual-gello` in its own process (own GIL, as a real USB adapter would be)."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "virtual-gello", "--baud", str(baud)],
+        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--baud", str(baud)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

@@ -19,11 +19,11 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from learning.act.config import preset
-from learning.act.model import ACTModel, act_loss
-from learning.act.normalization import NormStats
-from learning.policy import ACTPolicy
-from learning.seeding import resolve_device
+from gelloforce.learning.act.config import preset
+from gelloforce.learning.act.model import ACTModel, act_loss
+from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.policy import ACTPolicy
+from gelloforce.learning.seeding import resolve_device
 
 CASES = {
     "small": {"cameras": ("top",), "image_hw": (24, 32), "batch": 8},
@@ -104,8 +104,8 @@ def bench_data(episodes: int, steps: int, batch: int, repeats: int) -> None:
     import tempfile
     from pathlib import Path
 
-    from learning.dataset import ChunkDataset, compute_stats
-    from learning.episode.synthetic import write_synthetic_dataset
+    from gelloforce.episode.synthetic import write_synthetic_dataset
+    from gelloforce.learning.dataset import ChunkDataset, compute_stats
 
     with tempfile.TemporaryDirectory() as tmp:
         paths = write_synthetic_dataset(
@@ -153,7 +153,7 @@ def bench_against(
         time_training,
     )
 
-    from learning.act.precision import resolve_precision
+    from gelloforce.learning.act.precision import resolve_precision
 
     have_lerobot = lerobot_available()
     if not have_lerobot:
@@ -201,8 +201,8 @@ def profile_stages(hw: tuple[int, int], precision: str, repeats: int) -> None:
     timed in isolation (median of ``repeats``), beside a whole training step."""
     from _act_sides import BATCH, CAMERAS, CHUNK, gelloforce_side
 
-    from learning.act.config import preset as get_preset
-    from learning.act.precision import autocast, resolve_precision
+    from gelloforce.learning.act.config import preset as get_preset
+    from gelloforce.learning.act.precision import autocast, resolve_precision
 
     precision = resolve_precision(precision, "cpu")
     config = get_preset("paper").model.replace(
@@ -262,7 +262,7 @@ def profile_stages(hw: tuple[int, int], precision: str, repeats: int) -> None:
     mu = torch.randn(BATCH, config.latent_dim, requires_grad=True)
 
     def loss() -> None:
-        from learning.act.model import ACTOutput
+        from gelloforce.learning.act.model import ACTOutput
 
         act_loss(ACTOutput(pred, mu, mu), actions, is_pad, config.kl_weight)["loss"].backward()
 

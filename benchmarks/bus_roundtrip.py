@@ -16,8 +16,8 @@ import time
 import numpy as np
 
 from _common import percentiles_ms, virtual_gello_process
-from control.dynamixel.bus import DynamixelBus
-from control.dynamixel.control_table import Reg
+from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.dynamixel.control_table import Reg
 
 IDS = tuple(range(1, 9))
 
@@ -54,8 +54,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=2000)
     args = parser.parse_args()
 
-    from sim.transports import InProcessPort
-    from sim.virtual_gello import VirtualGello, VirtualGelloConfig
+    from gelloforce.sim.transports import InProcessPort
+    from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
     gello = VirtualGello(VirtualGelloConfig(baud_rate_bps=4_000_000))
     port = InProcessPort(gello)

@@ -24,9 +24,9 @@ from functools import partial
 import numpy as np
 
 from _common import percentiles_ms, virtual_gello_process
-from control.calibration import PANDA_HOME_RAD
-from control.clock import RealTimeClock, SteppedClock
-from control.loop import LoopConfig, TeleopLoop
+from gelloforce.control.calibration import PANDA_HOME_RAD
+from gelloforce.control.clock import RealTimeClock, SteppedClock
+from gelloforce.control.loop import LoopConfig, TeleopLoop
 
 HOME = np.array(PANDA_HOME_RAD)
 
@@ -78,9 +78,9 @@ def realtime_pty(
     read_block_s: float | None = None,
 ) -> tuple[float, float]:
     """One real-time run over the pty; returns (achieved Hz, fraction of ticks late)."""
-    from control.calibration import GelloCalibration, solve_offsets
-    from control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
-    from control.leader import GelloLeader
+    from gelloforce.control.calibration import GelloCalibration, solve_offsets
+    from gelloforce.control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
+    from gelloforce.control.leader import GelloLeader
 
     block = READ_BLOCK_S if read_block_s is None else read_block_s
     with (
@@ -129,8 +129,8 @@ def realtime_sweep(rig, rates_hz: list[float], seconds: float, priority: int | N
 
 
 def contact_latency(ticks_rate_hz: float = 1000.0) -> None:
-    from sim.panda_scene import add_fixed_block
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.sim.panda_scene import add_fixed_block
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(
         SimRigConfig(
@@ -196,7 +196,7 @@ def main() -> None:
     )
     args = parser.parse_args()
 
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task=None))
     stepped(rig, args.ticks)

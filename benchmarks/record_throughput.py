@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from control.calibration import PANDA_HOME_RAD
-from control.recorder import EpisodeRecorder, RecordingConfig
-from sim.demonstrations import make_loop
-from sim.rig import SimRigConfig, build_sim_rig
+from gelloforce.control.calibration import PANDA_HOME_RAD
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.sim.demonstrations import make_loop
+from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
 HOME = np.array(PANDA_HOME_RAD)
 

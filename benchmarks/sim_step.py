@@ -17,9 +17,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from control.follower.panda_constants import HOME_Q_RAD  # noqa: E402
-from sim.panda_scene import ROBOT_BASE_POS, add_fixed_block  # noqa: E402
-from sim.sim_follower import SimFollowerConfig, SimPandaFollower  # noqa: E402
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD  # noqa: E402
+from gelloforce.sim.panda_scene import ROBOT_BASE_POS, add_fixed_block  # noqa: E402
+from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower  # noqa: E402
 
 
 def main() -> int:

@@ -38,10 +38,10 @@ def _free_port() -> int:
 
 def _start_server(data_dir: Path) -> tuple[subprocess.Popen[bytes], str, str]:
     port, telemetry = _free_port(), f"tcp://127.0.0.1:{_free_port()}"
-    env = dict(os.environ, GELLOFORCE_ADMIN_PASSWORD=PASSWORD, PYTHONPATH=str(ROOT))
+    env = dict(os.environ, GELLOFORCE_ADMIN_PASSWORD=PASSWORD)
     env["GELLOFORCE_CONTROL_COMMAND"] = f"tcp://127.0.0.1:{_free_port()}"
     env["GELLOFORCE_CONTROL_TELEMETRY"] = telemetry
-    argv = [sys.executable, "-m", "app.cli", "serve", "--data-dir", str(data_dir)]
+    argv = [sys.executable, "-m", "gelloforce.app.cli", "serve", "--data-dir", str(data_dir)]
     argv += ["--port", str(port), "--viser-port", "0"]
     proc = subprocess.Popen(
         argv, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
@@ -75,7 +75,7 @@ def _login(host: str) -> str:
 
 def _tick_times_us(telemetry: str, seconds: float) -> np.ndarray:
     """Per-tick work of the control loop (sum of its stages), as it reports it."""
-    from control.ipc import TelemetrySubscriber
+    from gelloforce.control.ipc import TelemetrySubscriber
 
     work = []
     with TelemetrySubscriber(telemetry) as sub:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from control.follower.panda_constants import HOME_Q_RAD
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD
 
 #: Franka's usual ready pose; GELLO's Franka build is calibrated in it.
 PANDA_HOME_RAD: tuple[float, ...] = tuple(float(q) for q in HOME_Q_RAD)
@@ -120,7 +120,7 @@ class GelloCalibration:
             FileNotFoundError: no such file.
             ValueError: not readable, not TOML, or a key that breaks the schema (named).
         """
-        from control.calibration_file import parse_calibration
+        from gelloforce.control.calibration_file import parse_calibration
 
         path = Path(path)
         try:

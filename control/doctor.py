@@ -13,9 +13,9 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from control.dynamixel.bus import BAUD_RATE_VALUES, DynamixelBus, OperatingMode
-from control.dynamixel.control_table import Reg
-from control.dynamixel.errors import DynamixelError, decode_hardware_error
+from gelloforce.control.dynamixel.bus import BAUD_RATE_VALUES, DynamixelBus, OperatingMode
+from gelloforce.control.dynamixel.control_table import Reg
+from gelloforce.control.dynamixel.errors import DynamixelError, decode_hardware_error
 
 RECOMMENDED_BAUD = 4_000_000
 OPERATING_MODE_NAMES = {

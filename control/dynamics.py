@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.follower.panda_constants import DOF, FINGER_JOINT_NAMES
+from gelloforce.control.follower.panda_constants import DOF, FINGER_JOINT_NAMES
 
 URDF_RELATIVE = "robots/panda_description/urdf/panda.urdf"
 PACKAGE_DIR_RELATIVE = "robots/panda_description"

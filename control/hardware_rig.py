@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from control.calibration import GelloCalibration
-from control.dynamixel.bus import DynamixelBus
-from control.leader import GelloLeader, LeaderConfig
+from gelloforce.control.calibration import GelloCalibration
+from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.leader import GelloLeader, LeaderConfig
 
 #: See sim/rig.py: the Franka GELLO's link lengths relative to the Panda's.
 GELLO_LENGTH_SCALE = 0.6
@@ -45,7 +45,7 @@ class HardwareRig:
     def render(self, camera: str, width: int, height: int) -> np.ndarray:
         """The camera's newest frame at ``height`` x ``width`` (never waits for a new one)."""
         if self.cameras is None:
-            from control.cameras import CameraError
+            from gelloforce.control.cameras import CameraError
 
             raise CameraError(f"no cameras on this rig; give --camera-source {camera}=/dev/videoN")
         return self.cameras.render(camera, width, height)
@@ -74,9 +74,9 @@ def build_hardware_rig(
 
     Cameras open first: a missing camera is found before anything moves.
     """
-    from control.cameras import CameraSet
-    from control.dynamics import PandaDynamics
-    from control.follower import make_follower
+    from gelloforce.control.cameras import CameraSet
+    from gelloforce.control.dynamics import PandaDynamics
+    from gelloforce.control.follower import make_follower
 
     calibration = GelloCalibration.load(calibration_path)
     cameras = CameraSet(camera_sources) if camera_sources else None

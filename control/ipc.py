@@ -20,7 +20,7 @@ import msgpack
 import numpy as np
 import zmq
 
-from control.ipc_auth import ControlKeys, ensure_keys, load_keys
+from gelloforce.control.ipc_auth import ControlKeys, ensure_keys, load_keys
 
 #: Commands answered per second at most (sustained / at once); more get an error reply.
 MAX_COMMAND_RATE_HZ = 200.0
@@ -215,7 +215,7 @@ def _start_authenticator(context: zmq.Context, keys: ControlKeys) -> Any:
 def _quiet_log() -> Any:
     import logging
 
-    log = logging.getLogger("control.ipc.auth")
+    log = logging.getLogger("gelloforce.control.ipc.auth")
     log.setLevel(logging.WARNING)
     return log
 

@@ -16,11 +16,11 @@ from typing import Protocol
 
 import numpy as np
 
-from control.calibration import GelloCalibration
-from control.dynamixel.bus import DynamixelBus, OperatingMode
-from control.dynamixel.control_table import Reg
-from control.dynamixel.errors import DynamixelError, HardwareAlertError
-from control.dynamixel.servo_specs import servo_spec
+from gelloforce.control.calibration import GelloCalibration
+from gelloforce.control.dynamixel.bus import DynamixelBus, OperatingMode
+from gelloforce.control.dynamixel.control_table import Reg
+from gelloforce.control.dynamixel.errors import DynamixelError, HardwareAlertError
+from gelloforce.control.dynamixel.servo_specs import servo_spec
 
 
 @dataclass(frozen=True, slots=True)

@@ -23,15 +23,15 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from control.clock import RealTimeClock, SteppedClock
-from control.dynamixel.errors import DynamixelError
-from control.feedback import make_feedback_law
-from control.feedback.conditioning import ConditioningConfig, TorqueConditioner
-from control.feedback.laws import FEEDBACK_LAWS, FeedbackLaw
-from control.feedback.passivity import PassivityGuard
-from control.follower.base import Follower
-from control.leader import Leader, LeaderState
-from control.safety import EngageRefused, SafetyConfig, SafetySupervisor
+from gelloforce.control.clock import RealTimeClock, SteppedClock
+from gelloforce.control.dynamixel.errors import DynamixelError
+from gelloforce.control.feedback import make_feedback_law
+from gelloforce.control.feedback.conditioning import ConditioningConfig, TorqueConditioner
+from gelloforce.control.feedback.laws import FEEDBACK_LAWS, FeedbackLaw
+from gelloforce.control.feedback.passivity import PassivityGuard
+from gelloforce.control.follower.base import Follower
+from gelloforce.control.leader import Leader, LeaderState
+from gelloforce.control.safety import EngageRefused, SafetyConfig, SafetySupervisor
 
 #: Largest k_f for which the simulated rig stays in steady contact at 50 Hz without the
 #: passivity guard (found by a k_f sweep against a fixed block with the default operator

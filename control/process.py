@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from control.clock import CLOCKS
-from control.ipc import CommandServer, ControlEndpoints, TelemetryPublisher
-from control.loop import LoopConfig, LoopSample, TeleopLoop
-from control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.control.clock import CLOCKS
+from gelloforce.control.ipc import CommandServer, ControlEndpoints, TelemetryPublisher
+from gelloforce.control.loop import LoopConfig, LoopSample, TeleopLoop
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 The recorder is a loop listener: it sees every tick's :class:`LoopSample` and keeps one
 in ``rate_hz / record_hz``, so the control loop can run faster (500 Hz+) than the data
-the policy will be trained on. Files are written by :class:`learning.episode.EpisodeWriter`
+the policy will be trained on. Files are written by :class:`episode.EpisodeWriter`
 (crash-safe; ``discard`` leaves nothing behind).
 
 Layout: ``qpos`` = leader joints + gripper (the operator's commanded configuration),
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from control.loop import LoopSample
+from gelloforce.control.loop import LoopSample
 
 Renderer = Callable[[str, int, int], np.ndarray]
 
@@ -96,7 +96,7 @@ class EpisodeRecorder:
     ) -> Path:
         """Open the next episode; ``images=False`` records it without the cameras (no
         rendering in the tick, e.g. a study trial, where only the loop's rate matters)."""
-        from learning.episode import EpisodeWriter, next_episode_index
+        from gelloforce.episode import EpisodeWriter, next_episode_index
 
         with self._lock:
             if self._writer is not None:

@@ -24,10 +24,10 @@ import h5py
 import numpy as np
 import torch
 
-from learning.act.config import ACTConfig
-from learning.act.normalization import NormStats
-from learning.episode import layout
-from learning.episode.reader import Episode, load_episode
+from gelloforce.episode import layout
+from gelloforce.episode.reader import Episode, load_episode
+from gelloforce.learning.act.config import ACTConfig
+from gelloforce.learning.act.normalization import NormStats
 
 
 class ChunkDataset:

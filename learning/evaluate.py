@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.episode_runner import EpisodeResult, OperatorAction, run_episode
+from gelloforce.sim.episode_runner import EpisodeResult, OperatorAction, run_episode
 
 #: Rollout seeds start here so evaluation scenes differ from the demonstrations' (0..24).
 EVAL_SEED_OFFSET = 1000
@@ -26,7 +26,7 @@ EVAL_SEED_OFFSET = 1000
 
 def camera_sizes(run_dir: str | Path) -> dict[str, tuple[int, int]]:
     """Camera name -> (H, W) the policy was trained on, from its training data."""
-    from learning.episode import list_episodes, load_episode
+    from gelloforce.episode import list_episodes, load_episode
 
     config = json.loads((Path(run_dir) / "config.json").read_text())
     data_dir = config.get("train", {}).get("data_dir") or config.get("data_dir")
@@ -187,10 +187,10 @@ def evaluate(
     """
     from tqdm import tqdm
 
-    from control.loop import LoopConfig, TeleopLoop
-    from learning.policy import ACTPolicy
-    from learning.progress import ProgressLog
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.control.loop import LoopConfig, TeleopLoop
+    from gelloforce.learning.policy import ACTPolicy
+    from gelloforce.learning.progress import ProgressLog
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     if rollouts < 1:
         raise ValueError("rollouts must be >= 1")

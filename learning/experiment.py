@@ -63,8 +63,8 @@ class ExperimentConfig:
     parallel_runs: int = 1
 
     def __post_init__(self) -> None:
-        from learning.act.config import INPUTS
-        from learning.act.ensembling import SCHEDULERS
+        from gelloforce.learning.act.config import INPUTS
+        from gelloforce.learning.act.ensembling import SCHEDULERS
 
         if self.parallel_runs < 1:
             raise ValueError(f"parallel_runs must be >= 1, got {self.parallel_runs}")
@@ -103,8 +103,8 @@ def run_experiment(
     # Import the training stack (torchvision -> torch._dynamo -> triton's bundled LLVM)
     # before the recorder opens MuJoCo's EGL context (Mesa's llvmpipe, another LLVM):
     # loaded in the other order, the two LLVMs collide and the process segfaults.
-    import learning.train  # noqa: F401
-    from sim.demonstrations import DemonstrationSettings, record_demonstrations
+    import gelloforce.learning.train  # noqa: F401
+    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -248,10 +248,10 @@ def run_leg(
     Returns the evaluation (as stored in ``eval/``) and the wall time of each stage this
     call ran. A module-level function so a worker process can run it.
     """
-    from learning.act.config import preset
-    from learning.evaluate import EVAL_SEED_OFFSET
-    from learning.train import train
-    from learning.train_config import TrainConfig
+    from gelloforce.learning.act.config import preset
+    from gelloforce.learning.evaluate import EVAL_SEED_OFFSET
+    from gelloforce.learning.train import train
+    from gelloforce.learning.train_config import TrainConfig
 
     if threads:
         import torch
@@ -329,7 +329,7 @@ def roll_out(
 ) -> Any:
     """Rollouts of one of a run's policies with the experiment's controller, time limit
     and execution settings (:func:`learning.evaluate.evaluate`)."""
-    from learning.evaluate import evaluate
+    from gelloforce.learning.evaluate import evaluate
 
     return evaluate(
         run_dir,
@@ -353,7 +353,7 @@ def select_policy(
     """The run's policy with most successes over ``config.select_rollouts`` selection
     rollouts (ties: the later one), as a ``which`` for :func:`learning.evaluate.evaluate`.
     Each candidate's outcome is stored in ``record`` as it finishes (resumable)."""
-    from learning import checkpoint as ckpt
+    from gelloforce.learning import checkpoint as ckpt
 
     done = json.loads(record.read_text()) if record.exists() else {}
     candidates = [f"step{step}" for step in ckpt.snapshot_steps(run_dir)] or ["last"]
@@ -375,7 +375,7 @@ def select_policy(
 
 def env_state_width(data_dir: Path) -> int:
     """Width of the task objects' state recorded with the demonstrations."""
-    from learning.episode import list_episodes, load_episode
+    from gelloforce.episode import list_episodes, load_episode
 
     episode = load_episode(list_episodes(data_dir)[0], load_images=False)
     if episode.env_state is None:

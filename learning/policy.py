@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learning import checkpoint as ckpt
-from learning.act.config import ACTConfig
-from learning.act.ensembling import ActionScheduler, make_scheduler
-from learning.act.model import ACTModel
-from learning.act.normalization import NormStats
-from learning.act.precision import fast_bf16, resolve_precision
+from gelloforce.learning import checkpoint as ckpt
+from gelloforce.learning.act.config import ACTConfig
+from gelloforce.learning.act.ensembling import ActionScheduler, make_scheduler
+from gelloforce.learning.act.model import ACTModel
+from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.act.precision import fast_bf16, resolve_precision
 
 
 class ACTPolicy:
@@ -227,7 +227,7 @@ def _build_quietly(config: ACTConfig) -> ACTModel:
     """Build the network for loading a state dict: no ImageNet look-up, no warning."""
     import logging
 
-    backbone_log = logging.getLogger("learning.act.backbone")
+    backbone_log = logging.getLogger("gelloforce.learning.act.backbone")
     previous = backbone_log.level
     backbone_log.setLevel(logging.ERROR)
     try:

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from control.leader import LeaderState
+from gelloforce.control.leader import LeaderState
 
 Renderer = Callable[[str, int, int], np.ndarray]
 

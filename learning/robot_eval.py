@@ -19,8 +19,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from control.loop import TeleopLoop
-from learning.policy_leader import PolicyLeader
+from gelloforce.control.loop import TeleopLoop
+from gelloforce.learning.policy_leader import PolicyLeader
 
 
 @dataclass

@@ -19,20 +19,20 @@ from typing import Any
 import numpy as np
 import torch
 
-from learning import checkpoint as ckpt
-from learning.act.backbone import resolve_norm
-from learning.act.config import ACTConfig
-from learning.act.model import ACTModel, act_loss
-from learning.act.normalization import NormStats
-from learning.act.precision import autocast, resolve_precision
-from learning.augment import random_shift
-from learning.dataset import ChunkDataset, compute_stats
-from learning.episode.reader import list_episodes
-from learning.plot import plot_loss_curve
-from learning.progress import ProgressLog
-from learning.seeding import deterministic, resolve_device
-from learning.split import split_episodes
-from learning.train_config import TrainConfig
+from gelloforce.episode.reader import list_episodes
+from gelloforce.learning import checkpoint as ckpt
+from gelloforce.learning.act.backbone import resolve_norm
+from gelloforce.learning.act.config import ACTConfig
+from gelloforce.learning.act.model import ACTModel, act_loss
+from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.act.precision import autocast, resolve_precision
+from gelloforce.learning.augment import random_shift
+from gelloforce.learning.dataset import ChunkDataset, compute_stats
+from gelloforce.learning.plot import plot_loss_curve
+from gelloforce.learning.progress import ProgressLog
+from gelloforce.learning.seeding import deterministic, resolve_device
+from gelloforce.learning.split import split_episodes
+from gelloforce.learning.train_config import TrainConfig
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +94,7 @@ def evaluate(
 
 
 def _succeeded(path: Path) -> bool:
-    from learning.episode.reader import load_metadata
+    from gelloforce.episode.reader import load_metadata
 
     return bool(load_metadata(path).get("success", False))
 

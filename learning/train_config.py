@@ -7,8 +7,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from learning.act.precision import PRECISIONS
-from learning.split import VAL_FRACTION
+from gelloforce.learning.act.precision import PRECISIONS
+from gelloforce.learning.split import VAL_FRACTION
 
 #: Learning-rate schedules: ``constant`` (ACT's) or ``cosine`` (linear warm-up, then a
 #: cosine decay to ``lr_final_fraction`` of the base rate at the last step).

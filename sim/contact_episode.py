@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from sim.rig import SimRig
+    from gelloforce.sim.rig import SimRig
 
 #: An immovable block whose top is 2 cm below the fingertips in the home pose.
 BLOCK_POS_M = (0.31, 0.0, 1.165)
@@ -97,10 +97,10 @@ def run_contact_episodes(
     profile: ContactProfile | None = None,
 ) -> list[ContactTrace]:
     """Run the scenario once per controller on one simulated rig (reset between runs)."""
-    from control.calibration import PANDA_HOME_RAD
-    from control.loop import LoopConfig, TeleopLoop
-    from sim.panda_scene import add_fixed_block
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.control.calibration import PANDA_HOME_RAD
+    from gelloforce.control.loop import LoopConfig, TeleopLoop
+    from gelloforce.sim.panda_scene import add_fixed_block
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     profile = profile or ContactProfile()
     home = np.asarray(PANDA_HOME_RAD, dtype=float)

@@ -7,11 +7,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from control.clock import CLOCKS
-from control.loop import LoopConfig, TeleopLoop
-from control.recorder import EpisodeRecorder, RecordingConfig
-from sim.dart import DartConfig, DartOperator
-from sim.episode_runner import EpisodeResult, run_episode
+from gelloforce.control.clock import CLOCKS
+from gelloforce.control.loop import LoopConfig, TeleopLoop
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.sim.dart import DartConfig, DartOperator
+from gelloforce.sim.episode_runner import EpisodeResult, run_episode
 
 SUMMARY_NAME = "recording_summary.json"
 
@@ -63,8 +63,8 @@ class _Station:
     """One rig, loop and recorder that records episodes one seed at a time."""
 
     def __init__(self, settings: DemonstrationSettings) -> None:
-        from learning.episode.metadata import software_version
-        from sim.rig import SimRigConfig, build_sim_rig
+        from gelloforce.episode.metadata import software_version
+        from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
         self.settings = settings
         self.rig = rig = build_sim_rig(SimRigConfig(task=settings.task, seed=settings.seed_start))
@@ -102,8 +102,8 @@ class _Station:
         }
 
     def record(self, seed: int, out_dir: Path) -> EpisodeResult:
-        from learning.episode import layout
-        from sim.experts import make_expert
+        from gelloforce.episode import layout
+        from gelloforce.sim.experts import make_expert
 
         settings = self.settings
         expert = make_expert(settings.task, seed, vary=settings.expert_variation)
@@ -171,9 +171,9 @@ def record_demonstrations(
     """
     from tqdm import tqdm
 
-    from learning.episode import list_episodes
-    from learning.episode.reader import load_metadata
-    from sim.experts import EXPERTS
+    from gelloforce.episode import list_episodes
+    from gelloforce.episode.reader import load_metadata
+    from gelloforce.sim.experts import EXPERTS
 
     if settings.task not in EXPERTS:
         raise ValueError(

@@ -22,15 +22,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-from control.dynamixel.control_table import (
+from gelloforce.control.dynamixel.control_table import (
     SIGNED_REGISTERS,
     ControlTable,
     Reg,
     Register,
     control_table,
 )
-from control.dynamixel.servo_specs import ServoSpec, servo_spec
-from sim.dxl_protocol import MAX_SERVO_ID, ErrorCode
+from gelloforce.control.dynamixel.servo_specs import ServoSpec, servo_spec
+from gelloforce.sim.dxl_protocol import MAX_SERVO_ID, ErrorCode
 
 #: Registers the firmware treats as read-only (names as in the `.model` files).
 READ_ONLY_REGISTERS: frozenset[str] = frozenset(

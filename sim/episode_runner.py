@@ -17,8 +17,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from control.loop import LoopSample, TeleopLoop
-from control.recorder import EpisodeRecorder
+from gelloforce.control.loop import LoopSample, TeleopLoop
+from gelloforce.control.recorder import EpisodeRecorder
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
-from control.dynamics import DEFAULT_ARMATURE_KGM2  # noqa: E402
-from control.follower.panda_constants import (  # noqa: E402
+from gelloforce.control.dynamics import DEFAULT_ARMATURE_KGM2  # noqa: E402
+from gelloforce.control.follower.panda_constants import (  # noqa: E402
     ARM_JOINT_NAMES,
     FINGER_JOINT_NAMES,
     FINGER_OPEN_M,
@@ -224,7 +224,7 @@ def build_panda_spec(
     No keyframe is defined (a keyframe must cover every qpos, including the free bodies
     tasks add); ``set_home`` or ``SimPandaFollower.reset`` put the arm at home.
     """
-    from sim.scene_urdf import load_panda_urdf_spec
+    from gelloforce.sim.scene_urdf import load_panda_urdf_spec
 
     spec = load_panda_urdf_spec()
     spec.modelname = "gelloforce_panda"

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.episode_runner import OperatorAction
+from gelloforce.sim.episode_runner import OperatorAction
 
 
 @dataclass

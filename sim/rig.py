@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from control.calibration import PANDA_HOME_RAD, GelloCalibration, solve_offsets
-from control.dynamixel.bus import DynamixelBus
-from control.leader import GelloLeader, LeaderConfig
+from gelloforce.control.calibration import PANDA_HOME_RAD, GelloCalibration, solve_offsets
+from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.leader import GelloLeader, LeaderConfig
 
 #: GELLO's Franka build is a scaled-down Panda; its linear size relative to the follower.
 #: Measured on the CAD of the Franka GELLO, link lengths are roughly 0.6 of the Panda's.
@@ -38,7 +38,7 @@ def DEFAULT_HAND():  # noqa: N802 - a constant that must be built lazily (import
     it explicitly at a 1 ms step, which is stable only while damping * dt / inertia < 2
     (trigger: 5e-5 kg m², so at most 0.1 Nm s/rad; 0.02 leaves a wide margin).
     """
-    from sim.operator_hand import OperatorHandConfig
+    from gelloforce.sim.operator_hand import OperatorHandConfig
 
     return OperatorHandConfig(
         stiffness_nm_per_rad=5.0,
@@ -123,11 +123,11 @@ class SimRig:
 
 def build_sim_rig(config: SimRigConfig | None = None) -> SimRig:
     """Build the rig, connect the leader through the SDK and calibrate it as a user would."""
-    from sim.panda_scene import TABLE_TOP_Z
-    from sim.sim_follower import SimFollowerConfig, SimPandaFollower
-    from sim.tasks import make_task
-    from sim.transports import InProcessPort
-    from sim.virtual_gello import VirtualGello, VirtualGelloConfig
+    from gelloforce.sim.panda_scene import TABLE_TOP_Z
+    from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower
+    from gelloforce.sim.tasks import make_task
+    from gelloforce.sim.transports import InProcessPort
+    from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
     config = config or SimRigConfig()
     task = make_task(config.task) if config.task else None

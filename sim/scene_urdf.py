@@ -12,7 +12,11 @@ import re
 
 import mujoco
 
-from control.dynamics import PACKAGE_DIR_RELATIVE, example_robot_data_dir, panda_urdf_path
+from gelloforce.control.dynamics import (
+    PACKAGE_DIR_RELATIVE,
+    example_robot_data_dir,
+    panda_urdf_path,
+)
 
 _PACKAGE_PREFIX = "package://example-robot-data/" + PACKAGE_DIR_RELATIVE + "/"
 _ROBOT_TAG = re.compile(r"<robot\b[^>]*>")

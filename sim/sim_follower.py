@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from control.dynamics import DEFAULT_ARMATURE_KGM2, ModelError, PandaDynamics
-from control.follower.base import FollowerError, FollowerState
-from control.follower.estimate_noise import EstimateNoise, EstimateNoiseSource
-from control.follower.panda_constants import (
+from gelloforce.control.dynamics import DEFAULT_ARMATURE_KGM2, ModelError, PandaDynamics
+from gelloforce.control.follower.base import FollowerError, FollowerState
+from gelloforce.control.follower.estimate_noise import EstimateNoise, EstimateNoiseSource
+from gelloforce.control.follower.panda_constants import (
     ARM_JOINT_NAMES,
     DAMPING_NMS_RAD,
     DOF,
@@ -32,8 +32,8 @@ from control.follower.panda_constants import (
     clip_to_joint_limits,
     validate_joint_vector,
 )
-from control.momentum_observer import MomentumObserver, MomentumObserverConfig
-from sim.panda_scene import (
+from gelloforce.control.momentum_observer import MomentumObserver, MomentumObserverConfig
+from gelloforce.sim.panda_scene import (
     ARM_ACTUATOR_NAMES,
     ARM_JOINT_DAMPING_NMS_RAD,
     GRIPPER_ACTUATOR_NAME,

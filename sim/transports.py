@@ -28,8 +28,8 @@ import time
 import tty
 from types import TracebackType
 
-from sim.dxl_protocol import PacketParser
-from sim.virtual_gello import VirtualGello
+from gelloforce.sim.dxl_protocol import PacketParser
+from gelloforce.sim.virtual_gello import VirtualGello
 
 #: Speeds ``dynamixel_sdk.PortHandler.getCFlagBaud`` accepts (others return False there too).
 SDK_BAUD_RATES: frozenset[int] = frozenset(

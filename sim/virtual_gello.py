@@ -25,9 +25,9 @@ from enum import StrEnum
 
 import numpy as np
 
-from control.calibration import PANDA_HOME_RAD
-from control.dynamixel.control_table import Reg
-from sim.dxl_protocol import (
+from gelloforce.control.calibration import PANDA_HOME_RAD
+from gelloforce.control.dynamixel.control_table import Reg
+from gelloforce.sim.dxl_protocol import (
     ALERT_BIT,
     BROADCAST_ID,
     ErrorCode,
@@ -37,13 +37,13 @@ from sim.dxl_protocol import (
     crc16,
     encode_status,
 )
-from sim.emulated_servo import (
+from gelloforce.sim.emulated_servo import (
     HW_ERROR_INPUT_VOLTAGE,
     VALUE_BY_BAUD_RATE,
     EmulatedServo,
 )
-from sim.leader_physics import DriveCommand, LeaderPhysics, LeaderPhysicsConfig
-from sim.operator_hand import N_ARM_JOINTS, OperatorHand, OperatorHandConfig
+from gelloforce.sim.leader_physics import DriveCommand, LeaderPhysics, LeaderPhysicsConfig
+from gelloforce.sim.operator_hand import N_ARM_JOINTS, OperatorHand, OperatorHandConfig
 
 #: XL330-M288 on the seven joints, XL330-M077 on the trigger, as in the GELLO Panda build.
 DEFAULT_MODELS: tuple[int, ...] = (1200,) * 7 + (1190,)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from studies.errors import StudyValidationError
+from gelloforce.studies.errors import StudyValidationError
 
 
 def commit(session: Session, what: str) -> None:

@@ -14,9 +14,15 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from studies.models import Participant, Study, TLXResponse
-from studies.stats import EFFECT_SIZE_FORMULA, WilcoxonOutcome, bonferroni, mean_sd, paired_wilcoxon
-from studies.tlx import SUBSCALE_KEYS, SUBSCALES_BY_KEY
+from gelloforce.studies.models import Participant, Study, TLXResponse
+from gelloforce.studies.stats import (
+    EFFECT_SIZE_FORMULA,
+    WilcoxonOutcome,
+    bonferroni,
+    mean_sd,
+    paired_wilcoxon,
+)
+from gelloforce.studies.tlx import SUBSCALE_KEYS, SUBSCALES_BY_KEY
 
 RAW_TLX = "raw_tlx"
 WEIGHTED_TLX = "weighted_tlx"
@@ -90,13 +96,13 @@ class AnalysisResult:
     effect_size_formula: str = EFFECT_SIZE_FORMULA
 
     def to_markdown(self) -> str:
-        from studies.report import render_markdown
+        from gelloforce.studies.report import render_markdown
 
         return render_markdown(self)
 
     def to_csv(self, path: str | Path | None = None) -> str:
         """The results table as CSV text; also written to ``path`` if given."""
-        from studies.report import render_csv
+        from gelloforce.studies.report import render_csv
 
         text = render_csv(self)
         if path is not None:
@@ -105,7 +111,7 @@ class AnalysisResult:
 
     def boxplot(self, path: str | Path) -> Path:
         """A PNG with one box plot panel per subscale (A vs B)."""
-        from studies.report import render_boxplot
+        from gelloforce.studies.report import render_boxplot
 
         return render_boxplot(self, Path(path))
 

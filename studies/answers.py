@@ -14,10 +14,21 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from studies.errors import DuplicateSubmissionError, StudyValidationError, TLXValidationError
-from studies.models import Condition, Feedback, Participant, TLXPairwiseChoice, TLXResponse, utcnow
-from studies.sessions import condition_of
-from studies.tlx import raw_tlx, validate_pairwise, validate_ratings
+from gelloforce.studies.errors import (
+    DuplicateSubmissionError,
+    StudyValidationError,
+    TLXValidationError,
+)
+from gelloforce.studies.models import (
+    Condition,
+    Feedback,
+    Participant,
+    TLXPairwiseChoice,
+    TLXResponse,
+    utcnow,
+)
+from gelloforce.studies.sessions import condition_of
+from gelloforce.studies.tlx import raw_tlx, validate_pairwise, validate_ratings
 
 MAX_FEEDBACK_CHARS = 10_000
 

@@ -8,8 +8,8 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from studies.models import Participant, Study
-from studies.tlx import SUBSCALE_KEYS
+from gelloforce.studies.models import Participant, Study
+from gelloforce.studies.tlx import SUBSCALE_KEYS
 
 LONG_COLUMNS: tuple[str, ...] = (
     "participant",

@@ -26,9 +26,9 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
-from studies.db import Base
-from studies.errors import NotFoundError
-from studies.tlx import SUBSCALE_KEYS
+from gelloforce.studies.db import Base
+from gelloforce.studies.errors import NotFoundError
+from gelloforce.studies.tlx import SUBSCALE_KEYS
 
 
 class UTCDateTime(TypeDecorator):
@@ -269,7 +269,7 @@ class TLXResponse(Base):
         """Weighted TLX if the 15 pairwise choices were given, else None."""
         if not self.pairwise:
             return None
-        from studies.tlx import weighted_tlx, weights_from_pairwise
+        from gelloforce.studies.tlx import weighted_tlx, weights_from_pairwise
 
         choices = {(c.first, c.second): c.chosen for c in self.pairwise}
         return weighted_tlx(self.ratings(), weights_from_pairwise(choices))

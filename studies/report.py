@@ -8,10 +8,10 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from studies.tlx import SUBSCALE_KEYS
+from gelloforce.studies.tlx import SUBSCALE_KEYS
 
 if TYPE_CHECKING:
-    from studies.analysis import AnalysisResult
+    from gelloforce.studies.analysis import AnalysisResult
 
 CSV_COLUMNS: tuple[str, ...] = (
     "subscale",

@@ -11,8 +11,8 @@ import math
 import re
 from dataclasses import dataclass, field
 
-from studies.allocation import validate_block_size
-from studies.errors import StudyValidationError
+from gelloforce.studies.allocation import validate_block_size
+from gelloforce.studies.errors import StudyValidationError
 
 #: Feedback laws a condition may name; the control package implements them under the same
 #: names (control/feedback.py). Kept here as data so the studies library has no import on

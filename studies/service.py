@@ -15,10 +15,10 @@ from pathlib import Path
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from studies._tx import checkpoint_wal, commit
-from studies.allocation import generate_block
-from studies.errors import NotFoundError, StudyValidationError
-from studies.models import (
+from gelloforce.studies._tx import checkpoint_wal, commit
+from gelloforce.studies.allocation import generate_block
+from gelloforce.studies.errors import NotFoundError, StudyValidationError
+from gelloforce.studies.models import (
     AllocationSlot,
     Condition,
     ConditionSession,
@@ -28,7 +28,7 @@ from studies.models import (
     Study,
     utcnow,
 )
-from studies.schemas import DemographicsSpec, StudySpec, validate_participant_code
+from gelloforce.studies.schemas import DemographicsSpec, StudySpec, validate_participant_code
 
 _CODE_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789"  # no 0/O, 1/I: codes are read aloud
 

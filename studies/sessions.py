@@ -13,10 +13,10 @@ from datetime import datetime
 
 from sqlalchemy.orm import Session
 
-from studies._tx import commit
-from studies.errors import StepOrderError, StudyValidationError
-from studies.models import Condition, ConditionSession, Participant, Recording, utcnow
-from studies.schemas import Step
+from gelloforce.studies._tx import commit
+from gelloforce.studies.errors import StepOrderError, StudyValidationError
+from gelloforce.studies.models import Condition, ConditionSession, Participant, Recording, utcnow
+from gelloforce.studies.schemas import Step
 
 #: "episode" is the measured trial; "practice" the free practice before it (kept apart so
 #: the trial's outcome never labels the practice).

@@ -11,7 +11,7 @@ import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from studies.errors import TLXValidationError
+from gelloforce.studies.errors import TLXValidationError
 
 RATING_MIN = 0
 RATING_MAX = 100

@@ -15,11 +15,11 @@ from datetime import datetime, timedelta
 
 from sqlalchemy.orm import Session
 
-from studies._tx import commit
-from studies.answers import _already_answered, _duplicate_message, submit_tlx
-from studies.errors import DuplicateSubmissionError, StudyValidationError, TokenError
-from studies.models import Condition, Participant, TLXResponse, TLXToken, utcnow
-from studies.sessions import condition_of
+from gelloforce.studies._tx import commit
+from gelloforce.studies.answers import _already_answered, _duplicate_message, submit_tlx
+from gelloforce.studies.errors import DuplicateSubmissionError, StudyValidationError, TokenError
+from gelloforce.studies.models import Condition, Participant, TLXResponse, TLXToken, utcnow
+from gelloforce.studies.sessions import condition_of
 
 DEFAULT_TOKEN_TTL_S = 24 * 3600.0
 

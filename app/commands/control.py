@@ -6,8 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.cli import CommandError
-from app.commands.options import CAMERA_SOURCE_HELP, hardware_rig_from_args, parse_cameras
+from gelloforce.app.cli import CommandError
+from gelloforce.app.commands.options import (
+    CAMERA_SOURCE_HELP,
+    hardware_rig_from_args,
+    parse_cameras,
+)
 
 EXAMPLE = """example:
   gelloforce control --sim --task nut_assembly            # virtual GELLO + MuJoCo Panda
@@ -20,14 +24,14 @@ EXAMPLE = """example:
 
 
 def run(args: argparse.Namespace) -> int:
-    from control.cameras import CameraError
-    from control.dynamixel.errors import DynamixelError
-    from control.follower.base import FollowerError
-    from control.ipc import ControlEndpoints
-    from control.ipc_auth import KEYS_DIRNAME
-    from control.loop import LoopConfig
-    from control.process import ControlProcess, ControlProcessConfig
-    from control.recorder import RecordingConfig
+    from gelloforce.control.cameras import CameraError
+    from gelloforce.control.dynamixel.errors import DynamixelError
+    from gelloforce.control.follower.base import FollowerError
+    from gelloforce.control.ipc import ControlEndpoints
+    from gelloforce.control.ipc_auth import KEYS_DIRNAME
+    from gelloforce.control.loop import LoopConfig
+    from gelloforce.control.process import ControlProcess, ControlProcessConfig
+    from gelloforce.control.recorder import RecordingConfig
 
     cameras = parse_cameras(args.cameras)
     try:
@@ -55,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError("--camera-source is for the real rig; --sim renders its cameras")
     try:
         if args.sim:
-            from sim.rig import SimRigConfig, build_sim_rig
+            from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
             rig = build_sim_rig(SimRigConfig(task=args.task, seed=args.seed))
         else:

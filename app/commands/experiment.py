@@ -7,8 +7,8 @@ import json
 import os
 from pathlib import Path
 
-from app.cli import CommandError
-from app.commands.options import CAMERA_SOURCE_HELP
+from gelloforce.app.cli import CommandError
+from gelloforce.app.commands.options import CAMERA_SOURCE_HELP
 
 EVAL_EXAMPLE = """examples:
   gelloforce eval --run runs/nut_pf_s0 --task nut_assembly --rollouts 15 --video runs/nut_pf_s0/rollout.gif
@@ -23,7 +23,7 @@ EXPERIMENT_EXAMPLE = """example (the paper's Table I; resumes if interrupted):
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from learning.evaluate import evaluate
+    from gelloforce.learning.evaluate import evaluate
 
     if not (Path(args.run) / "config.json").exists():
         raise CommandError(f"{args.run} is not a training run (no config.json)")
@@ -67,17 +67,17 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     import sys
     import threading
 
-    from app.commands.options import real_camera_sources
-    from control.cameras import CameraError, CameraSet
-    from control.clock import RealTimeClock
-    from control.follower import FollowerError, make_follower
-    from control.loop import LoopConfig, TeleopLoop
-    from control.recorder import EpisodeRecorder, RecordingConfig
-    from control.safety import EngageRefused
-    from learning.evaluate import camera_sizes
-    from learning.policy import ACTPolicy
-    from learning.policy_leader import PolicyLeader
-    from learning.robot_eval import evaluate_on_robot
+    from gelloforce.app.commands.options import real_camera_sources
+    from gelloforce.control.cameras import CameraError, CameraSet
+    from gelloforce.control.clock import RealTimeClock
+    from gelloforce.control.follower import FollowerError, make_follower
+    from gelloforce.control.loop import LoopConfig, TeleopLoop
+    from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+    from gelloforce.control.safety import EngageRefused
+    from gelloforce.learning.evaluate import camera_sizes
+    from gelloforce.learning.policy import ACTPolicy
+    from gelloforce.learning.policy_leader import PolicyLeader
+    from gelloforce.learning.robot_eval import evaluate_on_robot
 
     if not sys.stdin.isatty():
         raise CommandError("evaluation on a robot is interactive; run it in a terminal")
@@ -160,8 +160,8 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
 
 
 def run_experiment_cmd(args: argparse.Namespace) -> int:
-    from app.commands.options import parse_cameras
-    from learning.experiment import ExperimentConfig, run_experiment
+    from gelloforce.app.commands.options import parse_cameras
+    from gelloforce.learning.experiment import ExperimentConfig, run_experiment
 
     if args.paper_protocol:
         args.seeds, args.rollouts = 3, 15
@@ -286,7 +286,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
-    from learning.act.ensembling import SCHEDULERS
+    from gelloforce.learning.act.ensembling import SCHEDULERS
 
     p.add_argument(
         "--execution",

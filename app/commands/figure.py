@@ -19,8 +19,8 @@ import csv
 from collections.abc import Sequence
 from pathlib import Path
 
-from app.cli import CommandError
-from sim.contact_episode import ContactTrace
+from gelloforce.app.cli import CommandError
+from gelloforce.sim.contact_episode import ContactTrace
 
 #: Joints the figure shows (1-based, as the paper names them).
 FIGURE_JOINTS = (2, 4)
@@ -134,7 +134,7 @@ def _shade_contact(ax, trace: ContactTrace) -> None:
 
 
 def figure_contact(args: argparse.Namespace) -> int:
-    from sim.contact_episode import run_contact_episodes
+    from gelloforce.sim.contact_episode import run_contact_episodes
 
     if args.k_f <= 0:
         raise CommandError("--k-f must be > 0 (the fp run needs a feedback gain)")

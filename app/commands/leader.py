@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from app.cli import CommandError
+from gelloforce.app.cli import CommandError
 
 DOCTOR_EXAMPLE = """example:
   gelloforce doctor --port /dev/ttyUSB0
@@ -32,8 +32,8 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
 
 
 def _open_bus(args: argparse.Namespace):
-    from control.dynamixel.bus import DynamixelBus
-    from control.dynamixel.errors import DynamixelError
+    from gelloforce.control.dynamixel.bus import DynamixelBus
+    from gelloforce.control.dynamixel.errors import DynamixelError
 
     try:
         return DynamixelBus.open(args.port, baud_rate=args.baud)
@@ -42,7 +42,7 @@ def _open_bus(args: argparse.Namespace):
 
 
 def doctor(args: argparse.Namespace) -> int:
-    from control.doctor import diagnose
+    from gelloforce.control.doctor import diagnose
 
     with _open_bus(args) as bus:
         report = diagnose(bus, args.port, ids=list(range(1, args.max_id + 1)))
@@ -53,15 +53,15 @@ def doctor(args: argparse.Namespace) -> int:
 def calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from control.calibration import (
+    from gelloforce.control.calibration import (
         PANDA_HOME_RAD,
         CalibrationError,
         GelloCalibration,
         detect_signs,
         solve_offsets,
     )
-    from control.dynamixel.errors import DynamixelError
-    from control.leader import GelloLeader
+    from gelloforce.control.dynamixel.errors import DynamixelError
+    from gelloforce.control.leader import GelloLeader
 
     pose = PANDA_HOME_RAD if args.pose == "home" else _floats(args.pose, 7, "--pose")
     template = GelloCalibration(gripper_id=args.gripper_id)

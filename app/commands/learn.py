@@ -19,7 +19,7 @@ loss_curve.png.
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from learning.act.config import FORCE_MODES, INPUTS, PRESETS
+    from gelloforce.learning.act.config import FORCE_MODES, INPUTS, PRESETS
 
     parser = subparsers.add_parser(
         "train",
@@ -75,8 +75,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cameras(args: argparse.Namespace) -> tuple[str, ...]:
-    from app.cli import CommandError
-    from learning.episode import dataset_info
+    from gelloforce.app.cli import CommandError
+    from gelloforce.episode import dataset_info
 
     info = dataset_info(args.data)
     if info.num_episodes == 0:
@@ -97,10 +97,10 @@ def _cameras(args: argparse.Namespace) -> tuple[str, ...]:
 def run_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from app.cli import CommandError
-    from learning.act.config import preset
-    from learning.train import RunExistsError, train
-    from learning.train_config import TrainConfig
+    from gelloforce.app.cli import CommandError
+    from gelloforce.learning.act.config import preset
+    from gelloforce.learning.train import RunExistsError, train
+    from gelloforce.learning.train_config import TrainConfig
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if not Path(args.data).is_dir():
@@ -122,7 +122,7 @@ def run_train(args: argparse.Namespace) -> int:
         overrides["lr_backbone"] = args.lr
     try:
         if args.env_state:
-            from learning.experiment import env_state_width
+            from gelloforce.learning.experiment import env_state_width
 
             observation: dict[str, Any] = {
                 "camera_names": (),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.cli import CommandError
+from gelloforce.app.cli import CommandError
 
 
 def parse_cameras(text: str | None) -> dict[str, tuple[int, int]]:
@@ -24,7 +24,7 @@ def parse_cameras(text: str | None) -> dict[str, tuple[int, int]]:
 
 def real_camera_sources(cameras: dict[str, tuple[int, int]], text: str | None) -> dict[str, str]:
     """``--camera-source`` for the real rig: every recorded camera needs a device."""
-    from control.cameras import parse_camera_sources
+    from gelloforce.control.cameras import parse_camera_sources
 
     try:
         sources = parse_camera_sources(text)
@@ -51,7 +51,7 @@ CAMERA_SOURCE_HELP = (
 def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> Any:
     """The real rig from the shared flags (--leader-port, --calibration, --follower,
     --robot, --camera-source) of `record` and `control`."""
-    from control.hardware_rig import build_hardware_rig
+    from gelloforce.control.hardware_rig import build_hardware_rig
 
     return build_hardware_rig(
         args.leader_port,

@@ -11,8 +11,12 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from app.cli import CommandError
-from app.commands.options import CAMERA_SOURCE_HELP, hardware_rig_from_args, parse_cameras
+from gelloforce.app.cli import CommandError
+from gelloforce.app.commands.options import (
+    CAMERA_SOURCE_HELP,
+    hardware_rig_from_args,
+    parse_cameras,
+)
 
 RECORD_EXAMPLE = """examples:
   # 25 scripted demonstrations of the nut task through the full FP loop, with two cameras:
@@ -25,7 +29,7 @@ RECORD_EXAMPLE = """examples:
 
 
 def _loop_for(rig, args, clock: str):
-    from sim.demonstrations import make_loop
+    from gelloforce.sim.demonstrations import make_loop
 
     try:
         return make_loop(rig, args.controller, args.k_f, args.rate_hz, clock)
@@ -34,7 +38,7 @@ def _loop_for(rig, args, clock: str):
 
 
 def _metadata(args, operator: str) -> dict:
-    from learning.episode.metadata import software_version
+    from gelloforce.episode.metadata import software_version
 
     return {
         "task": args.task,
@@ -56,7 +60,7 @@ def record(args: argparse.Namespace) -> int:
 
 
 def _record_scripted(args: argparse.Namespace, cameras: dict) -> int:
-    from sim.demonstrations import DemonstrationSettings, record_demonstrations
+    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
 
     try:
         settings = DemonstrationSettings(
@@ -87,11 +91,11 @@ def _record_scripted(args: argparse.Namespace, cameras: dict) -> int:
 
 def _record_human(args: argparse.Namespace, cameras: dict) -> int:
     """A person teleoperates in real time; Enter starts and stops each episode."""
-    from control.cameras import CameraError
-    from control.dynamixel.errors import DynamixelError
-    from control.follower.base import FollowerError
-    from control.recorder import EpisodeRecorder, RecordingConfig
-    from sim.tasks import make_task
+    from gelloforce.control.cameras import CameraError
+    from gelloforce.control.dynamixel.errors import DynamixelError
+    from gelloforce.control.follower.base import FollowerError
+    from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+    from gelloforce.sim.tasks import make_task
 
     if not sys.stdin.isatty() and not args.yes:
         raise CommandError("--operator human is interactive; run it in a terminal")
@@ -105,7 +109,7 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         if args.leader_port:
             rig = hardware_rig_from_args(args, cameras)
         else:
-            from sim.rig import SimRigConfig, build_sim_rig
+            from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
             rig = build_sim_rig(SimRigConfig(task=args.task if task.simulated else None))
     except (DynamixelError, FollowerError, CameraError, FileNotFoundError, ValueError) as exc:
@@ -156,8 +160,8 @@ def replay(args: argparse.Namespace) -> int:
     stack, GELLO, the bus and the FP loop included, as a policy's outputs do in
     ``gelloforce eval``: does an exact copy of the demonstration still succeed?
     """
-    from learning.episode import IncompleteEpisodeError, load_episode
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.episode import IncompleteEpisodeError, load_episode
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     try:
         episode = load_episode(args.episode, load_images=False)
@@ -203,9 +207,9 @@ def _replay_into_follower(rig: Any, episode: Any) -> bool | None:
 
 
 def _replay_through_loop(rig: Any, episode: Any, seed: int) -> bool:
-    from sim.demonstrations import make_loop
-    from sim.episode_runner import run_episode
-    from sim.playback_operator import PlaybackOperator
+    from gelloforce.sim.demonstrations import make_loop
+    from gelloforce.sim.episode_runner import run_episode
+    from gelloforce.sim.playback_operator import PlaybackOperator
 
     if rig.task is None:
         raise CommandError("--through-loop needs an episode recorded in a simulated task")
@@ -222,7 +226,7 @@ def _replay_through_loop(rig: Any, episode: Any, seed: int) -> bool:
 
 
 def dataset_info_cmd(args: argparse.Namespace) -> int:
-    from learning.episode import dataset_info
+    from gelloforce.episode import dataset_info
 
     if not Path(args.dir).is_dir():
         raise CommandError(f"{args.dir} is not a directory")
@@ -234,8 +238,8 @@ def dataset_info_cmd(args: argparse.Namespace) -> int:
 
 def _convert(args: argparse.Namespace, convert) -> Any:
     """Run an export/import, turning input and output problems into one-line errors."""
-    from learning.episode import IncompleteEpisodeError
-    from learning.lerobot_format import LeRobotFormatError
+    from gelloforce.episode import IncompleteEpisodeError
+    from gelloforce.learning.lerobot_format import LeRobotFormatError
 
     if not Path(args.data).is_dir():
         raise CommandError(f"--data {args.data} is not a directory")
@@ -246,7 +250,7 @@ def _convert(args: argparse.Namespace, convert) -> Any:
 
 
 def dataset_export_cmd(args: argparse.Namespace) -> int:
-    from learning.lerobot_format import export_lerobot
+    from gelloforce.learning.lerobot_format import export_lerobot
 
     summary = _convert(
         args,
@@ -264,7 +268,7 @@ def dataset_export_cmd(args: argparse.Namespace) -> int:
 
 
 def dataset_import_cmd(args: argparse.Namespace) -> int:
-    from learning.lerobot_format import import_lerobot
+    from gelloforce.learning.lerobot_format import import_lerobot
 
     summary = _convert(args, lambda: import_lerobot(args.data, args.out, overwrite=args.overwrite))
     cameras = ", ".join(summary.cameras) or "none"
@@ -361,7 +365,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     info.set_defaults(func=dataset_info_cmd)
 
-    from learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT, PIX_FMTS
+    from gelloforce.learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT, PIX_FMTS
 
     export = dsub.add_parser(
         "export",

@@ -47,8 +47,8 @@ def settings_from_args(args: argparse.Namespace):  # noqa: ANN201 - Settings imp
     """Environment first (GELLOFORCE_*), then the flags given on the command line."""
     from pydantic import ValidationError
 
-    from app.cli import CommandError
-    from app.web.settings import Settings
+    from gelloforce.app.cli import CommandError
+    from gelloforce.app.web.settings import Settings
 
     overrides = {
         "data_dir": args.data_dir,
@@ -71,8 +71,8 @@ def settings_from_args(args: argparse.Namespace):  # noqa: ANN201 - Settings imp
 def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from app.web.access_log import uvicorn_log_config
-    from app.web.main import create_app
+    from gelloforce.app.web.access_log import uvicorn_log_config
+    from gelloforce.app.web.main import create_app
 
     settings = settings_from_args(args)
     app = create_app(settings)

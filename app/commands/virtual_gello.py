@@ -80,9 +80,9 @@ def _signs(text: str) -> tuple[int, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.cli import CommandError
-    from sim.transports import PtyTransport
-    from sim.virtual_gello import VirtualGello, VirtualGelloConfig
+    from gelloforce.app.cli import CommandError
+    from gelloforce.sim.transports import PtyTransport
+    from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
     overrides: dict[str, Any] = {"baud_rate_bps": args.baud, "seed": args.seed}
     if args.offsets is not None:

@@ -1,6 +1,6 @@
 """The gelloforce web app: experimenter console, participant TLX form, jobs and operator view."""
 
-from app.web.main import create_app
-from app.web.settings import Settings
+from gelloforce.app.web.main import create_app
+from gelloforce.app.web.settings import Settings
 
 __all__ = ["Settings", "create_app"]

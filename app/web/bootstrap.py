@@ -8,9 +8,9 @@ import secrets
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.web.models import User
-from app.web.security.passwords import hash_password
-from app.web.settings import Settings
+from gelloforce.app.web.models import User
+from gelloforce.app.web.security.passwords import hash_password
+from gelloforce.app.web.settings import Settings
 
 log = logging.getLogger(__name__)
 

@@ -4,16 +4,15 @@ The control process and the jobs used to inherit ``os.environ`` whole, which cop
 ``GELLOFORCE_ADMIN_PASSWORD`` (and any other secret the server was started with) into
 every child and into ``/proc/<pid>/environ`` of long-running jobs. Children now get an
 allow-list: locale, paths, the rendering and threading switches the simulation and
-PyTorch read, and PYTHONPATH to this checkout. Nothing prefixed ``GELLOFORCE_``.
+PyTorch read. Nothing prefixed ``GELLOFORCE_``. Children run ``python -m
+gelloforce.app.cli`` with the server's interpreter, which has gelloforce installed, so
+no PYTHONPATH is patched in (one set by the caller passes through).
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from pathlib import Path
-
-_PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
 #: Variables passed through by name.
 ALLOWED = frozenset(
@@ -38,9 +37,8 @@ def child_env(source: Mapping[str, str] | None = None, **extra: str) -> dict[str
         for k, v in source.items()
         if (k in ALLOWED or k.startswith(ALLOWED_PREFIXES)) and not k.startswith("GELLOFORCE_")
     }
-    env["PYTHONPATH"] = os.pathsep.join(
-        filter(None, [str(_PROJECT_ROOT), source.get("PYTHONPATH")])
-    )
+    if source.get("PYTHONPATH"):
+        env["PYTHONPATH"] = source["PYTHONPATH"]
     env["PYTHONUNBUFFERED"] = "1"
     env.update(extra)
     return env

@@ -53,7 +53,7 @@ def upgrade_app_database(engine: Engine, revision: str = "head") -> None:
 
 def upgrade_all(url: str) -> None:
     """Run both migration chains on ``url``: the studies library's, then the web app's."""
-    from studies.db import make_engine, upgrade_database
+    from gelloforce.studies.db import make_engine, upgrade_database
 
     upgrade_database(url)
     engine = make_engine(url)

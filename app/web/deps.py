@@ -10,12 +10,12 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 from starlette.datastructures import FormData
 
-from app.web.errors import CsrfFailed, LoginRequired
-from app.web.models import ApiToken, User
-from app.web.security.csrf import FORM_FIELD, HEADER, csrf_matches
-from app.web.security.sessions import SESSION_ID_KEY, session_user
-from app.web.security.tokens import hash_api_token
-from app.web.state import AppState
+from gelloforce.app.web.errors import CsrfFailed, LoginRequired
+from gelloforce.app.web.models import ApiToken, User
+from gelloforce.app.web.security.csrf import FORM_FIELD, HEADER, csrf_matches
+from gelloforce.app.web.security.sessions import SESSION_ID_KEY, session_user
+from gelloforce.app.web.security.tokens import hash_api_token
+from gelloforce.app.web.state import AppState
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 

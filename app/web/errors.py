@@ -18,9 +18,9 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.web.jobs.kinds import JobParamsError
-from app.web.jobs.runner import JobNotFound, JobStateError
-from app.web.supervisor import RigOffline
+from gelloforce.app.web.jobs.kinds import JobParamsError
+from gelloforce.app.web.jobs.runner import JobNotFound, JobStateError
+from gelloforce.app.web.supervisor import RigOffline
 
 log = logging.getLogger(__name__)
 
@@ -137,7 +137,7 @@ def _http_exception(request: Request, exc: StarletteHTTPException) -> Response:
 
 def install_error_handlers(app: FastAPI) -> None:
     """Register the mapping below; library errors are imported lazily where they live."""
-    from studies.errors import (
+    from gelloforce.studies.errors import (
         DuplicateSubmissionError,
         NotFoundError,
         StepOrderError,
@@ -162,14 +162,14 @@ def install_error_handlers(app: FastAPI) -> None:
         JobParamsError: 422,
     }
     try:
-        from control.ipc import ControlError, ControlTimeout
+        from gelloforce.control.ipc import ControlError, ControlTimeout
 
         table[ControlError] = 409
         table[ControlTimeout] = 504
     except ImportError:  # the control package is optional for the console
         pass
     try:  # a damaged or partial episode (replay, datasets): its one-line reason, not a 500
-        from learning.episode.reader import IncompleteEpisodeError
+        from gelloforce.episode.reader import IncompleteEpisodeError
 
         table[IncompleteEpisodeError] = 422
     except ImportError:  # pragma: no cover - h5py missing

@@ -25,9 +25,9 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from app.web.state import AppState
-from app.web.supervisor import RigOffline
-from studies.errors import StepOrderError
+from gelloforce.app.web.state import AppState
+from gelloforce.app.web.supervisor import RigOffline
+from gelloforce.studies.errors import StepOrderError
 
 log = logging.getLogger(__name__)
 
@@ -137,7 +137,7 @@ def restore_rig(state: AppState) -> None:
     is marked interrupted otherwise. Only one step can own the rig: if several practices
     are in progress, the most recently started keeps it and the others are interrupted.
     """
-    from studies import get_participant_by_id, interrupt_step, steps_in_progress
+    from gelloforce.studies import get_participant_by_id, interrupt_step, steps_in_progress
 
     with state.sessions() as db:
         active = []
@@ -187,7 +187,7 @@ def restore_rig(state: AppState) -> None:
 
 def _restart_practice_recording(state: AppState, pid: int) -> None:
     """A practice that goes on after a restart records anew (the old file died with the process)."""
-    from studies import get_participant_by_id, next_step
+    from gelloforce.studies import get_participant_by_id, next_step
 
     with state.sessions() as db:
         p = get_participant_by_id(db, pid)
@@ -210,13 +210,13 @@ def _condition(participant: Any, key: str) -> Any:
 
 
 def _current(participant: Any) -> Any:
-    from studies import next_step
+    from gelloforce.studies import next_step
 
     return next_step(participant)
 
 
 def _consent(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import record_consent
+    from gelloforce.studies import record_consent
 
     record_consent(db, p)
     return ActionResult("consent recorded")
@@ -224,7 +224,7 @@ def _consent(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionR
 
 def _check_rig_free(db: Session, p: Any) -> None:
     """One rig, one step: another participant's practice or trial in progress owns it."""
-    from studies import steps_in_progress
+    from gelloforce.studies import steps_in_progress
 
     for other, step in steps_in_progress(db):
         if other.id != p.id:
@@ -242,7 +242,7 @@ def _check_restart(step: Any, data: ActionInput) -> bool:
 
 
 def _start_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import start_practice
+    from gelloforce.studies import start_practice
 
     step = _current(p)
     key = _require_key(step, "practice")
@@ -267,7 +267,7 @@ def _start_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> 
 
 
 def _end_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import end_practice
+    from gelloforce.studies import end_practice
 
     key = _require_key(_current(p), "practice")
     end_practice(db, p, key)
@@ -276,7 +276,7 @@ def _end_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> Ac
 
 
 def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import start_trial
+    from gelloforce.studies import start_trial
 
     step = _current(p)
     key = _require_key(step, "trial")
@@ -299,7 +299,7 @@ def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Act
 
 
 def _end_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import end_trial
+    from gelloforce.studies import end_trial
 
     key = _require_key(_current(p), "trial")
     end_trial(db, p, key)  # commits: the trial's end is stored before the rig is asked
@@ -308,7 +308,7 @@ def _end_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Actio
 
 def _stop_recording(state: AppState, db: Session, p: Any, key: str, kind: str) -> str:
     """Finish the step's episode and link it to the session as ``kind``; says what happened."""
-    from studies import link_recording
+    from gelloforce.studies import link_recording
 
     if not _rig_attached(state):
         saved = f"{NO_RIG}, no episode"
@@ -328,8 +328,8 @@ def _stop_recording(state: AppState, db: Session, p: Any, key: str, kind: str) -
 
 
 def _outcome(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import record_outcome
-    from studies.errors import StudyValidationError
+    from gelloforce.studies import record_outcome
+    from gelloforce.studies.errors import StudyValidationError
 
     key = _require_key(_current(p), "outcome")
     if data.success is None:
@@ -345,7 +345,7 @@ def _label_episodes(s: Any, data: ActionInput) -> str:
     """Write the experimenter's verdict into the trial's episode file(s)."""
     from pathlib import Path
 
-    from learning.episode.outcome import set_outcome
+    from gelloforce.episode.outcome import set_outcome
 
     done = 0
     for rec in s.recordings:
@@ -364,7 +364,7 @@ def _label_episodes(s: Any, data: ActionInput) -> str:
 
 
 def _tlx_link(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import issue_tlx_token
+    from gelloforce.studies import issue_tlx_token
 
     key = _require_key(_current(p), "tlx")
     token = issue_tlx_token(db, p, key, ttl_s=state.settings.tlx_token_ttl_s)
@@ -372,7 +372,7 @@ def _tlx_link(state: AppState, db: Session, p: Any, data: ActionInput) -> Action
 
 
 def _feedback(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
-    from studies import submit_feedback
+    from gelloforce.studies import submit_feedback
 
     _require_key(_current(p), "feedback", needs_condition=False)
     submit_feedback(db, p, data.feedback)
@@ -455,7 +455,7 @@ def perform(
     state: AppState, db: Session, participant: Any, action: str, data: ActionInput
 ) -> ActionResult:
     """Run one guided-session action; unknown names and out-of-order steps raise clear errors."""
-    from studies.errors import NotFoundError
+    from gelloforce.studies.errors import NotFoundError
 
     handler = ACTIONS.get(action)
     if handler is None:

@@ -12,7 +12,7 @@ from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
-from app.web.settings import Settings
+from gelloforce.app.web.settings import Settings
 
 log = logging.getLogger(__name__)
 
@@ -22,16 +22,16 @@ JOB_TICK_S = 0.5
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the FastAPI app; nothing connects or starts until the lifespan runs."""
-    from app.web.api_docs import install_api_docs
-    from app.web.errors import install_error_handlers
-    from app.web.json_guard import NonFiniteJsonGuard
-    from app.web.routes.api import auth, control, jobs, results, studies, telemetry, tlx
-    from app.web.routes.pages import auth as auth_pages
-    from app.web.routes.pages import console, operator
-    from app.web.routes.pages import jobs as job_pages
-    from app.web.routes.pages import tlx as tlx_pages
-    from app.web.security.tokens import load_or_create_secret_key
-    from app.web.templating import STATIC_DIR, build_templates
+    from gelloforce.app.web.api_docs import install_api_docs
+    from gelloforce.app.web.errors import install_error_handlers
+    from gelloforce.app.web.json_guard import NonFiniteJsonGuard
+    from gelloforce.app.web.routes.api import auth, control, jobs, results, studies, telemetry, tlx
+    from gelloforce.app.web.routes.pages import auth as auth_pages
+    from gelloforce.app.web.routes.pages import console, operator
+    from gelloforce.app.web.routes.pages import jobs as job_pages
+    from gelloforce.app.web.routes.pages import tlx as tlx_pages
+    from gelloforce.app.web.security.tokens import load_or_create_secret_key
+    from gelloforce.app.web.templating import STATIC_DIR, build_templates
 
     settings = settings or Settings()
     app = FastAPI(
@@ -67,13 +67,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 def build_state(settings: Settings):  # noqa: ANN201 - AppState imported lazily
     """Migrate the database and build every long-lived object (no threads started yet)."""
-    from app.web.bootstrap import ensure_admin
-    from app.web.db import upgrade_all
-    from app.web.jobs import JobRunner
-    from app.web.state import AppState
-    from app.web.supervisor import ControlSupervisor, SupervisorConfig
-    from app.web.telemetry import TelemetryHub
-    from studies.db import make_engine, session_factory
+    from gelloforce.app.web.bootstrap import ensure_admin
+    from gelloforce.app.web.db import upgrade_all
+    from gelloforce.app.web.jobs import JobRunner
+    from gelloforce.app.web.state import AppState
+    from gelloforce.app.web.supervisor import ControlSupervisor, SupervisorConfig
+    from gelloforce.app.web.telemetry import TelemetryHub
+    from gelloforce.studies.db import make_engine, session_factory
 
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     upgrade_all(settings.db_url)
@@ -104,8 +104,8 @@ def build_state(settings: Settings):  # noqa: ANN201 - AppState imported lazily
 
 def _control_client_factory(settings: Settings):  # noqa: ANN202
     def make():  # noqa: ANN202
-        from control.ipc import ControlClient, ControlEndpoints
-        from control.ipc_auth import KEYS_DIRNAME
+        from gelloforce.control.ipc import ControlClient, ControlEndpoints
+        from gelloforce.control.ipc_auth import KEYS_DIRNAME
 
         # The keys the supervised control process wrote into the data directory.
         endpoints = ControlEndpoints(
@@ -120,7 +120,7 @@ def _control_client_factory(settings: Settings):  # noqa: ANN202
 
 def _subscriber_factory(settings: Settings):  # noqa: ANN202
     def make():  # noqa: ANN202
-        from control.ipc import TelemetrySubscriber
+        from gelloforce.control.ipc import TelemetrySubscriber
 
         return TelemetrySubscriber(settings.control_telemetry)
 
@@ -138,8 +138,8 @@ async def _tick_jobs(state) -> None:  # noqa: ANN001
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    from app.web.guided import restore_rig
-    from app.web.telemetry import TelemetryReader
+    from gelloforce.app.web.guided import restore_rig
+    from gelloforce.app.web.telemetry import TelemetryReader
 
     settings: Settings = app.state.settings
     state = await asyncio.to_thread(build_state, settings)
@@ -158,7 +158,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         )
         reader.start()
     if settings.viser_port:
-        from app.web.viewer import start_viewer
+        from gelloforce.app.web.viewer import start_viewer
 
         state.viewer = await asyncio.to_thread(start_viewer, state, settings)
     try:

@@ -7,7 +7,7 @@ from datetime import UTC, datetime
 from sqlalchemy import DateTime, ForeignKey, Integer, String, Text, TypeDecorator
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.web.db import AppBase
+from gelloforce.app.web.db import AppBase
 
 
 class UTCDateTime(TypeDecorator):

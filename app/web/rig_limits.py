@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from studies.errors import StudyValidationError
+from gelloforce.studies.errors import StudyValidationError
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class RigLimits:
 
 def default_limits() -> RigLimits:
     """The control loop's defaults (``LoopConfig`` and ``K_F_SAFE_MAX``)."""
-    from control.loop import K_F_SAFE_MAX, LoopConfig
+    from gelloforce.control.loop import K_F_SAFE_MAX, LoopConfig
 
     config = LoopConfig()
     return RigLimits(

@@ -8,15 +8,15 @@ from typing import TYPE_CHECKING, Any
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.web.jobs import JobRunner
-from app.web.security.sessions import LoginThrottle
-from app.web.settings import Settings
-from app.web.supervisor import ControlSupervisor
-from app.web.telemetry import TelemetryHub
-from app.web.tlx_links import TlxLinkStore
+from gelloforce.app.web.jobs import JobRunner
+from gelloforce.app.web.security.sessions import LoginThrottle
+from gelloforce.app.web.settings import Settings
+from gelloforce.app.web.supervisor import ControlSupervisor
+from gelloforce.app.web.telemetry import TelemetryHub
+from gelloforce.app.web.tlx_links import TlxLinkStore
 
 if TYPE_CHECKING:
-    from app.web.viewer import Viewer
+    from gelloforce.app.web.viewer import Viewer
 
 
 @dataclass

@@ -58,7 +58,7 @@ class SupervisorConfig:
 
     def argv(self) -> list[str]:
         return [
-            sys.executable, "-m", "app.cli", "control", "--sim",
+            sys.executable, "-m", "gelloforce.app.cli", "control", "--sim",
             "--task", self.task,
             "--command", self.command_endpoint,
             "--telemetry", self.telemetry_endpoint,
@@ -182,7 +182,7 @@ class ControlSupervisor:
             backoff = min(backoff * 2, self.config.backoff_max_s)
 
     def _spawn_and_wait(self, log_path: Path) -> bool:
-        from app.web.child_env import child_env
+        from gelloforce.app.web.child_env import child_env
 
         env = child_env()  # no secrets of the web process (GELLOFORCE_*)
         env.setdefault("MUJOCO_GL", "egl")  # recorded cameras render offscreen, display or not

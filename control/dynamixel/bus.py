@@ -28,8 +28,13 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
-from control.dynamixel.control_table import SIGNED_REGISTERS, ControlTable, Reg, control_table
-from control.dynamixel.errors import (
+from gelloforce.control.dynamixel.control_table import (
+    SIGNED_REGISTERS,
+    ControlTable,
+    Reg,
+    control_table,
+)
+from gelloforce.control.dynamixel.errors import (
     ALERT_BIT,
     CommunicationError,
     DynamixelError,

@@ -6,7 +6,7 @@ passivity guard live in :mod:`control.feedback.conditioning` and
 :mod:`control.feedback.passivity`, so every law gets identical safety treatment.
 """
 
-from control.feedback.laws import (
+from gelloforce.control.feedback.laws import (
     FEEDBACK_LAWS,
     FeedbackLaw,
     ForcePositionFeedback,

@@ -1,9 +1,12 @@
-"""Follower arms behind one interface: the simulated Panda, a real Panda, a real FR3.
+"""Follower arms behind one interface; the real ones (Panda, FR3) are built here.
 
-``make_follower("sim", **config)`` looks the kind up in ``FOLLOWERS``; each entry turns
+``make_follower("panda", **config)`` looks the kind up in ``FOLLOWERS``; each entry turns
 keyword settings into its config dataclass (validated there) and builds the follower.
-Nothing heavy is imported until a follower is made (MuJoCo for "sim"), or connected
-(panda-python / pylibfranka for the real arms).
+Nothing heavy is imported until a follower is connected (panda-python / pylibfranka).
+
+The simulated Panda (``gelloforce.sim.sim_follower.SimPandaFollower``) implements the
+same protocol but is not in this registry: ``control`` sits below ``sim`` and never
+imports it; the code that assembles a simulated rig (``gelloforce.sim.rig``) builds it.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from control.follower.base import (
+from gelloforce.control.follower.base import (
     Follower,
     FollowerError,
     FollowerNotInstalledError,
@@ -23,28 +26,21 @@ from control.follower.base import (
 FollowerFactory = Callable[..., Follower]
 
 
-def _make_sim(**config: Any) -> Follower:
-    from sim.sim_follower import SimFollowerConfig, SimPandaFollower
-
-    return SimPandaFollower(SimFollowerConfig(**config))
-
-
 def _make_panda(**config: Any) -> Follower:
-    from control.follower.franka_common import FrankaConfig
-    from control.follower.panda_py_follower import PandaPyFollower
+    from gelloforce.control.follower.franka_common import FrankaConfig
+    from gelloforce.control.follower.panda_py_follower import PandaPyFollower
 
     return PandaPyFollower(FrankaConfig(**config))
 
 
 def _make_fr3(**config: Any) -> Follower:
-    from control.follower.franka_common import FrankaConfig
-    from control.follower.pylibfranka_follower import PylibfrankaFollower
+    from gelloforce.control.follower.franka_common import FrankaConfig
+    from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower
 
     return PylibfrankaFollower(FrankaConfig(**config))
 
 
 FOLLOWERS: dict[str, FollowerFactory] = {
-    "sim": _make_sim,
     "panda": _make_panda,
     "fr3": _make_fr3,
 }

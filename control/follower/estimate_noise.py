@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.follower.panda_constants import DOF
+from gelloforce.control.follower.panda_constants import DOF
 
 
 def _per_joint(name: str, value: float | tuple[float, ...]) -> np.ndarray:

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from control.follower.base import FollowerNotInstalledError
-from control.follower.panda_constants import (
+from gelloforce.control.follower.base import FollowerNotInstalledError
+from gelloforce.control.follower.panda_constants import (
     DAMPING_NMS_RAD,
     STIFFNESS_NM_RAD,
     clip_to_joint_limits,

@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from control.follower.base import FollowerError, FollowerState, FollowerUnreachableError
-from control.follower.franka_common import (
+from gelloforce.control.follower.base import FollowerError, FollowerState, FollowerUnreachableError
+from gelloforce.control.follower.franka_common import (
     FrankaConfig,
     GripperWorker,
     TargetClipper,
     import_optional,
 )
-from control.follower.panda_constants import DOF, DQ_MAX_RAD_S, TAU_MAX_NM
+from gelloforce.control.follower.panda_constants import DOF, DQ_MAX_RAD_S, TAU_MAX_NM
 
 
 class PylibfrankaFollower:

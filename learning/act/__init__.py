@@ -10,19 +10,19 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "FORCE_MODES": "learning.act.config",
-    "INPUTS": "learning.act.config",
-    "PRESETS": "learning.act.config",
-    "ACTConfig": "learning.act.config",
-    "Preset": "learning.act.config",
-    "preset": "learning.act.config",
-    "ChunkExecutor": "learning.act.ensembling",
-    "TemporalEnsembler": "learning.act.ensembling",
-    "ensemble_weights": "learning.act.ensembling",
-    "ACTModel": "learning.act.model",
-    "ACTOutput": "learning.act.model",
-    "act_loss": "learning.act.model",
-    "NormStats": "learning.act.normalization",
+    "FORCE_MODES": "gelloforce.learning.act.config",
+    "INPUTS": "gelloforce.learning.act.config",
+    "PRESETS": "gelloforce.learning.act.config",
+    "ACTConfig": "gelloforce.learning.act.config",
+    "Preset": "gelloforce.learning.act.config",
+    "preset": "gelloforce.learning.act.config",
+    "ChunkExecutor": "gelloforce.learning.act.ensembling",
+    "TemporalEnsembler": "gelloforce.learning.act.ensembling",
+    "ensemble_weights": "gelloforce.learning.act.ensembling",
+    "ACTModel": "gelloforce.learning.act.model",
+    "ACTOutput": "gelloforce.learning.act.model",
+    "act_loss": "gelloforce.learning.act.model",
+    "NormStats": "gelloforce.learning.act.normalization",
 }
 
 __all__ = sorted(_EXPORTS)
@@ -30,5 +30,5 @@ __all__ = sorted(_EXPORTS)
 
 def __getattr__(name: str) -> Any:
     if name not in _EXPORTS:
-        raise AttributeError(f"module 'learning.act' has no attribute {name!r}")
+        raise AttributeError(f"module 'gelloforce.learning.act' has no attribute {name!r}")
     return getattr(importlib.import_module(_EXPORTS[name]), name)

@@ -15,10 +15,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from learning.act.backbone import ResNet18Backbone
-from learning.act.config import ACTConfig
-from learning.act.positional import sine_2d, sinusoid_table
-from learning.act.transformer import Decoder, Encoder
+from gelloforce.learning.act.backbone import ResNet18Backbone
+from gelloforce.learning.act.config import ACTConfig
+from gelloforce.learning.act.positional import sine_2d, sinusoid_table
+from gelloforce.learning.act.transformer import Decoder, Encoder
 
 
 @dataclass

@@ -12,11 +12,11 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "LeRobotFormatError": "learning.lerobot_format.common",
-    "ExportSummary": "learning.lerobot_format.export",
-    "export_lerobot": "learning.lerobot_format.export",
-    "ImportSummary": "learning.lerobot_format.importer",
-    "import_lerobot": "learning.lerobot_format.importer",
+    "LeRobotFormatError": "gelloforce.learning.lerobot_format.common",
+    "ExportSummary": "gelloforce.learning.lerobot_format.export",
+    "export_lerobot": "gelloforce.learning.lerobot_format.export",
+    "ImportSummary": "gelloforce.learning.lerobot_format.importer",
+    "import_lerobot": "gelloforce.learning.lerobot_format.importer",
 }
 
 __all__ = sorted(_EXPORTS)

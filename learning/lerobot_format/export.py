@@ -23,22 +23,22 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from learning.episode.metadata import software_version, to_json
-from learning.episode.reader import Episode, list_episodes, load_episode
-from learning.lerobot_format import schema
-from learning.lerobot_format.common import (
+from gelloforce.episode.metadata import software_version, to_json
+from gelloforce.episode.reader import Episode, list_episodes, load_episode
+from gelloforce.learning.lerobot_format import schema
+from gelloforce.learning.lerobot_format.common import (
     LeRobotFormatError,
     atomic_directory,
     check_distinct,
     write_json,
 )
-from learning.lerobot_format.stats import (
+from gelloforce.learning.lerobot_format.stats import (
     ImageHistogram,
     flat_episode_columns,
     vector_stats,
 )
-from learning.lerobot_format.stats import to_json as stats_to_json
-from learning.lerobot_format.video import DEFAULT_CRF, DEFAULT_PIX_FMT, VideoWriter
+from gelloforce.learning.lerobot_format.stats import to_json as stats_to_json
+from gelloforce.learning.lerobot_format.video import DEFAULT_CRF, DEFAULT_PIX_FMT, VideoWriter
 
 log = logging.getLogger(__name__)
 

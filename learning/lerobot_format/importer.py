@@ -1,7 +1,7 @@
 """A LeRobotDataset v3.0 directory -> gelloforce episodes (``gelloforce dataset import``).
 
 Each LeRobot episode becomes one ``episode_<i>.hdf5`` written by the real
-:class:`~learning.episode.writer.EpisodeWriter`. ``observation.state`` becomes the
+:class:`~episode.writer.EpisodeWriter`. ``observation.state`` becomes the
 follower's joints (the state ACT reads), ``action`` the action, ``observation.effort`` (if
 there is one) tau_ext, and each ``video`` or ``image`` feature a camera. A dataset this
 project exported also carries its ``gelloforce.*`` columns and per-episode metadata, which
@@ -28,12 +28,12 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from learning.episode import layout as episode_layout
-from learning.episode.metadata import RESERVED_KEYS
-from learning.episode.step import EpisodeStep
-from learning.episode.writer import EpisodeWriter
-from learning.lerobot_format import schema
-from learning.lerobot_format.common import (
+from gelloforce.episode import layout as episode_layout
+from gelloforce.episode.metadata import RESERVED_KEYS
+from gelloforce.episode.step import EpisodeStep
+from gelloforce.episode.writer import EpisodeWriter
+from gelloforce.learning.lerobot_format import schema
+from gelloforce.learning.lerobot_format.common import (
     LeRobotFormatError,
     atomic_directory,
     check_distinct,
@@ -41,7 +41,7 @@ from learning.lerobot_format.common import (
     read_json,
     read_parquet,
 )
-from learning.lerobot_format.video import read_frames
+from gelloforce.learning.lerobot_format.video import read_frames
 
 log = logging.getLogger(__name__)
 

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from learning.lerobot_format.schema import QUANTILE_KEYS, QUANTILES
+from gelloforce.learning.lerobot_format.schema import QUANTILE_KEYS, QUANTILES
 
 
 def vector_stats(values: np.ndarray) -> dict[str, np.ndarray]:

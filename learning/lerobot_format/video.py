@@ -20,7 +20,7 @@ from pathlib import Path
 import av
 import numpy as np
 
-from learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT, PIX_FMTS
+from gelloforce.learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT, PIX_FMTS
 
 DEFAULT_CODEC = "libx264"
 #: Keyframe every other frame, as LeRobot's encoder: random access stays cheap.

@@ -4,9 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from sim.experts.base import Expert, ExpertAction, ExpertConfig, ExpertLog, ScriptedExpert
-from sim.experts.door_opening import DoorOpeningExpert
-from sim.experts.nut_assembly import NutAssemblyExpert
+from gelloforce.sim.experts.base import (
+    Expert,
+    ExpertAction,
+    ExpertConfig,
+    ExpertLog,
+    ScriptedExpert,
+)
+from gelloforce.sim.experts.door_opening import DoorOpeningExpert
+from gelloforce.sim.experts.nut_assembly import NutAssemblyExpert
 
 EXPERTS: dict[str, Callable[[], ScriptedExpert]] = {
     NutAssemblyExpert.task_name: NutAssemblyExpert,

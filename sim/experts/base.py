@@ -21,9 +21,9 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from sim.experts.ik import DlsIk, IkConfig
-from sim.experts.tracking import JointTracker, TrackingConfig
-from sim.experts.trajectory import ArcPath, JointMotion, LinePath, Motion, Pose
+from gelloforce.sim.experts.ik import DlsIk, IkConfig
+from gelloforce.sim.experts.tracking import JointTracker, TrackingConfig
+from gelloforce.sim.experts.trajectory import ArcPath, JointMotion, LinePath, Motion, Pose
 
 
 @dataclass(frozen=True)
@@ -155,7 +155,7 @@ class ScriptedExpert:
         ``seed`` (default: ``default_seed``, else ``rig.seed``) draws the episode's
         variation; the same seed on the same layout gives the same demonstration.
         """
-        from sim.panda_scene import ROBOT_BASE_POS
+        from gelloforce.sim.panda_scene import ROBOT_BASE_POS
 
         if seed is None:
             seed = self.default_seed if self.default_seed is not None else int(rig.seed)

@@ -19,8 +19,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sim.experts.base import ExpertConfig, ScriptedExpert
-from sim.experts.trajectory import Pose
+from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
+from gelloforce.sim.experts.trajectory import Pose
 
 UP = np.array([0.0, 0.0, 1.0])
 APPROACH_GRIPPER = 0.45
@@ -124,7 +124,7 @@ class DoorOpeningExpert(ScriptedExpert):
         door pulled open) and the one that stays furthest inside the joint limits wins.
         The arm then moves to its pre-grasp configuration in joint space.
         """
-        from control.follower.panda_constants import HOME_Q_RAD
+        from gelloforce.control.follower.panda_constants import HOME_Q_RAD
 
         if self.config.vary:
             home = np.asarray(HOME_Q_RAD, dtype=float)
@@ -156,7 +156,7 @@ class DoorOpeningExpert(ScriptedExpert):
     ) -> tuple[np.ndarray, float]:
         """Pre-grasp joints of a candidate branch, and its worst joint-limit margin (rad)
         over the whole task minus a penalty for poses the IK cannot reach."""
-        from control.follower.panda_constants import Q_MAX_RAD, Q_MIN_RAD
+        from gelloforce.control.follower.panda_constants import Q_MAX_RAD, Q_MIN_RAD
 
         t = self._targets(rig)
         turn = float(t["latch_release_rad"]) + self.turn_margin_rad

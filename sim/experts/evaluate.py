@@ -15,7 +15,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
-from sim.experts.runner import EpisodeOutcome
+from gelloforce.sim.experts.runner import EpisodeOutcome
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -70,9 +70,9 @@ def iter_episodes(
     task: str, seeds: Sequence[int], controller: str = "fp", k_f: float = 0.015
 ) -> Iterator[EpisodeOutcome]:
     """One rig for the batch (reset per episode, as the recorder does), one episode per seed."""
-    from sim.experts import make_expert
-    from sim.experts.runner import run_episode
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.sim.experts import make_expert
+    from gelloforce.sim.experts.runner import run_episode
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     expert = make_expert(task)
     rig = build_sim_rig(SimRigConfig(task=task, seed=int(seeds[0])))
@@ -84,7 +84,7 @@ def iter_episodes(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from sim.experts import EXPERTS
+    from gelloforce.sim.experts import EXPERTS
 
     parser = argparse.ArgumentParser(
         prog="python -m sim.experts.evaluate",

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.dynamics import PandaDynamics
-from control.follower.panda_constants import HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD
+from gelloforce.control.dynamics import PandaDynamics
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD
 
 TCP_FRAME = "panda_hand_tcp"
 

@@ -18,8 +18,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sim.experts.base import ExpertConfig, ScriptedExpert
-from sim.experts.trajectory import Pose, axis_rotation
+from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
+from gelloforce.sim.experts.trajectory import Pose, axis_rotation
 
 DOWN = np.array([0.0, 0.0, -1.0])
 UP = -DOWN

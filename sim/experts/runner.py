@@ -11,9 +11,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from sim.demonstrations import make_loop  # the loop `gelloforce record` uses
-from sim.episode_runner import run_episode as run_shared_episode
-from sim.experts.base import Expert, ExpertAction
+from gelloforce.sim.demonstrations import make_loop  # the loop `gelloforce record` uses
+from gelloforce.sim.episode_runner import run_episode as run_shared_episode
+from gelloforce.sim.experts.base import Expert, ExpertAction
 
 __all__ = ["EpisodeOutcome", "make_loop", "run_episode"]
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.follower.panda_constants import Q_MAX_RAD, Q_MIN_RAD
+from gelloforce.control.follower.panda_constants import Q_MAX_RAD, Q_MIN_RAD
 
 
 @dataclass(frozen=True)

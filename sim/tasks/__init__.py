@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from sim.tasks.base import ManualField, RealTask, SimTask, Task, TaskNotBoundError
-from sim.tasks.door_opening import DoorGeometry, DoorOpening, DoorOpeningConfig
-from sim.tasks.nut_assembly import NutAssembly, NutAssemblyConfig, NutGeometry
-from sim.tasks.real_tasks import DrawerOpening, WhiteboardErasing
+from gelloforce.sim.tasks.base import ManualField, RealTask, SimTask, Task, TaskNotBoundError
+from gelloforce.sim.tasks.door_opening import DoorGeometry, DoorOpening, DoorOpeningConfig
+from gelloforce.sim.tasks.nut_assembly import NutAssembly, NutAssemblyConfig, NutGeometry
+from gelloforce.sim.tasks.real_tasks import DrawerOpening, WhiteboardErasing
 
 TASKS: dict[str, Callable[[], Task]] = {
     NutAssembly.name: NutAssembly,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import mujoco
 
-from sim.tasks.base import SimTask
+from gelloforce.sim.tasks.base import SimTask
 
 TABLE_HALF_SIZE_M = (0.6, 0.6, 0.02)
 """Table top 1.2 m x 1.2 m centred 0.5 m in front of the robot base (world origin)."""

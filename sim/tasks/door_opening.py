@@ -9,8 +9,8 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
-from sim.tasks._mjutil import check_positive, check_range, harden_friction, quat_from_yaw
-from sim.tasks.base import SimTask, check_seed
+from gelloforce.sim.tasks._mjutil import check_positive, check_range, harden_friction, quat_from_yaw
+from gelloforce.sim.tasks.base import SimTask, check_seed
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
-from sim.tasks._mjutil import (
+from gelloforce.sim.tasks._mjutil import (
     check_positive,
     check_range,
     harden_friction,
@@ -17,7 +17,7 @@ from sim.tasks._mjutil import (
     touched_by_moving_body,
     yaw_of_axis,
 )
-from sim.tasks.base import SimTask, check_seed
+from gelloforce.sim.tasks.base import SimTask, check_seed
 
 
 @dataclass(frozen=True)

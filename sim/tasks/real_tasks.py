@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from sim.tasks.base import ManualField, RealTask
+from gelloforce.sim.tasks.base import ManualField, RealTask
 
 
 class DrawerOpening(RealTask):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from alembic import context
 
-import studies.models  # noqa: F401 - registers the tables on Base.metadata
-from studies.db import VERSION_TABLE, Base, make_engine
+import gelloforce.studies.models  # noqa: F401 - registers the tables on Base.metadata
+from gelloforce.studies.db import VERSION_TABLE, Base, make_engine
 
 target_metadata = Base.metadata
 

@@ -48,13 +48,12 @@ def start_serve(
         GELLOFORCE_ADMIN_PASSWORD=password,
         GELLOFORCE_CONTROL_COMMAND=f"tcp://127.0.0.1:{free_port()}",
         GELLOFORCE_CONTROL_TELEMETRY=f"tcp://127.0.0.1:{free_port()}",
-        PYTHONPATH=str(PROJECT_ROOT),
         OMP_NUM_THREADS="1",
     )
     argv = [
         sys.executable,
         "-m",
-        "app.cli",
+        "gelloforce.app.cli",
         "serve",
         "--data-dir",
         str(data_dir),

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.web import Settings, create_app
+from gelloforce.app.web import Settings, create_app
 
 ADMIN_PASSWORD = "correct-horse-battery"
 TLX_KEYS = ("mental", "physical", "temporal", "performance", "effort", "frustration")

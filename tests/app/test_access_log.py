@@ -14,7 +14,7 @@ import pytest
 import uvicorn
 from fastapi import FastAPI, HTTPException
 
-from app.web.access_log import uvicorn_log_config
+from gelloforce.app.web.access_log import uvicorn_log_config
 
 
 def _app() -> FastAPI:

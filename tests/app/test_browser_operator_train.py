@@ -41,7 +41,7 @@ def _result_after(page, previous: str) -> str:
 def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: Path) -> None:
     from playwright.sync_api import sync_playwright
 
-    from learning.episode import list_episodes, load_episode
+    from gelloforce.episode import list_episodes, load_episode
 
     data_dir = tmp_path / "data"
     with serve(data_dir, PASSWORD, control=True) as base, sync_playwright() as pw:

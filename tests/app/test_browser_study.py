@@ -238,7 +238,7 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
         finally:
             participant_browser.close()
             experimenter.close()
-    from learning.episode import load_episode
+    from gelloforce.episode import load_episode
 
     episodes = list((data_dir / "episodes" / "studies").rglob("*.hdf5"))
     metas = [load_episode(path, load_images=False).metadata for path in episodes]

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from learning.episode.synthetic import write_synthetic_dataset
+from gelloforce.episode.synthetic import write_synthetic_dataset
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
@@ -17,9 +17,9 @@ def test_dataset_info_into_a_closed_pipe_has_no_traceback(tmp_path: Path) -> Non
     write_synthetic_dataset(data, 3, num_steps=10, cameras=("top",), image_hw=(8, 8))
     read_end, write_end = os.pipe()
     os.close(read_end)  # like `| head` that has already exited
-    env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT))
+    env = dict(os.environ)
     proc = subprocess.run(
-        [sys.executable, "-m", "app.cli", "dataset", "info", "--json", str(data)],
+        [sys.executable, "-m", "gelloforce.app.cli", "dataset", "info", "--json", str(data)],
         stdout=write_end,
         stderr=subprocess.PIPE,
         text=True,

@@ -6,7 +6,7 @@ import csv
 
 import numpy as np
 
-from app.cli import main
+from gelloforce.app.cli import main
 
 
 def _column(rows: list[dict[str, str]], name: str) -> np.ndarray:

@@ -8,7 +8,7 @@ import re
 import pytest
 from fastapi.testclient import TestClient
 
-from app.web.errors import safe_json_response
+from gelloforce.app.web.errors import safe_json_response
 from tests.app.conftest import TLX_KEYS, study_body
 
 NON_FINITE = ("NaN", "Infinity", "-Infinity", "1e999999")
@@ -114,7 +114,8 @@ def test_f2_tlx_form_odd_integers_get_422_and_link_stays_usable(
 
 
 @pytest.mark.parametrize(
-    "name", ["a\x00b", "a" * 2000, "a" * 2000 + ".hdf5", "x/" + "b" * 300 + ".hdf5", "../../etc/passwd"]
+    "name",
+    ["a\x00b", "a" * 2000, "a" * 2000 + ".hdf5", "x/" + "b" * 300 + ".hdf5", "../../etc/passwd"],
 )
 def test_f3_replay_name_with_nul_or_too_long_gets_4xx(authed: TestClient, name: str) -> None:
     resp = authed.post("/api/control/episodes/replay", params={"name": name})
@@ -124,8 +125,8 @@ def test_f3_replay_name_with_nul_or_too_long_gets_4xx(authed: TestClient, name: 
 
 @pytest.mark.parametrize("text", ["nan", "inf", "-Infinity", "1e999"])
 def test_f1_page_form_numbers_must_be_finite(text: str) -> None:
-    from app.web.routes.pages.common import form_float
-    from studies.errors import StudyValidationError
+    from gelloforce.app.web.routes.pages.common import form_float
+    from gelloforce.studies.errors import StudyValidationError
 
     with pytest.raises(StudyValidationError, match="a kf must be a finite number"):
         form_float({"a_kf": text}, "a_kf")
@@ -137,8 +138,8 @@ def test_f6_replaying_a_damaged_episode_is_422_naming_the_dataset(
 ) -> None:
     import h5py
 
-    from learning.episode import load_episode
-    from learning.episode.synthetic import write_synthetic_episode
+    from gelloforce.episode import load_episode
+    from gelloforce.episode.synthetic import write_synthetic_episode
 
     class LoadingViewer:  # what the real viewer does first: load the episode
         def replay(self, path):  # noqa: ANN001, ANN202

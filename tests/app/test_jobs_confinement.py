@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.web.child_env import child_env
-from app.web.jobs import JobParamsError
-from app.web.jobs.paths import confine_params
-from app.web.settings import Settings
+from gelloforce.app.web.child_env import child_env
+from gelloforce.app.web.jobs import JobParamsError
+from gelloforce.app.web.jobs.paths import confine_params
+from gelloforce.app.web.settings import Settings
 
 
 @pytest.mark.parametrize(
@@ -79,7 +79,7 @@ def test_f11_f10_jobs_get_a_minimal_environment_without_secrets(
         seen.append(kwargs["env"])
         return real(*args, **kwargs)
 
-    monkeypatch.setattr("app.web.jobs.runner.subprocess.Popen", recording)
+    monkeypatch.setattr("gelloforce.app.web.jobs.runner.subprocess.Popen", recording)
     job_id = authed.post("/api/jobs", json={"kind": "train", "params": {"data": "none"}}).json()[
         "id"
     ]
@@ -91,11 +91,11 @@ def test_f11_f10_jobs_get_a_minimal_environment_without_secrets(
     env = seen[0]
     assert "s3cret-admin" not in json.dumps(env) and "AWS_SECRET_ACCESS_KEY" not in env
     assert not any(k.startswith("GELLOFORCE_") for k in env)
-    assert "PATH" in env and "PYTHONPATH" in env
+    assert "PATH" in env  # and no PYTHONPATH patched in: the interpreter has gelloforce
 
 
 def test_f10_control_child_gets_no_secrets(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from app.web.supervisor import ControlSupervisor, SupervisorConfig
+    from gelloforce.app.web.supervisor import ControlSupervisor, SupervisorConfig
 
     monkeypatch.setenv("GELLOFORCE_ADMIN_PASSWORD", "s3cret-admin")
     seen: list[dict[str, str]] = []
@@ -104,7 +104,7 @@ def test_f10_control_child_gets_no_secrets(tmp_path: Path, monkeypatch: pytest.M
         seen.append(kwargs["env"])
         raise OSError("not started in this test")
 
-    monkeypatch.setattr("app.web.supervisor.subprocess.Popen", refuse)
+    monkeypatch.setattr("gelloforce.app.web.supervisor.subprocess.Popen", refuse)
     sup = ControlSupervisor(SupervisorConfig("tcp://127.0.0.1:1", "tcp://127.0.0.1:2", tmp_path))
     assert sup._spawn_and_wait(tmp_path / "control.log") is False
     assert seen and not any(k.startswith("GELLOFORCE_") for k in seen[0])

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import build_parser
-from app.web.jobs.kinds import JOB_KINDS, JobParamsError, build_argv, validate_params
+from gelloforce.app.cli import build_parser
+from gelloforce.app.web.jobs.kinds import JOB_KINDS, JobParamsError, build_argv, validate_params
 
 MINIMAL = {"train": {"data": "episodes"}, "eval": {"run": "runs/a"}, "experiment": {}}
 
@@ -15,7 +15,7 @@ MINIMAL = {"train": {"data": "episodes"}, "eval": {"run": "runs/a"}, "experiment
 @pytest.mark.parametrize("kind", sorted(JOB_KINDS))
 def test_every_kind_builds_an_argv_the_cli_parses(kind: str, tmp_path: Path) -> None:
     argv = build_argv(kind, validate_params(kind, MINIMAL[kind]), tmp_path / "run")
-    assert argv[1:3] == ["-m", "app.cli"] and argv[3] == kind
+    assert argv[1:3] == ["-m", "gelloforce.app.cli"] and argv[3] == kind
     args = build_parser().parse_args(argv[3:])
     assert callable(args.func)
     assert str(tmp_path / "run") in " ".join(argv)  # outputs always go to the job's folder

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from app.web.jobs.progress import read_progress, summarize
+from gelloforce.app.web.jobs.progress import read_progress, summarize
 
 
 def test_partial_and_garbage_lines_are_skipped(tmp_path: Path) -> None:

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.web.db import upgrade_all
-from app.web.jobs import JobParamsError, JobRunner
-from app.web.jobs.procinfo import is_running, process_start_ticks
-from app.web.models import Job
-from studies.db import make_engine, session_factory
+from gelloforce.app.web.db import upgrade_all
+from gelloforce.app.web.jobs import JobParamsError, JobRunner
+from gelloforce.app.web.jobs.procinfo import is_running, process_start_ticks
+from gelloforce.app.web.models import Job
+from gelloforce.studies.db import make_engine, session_factory
 
 FINAL = ("succeeded", "failed", "cancelled", "lost")
 
@@ -58,7 +58,7 @@ def test_train_on_a_missing_dataset_fails_with_the_reason(sessions, tmp_path) ->
     job = runner.submit("train", {"data": str(tmp_path / "no-such-data")})
     assert job.status == "running" and job.pid and job.pgid == job.pid
     argv = json.loads(job.argv_json)
-    assert argv[1:4] == ["-m", "app.cli", "train"] and "--out" in argv
+    assert argv[1:4] == ["-m", "gelloforce.app.cli", "train"] and "--out" in argv
     job = _wait(runner, job.id, lambda j: j.status in FINAL)
     # 2 once app/cli.py catches CommandError under `python -m app.cli` (see docs/web.md)
     assert job.status == "failed" and job.exit_code not in (0, None)
@@ -86,7 +86,7 @@ def test_relative_data_dir_gives_the_jobs_own_failure_reason(
 
 
 def test_tiny_real_training_succeeds_with_progress(sessions, tmp_path) -> None:
-    from learning.episode.synthetic import write_synthetic_dataset
+    from gelloforce.episode.synthetic import write_synthetic_dataset
 
     data = tmp_path / "episodes"
     write_synthetic_dataset(data, 5, num_steps=40, cameras=("top",), image_hw=(24, 32))
@@ -101,7 +101,7 @@ def test_tiny_real_training_succeeds_with_progress(sessions, tmp_path) -> None:
 
 
 def test_cancel_and_reattach_after_a_web_restart(sessions, tmp_path) -> None:
-    from learning.episode.synthetic import write_synthetic_dataset
+    from gelloforce.episode.synthetic import write_synthetic_dataset
 
     data = tmp_path / "episodes"
     write_synthetic_dataset(data, 5, num_steps=40, cameras=("top",), image_hw=(24, 32))

@@ -11,8 +11,8 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from app.cli import main
-from control.calibration import PANDA_HOME_RAD, GelloCalibration
+from gelloforce.app.cli import main
+from gelloforce.control.calibration import PANDA_HOME_RAD, GelloCalibration
 
 PLANTED = [0.0, math.pi / 2, -math.pi, 0.0, math.pi / 2, -math.pi / 2, math.pi, 0.0]
 SIGNS = [1, 1, -1, 1, -1, 1, 1, 1]
@@ -21,7 +21,7 @@ SIGNS = [1, 1, -1, 1, -1, 1, 1, 1]
 @contextmanager
 def virtual_gello(*extra: str):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "virtual-gello", *extra],
+        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

@@ -7,7 +7,7 @@ import hashlib
 import pytest
 from fastapi.testclient import TestClient
 
-from app.web.security.sessions import LoginThrottle
+from gelloforce.app.web.security.sessions import LoginThrottle
 from tests.app.conftest import ADMIN_PASSWORD, login, page_csrf
 
 SESSION_COOKIE = "gelloforce_session"
@@ -81,7 +81,7 @@ def test_f8_logout_revokes_a_copied_session_cookie(client: TestClient) -> None:
 def test_f8_session_rows_are_hashed_and_deleted(client: TestClient) -> None:
     from sqlalchemy import select
 
-    from app.web.models import WebSession
+    from gelloforce.app.web.models import WebSession
 
     csrf = login(client)
     sessions = client.app.state.gf.sessions

@@ -13,9 +13,9 @@ import schemathesis
 from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 
-from app.web import Settings, create_app
-from app.web.models import ApiToken
-from app.web.security.tokens import hash_api_token
+from gelloforce.app.web import Settings, create_app
+from gelloforce.app.web.models import ApiToken
+from gelloforce.app.web.security.tokens import hash_api_token
 from tests.app.conftest import ADMIN_PASSWORD
 
 TOKEN = "gf_fuzz-token"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.web.security.passwords import hash_password, verify_password
+from gelloforce.app.web.security.passwords import hash_password, verify_password
 
 
 def test_hash_verifies_and_is_salted() -> None:

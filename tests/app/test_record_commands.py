@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from app.cli import main
+from gelloforce.app.cli import main
 
 
 def test_record_info_replay(tmp_path, capsys):

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.web.access_log import redact_path
+from gelloforce.app.web.access_log import redact_path
 from tests.app.test_access_log import _app, _get
 
 
@@ -26,7 +26,7 @@ def server(access_log: Path) -> Iterator[str]:
 
     import uvicorn
 
-    from app.web.access_log import uvicorn_log_config
+    from gelloforce.app.web.access_log import uvicorn_log_config
     from tests.app.browser_support import free_port
 
     port = free_port()
@@ -87,7 +87,7 @@ def test_f10_database_and_wal_are_created_0600(client: TestClient, settings) -> 
 
 
 def test_f10_an_existing_world_readable_database_is_tightened(tmp_path: Path) -> None:
-    from studies.db import make_engine
+    from gelloforce.studies.db import make_engine
 
     path = tmp_path / "old.sqlite3"
     path.write_bytes(b"")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from app.cli import CommandError, build_parser, main
-from app.commands.serve import settings_from_args
+from gelloforce.app.cli import CommandError, build_parser, main
+from gelloforce.app.commands.serve import settings_from_args
 
 
 def test_help_has_examples(capsys: pytest.CaptureFixture[str]) -> None:

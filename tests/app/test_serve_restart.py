@@ -120,7 +120,7 @@ def test_server_sigkilled_mid_trial_restores_the_condition(tmp_path: Path) -> No
     finally:
         stop_serve(proc)
 
-    from learning.episode import load_episode
+    from gelloforce.episode import load_episode
 
     metas = [
         load_episode(path, load_images=False).metadata

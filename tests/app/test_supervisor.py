@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.web import Settings, create_app
+from gelloforce.app.web import Settings, create_app
 from tests.app.browser_support import free_port
 from tests.app.conftest import ADMIN_PASSWORD, TLX_KEYS, login, run_session, study_body
 
@@ -110,8 +110,8 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         run_session(client, pid, {1: dict.fromkeys(TLX_KEYS, 35), 2: dict.fromkeys(TLX_KEYS, 65)})
         assert client.get(f"/api/participants/{pid}").json()["next_step"]["kind"] == "done"
 
-    from studies.db import make_engine, session_factory
-    from studies.models import Participant
+    from gelloforce.studies.db import make_engine, session_factory
+    from gelloforce.studies.models import Participant
 
     engine = make_engine(settings.db_url)
     with session_factory(engine)() as db:
@@ -123,7 +123,7 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         assert kinds == ["episode", "episode", "practice", "practice"]
         recorded = [(s.condition, r.kind, r.path) for s in sessions for r in s.recordings]
     engine.dispose()
-    from learning.episode import load_episode
+    from gelloforce.episode import load_episode
 
     for condition, kind, path in recorded:  # the controller the rig ran, the entered outcome
         meta = load_episode(path, load_images=False).metadata
@@ -142,14 +142,14 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
     ],
 )
 def test_supervisor_config_refuses_nonsense(kwargs: dict, tmp_path: Path) -> None:
-    from app.web.supervisor import SupervisorConfig
+    from gelloforce.app.web.supervisor import SupervisorConfig
 
     with pytest.raises(ValueError):
         SupervisorConfig("tcp://127.0.0.1:1", "tcp://127.0.0.1:2", tmp_path, **kwargs)
 
 
 def test_commands_without_a_rig_say_it_is_offline(tmp_path: Path) -> None:
-    from app.web.supervisor import ControlSupervisor, RigOffline, SupervisorConfig
+    from gelloforce.app.web.supervisor import ControlSupervisor, RigOffline, SupervisorConfig
 
     rig = ControlSupervisor(SupervisorConfig("tcp://127.0.0.1:1", "tcp://127.0.0.1:2", tmp_path))
     with pytest.raises(RigOffline, match="start_control is off"):
@@ -201,7 +201,7 @@ def test_practice_goes_on_after_a_control_restart(tmp_path: Path) -> None:
         step = client.get(f"/api/participants/{pid}").json()["next_step"]
         assert step["kind"] == "practice" and step["in_progress"] and step["interrupted"] is None
         assert "episode saved" in _act(client, pid, "end_practice")
-    from learning.episode import list_episodes, load_episode
+    from gelloforce.episode import list_episodes, load_episode
 
     (path,) = list_episodes(
         settings.data_dir / "episodes" / "studies" / str(sid) / "P01" / "practice"

@@ -6,7 +6,7 @@ import asyncio
 import contextlib
 import time
 
-from app.web.telemetry import TelemetryHub, TelemetryReader
+from gelloforce.app.web.telemetry import TelemetryHub, TelemetryReader
 from tests.app.browser_support import free_port
 
 
@@ -41,7 +41,7 @@ def test_unsubscribed_clients_get_nothing_and_listeners_survive_errors() -> None
 
 
 def test_reader_moves_samples_from_the_real_publisher_to_the_hub() -> None:
-    from control.ipc import TelemetryPublisher, TelemetrySubscriber
+    from gelloforce.control.ipc import TelemetryPublisher, TelemetrySubscriber
 
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     publisher = TelemetryPublisher(endpoint)

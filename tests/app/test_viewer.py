@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from app.web.viewer.geoms import geom_mesh
-from app.web.viewer.viewer import Viewer, build_scene_model
+from gelloforce.app.web.viewer.geoms import geom_mesh
+from gelloforce.app.web.viewer.viewer import Viewer, build_scene_model
 from tests.app.browser_support import free_port
 
 PRIMITIVES_XML = """
@@ -83,7 +83,7 @@ def test_drag_handle_sends_joint_targets_that_reach_it(viewer: Viewer) -> None:
 
 
 def test_replay_loads_a_recorded_episode(viewer: Viewer, tmp_path: Path) -> None:
-    from learning.episode.synthetic import write_synthetic_dataset
+    from gelloforce.episode.synthetic import write_synthetic_dataset
 
     (path,) = write_synthetic_dataset(tmp_path, 1, num_steps=12, cameras=("top",), image_hw=(8, 8))
     assert viewer.replay(path) == 12
@@ -91,7 +91,7 @@ def test_replay_loads_a_recorded_episode(viewer: Viewer, tmp_path: Path) -> None
 
 def test_a_new_browser_starts_framing_the_arm(viewer: Viewer) -> None:
     """The initial camera looks at the workspace from about 2 m, not from viser's default."""
-    from app.web.viewer.viewer import INITIAL_CAMERA_LOOK_AT, INITIAL_CAMERA_POSITION
+    from gelloforce.app.web.viewer.viewer import INITIAL_CAMERA_LOOK_AT, INITIAL_CAMERA_POSITION
 
     camera = viewer.server.initial_camera
     assert np.allclose(camera.position, INITIAL_CAMERA_POSITION)

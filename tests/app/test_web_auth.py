@@ -97,7 +97,7 @@ def test_logout_ends_the_session(client: TestClient) -> None:
 
 
 def test_first_run_prints_a_generated_password_once(tmp_path, capsys) -> None:
-    from app.web import Settings, create_app
+    from gelloforce.app.web import Settings, create_app
 
     settings = Settings(data_dir=tmp_path / "d", start_control=False, viser_port=0)
     with TestClient(create_app(settings)):

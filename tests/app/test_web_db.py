@@ -6,8 +6,8 @@ from pathlib import Path
 
 from sqlalchemy import inspect, text
 
-from app.web.db import VERSION_TABLE, alembic_config, upgrade_all
-from studies.db import make_engine
+from gelloforce.app.web.db import VERSION_TABLE, alembic_config, upgrade_all
+from gelloforce.studies.db import make_engine
 
 
 def test_both_chains_share_the_file_and_keep_their_own_versions(tmp_path: Path) -> None:

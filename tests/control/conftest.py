@@ -7,8 +7,8 @@ from functools import partial
 import numpy as np
 import pytest
 
-from control.calibration import PANDA_HOME_RAD
-from control.loop import LoopConfig, TeleopLoop
+from gelloforce.control.calibration import PANDA_HOME_RAD
+from gelloforce.control.loop import LoopConfig, TeleopLoop
 
 HOME = np.array(PANDA_HOME_RAD)
 #: A block whose top is 2 cm below the fingertips in the home pose.
@@ -27,8 +27,8 @@ def press_target(rig, depth_m: float = 0.06) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def block_rig():
-    from sim.panda_scene import add_fixed_block
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.sim.panda_scene import add_fixed_block
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task=None, scene_extras=(partial(add_fixed_block, **BLOCK),)))
     yield rig
@@ -62,7 +62,7 @@ def spawn_control(*extra: str):
     import tempfile
     from pathlib import Path
 
-    from control.ipc import ControlEndpoints
+    from gelloforce.control.ipc import ControlEndpoints
 
     if "--data-dir" in extra:
         data_dir = extra[list(extra).index("--data-dir") + 1]
@@ -74,7 +74,7 @@ def spawn_control(*extra: str):
         f"tcp://127.0.0.1:{free_port()}",
         keys_dir=str(Path(data_dir) / "control_keys"),
     )
-    cmd = [sys.executable, "-m", "app.cli", "control", "--sim", "--task", "nut_assembly"]
+    cmd = [sys.executable, "-m", "gelloforce.app.cli", "control", "--sim", "--task", "nut_assembly"]
     cmd += ["--command", ep.command, "--telemetry", ep.telemetry, *extra]
     proc = subprocess.Popen(
         cmd,

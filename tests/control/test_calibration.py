@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from control.calibration import (
+from gelloforce.control.calibration import (
     PANDA_HOME_RAD,
     CalibrationError,
     GelloCalibration,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from app.cli import main
-from control.calibration import GelloCalibration
+from gelloforce.app.cli import main
+from gelloforce.control.calibration import GelloCalibration
 
 GOOD = GelloCalibration().to_toml()
 

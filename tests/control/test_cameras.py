@@ -13,14 +13,14 @@ import cv2  # the dev extra installs opencv-python-headless
 import numpy as np
 import pytest
 
-from control.cameras import (
+from gelloforce.control.cameras import (
     CameraConfig,
     CameraError,
     CameraSet,
     CameraStream,
     parse_camera_sources,
 )
-from control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 
 FPS = 20.0
 
@@ -85,9 +85,9 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
     tmp_path: Path,
 ) -> None:
     """The recorder runs inside the loop's tick: a dead camera must not raise out of it."""
-    from learning.episode import list_episodes, load_episode
-    from sim.demonstrations import make_loop
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.episode import list_episodes, load_episode
+    from gelloforce.sim.demonstrations import make_loop
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task=None))
     video = _video(tmp_path / "cam.avi", frames=40)  # 2 s, then it stops
@@ -125,7 +125,7 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
 
 
 def test_commands_refuse_camera_settings_that_cannot_work(tmp_path: Path, capsys) -> None:
-    from app.cli import main
+    from gelloforce.app.cli import main
 
     real = ["--leader-port", "/dev/null", "--calibration", str(tmp_path / "c.json")]
     real += ["--robot", "127.0.0.1", "--cameras", "wrist:24x32,scene:24x32"]

@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from control.clock import RealTimeClock, SteppedClock
+from gelloforce.control.clock import RealTimeClock, SteppedClock
 
 
 def test_stepped_clock_is_exact_and_never_sleeps():
@@ -37,7 +37,7 @@ def test_realtime_priority_request_is_validated_and_never_fatal(monkeypatch):
     import os
     import warnings
 
-    from control.clock import request_realtime_priority
+    from gelloforce.control.clock import request_realtime_priority
 
     with pytest.raises(ValueError):
         request_realtime_priority(0)

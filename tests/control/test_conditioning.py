@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from control.feedback.conditioning import ConditioningConfig, TorqueConditioner
+from gelloforce.control.feedback.conditioning import ConditioningConfig, TorqueConditioner
 
 
 def _conditioner(**kw) -> TorqueConditioner:

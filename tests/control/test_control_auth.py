@@ -10,8 +10,14 @@ import time
 import pytest
 import zmq
 
-from control.ipc import CommandServer, ControlClient, ControlEndpoints, ControlError, ControlTimeout
-from control.ipc_auth import ControlKeyError, ensure_keys, load_keys
+from gelloforce.control.ipc import (
+    CommandServer,
+    ControlClient,
+    ControlEndpoints,
+    ControlError,
+    ControlTimeout,
+)
+from gelloforce.control.ipc_auth import ControlKeyError, ensure_keys, load_keys
 
 from .conftest import free_port, spawn_control
 

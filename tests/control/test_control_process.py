@@ -7,7 +7,12 @@ import time
 
 import pytest
 
-from control.ipc import ControlClient, ControlEndpoints, ControlError, TelemetrySubscriber
+from gelloforce.control.ipc import (
+    ControlClient,
+    ControlEndpoints,
+    ControlError,
+    TelemetrySubscriber,
+)
 
 from .conftest import free_port, spawn_control
 
@@ -63,7 +68,7 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     assert proc.wait(timeout=10) == 0
     assert "control stopped" in proc.stdout.read()
 
-    from learning.episode import load_episode
+    from gelloforce.episode import load_episode
 
     episode = load_episode(path, load_images=False)
     assert episode.metadata["task"] == "nut_assembly"
@@ -72,7 +77,7 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
 def test_a_dead_control_process_times_out_cleanly():
     ep = ControlEndpoints(f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}")
     client = ControlClient(ep, timeout_s=0.2)
-    from control.ipc import ControlTimeout
+    from gelloforce.control.ipc import ControlTimeout
 
     with pytest.raises(ControlTimeout, match="did not answer"):
         client.status()

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from control.dynamics import ModelError, PandaDynamics, panda_urdf_path
-from control.follower.panda_constants import HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD
+from gelloforce.control.dynamics import ModelError, PandaDynamics, panda_urdf_path
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD
 
 DYN = PandaDynamics()
 

@@ -5,14 +5,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from control.feedback import (
+from gelloforce.control.feedback import (
     FEEDBACK_LAWS,
     ForcePositionFeedback,
     JacobianForcePositionFeedback,
     NoFeedback,
     make_feedback_law,
 )
-from control.feedback.laws import damped_pinv_transpose
+from gelloforce.control.feedback.laws import damped_pinv_transpose
 
 floats = st.floats(-20, 20, allow_nan=False)
 

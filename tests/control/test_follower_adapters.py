@@ -7,15 +7,15 @@ import sys
 import numpy as np
 import pytest
 
-from control.follower import (
+from gelloforce.control.follower import (
     FOLLOWERS,
     FollowerError,
     FollowerNotInstalledError,
     FollowerUnreachableError,
     make_follower,
 )
-from control.follower.franka_common import FrankaConfig, TargetClipper
-from control.follower.panda_constants import HOME_Q_RAD, Q_MIN_RAD
+from gelloforce.control.follower.franka_common import FrankaConfig, TargetClipper
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD, Q_MIN_RAD
 
 REAL = [("panda", "panda_py", "gelloforce[panda]"), ("fr3", "pylibfranka", "gelloforce[fr3]")]
 #: Loopback with nothing listening on the FCI port: refused at once, and no traffic ever
@@ -24,11 +24,11 @@ UNREACHABLE = "127.0.0.1"
 
 
 def test_registry_names_every_follower():
-    assert set(FOLLOWERS) == {"sim", "panda", "fr3"}
+    assert set(FOLLOWERS) == {"panda", "fr3"}  # the simulated one is built by sim.rig
 
 
 def test_unknown_kind_lists_the_choices():
-    with pytest.raises(ValueError, match="unknown follower 'ur5'.*fr3, panda, sim"):
+    with pytest.raises(ValueError, match="unknown follower 'ur5'.*fr3, panda"):
         make_follower("ur5")
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from control.ipc import (
+from gelloforce.control.ipc import (
     COMMANDS,
     CommandServer,
     ControlClient,

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from control.calibration import GelloCalibration
-from control.leader import GelloLeader
+from gelloforce.control.calibration import GelloCalibration
+from gelloforce.control.leader import GelloLeader
 
 SIGNS = (1, -1, 1, 1, -1, 1, 1, 1)
 OFFSETS = tuple(k * math.pi / 2 for k in (0, 1, -1, 2, 0, -1, 1)) + (0.0,)
@@ -15,9 +15,9 @@ Q0 = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0)
 
 @pytest.fixture
 def leader():
-    from control.dynamixel.bus import DynamixelBus
-    from sim.transports import InProcessPort
-    from sim.virtual_gello import VirtualGello, VirtualGelloConfig
+    from gelloforce.control.dynamixel.bus import DynamixelBus
+    from gelloforce.sim.transports import InProcessPort
+    from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
     gello = VirtualGello(
         VirtualGelloConfig(

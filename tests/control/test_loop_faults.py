@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from control.dynamixel.control_table import Reg
-from control.safety import EngageRefused
+from gelloforce.control.dynamixel.control_table import Reg
+from gelloforce.control.safety import EngageRefused
 
 from .conftest import HOME, make_loop, press_target
 

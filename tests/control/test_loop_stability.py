@@ -4,7 +4,7 @@ keeps the feedback port from generating energy, which it does without the guard.
 import numpy as np
 import pytest
 
-from control.loop import K_F_SAFE_MAX, LoopConfig
+from gelloforce.control.loop import K_F_SAFE_MAX, LoopConfig
 
 from .conftest import make_loop, press_target
 
@@ -54,7 +54,7 @@ def test_well_above_the_maximum_the_guard_prevents_energy_growth(rig):
 def test_k_f_above_safe_maximum_needs_the_guard():
     with pytest.raises(ValueError, match="must be in"):
         LoopConfig(k_f=2.0)
-    from control.loop import TeleopLoop
+    from gelloforce.control.loop import TeleopLoop
 
     class _Dummy:
         def max_torque_nm(self):

@@ -6,9 +6,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from control.dynamics import PandaDynamics
-from control.follower.panda_constants import DAMPING_NMS_RAD, HOME_Q_RAD, STIFFNESS_NM_RAD
-from control.momentum_observer import MomentumObserver, MomentumObserverConfig
+from gelloforce.control.dynamics import PandaDynamics
+from gelloforce.control.follower.panda_constants import (
+    DAMPING_NMS_RAD,
+    HOME_Q_RAD,
+    STIFFNESS_NM_RAD,
+)
+from gelloforce.control.momentum_observer import MomentumObserver, MomentumObserverConfig
 
 DT_S = 0.001
 

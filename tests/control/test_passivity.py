@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from control.feedback.passivity import PassivityGuard
+from gelloforce.control.feedback.passivity import PassivityGuard
 
 
 def test_passive_spring_is_untouched():

@@ -9,9 +9,9 @@ import h5py
 import numpy as np
 import pytest
 
-from control.clock import RealTimeClock
-from control.recorder import EpisodeRecorder, RecordingConfig
-from learning.episode import (
+from gelloforce.control.clock import RealTimeClock
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.episode import (
     IncompleteEpisodeError,
     list_episodes,
     list_partial_episodes,
@@ -121,7 +121,7 @@ def test_an_episode_can_be_recorded_without_the_cameras(rig, tmp_path):
 def test_sigkilled_recorder_leaves_no_file_that_looks_complete(tmp_path):
     proc, endpoints = spawn_control("--cameras", "wrist:24x32", "--data-dir", str(tmp_path))
     try:
-        from control.ipc import ControlClient
+        from gelloforce.control.ipc import ControlClient
 
         client = ControlClient(endpoints, timeout_s=3)
         client.start_episode(str(tmp_path), {})

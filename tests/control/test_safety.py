@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from control.safety import PANDA_Q_MAX_RAD, EngageRefused, SafetyConfig, SafetySupervisor
+from gelloforce.control.safety import PANDA_Q_MAX_RAD, EngageRefused, SafetyConfig, SafetySupervisor
 
 
 def test_misaligned_start_is_refused_naming_the_joint():

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from learning.episode.synthetic import write_synthetic_dataset
+from gelloforce.episode.synthetic import write_synthetic_dataset
 
 
 @pytest.fixture(autouse=True)

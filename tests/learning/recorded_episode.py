@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from control.calibration import PANDA_HOME_RAD
-from control.recorder import EpisodeRecorder, RecordingConfig
-from sim.demonstrations import make_loop
-from sim.rig import SimRigConfig, build_sim_rig
+from gelloforce.control.calibration import PANDA_HOME_RAD
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.sim.demonstrations import make_loop
+from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
 HOME = np.array(PANDA_HOME_RAD)
 #: Direction of the reach (rad per joint at its peak).
@@ -42,9 +42,9 @@ def train_small_on_reach(root: Path, steps: int = 250) -> tuple[str, Path]:
 
     Returns (the recorded episode's path, the run directory).
     """
-    from learning.act.config import preset
-    from learning.train import train
-    from learning.train_config import TrainConfig
+    from gelloforce.learning.act.config import preset
+    from gelloforce.learning.train import train
+    from gelloforce.learning.train_config import TrainConfig
 
     data = root / "data"
     path = record_reach_episode(data)

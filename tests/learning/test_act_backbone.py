@@ -9,7 +9,7 @@ import pytest
 import torch
 from torchvision.models import resnet18
 
-from learning.act.backbone import ResNet18Backbone, find_imagenet_weights
+from gelloforce.learning.act.backbone import ResNet18Backbone, find_imagenet_weights
 
 
 def test_weights_in_torch_cache_are_used(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -30,7 +30,7 @@ def test_without_weights_random_init_with_warning(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
     monkeypatch.setenv("TORCH_HOME", str(tmp_path))
-    with caplog.at_level(logging.WARNING, logger="learning.act.backbone"):
+    with caplog.at_level(logging.WARNING, logger="gelloforce.learning.act.backbone"):
         backbone = ResNet18Backbone(stages=2)
     assert backbone.weights_path is None
     assert "random weights" in caplog.text

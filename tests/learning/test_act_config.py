@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from learning.act.config import PRESETS, ACTConfig, preset
+from gelloforce.learning.act.config import PRESETS, ACTConfig, preset
 
 
 def test_defaults_are_the_papers_settings() -> None:

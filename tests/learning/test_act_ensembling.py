@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning.act.ensembling import ChunkExecutor, TemporalEnsembler, ensemble_weights
+from gelloforce.learning.act.ensembling import ChunkExecutor, TemporalEnsembler, ensemble_weights
 
 
 def chunk_from(t0: int, k: int) -> np.ndarray:

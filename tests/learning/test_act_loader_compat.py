@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import torch
 
-from app.cli import main
+from gelloforce.app.cli import main
 
 CAMERAS = ("wrist", "scene")
 NUM_EPISODES = 2

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from learning.act.config import preset
-from learning.act.model import ACTModel, act_loss
+from gelloforce.learning.act.config import preset
+from gelloforce.learning.act.model import ACTModel, act_loss
 
 SMALL = preset("small").model.replace(camera_names=("top", "wrist"))
 
@@ -70,7 +70,7 @@ def test_training_forward_gives_latent_and_masked_loss() -> None:
     garbage = x["actions"].clone()
     garbage[:, -3:] = 1e6
     fixed = out.actions.detach()
-    from learning.act.model import ACTOutput
+    from gelloforce.learning.act.model import ACTOutput
 
     l_a = act_loss(ACTOutput(fixed, None, None), x["actions"], pad, 1.0)["l1"]
     l_b = act_loss(ACTOutput(fixed, None, None), garbage, pad, 1.0)["l1"]

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from learning.act.normalization import MIN_STD, NormStats
+from gelloforce.learning.act.normalization import MIN_STD, NormStats
 
 finite = st.floats(-100, 100, allow_nan=False, allow_infinity=False)
 

@@ -13,15 +13,15 @@ import numpy as np
 import pytest
 import torch
 
-from learning import checkpoint as ckpt
-from learning.act.config import preset
-from learning.act.ensembling import TemporalEnsembler
-from learning.act.model import ACTModel, act_loss
-from learning.act.normalization import NormStats
-from learning.act.precision import autocast, resolve_precision
-from learning.policy import ACTPolicy
-from learning.train import train
-from learning.train_config import TrainConfig
+from gelloforce.learning import checkpoint as ckpt
+from gelloforce.learning.act.config import preset
+from gelloforce.learning.act.ensembling import TemporalEnsembler
+from gelloforce.learning.act.model import ACTModel, act_loss
+from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.act.precision import autocast, resolve_precision
+from gelloforce.learning.policy import ACTPolicy
+from gelloforce.learning.train import train
+from gelloforce.learning.train_config import TrainConfig
 
 MODEL = preset("small").model.replace(
     inputs="position+force", camera_names=("top",), backbone_norm="group"

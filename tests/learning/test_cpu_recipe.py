@@ -10,16 +10,16 @@ import pytest
 import torch
 from torch import nn
 
-from learning.act.backbone import ResNet18Backbone, resolve_norm
-from learning.act.config import ACTConfig, preset
-from learning.act.ensembling import ChunkExecutor, TemporalEnsembler, make_scheduler
-from learning.act.model import ACTModel
-from learning.augment import random_shift
-from learning.dataset import ChunkDataset, compute_stats
-from learning.episode import list_episodes
-from learning.policy import ACTPolicy
-from learning.train import train
-from learning.train_config import TrainConfig
+from gelloforce.episode import list_episodes
+from gelloforce.learning.act.backbone import ResNet18Backbone, resolve_norm
+from gelloforce.learning.act.config import ACTConfig, preset
+from gelloforce.learning.act.ensembling import ChunkExecutor, TemporalEnsembler, make_scheduler
+from gelloforce.learning.act.model import ACTModel
+from gelloforce.learning.augment import random_shift
+from gelloforce.learning.dataset import ChunkDataset, compute_stats
+from gelloforce.learning.policy import ACTPolicy
+from gelloforce.learning.train import train
+from gelloforce.learning.train_config import TrainConfig
 
 
 def _no_weights(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -174,8 +174,8 @@ def test_a_rollout_is_done_only_once_the_policy_lets_go() -> None:
     would have succeeded)."""
     from types import SimpleNamespace
 
-    from learning.evaluate import PolicyOperator
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.learning.evaluate import PolicyOperator
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     class Holding:
         config = SimpleNamespace(state_source="follower", env_state_dim=0)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from learning.act.config import preset
-from learning.dataset import ChunkDataset, compute_stats, episode_state
-from learning.episode import load_episode
-from learning.episode.synthetic import write_synthetic_episode
+from gelloforce.episode import load_episode
+from gelloforce.episode.synthetic import write_synthetic_episode
+from gelloforce.learning.act.config import preset
+from gelloforce.learning.dataset import ChunkDataset, compute_stats, episode_state
 
 
 @pytest.mark.parametrize("source", ["follower", "leader"])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from app.cli import main
-from learning.episode.synthetic import write_synthetic_dataset
+from gelloforce.app.cli import main
+from gelloforce.episode.synthetic import write_synthetic_dataset
 
 
 def test_eval_writes_tick_progress_beside_its_results(tmp_path: Path) -> None:

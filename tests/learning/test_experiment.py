@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from learning.experiment import ExperimentConfig, run_experiment
+from gelloforce.learning.experiment import ExperimentConfig, run_experiment
 
 #: The smallest complete experiment: one task, both input sets, one seed, one rollout.
 TOY = dict(
@@ -46,7 +46,7 @@ def test_experiment_runs_end_to_end_and_resumes(tmp_path):
     )
 
     # The eval verb on one of the trained runs, with a video of the rollout.
-    from app.cli import main
+    from gelloforce.app.cli import main
 
     run_dir = tmp_path / "runs" / "nut_assembly" / "position_force" / "seed0"
     gif = tmp_path / "rollout.gif"
@@ -80,7 +80,7 @@ def test_diagnostic_leg_selection_by_rollouts_and_fisher_test(tmp_path):
     """The recipe's experiment options at toy size: DART demonstrations, the diagnostic
     learner as a third column, each run's policy chosen among snapshots by rollouts on
     the selection seeds, Fisher's exact test per task in the report and the table."""
-    from learning.checkpoint import snapshot_steps
+    from gelloforce.learning.checkpoint import snapshot_steps
 
     config = ExperimentConfig(
         tasks=("door_opening",),
@@ -122,7 +122,7 @@ def test_diagnostic_leg_selection_by_rollouts_and_fisher_test(tmp_path):
 def test_parallel_legs_train_the_same_policies_as_sequential_ones(tmp_path):
     """Two legs in two spawned worker processes: the same runs (loss curves bit for bit,
     one thread each as here) and a complete table, as when they run one after another."""
-    from learning.progress import read_progress
+    from gelloforce.learning.progress import read_progress
 
     base = dict(TOY, steps=12, rollout_seconds=0.5)
     sequential = run_experiment(ExperimentConfig(**base), tmp_path / "seq", progress=False)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
+from gelloforce.app.cli import main
 
 
 def test_train_verb_trains_refuses_and_resumes(

@@ -19,10 +19,15 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from app.cli import main
-from learning.episode.reader import list_episodes, load_episode
-from learning.episode.synthetic import write_synthetic_dataset
-from learning.lerobot_format import LeRobotFormatError, export_lerobot, import_lerobot, schema
+from gelloforce.app.cli import main
+from gelloforce.episode.reader import list_episodes, load_episode
+from gelloforce.episode.synthetic import write_synthetic_dataset
+from gelloforce.learning.lerobot_format import (
+    LeRobotFormatError,
+    export_lerobot,
+    import_lerobot,
+    schema,
+)
 
 CAMERAS = ("top", "wrist")
 STEPS = 20
@@ -159,8 +164,8 @@ def _strip_to_standard_features(root: Path, *, effort: bool) -> None:
 
 @pytest.mark.parametrize("effort", [True, False], ids=["with_effort", "position_only"])
 def test_import_of_a_plain_lerobot_dataset_fills_what_it_lacks(source, exported, tmp_path, effort):
-    from learning.act.config import ACTConfig
-    from learning.dataset import ChunkDataset, compute_stats
+    from gelloforce.learning.act.config import ACTConfig
+    from gelloforce.learning.dataset import ChunkDataset, compute_stats
 
     copy = tmp_path / "plain"
     shutil.copytree(exported, copy)
@@ -309,8 +314,8 @@ def _write_with_lerobot(lerobot, root: Path, *, effort: bool) -> None:
 
 @pytest.mark.parametrize("effort", [True, False], ids=["with_effort", "position_only"])
 def test_dataset_written_by_lerobot_imports_for_training(lerobot, tmp_path, effort):
-    from learning.act.config import ACTConfig
-    from learning.dataset import ChunkDataset, compute_stats
+    from gelloforce.learning.act.config import ACTConfig
+    from gelloforce.learning.dataset import ChunkDataset, compute_stats
 
     _write_with_lerobot(lerobot, tmp_path / "written", effort=effort)
     summary = import_lerobot(tmp_path / "written", tmp_path / "episodes")

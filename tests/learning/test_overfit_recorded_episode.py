@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from learning.dataset import episode_state
-from learning.episode import load_episode
-from learning.policy import ACTPolicy
+from gelloforce.episode import load_episode
+from gelloforce.learning.dataset import episode_state
+from gelloforce.learning.policy import ACTPolicy
 from tests.learning.recorded_episode import train_small_on_reach
 
 

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 import torch
 
-from learning.act.config import preset
-from learning.act.model import ACTModel
-from learning.act.normalization import NormStats
-from learning.dataset import episode_state
-from learning.episode import load_episode
-from learning.episode.synthetic import write_synthetic_episode
-from learning.policy import ACTPolicy
-from learning.train import train
-from learning.train_config import TrainConfig
+from gelloforce.episode import load_episode
+from gelloforce.episode.synthetic import write_synthetic_episode
+from gelloforce.learning.act.config import preset
+from gelloforce.learning.act.model import ACTModel
+from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.dataset import episode_state
+from gelloforce.learning.policy import ACTPolicy
+from gelloforce.learning.train import train
+from gelloforce.learning.train_config import TrainConfig
 
 
 def rollout(policy: ACTPolicy, episode) -> np.ndarray:

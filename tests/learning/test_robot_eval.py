@@ -9,15 +9,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.clock import SteppedClock
-from control.loop import LoopConfig, TeleopLoop
-from control.recorder import EpisodeRecorder, RecordingConfig
-from control.safety import EngageRefused
-from learning.episode import list_episodes, load_episode
-from learning.policy import ACTPolicy
-from learning.policy_leader import PolicyLeader
-from learning.robot_eval import evaluate_on_robot, run_policy_rollout
-from sim.rig import SimRigConfig, build_sim_rig
+from gelloforce.control.clock import SteppedClock
+from gelloforce.control.loop import LoopConfig, TeleopLoop
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.control.safety import EngageRefused
+from gelloforce.episode import list_episodes, load_episode
+from gelloforce.learning.policy import ACTPolicy
+from gelloforce.learning.policy_leader import PolicyLeader
+from gelloforce.learning.robot_eval import evaluate_on_robot, run_policy_rollout
+from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 from tests.learning.recorded_episode import HOME, REACH, train_small_on_reach
 
 CAMERAS = {"wrist": (24, 32)}
@@ -108,7 +108,7 @@ def test_a_policy_far_from_where_the_robot_stands_is_refused(rig, run_dir):
 
 
 def test_robot_evaluation_refuses_without_a_terminal(run_dir, capsys):
-    from app.cli import main
+    from gelloforce.app.cli import main
 
     argv = ["eval", "--run", str(run_dir), "--task", "drawer_opening", "--robot", "127.0.0.1"]
     assert main(argv) == 2

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from learning.split import split_episodes
+from gelloforce.learning.split import split_episodes
 
 EPISODES = [Path(f"episode_{i}.hdf5") for i in range(25)]
 

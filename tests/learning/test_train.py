@@ -8,12 +8,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from learning import checkpoint as ckpt
-from learning.act.config import preset
-from learning.act.normalization import NormStats
-from learning.progress import read_progress
-from learning.train import RunExistsError, train
-from learning.train_config import TrainConfig
+from gelloforce.learning import checkpoint as ckpt
+from gelloforce.learning.act.config import preset
+from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.progress import read_progress
+from gelloforce.learning.train import RunExistsError, train
+from gelloforce.learning.train_config import TrainConfig
 
 MODEL = preset("small").model.replace(inputs="position+force", dropout=0.1)
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import mujoco
 import pytest
 
-from sim.camera_coverage import pixel_counts
-from sim.rig import SimRigConfig, build_sim_rig
+from gelloforce.sim.camera_coverage import pixel_counts
+from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
 #: (task, objects, least pixels each must cover at 24x32 in every scene tried)
 CASES = [

@@ -6,7 +6,7 @@ import dynamixel_sdk as sdk
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.dxl_protocol import (
+from gelloforce.sim.dxl_protocol import (
     BROADCAST_ID,
     Instruction,
     Packet,

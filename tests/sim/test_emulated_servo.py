@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from control.dynamixel.control_table import Reg, control_table
-from control.dynamixel.servo_specs import servo_spec
-from sim.dxl_protocol import ErrorCode
-from sim.emulated_servo import BUS_WATCHDOG_UNIT_S, HW_ERROR_INPUT_VOLTAGE, EmulatedServo
+from gelloforce.control.dynamixel.control_table import Reg, control_table
+from gelloforce.control.dynamixel.servo_specs import servo_spec
+from gelloforce.sim.dxl_protocol import ErrorCode
+from gelloforce.sim.emulated_servo import BUS_WATCHDOG_UNIT_S, HW_ERROR_INPUT_VOLTAGE, EmulatedServo
 
 XL330_M288 = 1200
 XM430_W350 = 1020

@@ -10,9 +10,14 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from control.dynamics import PandaDynamics  # noqa: E402
-from control.follower.panda_constants import ARM_JOINT_NAMES, HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD  # noqa: E402
-from sim.panda_scene import (  # noqa: E402
+from gelloforce.control.dynamics import PandaDynamics  # noqa: E402
+from gelloforce.control.follower.panda_constants import (  # noqa: E402
+    ARM_JOINT_NAMES,
+    HOME_Q_RAD,
+    Q_MAX_RAD,
+    Q_MIN_RAD,
+)
+from gelloforce.sim.panda_scene import (  # noqa: E402
     CAMERAS,
     ROBOT_BASE_POS,
     ROBOT_CONTYPE,

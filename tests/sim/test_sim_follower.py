@@ -9,15 +9,15 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from control.follower import SimulatedFollower, make_follower  # noqa: E402
-from control.follower.panda_constants import (  # noqa: E402
+from gelloforce.control.follower import SimulatedFollower  # noqa: E402
+from gelloforce.control.follower.panda_constants import (  # noqa: E402
     DQ_MAX_RAD_S,
     HOME_Q_RAD,
     Q_MAX_RAD,
     TAU_MAX_NM,
 )
-from sim.panda_scene import ROBOT_BASE_POS, add_fixed_block  # noqa: E402
-from sim.sim_follower import SimFollowerConfig, SimPandaFollower  # noqa: E402
+from gelloforce.sim.panda_scene import ROBOT_BASE_POS, add_fixed_block  # noqa: E402
+from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower  # noqa: E402
 
 TICK_S = 0.02  # the paper's 50 Hz control rate
 
@@ -42,7 +42,7 @@ def run(follower, seconds, q_target=None, gripper=0.0):
 
 
 def test_is_a_simulated_follower_from_the_registry():
-    follower = make_follower("sim", observer_gain_per_s=80.0)
+    follower = SimPandaFollower(SimFollowerConfig(observer_gain_per_s=80.0))
     assert isinstance(follower, SimulatedFollower) and follower.dof == 7
 
 

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 import dynamixel_sdk as sdk
 import pytest
 
-from control.dynamixel.control_table import Reg, control_table
-from sim.dxl_protocol import ALERT_BIT, ErrorCode
-from sim.transports import InProcessPort, PtyTransport
-from sim.virtual_gello import VirtualGello, VirtualGelloConfig
+from gelloforce.control.dynamixel.control_table import Reg, control_table
+from gelloforce.sim.dxl_protocol import ALERT_BIT, ErrorCode
+from gelloforce.sim.transports import InProcessPort, PtyTransport
+from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -13,12 +13,18 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
-from control.dynamixel.control_table import Reg, control_table
-from sim.dxl_protocol import BROADCAST_ID, ErrorCode, Instruction, PacketParser, encode_packet
-from sim.leader_physics import DriveCommand, LeaderPhysics
-from sim.operator_hand import OperatorHandConfig
-from sim.transports import InProcessPort
-from sim.virtual_gello import FaultKind, FaultSpec, VirtualGello, VirtualGelloConfig
+from gelloforce.control.dynamixel.control_table import Reg, control_table
+from gelloforce.sim.dxl_protocol import (
+    BROADCAST_ID,
+    ErrorCode,
+    Instruction,
+    PacketParser,
+    encode_packet,
+)
+from gelloforce.sim.leader_physics import DriveCommand, LeaderPhysics
+from gelloforce.sim.operator_hand import OperatorHandConfig
+from gelloforce.sim.transports import InProcessPort
+from gelloforce.sim.virtual_gello import FaultKind, FaultSpec, VirtualGello, VirtualGelloConfig
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -274,9 +280,18 @@ def test_friction_holds_a_released_joint_still() -> None:
 
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
 def test_cli_smoke(stop_signal: signal.Signals) -> None:
-    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
+    env = dict(os.environ)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "virtual-gello", "--baud", "1000000", "--seed", "1"],
+        [
+            sys.executable,
+            "-m",
+            "gelloforce.app.cli",
+            "virtual-gello",
+            "--baud",
+            "1000000",
+            "--seed",
+            "1",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -302,7 +317,7 @@ def test_cli_smoke(stop_signal: signal.Signals) -> None:
 
 def test_cli_rejects_bad_offsets() -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "app.cli", "virtual-gello", "--offsets", "1,2,x"],
+        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--offsets", "1,2,x"],
         capture_output=True,
         text=True,
         cwd=REPO_ROOT,

@@ -12,9 +12,9 @@ from pathlib import Path
 
 
 def main(url: str, study_name: str, prefix: str, count: int, go_file: Path) -> int:
-    from studies.answers import submit_tlx
-    from studies.db import make_engine, session_factory
-    from studies.service import enroll_participant, get_participant, get_study
+    from gelloforce.studies.answers import submit_tlx
+    from gelloforce.studies.db import make_engine, session_factory
+    from gelloforce.studies.service import enroll_participant, get_participant, get_study
 
     engine = make_engine(url)
     Session = session_factory(engine)

@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 from sqlalchemy.orm import Session
 
-from studies.db import make_engine, session_factory, upgrade_database
-from studies.models import Study
-from studies.schemas import ConditionSpec, StudySpec
-from studies.service import create_study
+from gelloforce.studies.db import make_engine, session_factory, upgrade_database
+from gelloforce.studies.models import Study
+from gelloforce.studies.schemas import ConditionSpec, StudySpec
+from gelloforce.studies.service import create_study
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from studies.allocation import generate_block, generate_table, validate_block_size
+from gelloforce.studies.allocation import generate_block, generate_table, validate_block_size
 
 
 @given(seed=st.integers(0, 2**63 - 1), block=st.integers(0, 1000), half=st.integers(1, 5))

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from studies.analysis import analyze
-from studies.answers import submit_tlx
-from studies.service import enroll_participant, withdraw
-from studies.tlx import PAIRS, SUBSCALE_KEYS
+from gelloforce.studies.analysis import analyze
+from gelloforce.studies.answers import submit_tlx
+from gelloforce.studies.service import enroll_participant, withdraw
+from gelloforce.studies.tlx import PAIRS, SUBSCALE_KEYS
 
 # Same hand case as test_stats: R+ = 19 over 13 non-zero differences, 7 zeros.
 HAND_D = [1, 2, 3, 13] + [-k for k in range(4, 13)] + [0] * 7

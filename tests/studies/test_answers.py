@@ -6,10 +6,14 @@ import sqlite3
 
 import pytest
 
-from studies.answers import submit_feedback, submit_tlx
-from studies.errors import DuplicateSubmissionError, StudyValidationError, TLXValidationError
-from studies.service import enroll_participant, withdraw
-from studies.tlx import PAIRS
+from gelloforce.studies.answers import submit_feedback, submit_tlx
+from gelloforce.studies.errors import (
+    DuplicateSubmissionError,
+    StudyValidationError,
+    TLXValidationError,
+)
+from gelloforce.studies.service import enroll_participant, withdraw
+from gelloforce.studies.tlx import PAIRS
 
 
 def _dump(db_path) -> list[str]:
@@ -67,7 +71,7 @@ def test_database_constraint_backs_up_validation(session, participant, ratings):
     # Even a caller that bypasses validation cannot store an off-scale rating.
     from sqlalchemy.exc import IntegrityError
 
-    from studies.models import TLXResponse
+    from gelloforce.studies.models import TLXResponse
 
     cond = participant.study.condition("A")
     session.add(
@@ -100,7 +104,7 @@ def test_bad_pairwise_refused_without_writing(db_path, session, participant, rat
 
 
 def test_withdrawn_and_foreign_condition_refused(session, study, make_spec, participant, ratings):
-    from studies.service import create_study
+    from gelloforce.studies.service import create_study
 
     other = create_study(session, make_spec("other"))
     with pytest.raises(TLXValidationError, match="another study"):

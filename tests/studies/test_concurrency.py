@@ -9,8 +9,8 @@ from pathlib import Path
 
 from sqlalchemy import func, select
 
-from studies.models import Participant, TLXResponse
-from studies.service import enroll_participant
+from gelloforce.studies.models import Participant, TLXResponse
+from gelloforce.studies.service import enroll_participant
 
 WORKER = Path(__file__).with_name("concurrent_tlx_worker.py")
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -22,7 +22,7 @@ def test_two_processes_submit_tlx_concurrently(db_url, session, study, tmp_path)
         for i in range(N_EACH):
             enroll_participant(session, study, f"{prefix}{i:03d}")
     go = tmp_path / "go"
-    env = {**os.environ, "PYTHONPATH": f"{REPO_ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    env = dict(os.environ)  # the interpreter has gelloforce installed
     procs = [
         subprocess.Popen(
             [sys.executable, str(WORKER), db_url, study.name, prefix, str(N_EACH), str(go)],

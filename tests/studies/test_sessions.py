@@ -6,17 +6,17 @@ from datetime import UTC, datetime, timedelta
 
 import pytest
 
-from studies.answers import submit_feedback, submit_tlx
-from studies.db import make_engine, session_factory
-from studies.errors import StepOrderError, StudyValidationError
-from studies.service import (
+from gelloforce.studies.answers import submit_feedback, submit_tlx
+from gelloforce.studies.db import make_engine, session_factory
+from gelloforce.studies.errors import StepOrderError, StudyValidationError
+from gelloforce.studies.service import (
     create_study,
     enroll_participant,
     get_participant,
     get_study,
     record_consent,
 )
-from studies.sessions import (
+from gelloforce.studies.sessions import (
     end_practice,
     end_trial,
     interrupt_step,

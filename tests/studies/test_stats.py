@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from studies.stats import bonferroni, choose_method, mean_sd, paired_wilcoxon
+from gelloforce.studies.stats import bonferroni, choose_method, mean_sd, paired_wilcoxon
 
 # 20 pairs: 13 non-zero differences with ranks 1..13, R+ = 1+2+3+13 = 19, R- = 72; 7 zeros.
 HAND_D = [1, 2, 3, 13] + [-k for k in range(4, 13)] + [0] * 7

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
+from gelloforce.app.cli import main
 
 
 @pytest.fixture
@@ -146,7 +146,7 @@ def test_help_has_examples_and_stays_light(capsys):
     assert "example:" in out and "How mentally demanding was the task?" in out
     # Registering the verb must not pull in SQLAlchemy, scipy or matplotlib.
     code = (
-        "import argparse, sys; import studies.cli as c; "
+        "import argparse, sys; import gelloforce.app.commands.study as c; "
         "c.register(argparse.ArgumentParser().add_subparsers()); "
         "print(sorted(m for m in ('sqlalchemy', 'scipy', 'matplotlib') if m in sys.modules))"
     )
@@ -159,8 +159,8 @@ def test_help_has_examples_and_stays_light(capsys):
 
 def test_practice_in_seconds_and_one_spelling_of_per_condition(db, capsys):
     """The CLI speaks the web form's units and names (issue 11); old spellings still work."""
-    from studies.db import make_engine, session_factory
-    from studies.service import get_study
+    from gelloforce.studies.db import make_engine, session_factory
+    from gelloforce.studies.service import get_study
 
     base = [
         "--task",

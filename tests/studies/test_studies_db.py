@@ -11,8 +11,8 @@ from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect, text
 from sqlalchemy.exc import StatementError
 
-from studies.answers import submit_feedback, submit_tlx
-from studies.db import (
+from gelloforce.studies.answers import submit_feedback, submit_tlx
+from gelloforce.studies.db import (
     VERSION_TABLE,
     Base,
     current_revision,
@@ -22,8 +22,8 @@ from studies.db import (
     session_factory,
     upgrade_database,
 )
-from studies.service import get_participant, get_study
-from studies.tlx import PAIRS
+from gelloforce.studies.service import get_participant, get_study
+from gelloforce.studies.tlx import PAIRS
 
 HEAD = "0003"
 PREVIOUS = "0001"
@@ -201,7 +201,7 @@ def test_downgrade_to_previous_keeps_old_tables(tmp_path):
 
 @pytest.mark.parametrize("naive", [datetime(2026, 1, 1)])
 def test_naive_datetimes_refused(session, study, naive):
-    from studies.service import enroll_participant
+    from gelloforce.studies.service import enroll_participant
 
     with pytest.raises(StatementError, match="naive datetime"):
         enroll_participant(session, study, "P01", consent_at=naive)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import csv
 
-from studies.answers import submit_tlx
-from studies.export import LONG_COLUMNS, export_long_csv
-from studies.schemas import DemographicsSpec
-from studies.service import enroll_participant, withdraw
+from gelloforce.studies.answers import submit_tlx
+from gelloforce.studies.export import LONG_COLUMNS, export_long_csv
+from gelloforce.studies.schemas import DemographicsSpec
+from gelloforce.studies.service import enroll_participant, withdraw
 
 
 def test_long_csv(session, study, ratings, tmp_path):

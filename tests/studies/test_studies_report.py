@@ -7,11 +7,11 @@ import io
 
 import pytest
 
-from studies.analysis import analyze
-from studies.answers import submit_tlx
-from studies.report import CSV_COLUMNS
-from studies.service import enroll_participant
-from studies.stats import EFFECT_SIZE_FORMULA
+from gelloforce.studies.analysis import analyze
+from gelloforce.studies.answers import submit_tlx
+from gelloforce.studies.report import CSV_COLUMNS
+from gelloforce.studies.service import enroll_participant
+from gelloforce.studies.stats import EFFECT_SIZE_FORMULA
 
 
 @pytest.fixture

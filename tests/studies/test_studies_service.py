@@ -7,13 +7,13 @@ from datetime import UTC, datetime
 import pytest
 from sqlalchemy import inspect, select, text
 
-from studies.allocation import generate_table
-from studies.answers import submit_feedback, submit_tlx
-from studies.db import make_engine, session_factory
-from studies.errors import NotFoundError, StudyValidationError
-from studies.models import AllocationSlot, Participant
-from studies.schemas import ConditionSpec, DemographicsSpec
-from studies.service import (
+from gelloforce.studies.allocation import generate_table
+from gelloforce.studies.answers import submit_feedback, submit_tlx
+from gelloforce.studies.db import make_engine, session_factory
+from gelloforce.studies.errors import NotFoundError, StudyValidationError
+from gelloforce.studies.models import AllocationSlot, Participant
+from gelloforce.studies.schemas import ConditionSpec, DemographicsSpec
+from gelloforce.studies.service import (
     allocation_table,
     create_study,
     delete_participant,
@@ -23,7 +23,7 @@ from studies.service import (
     list_studies,
     withdraw,
 )
-from studies.sessions import (
+from gelloforce.studies.sessions import (
     end_practice,
     end_trial,
     link_recording,
@@ -31,8 +31,8 @@ from studies.sessions import (
     start_practice,
     start_trial,
 )
-from studies.tlx import PAIRS
-from studies.tokens import issue_tlx_token
+from gelloforce.studies.tlx import PAIRS
+from gelloforce.studies.tokens import issue_tlx_token
 
 
 @pytest.mark.parametrize("block_size", [2, 4])

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from studies.errors import TLXValidationError
-from studies.tlx import (
+from gelloforce.studies.errors import TLXValidationError
+from gelloforce.studies.tlx import (
     PAIRS,
     SUBSCALE_KEYS,
     SUBSCALES_BY_KEY,

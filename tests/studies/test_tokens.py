@@ -7,10 +7,10 @@ from datetime import UTC, datetime, timedelta
 import pytest
 from sqlalchemy import select
 
-from studies.errors import DuplicateSubmissionError, TLXValidationError, TokenError
-from studies.models import TLXToken
-from studies.service import enroll_participant, withdraw
-from studies.tokens import (
+from gelloforce.studies.errors import DuplicateSubmissionError, TLXValidationError, TokenError
+from gelloforce.studies.models import TLXToken
+from gelloforce.studies.service import enroll_participant, withdraw
+from gelloforce.studies.tokens import (
     hash_token,
     issue_tlx_token,
     redeem_tlx_token,

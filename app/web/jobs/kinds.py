@@ -132,4 +132,4 @@ def build_argv(kind: str, params: dict[str, Any], out_dir: Path) -> list[str]:
     """The full argv of the job process (``python -m app.cli <verb> ...``)."""
     job_kind = JOB_KINDS[kind]
     model = job_kind.params_model.model_validate(params)
-    return [sys.executable, "-m", "app.cli", *job_kind.cli_args(model, out_dir)]
+    return [sys.executable, "-m", "gelloforce.app.cli", *job_kind.cli_args(model, out_dir)]

@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from app.web.jobs.kinds import JobParamsError
+from gelloforce.app.web.jobs.kinds import JobParamsError
 
 #: Parameters of the job kinds that name an input folder.
 PATH_PARAMS = ("data", "run")

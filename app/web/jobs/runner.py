@@ -22,18 +22,18 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.web.child_env import child_env
-from app.web.jobs.kinds import (
+from gelloforce.app.web.child_env import child_env
+from gelloforce.app.web.jobs.kinds import (
     PROGRESS_FILE,
     RUN_DIR_NAME,
     JobParamsError,
     build_argv,
     validate_params,
 )
-from app.web.jobs.paths import confine_params
-from app.web.jobs.procinfo import is_running, process_start_ticks
-from app.web.jobs.progress import read_progress, summarize
-from app.web.models import Job
+from gelloforce.app.web.jobs.paths import confine_params
+from gelloforce.app.web.jobs.procinfo import is_running, process_start_ticks
+from gelloforce.app.web.jobs.progress import read_progress, summarize
+from gelloforce.app.web.models import Job
 
 ACTIVE_STATUSES = ("queued", "running")
 FINAL_STATUSES = ("succeeded", "failed", "cancelled", "lost")
@@ -207,7 +207,7 @@ class JobRunner:
         wrapped = [
             sys.executable,
             "-m",
-            "app.web.jobs.wrapper",
+            "gelloforce.app.web.jobs.wrapper",
             str(job_dir / EXIT_FILE),
             "--",
             *argv,

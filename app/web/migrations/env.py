@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from alembic import context
 
-import app.web.models  # noqa: F401 - registers the tables on AppBase.metadata
-from app.web.db import VERSION_TABLE, AppBase
+import gelloforce.app.web.models  # noqa: F401 - registers the tables on AppBase.metadata
+from gelloforce.app.web.db import VERSION_TABLE, AppBase
 
 target_metadata = AppBase.metadata
 

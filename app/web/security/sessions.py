@@ -23,9 +23,9 @@ from functools import cache
 from sqlalchemy import delete
 from sqlalchemy.orm import Session
 
-from app.web.models import User, WebSession
-from app.web.security.passwords import hash_password, verify_password
-from app.web.security.tokens import hash_api_token
+from gelloforce.app.web.models import User, WebSession
+from gelloforce.app.web.security.passwords import hash_password, verify_password
+from gelloforce.app.web.security.tokens import hash_api_token
 
 #: Key of the session id in the signed cookie.
 SESSION_ID_KEY = "sid"

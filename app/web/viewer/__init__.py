@@ -1,5 +1,5 @@
 """The Viser 3D view in the web process: follower, leader ghost, task objects, drag handle, replay."""
 
-from app.web.viewer.viewer import Viewer, start_viewer
+from gelloforce.app.web.viewer.viewer import Viewer, start_viewer
 
 __all__ = ["Viewer", "start_viewer"]

@@ -21,8 +21,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from app.web.viewer.geoms import geom_mesh
-from app.web.viewer.ik import solve_ik
+from gelloforce.app.web.viewer.geoms import geom_mesh
+from gelloforce.app.web.viewer.ik import solve_ik
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +113,7 @@ class Viewer:
         return frames
 
     def _add_drag_handle(self) -> Any:
-        from sim.panda_scene import set_home
+        from gelloforce.sim.panda_scene import set_home
 
         set_home(self.model, self._data)  # the rig starts at home; so do the handle and the IK
         mujoco.mj_kinematics(self.model, self._data)
@@ -175,7 +175,7 @@ class Viewer:
 
     def replay(self, path: Path) -> int:
         """Play an episode's follower and leader joints back at its own timestamps."""
-        from learning.episode.reader import load_episode
+        from gelloforce.episode.reader import load_episode
 
         episode = load_episode(path, load_images=False)
         t0 = float(episode.timestamp_s[0]) if episode.num_steps else 0.0
@@ -285,8 +285,8 @@ class Viewer:
 
 def build_scene_model(task: str | None) -> mujoco.MjModel:
     """The simulated rig's MuJoCo model (Panda workcell + the task's bodies)."""
-    from sim.panda_scene import TABLE_TOP_Z, build_panda_model
-    from sim.tasks import make_task
+    from gelloforce.sim.panda_scene import TABLE_TOP_Z, build_panda_model
+    from gelloforce.sim.tasks import make_task
 
     if not task:
         return build_panda_model()

@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import pytest
 
-from control.dynamixel.bus import DynamixelBus
+from gelloforce.control.dynamixel.bus import DynamixelBus
 
 
 @pytest.fixture
 def gello():
-    from sim.virtual_gello import VirtualGello, VirtualGelloConfig
+    from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
     return VirtualGello(VirtualGelloConfig(baud_rate_bps=4_000_000))
 
 
 @pytest.fixture
 def inproc_bus(gello):
-    from sim.transports import InProcessPort
+    from gelloforce.sim.transports import InProcessPort
 
     port = InProcessPort(gello)
     port.openPort()
@@ -26,7 +26,7 @@ def inproc_bus(gello):
 
 @pytest.fixture
 def pty_bus(gello):
-    from sim.transports import PtyTransport
+    from gelloforce.sim.transports import PtyTransport
 
     with PtyTransport(gello) as transport:
         bus = DynamixelBus.open(transport.device_path, baud_rate=4_000_000, retries=2)

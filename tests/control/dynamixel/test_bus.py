@@ -2,9 +2,9 @@
 
 import pytest
 
-from control.dynamixel.bus import OperatingMode
-from control.dynamixel.control_table import Reg
-from control.dynamixel.errors import (
+from gelloforce.control.dynamixel.bus import OperatingMode
+from gelloforce.control.dynamixel.control_table import Reg
+from gelloforce.control.dynamixel.errors import (
     CorruptPacketError,
     HardwareAlertError,
     ServoStatusError,
@@ -103,8 +103,8 @@ def test_waiting_for_a_silent_servo_sleeps_in_the_kernel_instead_of_spinning(gel
     while a reply is on its way. Measured as the reading thread's own CPU time."""
     import time
 
-    from control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
-    from sim.transports import PtyTransport
+    from gelloforce.control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
+    from gelloforce.sim.transports import PtyTransport
 
     with PtyTransport(gello) as transport:
         kwargs = {} if block_s is None else {"read_block_s": block_s}
@@ -126,7 +126,7 @@ def test_waiting_for_a_silent_servo_sleeps_in_the_kernel_instead_of_spinning(gel
 
 
 def test_negative_read_block_is_refused():
-    from control.dynamixel.bus import DynamixelBus
+    from gelloforce.control.dynamixel.bus import DynamixelBus
 
     with pytest.raises(ValueError, match="read_block_s"):
         DynamixelBus.open("/dev/null", read_block_s=-1)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from control.dynamixel.control_table import (
+from gelloforce.control.dynamixel.control_table import (
     Reg,
     UnknownModelError,
     control_table,

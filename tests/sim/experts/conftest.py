@@ -7,7 +7,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def rigs():
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     built: dict[str, object] = {}
 

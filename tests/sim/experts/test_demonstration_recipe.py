@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.recorder import EpisodeRecorder, RecordingConfig
-from learning.episode import list_episodes, load_episode
-from sim.dart import DartConfig, DartOperator
-from sim.demonstrations import make_loop
-from sim.episode_runner import run_episode as run_shared_episode
-from sim.experts import ExpertConfig, make_expert
+from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.episode import list_episodes, load_episode
+from gelloforce.sim.dart import DartConfig, DartOperator
+from gelloforce.sim.demonstrations import make_loop
+from gelloforce.sim.episode_runner import run_episode as run_shared_episode
+from gelloforce.sim.experts import ExpertConfig, make_expert
 
 
 def test_experts_are_deterministic_by_default() -> None:
@@ -107,7 +107,7 @@ def test_dart_noise_is_slow_bounded_and_only_in_free_space_phases() -> None:
             pass
 
         def act(self, sample, rig):
-            from sim.experts.base import ExpertAction
+            from gelloforce.sim.experts.base import ExpertAction
 
             return ExpertAction(np.zeros(7), 0.0, False, self.phase)
 
@@ -156,7 +156,7 @@ def test_dart_labels_are_the_clean_expert_targets(rigs, tmp_path) -> None:
 
 @pytest.mark.timeout(280)
 def test_recording_uses_several_processes_and_names_episodes_by_seed(tmp_path) -> None:
-    from sim.demonstrations import DemonstrationSettings, record_demonstrations
+    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
 
     settings = DemonstrationSettings(task="door_opening", episodes=2, seed_start=7)
     summary = record_demonstrations(settings, tmp_path, progress=False, workers=2)

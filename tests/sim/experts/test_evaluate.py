@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sim.experts.evaluate import main, parse_seeds, summarize
-from sim.experts.runner import EpisodeOutcome
+from gelloforce.sim.experts.evaluate import main, parse_seeds, summarize
+from gelloforce.sim.experts.runner import EpisodeOutcome
 
 
 def _outcome(seed: int, success: bool, recoveries: int = 0) -> EpisodeOutcome:
@@ -53,10 +53,10 @@ def test_cli_runs_an_episode_and_reports(capsys) -> None:
 
 def test_a_fault_in_one_episode_does_not_block_the_next():
     """An episode that ends in a latched fault (a collision) must not refuse the next one."""
-    from sim.demonstrations import make_loop
-    from sim.episode_runner import run_episode
-    from sim.experts import make_expert
-    from sim.rig import SimRigConfig, build_sim_rig
+    from gelloforce.sim.demonstrations import make_loop
+    from gelloforce.sim.episode_runner import run_episode
+    from gelloforce.sim.experts import make_expert
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
     loop = make_loop(rig, "fp", 0.015, 50.0)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.dynamics import PandaDynamics
-from control.follower.panda_constants import HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD
-from sim.experts.ik import DlsIk, IkConfig
+from gelloforce.control.dynamics import PandaDynamics
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD, Q_MAX_RAD, Q_MIN_RAD
+from gelloforce.sim.experts.ik import DlsIk, IkConfig
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.experts import EXPERTS, ExpertConfig, UnknownExpertError, make_expert
-from sim.experts.runner import make_loop, run_episode
+from gelloforce.sim.experts import EXPERTS, ExpertConfig, UnknownExpertError, make_expert
+from gelloforce.sim.experts.runner import make_loop, run_episode
 
 TASKS = sorted(EXPERTS)
 

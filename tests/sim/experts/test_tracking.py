@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.follower.panda_constants import HOME_Q_RAD
-from sim.experts.tracking import JointTracker, TrackingConfig
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD
+from gelloforce.sim.experts.tracking import JointTracker, TrackingConfig
 
 
 def test_integral_pushes_past_a_lagging_follower_and_is_clamped() -> None:

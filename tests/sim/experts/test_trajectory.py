@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.experts.trajectory import (
+from gelloforce.sim.experts.trajectory import (
     ArcPath,
     JointMotion,
     LinePath,

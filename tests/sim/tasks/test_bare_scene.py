@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.tasks.bare_scene import bare_table_spec
+from gelloforce.sim.tasks.bare_scene import bare_table_spec
 
 
 @pytest.mark.parametrize("table_top_z", [0.0, 0.75])

@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.tasks.bare_scene import compile_task_scene
-from sim.tasks.door_opening import DoorGeometry, DoorOpening, DoorOpeningConfig
+from gelloforce.sim.tasks.bare_scene import compile_task_scene
+from gelloforce.sim.tasks.door_opening import DoorGeometry, DoorOpening, DoorOpeningConfig
 
 TABLE_Z = 0.75
 PULL_N = 20.0

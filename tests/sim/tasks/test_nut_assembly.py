@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.tasks.bare_scene import bare_table_spec, compile_task_scene
-from sim.tasks.base import TaskNotBoundError
-from sim.tasks.nut_assembly import NutAssembly, NutAssemblyConfig, NutGeometry
+from gelloforce.sim.tasks.bare_scene import bare_table_spec, compile_task_scene
+from gelloforce.sim.tasks.base import TaskNotBoundError
+from gelloforce.sim.tasks.nut_assembly import NutAssembly, NutAssemblyConfig, NutGeometry
 
 TABLE_Z = 0.75
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sim.tasks.real_tasks import DrawerOpening, WhiteboardErasing
+from gelloforce.sim.tasks.real_tasks import DrawerOpening, WhiteboardErasing
 
 
 @pytest.mark.parametrize(

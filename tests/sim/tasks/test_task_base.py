@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.tasks.base import ManualField, TaskNotBoundError, check_seed
-from sim.tasks.door_opening import DoorOpening
-from sim.tasks.nut_assembly import NutAssembly
+from gelloforce.sim.tasks.base import ManualField, TaskNotBoundError, check_seed
+from gelloforce.sim.tasks.door_opening import DoorOpening
+from gelloforce.sim.tasks.nut_assembly import NutAssembly
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2**40, np.int64(7)])

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from sim.tasks import TASKS, RealTask, SimTask, UnknownTaskError, make_task, simulated_task_names
+from gelloforce.sim.tasks import (
+    TASKS,
+    RealTask,
+    SimTask,
+    UnknownTaskError,
+    make_task,
+    simulated_task_names,
+)
 
 
 def test_registry_holds_the_four_tasks() -> None:

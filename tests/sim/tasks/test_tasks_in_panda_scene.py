@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from control.follower.panda_constants import ARM_JOINT_NAMES, Q_MAX_RAD, Q_MIN_RAD
-from sim.panda_scene import TABLE_TOP_Z, build_panda_spec, set_home
-from sim.sim_follower import SimFollowerConfig, SimPandaFollower
-from sim.tasks import DoorOpening, NutAssembly, SimTask
+from gelloforce.control.follower.panda_constants import ARM_JOINT_NAMES, Q_MAX_RAD, Q_MIN_RAD
+from gelloforce.sim.panda_scene import TABLE_TOP_Z, build_panda_spec, set_home
+from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower
+from gelloforce.sim.tasks import DoorOpening, NutAssembly, SimTask
 
 
 def _scene(task: SimTask, seed: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]:

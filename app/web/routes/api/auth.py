@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from app.web.deps import CurrentUser, DbSession
-from app.web.models import ApiToken
-from app.web.schemas.users import TokenCreate, TokenPublic, UserPublic
-from app.web.security.tokens import hash_api_token, new_api_token
+from gelloforce.app.web.deps import CurrentUser, DbSession
+from gelloforce.app.web.models import ApiToken
+from gelloforce.app.web.schemas.users import TokenCreate, TokenPublic, UserPublic
+from gelloforce.app.web.security.tokens import hash_api_token, new_api_token
 
 router = APIRouter(prefix="/api", tags=["auth"])
 

@@ -8,8 +8,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query
 
-from app.web.deps import CurrentUser, State
-from app.web.schemas.control import (
+from gelloforce.app.web.deps import CurrentUser, State
+from gelloforce.app.web.schemas.control import (
     ControllerSet,
     ControlReply,
     EpisodeStart,
@@ -18,7 +18,7 @@ from app.web.schemas.control import (
     Health,
     TaskReset,
 )
-from learning.episode.layout import EPISODE_SUFFIXES
+from gelloforce.episode.layout import EPISODE_SUFFIXES
 
 #: Folder (inside data_dir) of the demonstrations recorded from the operator view.
 OPERATOR_DATASET = "episodes/operator"
@@ -76,8 +76,8 @@ def refuse_during_study_step(state: Any, what: str) -> None:
     the recording from the operator view would put the participant under another
     condition than the allocated one, or cut the trial's episode.
     """
-    from studies import steps_in_progress
-    from studies.errors import StepOrderError
+    from gelloforce.studies import steps_in_progress
+    from gelloforce.studies.errors import StepOrderError
 
     with state.sessions() as db:
         active = [(p.code, step.kind, step.condition_label) for p, step in steps_in_progress(db)]

@@ -6,9 +6,9 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 
-from app.web.deps import CurrentUser, Id, State
-from app.web.jobs import JOB_KINDS
-from app.web.schemas.jobs import JobCreate, JobLog, JobProgress, JobPublic
+from gelloforce.app.web.deps import CurrentUser, Id, State
+from gelloforce.app.web.jobs import JOB_KINDS
+from gelloforce.app.web.schemas.jobs import JobCreate, JobLog, JobProgress, JobPublic
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 

@@ -10,7 +10,7 @@ from typing import Any
 from fastapi import APIRouter
 from fastapi.responses import Response
 
-from app.web.deps import CurrentUser, DbSession, Id
+from gelloforce.app.web.deps import CurrentUser, DbSession, Id
 
 router = APIRouter(prefix="/api/studies", tags=["results"])
 
@@ -59,7 +59,7 @@ def result_dict(result: Any) -> dict[str, Any]:
 
 
 def analyze_study(db: Any, study_id: Id) -> Any:
-    from studies import analyze, get_study
+    from gelloforce.studies import analyze, get_study
 
     return analyze(db, get_study(db, study_id))
 
@@ -78,7 +78,7 @@ def results_csv(study_id: Id, user: CurrentUser, db: DbSession) -> Response:
 @router.get("/{study_id}/export.csv", response_class=Response)
 def export_csv(study_id: Id, user: CurrentUser, db: DbSession) -> Response:
     """Long format: one row per participant, condition and subscale (no demographics)."""
-    from studies import export_long_csv, get_study
+    from gelloforce.studies import export_long_csv, get_study
 
     study = get_study(db, study_id)
     with tempfile.TemporaryDirectory() as tmp:

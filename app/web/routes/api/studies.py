@@ -6,9 +6,9 @@ from typing import Any
 
 from fastapi import APIRouter, Request
 
-from app.web.deps import CurrentUser, DbSession, Id, State
-from app.web.guided import ActionInput, perform
-from app.web.schemas.studies import (
+from gelloforce.app.web.deps import CurrentUser, DbSession, Id, State
+from gelloforce.app.web.guided import ActionInput, perform
+from gelloforce.app.web.schemas.studies import (
     ActionPublic,
     ParticipantCreate,
     ParticipantPublic,
@@ -34,7 +34,7 @@ def step_public(step: Any) -> StepPublic:
 
 
 def participant_public(p: Any) -> ParticipantPublic:
-    from studies import next_step
+    from gelloforce.studies import next_step
 
     return ParticipantPublic(
         id=p.id,
@@ -49,7 +49,7 @@ def participant_public(p: Any) -> ParticipantPublic:
 
 def study_spec(body: StudyCreate) -> Any:
     """Turn the API schema into the library's validated spec (its rules run in __post_init__)."""
-    from studies import ConditionSpec, StudySpec
+    from gelloforce.studies import ConditionSpec, StudySpec
 
     conditions = tuple(
         ConditionSpec(key=key, blind_label=c.blind_label, feedback_law=c.feedback_law, k_f=c.k_f)
@@ -69,7 +69,7 @@ def study_spec(body: StudyCreate) -> Any:
 
 def checked_study_spec(body: StudyCreate, state: Any) -> Any:
     """The spec, with every condition checked against the rig's k_f limits (422 naming them)."""
-    from app.web.rig_limits import rig_limits
+    from gelloforce.app.web.rig_limits import rig_limits
 
     spec = study_spec(body)
     rig_limits(state).check_conditions(spec.conditions)
@@ -77,8 +77,8 @@ def checked_study_spec(body: StudyCreate, state: Any) -> Any:
 
 
 def enroll(db: Any, study: Any, body: ParticipantCreate) -> Any:
-    from studies import DemographicsSpec, enroll_participant
-    from studies.models import utcnow
+    from gelloforce.studies import DemographicsSpec, enroll_participant
+    from gelloforce.studies.models import utcnow
 
     demo = DemographicsSpec(**body.demographics.model_dump())
     return enroll_participant(
@@ -88,7 +88,7 @@ def enroll(db: Any, study: Any, body: ParticipantCreate) -> Any:
 
 @router.get("/studies", response_model=list[StudyPublic])
 def list_studies(user: CurrentUser, db: DbSession) -> list[StudyPublic]:
-    from studies import list_studies as _list
+    from gelloforce.studies import list_studies as _list
 
     return [StudyPublic.model_validate(s) for s in _list(db)]
 
@@ -96,21 +96,21 @@ def list_studies(user: CurrentUser, db: DbSession) -> list[StudyPublic]:
 @router.post("/studies", response_model=StudyPublic, status_code=201)
 def create_study(body: StudyCreate, user: CurrentUser, db: DbSession, state: State) -> StudyPublic:
     """Create a study; a condition the rig would refuse (k_f beyond its limits) is a 422."""
-    from studies import create_study as _create
+    from gelloforce.studies import create_study as _create
 
     return StudyPublic.model_validate(_create(db, checked_study_spec(body, state)))
 
 
 @router.get("/studies/{study_id}", response_model=StudyPublic)
 def read_study(study_id: Id, user: CurrentUser, db: DbSession) -> StudyPublic:
-    from studies import get_study
+    from gelloforce.studies import get_study
 
     return StudyPublic.model_validate(get_study(db, study_id))
 
 
 @router.get("/studies/{study_id}/participants", response_model=list[ParticipantPublic])
 def list_participants(study_id: Id, user: CurrentUser, db: DbSession) -> list[ParticipantPublic]:
-    from studies import get_study
+    from gelloforce.studies import get_study
 
     return [participant_public(p) for p in get_study(db, study_id).participants]
 
@@ -119,14 +119,14 @@ def list_participants(study_id: Id, user: CurrentUser, db: DbSession) -> list[Pa
 def create_participant(
     study_id: Id, body: ParticipantCreate, user: CurrentUser, db: DbSession
 ) -> ParticipantPublic:
-    from studies import get_study
+    from gelloforce.studies import get_study
 
     return participant_public(enroll(db, get_study(db, study_id), body))
 
 
 @router.get("/participants/{participant_id}", response_model=ParticipantPublic)
 def read_participant(participant_id: Id, user: CurrentUser, db: DbSession) -> ParticipantPublic:
-    from studies import get_participant_by_id
+    from gelloforce.studies import get_participant_by_id
 
     return participant_public(get_participant_by_id(db, participant_id))
 
@@ -142,7 +142,7 @@ def session_action(
     state: State,
 ) -> ActionPublic:
     """One step of the guided session (consent, start_practice, ..., tlx_link, feedback)."""
-    from studies import get_participant_by_id, next_step
+    from gelloforce.studies import get_participant_by_id, next_step
 
     participant = get_participant_by_id(db, participant_id)
     result = perform(state, db, participant, action, ActionInput(**body.model_dump()))

@@ -13,7 +13,7 @@ from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from app.web.security.sessions import SESSION_ID_KEY, session_user
+from gelloforce.app.web.security.sessions import SESSION_ID_KEY, session_user
 
 router = APIRouter(tags=["telemetry"])
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from app.web.deps import DbSession
-from app.web.schemas.studies import TLXSubmit
+from gelloforce.app.web.deps import DbSession
+from gelloforce.app.web.schemas.studies import TLXSubmit
 
 router = APIRouter(prefix="/api/tlx", tags=["tlx"])
 
@@ -16,7 +16,7 @@ def submit(token: str, body: TLXSubmit, db: DbSession) -> dict[str, str]:
 
     Nothing about the participant or anyone else is returned.
     """
-    from studies import submit_tlx_with_token
+    from gelloforce.studies import submit_tlx_with_token
 
     submit_tlx_with_token(db, token, body.model_dump())
     return {"detail": "thank you, your answers were recorded"}

@@ -6,11 +6,16 @@ from fastapi import APIRouter, Request
 from fastapi.responses import Response
 from sqlalchemy import select
 
-from app.web.deps import CsrfChecked, DbSession, Form, State
-from app.web.models import User
-from app.web.routes.pages.common import flash, form_str, redirect, render
-from app.web.security.csrf import rotate_csrf_token
-from app.web.security.sessions import SESSION_ID_KEY, check_login, end_session, start_session
+from gelloforce.app.web.deps import CsrfChecked, DbSession, Form, State
+from gelloforce.app.web.models import User
+from gelloforce.app.web.routes.pages.common import flash, form_str, redirect, render
+from gelloforce.app.web.security.csrf import rotate_csrf_token
+from gelloforce.app.web.security.sessions import (
+    SESSION_ID_KEY,
+    check_login,
+    end_session,
+    start_session,
+)
 
 router = APIRouter(include_in_schema=False)
 

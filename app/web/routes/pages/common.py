@@ -39,7 +39,7 @@ def form_str(form: Any, name: str, default: str = "") -> str:
 
 
 def form_float(form: Any, name: str, default: float | None = None) -> float | None:
-    from studies.errors import StudyValidationError
+    from gelloforce.studies.errors import StudyValidationError
 
     text = form_str(form, name)
     if not text:
@@ -58,7 +58,7 @@ def form_float(form: Any, name: str, default: float | None = None) -> float | No
 
 
 def form_int(form: Any, name: str, default: int | None = None) -> int | None:
-    from studies.errors import StudyValidationError
+    from gelloforce.studies.errors import StudyValidationError
 
     text = form_str(form, name)
     if not text:

@@ -8,13 +8,20 @@ from typing import Any
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
-from app.web.deps import CurrentUser, DbSession, Form, Id, State
-from app.web.guided import ACTIONS, ActionInput, perform
-from app.web.rig_limits import rig_limits
-from app.web.routes.api.results import result_dict
-from app.web.routes.api.studies import checked_study_spec, enroll, tlx_url
-from app.web.routes.pages.common import flash, form_float, form_int, form_str, redirect, render
-from app.web.schemas.studies import (
+from gelloforce.app.web.deps import CurrentUser, DbSession, Form, Id, State
+from gelloforce.app.web.guided import ACTIONS, ActionInput, perform
+from gelloforce.app.web.rig_limits import rig_limits
+from gelloforce.app.web.routes.api.results import result_dict
+from gelloforce.app.web.routes.api.studies import checked_study_spec, enroll, tlx_url
+from gelloforce.app.web.routes.pages.common import (
+    flash,
+    form_float,
+    form_int,
+    form_str,
+    redirect,
+    render,
+)
+from gelloforce.app.web.schemas.studies import (
     ConditionCreate,
     DemographicsCreate,
     ParticipantCreate,
@@ -53,7 +60,7 @@ def _studies_page(
     form: dict[str, str] | None = None,
     status_code: int = 200,
 ) -> Response:
-    from studies import list_studies
+    from gelloforce.studies import list_studies
 
     context = {"studies": list_studies(db), "limits": rig_limits(state), "form": form}
     return render(request, "studies.html", context, status_code=status_code)
@@ -70,8 +77,8 @@ def create_study_form(
 ) -> Response:
     from pydantic import ValidationError
 
-    from studies import create_study
-    from studies.errors import StudyError
+    from gelloforce.studies import create_study
+    from gelloforce.studies.errors import StudyError
 
     try:
         body = StudyCreate(
@@ -104,7 +111,7 @@ def create_study_form(
 
 @router.get("/studies/{study_id}")
 def study_page(request: Request, study_id: Id, user: CurrentUser, db: DbSession) -> Response:
-    from studies import get_study, next_step
+    from gelloforce.studies import get_study, next_step
 
     study = get_study(db, study_id)
     rows = [(p, next_step(p)) for p in study.participants]
@@ -118,8 +125,8 @@ def enroll_form(
 ) -> Response:
     from pydantic import ValidationError
 
-    from studies import get_study
-    from studies.errors import StudyError
+    from gelloforce.studies import get_study
+    from gelloforce.studies.errors import StudyError
 
     study = get_study(db, study_id)
     try:
@@ -163,7 +170,7 @@ def _tlx_link_key(participant: Any, step: Any) -> str:
 def session_page(
     request: Request, participant_id: Id, user: CurrentUser, db: DbSession, state: State
 ) -> Response:
-    from studies import get_participant_by_id, next_step
+    from gelloforce.studies import get_participant_by_id, next_step
 
     participant = get_participant_by_id(db, participant_id)
     step = next_step(participant)
@@ -198,8 +205,8 @@ def session_action_form(
     db: DbSession,
     state: State,
 ) -> Response:
-    from studies import get_participant_by_id, next_step
-    from studies.errors import StudyError
+    from gelloforce.studies import get_participant_by_id, next_step
+    from gelloforce.studies.errors import StudyError
 
     participant = get_participant_by_id(db, participant_id)
     link_key = _tlx_link_key(participant, next_step(participant))
@@ -226,7 +233,7 @@ def session_action_form(
 
 @router.get("/studies/{study_id}/results")
 def results_page(request: Request, study_id: Id, user: CurrentUser, db: DbSession) -> Response:
-    from studies import analyze, get_study
+    from gelloforce.studies import analyze, get_study
 
     study = get_study(db, study_id)
     result = analyze(db, study)

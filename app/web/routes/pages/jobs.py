@@ -7,9 +7,9 @@ import json
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
-from app.web.deps import CurrentUser, Form, Id, State
-from app.web.jobs import JOB_KINDS, JobParamsError
-from app.web.routes.pages.common import flash, redirect, render
+from gelloforce.app.web.deps import CurrentUser, Form, Id, State
+from gelloforce.app.web.jobs import JOB_KINDS, JobParamsError
+from gelloforce.app.web.routes.pages.common import flash, redirect, render
 
 router = APIRouter(include_in_schema=False)
 
@@ -53,7 +53,7 @@ def job_page(request: Request, job_id: Id, user: CurrentUser, state: State) -> R
 
 @router.post("/jobs/{job_id}/cancel")
 def cancel_form(request: Request, job_id: Id, user: CurrentUser, state: State) -> Response:
-    from app.web.jobs.runner import JobStateError
+    from gelloforce.app.web.jobs.runner import JobStateError
 
     try:
         state.jobs.cancel(job_id)

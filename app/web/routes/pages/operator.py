@@ -5,9 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
-from app.web.deps import CurrentUser, State
-from app.web.routes.api.control import OPERATOR_DATASET
-from app.web.routes.pages.common import render
+from gelloforce.app.web.deps import CurrentUser, State
+from gelloforce.app.web.routes.api.control import OPERATOR_DATASET
+from gelloforce.app.web.routes.pages.common import render
 
 router = APIRouter(include_in_schema=False)
 

@@ -10,14 +10,14 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
-from app.web.deps import CsrfChecked, DbSession, Form
-from app.web.routes.pages.common import render
+from gelloforce.app.web.deps import CsrfChecked, DbSession, Form
+from gelloforce.app.web.routes.pages.common import render
 
 router = APIRouter(include_in_schema=False)
 
 
 def _subscales() -> tuple:
-    from studies import SUBSCALES
+    from gelloforce.studies import SUBSCALES
 
     return SUBSCALES
 
@@ -39,8 +39,8 @@ def _rating(text: object) -> int | None:
 
 @router.get("/tlx/{token}")
 def tlx_form(request: Request, token: str, db: DbSession) -> Response:
-    from studies import resolve_tlx_token
-    from studies.errors import TokenError
+    from gelloforce.studies import resolve_tlx_token
+    from gelloforce.studies.errors import TokenError
 
     try:
         _participant, condition = resolve_tlx_token(db, token)
@@ -55,8 +55,8 @@ def tlx_form(request: Request, token: str, db: DbSession) -> Response:
 
 @router.post("/tlx/{token}")
 def tlx_submit(request: Request, form: Form, token: str, db: DbSession, _: CsrfChecked) -> Response:
-    from studies import resolve_tlx_token, submit_tlx_with_token
-    from studies.errors import DuplicateSubmissionError, TLXValidationError, TokenError
+    from gelloforce.studies import resolve_tlx_token, submit_tlx_with_token
+    from gelloforce.studies.errors import DuplicateSubmissionError, TLXValidationError, TokenError
 
     ratings: dict[str, object] = {}
     for s in _subscales():

@@ -20,10 +20,10 @@ from typing import Any
 
 import h5py
 
-from learning.episode import layout
-from learning.episode.checksum import restamp_metadata
-from learning.episode.metadata import scalar_attrs, to_json
-from learning.episode.reader import check_complete
+from gelloforce.episode import layout
+from gelloforce.episode.checksum import restamp_metadata
+from gelloforce.episode.metadata import scalar_attrs, to_json
+from gelloforce.episode.reader import check_complete
 
 
 def set_outcome(

@@ -1,7 +1,7 @@
 """Episode storage: one crash-safe HDF5 file per demonstration, in ACT's layout."""
 
-from learning.episode.info import DatasetInfo, EpisodeSummary, dataset_info
-from learning.episode.reader import (
+from gelloforce.episode.info import DatasetInfo, EpisodeSummary, dataset_info
+from gelloforce.episode.reader import (
     DamagedEpisodeError,
     Episode,
     IncompleteEpisodeError,
@@ -12,8 +12,8 @@ from learning.episode.reader import (
     next_episode_index,
     verify_episode,
 )
-from learning.episode.step import EpisodeStep
-from learning.episode.writer import EpisodeWriter
+from gelloforce.episode.step import EpisodeStep
+from gelloforce.episode.writer import EpisodeWriter
 
 __all__ = [
     "DamagedEpisodeError",

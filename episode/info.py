@@ -11,8 +11,8 @@ from typing import Any
 import h5py
 import numpy as np
 
-from learning.episode import checksum, layout
-from learning.episode.reader import (
+from gelloforce.episode import checksum, layout
+from gelloforce.episode.reader import (
     DamagedEpisodeError,
     IncompleteEpisodeError,
     list_episodes,

@@ -12,10 +12,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from gelloforce.app.cli import CommandError
+
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
 
-    from studies.schemas import ConditionSpec
+    from gelloforce.studies.schemas import ConditionSpec
 
 _EXAMPLES: dict[str, str] = {
     "create": (
@@ -70,9 +72,13 @@ def _wrap(
     def run(args: argparse.Namespace) -> int:
         from sqlalchemy.exc import ArgumentError, OperationalError
 
-        from app.cli import CommandError
-        from studies.db import default_database_url, make_engine, session_factory, upgrade_database
-        from studies.errors import StudyError
+        from gelloforce.studies.db import (
+            default_database_url,
+            make_engine,
+            session_factory,
+            upgrade_database,
+        )
+        from gelloforce.studies.errors import StudyError
 
         url = args.db or default_database_url()
         try:
@@ -132,8 +138,8 @@ def _build_create(p: argparse.ArgumentParser) -> None:
 
 
 def _parse_condition(key: str, text: str) -> ConditionSpec:
-    from studies.errors import StudyValidationError
-    from studies.schemas import ConditionSpec
+    from gelloforce.studies.errors import StudyValidationError
+    from gelloforce.studies.schemas import ConditionSpec
 
     label, sep, rest = text.rpartition("=")
     law, sep2, k_f = rest.partition(":")
@@ -149,9 +155,9 @@ def _parse_condition(key: str, text: str) -> ConditionSpec:
 
 
 def _create(args: argparse.Namespace, session: Session) -> int:
-    from studies.errors import StudyValidationError
-    from studies.schemas import StudySpec
-    from studies.service import create_study
+    from gelloforce.studies.errors import StudyValidationError
+    from gelloforce.studies.schemas import StudySpec
+    from gelloforce.studies.service import create_study
 
     if len(args.condition) != 2:
         raise StudyValidationError(
@@ -192,7 +198,7 @@ def _build_list(p: argparse.ArgumentParser) -> None:
 
 
 def _list(args: argparse.Namespace, session: Session) -> int:
-    from studies.service import list_studies
+    from gelloforce.studies.service import list_studies
 
     studies = list_studies(session)
     if not studies:
@@ -210,7 +216,7 @@ def _list(args: argparse.Namespace, session: Session) -> int:
 
 
 def _build_enroll(p: argparse.ArgumentParser) -> None:
-    from studies.schemas import EXPERIENCE_LEVELS
+    from gelloforce.studies.schemas import EXPERIENCE_LEVELS
 
     p.add_argument("study", help="study name or id")
     p.add_argument("--code", help="pseudonymous code (default: drawn, e.g. P-7KQ2XM)")
@@ -222,9 +228,9 @@ def _build_enroll(p: argparse.ArgumentParser) -> None:
 
 
 def _enroll(args: argparse.Namespace, session: Session) -> int:
-    from studies.models import utcnow
-    from studies.schemas import DemographicsSpec
-    from studies.service import enroll_participant, get_study
+    from gelloforce.studies.models import utcnow
+    from gelloforce.studies.schemas import DemographicsSpec
+    from gelloforce.studies.service import enroll_participant, get_study
 
     study = get_study(session, args.study)
     fields = (args.age, args.gender, args.robot_experience, args.teleop_experience)
@@ -260,7 +266,7 @@ def _build_withdraw(p: argparse.ArgumentParser) -> None:
 
 
 def _withdraw(args: argparse.Namespace, session: Session) -> int:
-    from studies.service import get_participant, get_study, withdraw
+    from gelloforce.studies.service import get_participant, get_study, withdraw
 
     study = get_study(session, args.study)
     p = withdraw(session, get_participant(session, study, args.code), refill=not args.no_refill)
@@ -280,8 +286,8 @@ def _build_delete(p: argparse.ArgumentParser) -> None:
 
 
 def _delete(args: argparse.Namespace, session: Session) -> int:
-    from studies.errors import StudyValidationError
-    from studies.service import delete_participant, get_participant, get_study
+    from gelloforce.studies.errors import StudyValidationError
+    from gelloforce.studies.service import delete_participant, get_participant, get_study
 
     study = get_study(session, args.study)
     participant = get_participant(session, study, args.code)
@@ -303,7 +309,7 @@ def _delete(args: argparse.Namespace, session: Session) -> int:
 
 
 def _build_record_tlx(p: argparse.ArgumentParser) -> None:
-    from studies.tlx import SUBSCALES
+    from gelloforce.studies.tlx import SUBSCALES
 
     _build_code(p)
     p.add_argument(
@@ -318,9 +324,9 @@ def _build_record_tlx(p: argparse.ArgumentParser) -> None:
 
 
 def _record_tlx(args: argparse.Namespace, session: Session) -> int:
-    from studies.answers import submit_tlx
-    from studies.service import get_participant, get_study
-    from studies.tlx import SUBSCALE_KEYS
+    from gelloforce.studies.answers import submit_tlx
+    from gelloforce.studies.service import get_participant, get_study
+    from gelloforce.studies.tlx import SUBSCALE_KEYS
 
     study = get_study(session, args.study)
     participant = get_participant(session, study, args.code)
@@ -344,8 +350,8 @@ def _build_analyze(p: argparse.ArgumentParser) -> None:
 
 
 def _analyze(args: argparse.Namespace, session: Session) -> int:
-    from studies.analysis import analyze
-    from studies.service import get_study
+    from gelloforce.studies.analysis import analyze
+    from gelloforce.studies.service import get_study
 
     result = analyze(session, get_study(session, args.study), zero_method=args.zero_method)
     session.rollback()  # end the transaction (and its SQLite lock) before the slow plotting
@@ -366,8 +372,8 @@ def _build_export(p: argparse.ArgumentParser) -> None:
 
 
 def _export(args: argparse.Namespace, session: Session) -> int:
-    from studies.export import export_long_csv
-    from studies.service import get_study
+    from gelloforce.studies.export import export_long_csv
+    from gelloforce.studies.service import get_study
 
     n = export_long_csv(session, get_study(session, args.study), args.out)
     print(f"wrote {n} rows to {args.out}")

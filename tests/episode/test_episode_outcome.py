@@ -1,4 +1,4 @@
-"""learning/episode/outcome.py: a person's verdict replaces the recorder's, crash-safely."""
+"""episode/outcome.py: a person's verdict replaces the recorder's, crash-safely."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
-from learning.episode import IncompleteEpisodeError, load_episode
-from learning.episode.outcome import set_outcome
-from learning.episode.synthetic import write_synthetic_episode
+from gelloforce.episode import IncompleteEpisodeError, load_episode
+from gelloforce.episode.outcome import set_outcome
+from gelloforce.episode.synthetic import write_synthetic_episode
 
 
 def test_outcome_is_written_and_data_untouched(tmp_path: Path) -> None:

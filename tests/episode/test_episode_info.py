@@ -1,4 +1,4 @@
-"""Tests for learning/episode/info.py: the dataset summary."""
+"""Tests for episode/info.py: the dataset summary."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from learning.episode import dataset_info
-from learning.episode.synthetic import write_synthetic_dataset
+from gelloforce.episode import dataset_info
+from gelloforce.episode.synthetic import write_synthetic_dataset
 
 
 def test_summary_counts_lengths_and_success(tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""Tests for learning/episode/reader.py: listing order, partial files, next index."""
+"""Tests for episode/reader.py: listing order, partial files, next index."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from learning.episode import list_episodes, load_episode, next_episode_index
-from learning.episode.synthetic import write_synthetic_episode
+from gelloforce.episode import list_episodes, load_episode, next_episode_index
+from gelloforce.episode.synthetic import write_synthetic_episode
 
 
 def test_list_orders_numerically_and_skips_partials(tmp_path: Path) -> None:
@@ -38,7 +38,7 @@ def test_missing_directory_is_a_clear_error(tmp_path: Path) -> None:
 
 def test_datasets_recorded_as_h5_are_still_read_beside_new_ones(tmp_path: Path) -> None:
     """Before the writer took ACT's ``.hdf5`` name it wrote ``.h5``: both are episodes."""
-    from learning.episode import EpisodeWriter
+    from gelloforce.episode import EpisodeWriter
 
     old = write_synthetic_episode(tmp_path, 0, num_steps=3, image_hw=(8, 8))
     old.rename(old.with_suffix(".h5"))

@@ -9,16 +9,16 @@ import h5py
 import numpy as np
 import pytest
 
-from app.cli import main
-from learning.episode import (
+from gelloforce.app.cli import main
+from gelloforce.episode import (
     DamagedEpisodeError,
     IncompleteEpisodeError,
     dataset_info,
     load_episode,
     verify_episode,
 )
-from learning.episode.checksum import ATTR_CHECKSUMS
-from learning.episode.synthetic import write_synthetic_episode
+from gelloforce.episode.checksum import ATTR_CHECKSUMS
+from gelloforce.episode.synthetic import write_synthetic_episode
 
 IMAGES = "/observations/images/top"
 
@@ -124,7 +124,7 @@ def test_f6_a_format_2_episode_without_checksums_is_refused(tmp_path: Path) -> N
 
 
 def test_f6_metadata_tampering_is_refused_and_a_relabel_is_not(tmp_path: Path) -> None:
-    from learning.episode.outcome import set_outcome
+    from gelloforce.episode.outcome import set_outcome
 
     path = write_synthetic_episode(tmp_path, 0, num_steps=5, image_hw=(8, 8))
     set_outcome(path, False, {"notes": "dropped the nut"})

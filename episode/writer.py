@@ -22,10 +22,10 @@ from typing import Any
 import h5py
 import numpy as np
 
-from learning.episode import layout
-from learning.episode.checksum import ATTR_CHECKSUMS, RunningDigests
-from learning.episode.metadata import scalar_attrs, to_json, with_defaults
-from learning.episode.step import EpisodeStep
+from gelloforce.episode import layout
+from gelloforce.episode.checksum import ATTR_CHECKSUMS, RunningDigests
+from gelloforce.episode.metadata import scalar_attrs, to_json, with_defaults
+from gelloforce.episode.step import EpisodeStep
 
 log = logging.getLogger(__name__)
 

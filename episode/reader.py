@@ -12,7 +12,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from learning.episode import checksum, layout
+from gelloforce.episode import checksum, layout
 
 log = logging.getLogger(__name__)
 

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.episode.step import EpisodeStep
-from learning.episode.writer import EpisodeWriter
+from gelloforce.episode.step import EpisodeStep
+from gelloforce.episode.writer import EpisodeWriter
 
 DOF = 8  # 7 Panda joints + gripper, as recorded from GELLO
 RATE_HZ = 50.0

@@ -1,4 +1,4 @@
-"""Tests for learning/episode/writer.py: layout, dtypes, crash safety, discard."""
+"""Tests for episode/writer.py: layout, dtypes, crash safety, discard."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from learning.episode import (
+from gelloforce.episode import (
     EpisodeStep,
     EpisodeWriter,
     IncompleteEpisodeError,
@@ -153,7 +153,7 @@ def test_refuses_to_overwrite_and_to_finish_empty(tmp_path: Path) -> None:
 _KILLED_WRITER = textwrap.dedent(
     """
     import sys, numpy as np
-    from learning.episode import EpisodeWriter, EpisodeStep
+    from gelloforce.episode import EpisodeWriter, EpisodeStep
     writer = EpisodeWriter(sys.argv[1], 0, {"cam": (8, 8)}, 8, {"task": "t"}, growth_rows=2)
     i = 0
     while True:
@@ -170,7 +170,7 @@ _KILLED_WRITER = textwrap.dedent(
 
 
 def test_sigkill_leaves_only_a_partial_file_the_reader_refuses(tmp_path: Path) -> None:
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    env = dict(os.environ)  # the interpreter has gelloforce installed
     proc = subprocess.Popen(
         [sys.executable, "-c", _KILLED_WRITER, str(tmp_path)],
         stdout=subprocess.PIPE,

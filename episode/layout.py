@@ -47,7 +47,7 @@ ATTR_METADATA_JSON = "metadata_json"
 ATTR_NUM_STEPS = "num_steps"
 ATTR_SUCCESS = "success"
 ATTR_FORMAT_VERSION = "format_version"
-#: 2 added the content checksums (``sha256_json``, learning/episode/checksum.py).
+#: 2 added the content checksums (``sha256_json``, episode/checksum.py).
 FORMAT_VERSION = 2
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")

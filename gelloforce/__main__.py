@@ -1,0 +1,3 @@
+from gelloforce.app.cli import main
+
+raise SystemExit(main())

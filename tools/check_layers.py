@@ -1,0 +1,100 @@
+"""Check the layer contract (``[tool.importlinter]`` in pyproject.toml) on the installed tree.
+
+Why not ``lint-imports`` in the checkout: the subpackages of ``gelloforce`` live in the
+repository's top-level folders (``app/``, ``control/``, ...) and setup.py maps them, so
+in a checkout or an editable install ``gelloforce/`` holds only ``__init__.py`` and
+import-linter (which walks the root package's folder) finds no layers. So this script
+installs the project the way ``pip install .`` does, without dependencies, into a
+temporary directory, and runs import-linter on that tree. It also checks that the wheel
+puts exactly one top-level package, ``gelloforce``, into site-packages.
+
+Usage: ``python tools/check_layers.py [--plant MODULE:IMPORTED]``. ``--plant`` adds one
+import to the installed copy before checking (``gelloforce.control.loop:gelloforce.app``
+makes the control layer import the app), to show that the check fails on a violation.
+Exit code 0: contract kept; 1: broken or the tree is wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def install_tree(target: Path) -> None:
+    """``pip install --no-deps --target`` of this checkout: the wheel's own layout."""
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--target",
+            str(target),
+            str(ROOT),
+        ],
+        check=True,
+        cwd=target,
+    )
+
+
+def top_level_packages(target: Path) -> list[str]:
+    """Importable names the install put at the top of ``target``."""
+    names = []
+    for path in target.iterdir():
+        if path.name.endswith((".dist-info", ".egg-info")) or path.name in {"bin", "__pycache__"}:
+            continue
+        if (path / "__init__.py").is_file() or path.suffix == ".py":
+            names.append(path.name.removesuffix(".py"))
+    return sorted(names)
+
+
+def plant(target: Path, spec: str) -> None:
+    """Append ``import <imported>`` to the installed copy of ``module``."""
+    module, _, imported = spec.partition(":")
+    path = target.joinpath(*module.split(".")).with_suffix(".py")
+    if not path.is_file():
+        path = target.joinpath(*module.split("."), "__init__.py")
+    path.write_text(path.read_text() + f"\nimport {imported}  # planted violation\n")
+
+
+def lint(target: Path) -> subprocess.CompletedProcess[str]:
+    """import-linter on ``target`` (run from ``target``: the checkout must not shadow it)."""
+    code = "from importlinter.cli import lint_imports_command; lint_imports_command()"
+    return subprocess.run(
+        [sys.executable, "-c", code, str(ROOT / "pyproject.toml")],
+        cwd=target,
+        env={"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--plant", help="MODULE:IMPORTED, an import to add before checking")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="gelloforce-layers-") as tmp:
+        target = Path(tmp)
+        install_tree(target)
+        tops = top_level_packages(target)
+        if tops != ["gelloforce"]:
+            print(f"the wheel installs {tops}, not exactly ['gelloforce']")
+            return 1
+        if args.plant:
+            plant(target, args.plant)
+        done = lint(target)
+        print(done.stdout.split("Contracts\n---------", 1)[-1].strip() or done.stdout)
+        if done.stderr.strip():
+            print(done.stderr.strip(), file=sys.stderr)
+        return 0 if done.returncode == 0 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

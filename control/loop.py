@@ -85,7 +85,11 @@ class LoopSample:
     q_leader: np.ndarray
     dq_leader: np.ndarray
     gripper_leader: float
-    leader_current_ma: np.ndarray
+    leader_present_current_ma: np.ndarray
+    """Present Current of each leader servo (mA), read at the start of the tick."""
+    leader_goal_current_ma: np.ndarray
+    """Goal current this tick wrote to each leader servo (mA): the feedback actually sent,
+    after conversion and rounding to the servo's current unit (zeros when none is sent)."""
     q_follower: np.ndarray
     dq_follower: np.ndarray
     gripper_follower: float
@@ -305,7 +309,8 @@ class TeleopLoop:
 
         # 5. feedback
         tau_leader = np.zeros(7)
-        current_ma = np.zeros(8) if leader_state is None else leader_state.current_ma
+        present_ma = np.zeros(8) if leader_state is None else leader_state.current_ma
+        goal_ma = np.zeros_like(present_ma)
         if leader_state is not None:
             tau_in = self.conditioner.condition_input(fs.tau_ext_nm, dt)
             if self.engaged and self._bias_done:
@@ -325,7 +330,7 @@ class TeleopLoop:
         else:
             try:
                 if np.any(tau_leader):
-                    self.leader.command_torque(tau_leader)
+                    goal_ma = np.asarray(self.leader.command_torque(tau_leader), dtype=float)
                 else:
                     self.leader.zero_torque()
             except DynamixelError as exc:
@@ -342,7 +347,8 @@ class TeleopLoop:
             q_leader=np.zeros(7) if leader_state is None else leader_state.q_rad,
             dq_leader=np.zeros(7) if leader_state is None else leader_state.dq_rad_s,
             gripper_leader=0.0 if leader_state is None else leader_state.gripper,
-            leader_current_ma=current_ma,
+            leader_present_current_ma=present_ma,
+            leader_goal_current_ma=goal_ma,
             q_follower=fs.q_rad,
             dq_follower=fs.dq_rad_s,
             gripper_follower=fs.gripper,

@@ -36,7 +36,11 @@ ACTION = "/action"  # (T, dof) leader joint targets
 FOLLOWER_QPOS = "/follower/qpos"  # (T, dof) follower joints (rad) + gripper
 FOLLOWER_QVEL = "/follower/qvel"  # (T, dof)
 TAU_EXT_TRUE = "/follower/tau_ext_true_nm"  # (T, dof) optional: simulation ground truth
-LEADER_CURRENT = "/leader/current_ma"  # (T, dof) commanded goal current (mA)
+LEADER_PRESENT_CURRENT = "/leader/present_current_ma"  # (T, dof) Present Current read (mA)
+LEADER_GOAL_CURRENT = "/leader/goal_current_ma"  # (T, dof) goal current written (mA)
+#: Format 2 and earlier: one current, which was the Present Current read at the start of
+#: each tick (documented then as the goal current). Read as ``leader_present_current_ma``.
+LEGACY_LEADER_CURRENT = "/leader/current_ma"
 LEADER_TORQUE = "/leader/torque_nm"  # (T, dof) feedback torque tau_l (Nm)
 TIMESTAMP = "/timestamp_s"  # (T,) seconds since the episode started
 ENV_STATE = "/task/env_state"  # (T, n) optional, simulation: the task objects' state
@@ -47,8 +51,9 @@ ATTR_METADATA_JSON = "metadata_json"
 ATTR_NUM_STEPS = "num_steps"
 ATTR_SUCCESS = "success"
 ATTR_FORMAT_VERSION = "format_version"
-#: 2 added the content checksums (``sha256_json``, episode/checksum.py).
-FORMAT_VERSION = 2
+#: 2 added the content checksums (``sha256_json``, episode/checksum.py); 3 records the
+#: leader's present and goal currents apart (2 had only the present one, misnamed).
+FORMAT_VERSION = 3
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _INDEX_RE = re.compile(rf"^{EPISODE_PREFIX}(\d+)$")

@@ -41,7 +41,8 @@ class Episode:
     action: np.ndarray
     follower_qpos: np.ndarray
     follower_qvel: np.ndarray
-    leader_current_ma: np.ndarray
+    leader_present_current_ma: np.ndarray
+    """Present Current read at the start of each tick (mA)."""
     leader_torque_nm: np.ndarray
     timestamp_s: np.ndarray
     """(T,) float64."""
@@ -51,6 +52,9 @@ class Episode:
     tau_ext_true_nm: np.ndarray | None = None
     env_state: np.ndarray | None = None
     """(T, n) the task objects' state (simulated episodes recorded with it), or None."""
+    leader_goal_current_ma: np.ndarray | None = None
+    """Goal current written each tick (mA); None in files of format 2 and earlier, which
+    did not record it."""
 
     @property
     def num_steps(self) -> int:
@@ -68,7 +72,7 @@ class Episode:
 
 def check_complete(file: h5py.File, path: Path) -> None:
     """Raise :class:`IncompleteEpisodeError` unless ``file`` is a finished episode."""
-    if path.name.endswith(layout.PARTIAL_SUFFIX):
+    if path.name.endswith(layout.PARTIAL_SUFFIXES):
         raise IncompleteEpisodeError(f"{path} is a partial recording (killed or still running)")
     if not bool(file.attrs.get(layout.ATTR_COMPLETE, False)):
         raise IncompleteEpisodeError(f"{path} has no complete=True marker; not a finished episode")
@@ -96,7 +100,7 @@ def load_episode(path: str | os.PathLike[str], *, load_images: bool = True) -> E
         FileNotFoundError: no such file.
     """
     path = Path(path)
-    if path.name.endswith(layout.PARTIAL_SUFFIX):
+    if path.name.endswith(layout.PARTIAL_SUFFIXES):
         # A recording in progress or one killed mid-write: never read it as an episode,
         # and do not even try to open it (a killed writer can leave a broken header).
         raise IncompleteEpisodeError(
@@ -182,7 +186,14 @@ def _read_episode(file: h5py.File, path: Path, load_images: bool) -> Episode:
         action=read(layout.ACTION),
         follower_qpos=read(layout.FOLLOWER_QPOS),
         follower_qvel=read(layout.FOLLOWER_QVEL),
-        leader_current_ma=read(layout.LEADER_CURRENT),
+        leader_present_current_ma=read(
+            layout.LEADER_PRESENT_CURRENT
+            if layout.LEADER_PRESENT_CURRENT in file
+            else layout.LEGACY_LEADER_CURRENT
+        ),
+        leader_goal_current_ma=(
+            read(layout.LEADER_GOAL_CURRENT) if layout.LEADER_GOAL_CURRENT in file else None
+        ),
         leader_torque_nm=read(layout.LEADER_TORQUE),
         timestamp_s=read(layout.TIMESTAMP),
         metadata=metadata,

@@ -30,8 +30,10 @@ class EpisodeStep:
     """Follower joint angles (rad) and gripper, (dof,)."""
     follower_qvel: np.ndarray
     """Follower joint velocities (rad/s), (dof,)."""
-    leader_current_ma: np.ndarray
-    """Goal current written to each leader servo (mA), (dof,)."""
+    leader_present_current_ma: np.ndarray
+    """Present Current read from each leader servo at the start of the tick (mA), (dof,)."""
+    leader_goal_current_ma: np.ndarray
+    """Goal current written to each leader servo this tick (mA), (dof,): the feedback."""
     leader_torque_nm: np.ndarray
     """Feedback torque tau_l applied to the leader (Nm), (dof,)."""
     timestamp_s: float

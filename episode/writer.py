@@ -37,7 +37,8 @@ _VECTOR_FIELDS: tuple[tuple[str, str, bool], ...] = (
     (layout.ACTION, "action", False),
     (layout.FOLLOWER_QPOS, "follower_qpos", False),
     (layout.FOLLOWER_QVEL, "follower_qvel", False),
-    (layout.LEADER_CURRENT, "leader_current_ma", False),
+    (layout.LEADER_PRESENT_CURRENT, "leader_present_current_ma", False),
+    (layout.LEADER_GOAL_CURRENT, "leader_goal_current_ma", False),
     (layout.LEADER_TORQUE, "leader_torque_nm", False),
 )
 _STATE_DTYPE = np.float32  # what ACT's recorder writes and its loader expects

@@ -71,14 +71,15 @@ class ContactTrace:
     k_f: float
     t_s: np.ndarray
     depth_fraction: np.ndarray
-    leader_current_ma: np.ndarray
+    leader_goal_current_ma: np.ndarray
+    """The goal current each tick wrote to the leader's servos (mA)."""
     tau_leader_nm: np.ndarray
     tau_ext_nm: np.ndarray
     tau_ext_true_nm: np.ndarray
     q_leader_rad: np.ndarray
     q_follower_rad: np.ndarray
     #: +1/-1 per joint: the servo's direction against the joint's (the GELLO build's),
-    #: so ``leader_current_ma`` has the sign of ``servo_signs * tau_leader_nm``.
+    #: so ``leader_goal_current_ma`` has the sign of ``servo_signs * tau_leader_nm``.
     servo_signs: np.ndarray
     faults: list[str] = field(default_factory=list)
 
@@ -132,7 +133,9 @@ def run_contact_episodes(
                     k_f=k_f if controller != "none" else 0.0,
                     t_s=np.array([t for t, _, _ in rows]),
                     depth_fraction=np.array([d for _, d, _ in rows]),
-                    leader_current_ma=np.array([s.leader_current_ma[:7] for s in samples]),
+                    leader_goal_current_ma=np.array(
+                        [s.leader_goal_current_ma[:7] for s in samples]
+                    ),
                     tau_leader_nm=np.array([s.tau_leader[:7] for s in samples]),
                     tau_ext_nm=np.array([s.tau_ext[:7] for s in samples]),
                     tau_ext_true_nm=np.array(

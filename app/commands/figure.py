@@ -36,7 +36,7 @@ def csv_columns() -> list[str]:
     for j in FIGURE_JOINTS:
         columns += [
             f"servo_sign_j{j}",
-            f"leader_current_j{j}_ma",
+            f"leader_goal_current_j{j}_ma",
             f"tau_leader_j{j}_nm",
             f"tau_ext_j{j}_nm",
             f"tau_ext_true_j{j}_nm",
@@ -57,7 +57,7 @@ def write_csv(traces: Sequence[ContactTrace], path: Path) -> Path:
                     i = j - 1
                     row += [
                         int(trace.servo_signs[i]),
-                        f"{trace.leader_current_ma[k, i]:.2f}",
+                        f"{trace.leader_goal_current_ma[k, i]:.2f}",
                         f"{trace.tau_leader_nm[k, i]:.5f}",
                         f"{trace.tau_ext_nm[k, i]:.4f}",
                         f"{trace.tau_ext_true_nm[k, i]:.4f}",
@@ -88,7 +88,7 @@ def plot_contact(traces: Sequence[ContactTrace], path: Path) -> Path:
                 if trace.controller == "none"
                 else f"{trace.controller} (k_f={trace.k_f:g})"
             )
-            current_ax.plot(trace.t_s, trace.leader_current_ma[:, i], label=label, **style)
+            current_ax.plot(trace.t_s, trace.leader_goal_current_ma[:, i], label=label, **style)
             if trace.controller != "none":
                 torque_ax.plot(
                     trace.t_s, trace.tau_ext_nm[:, i], color="tab:blue", label="tau_ext estimated"
@@ -147,7 +147,7 @@ def figure_contact(args: argparse.Namespace) -> int:
     csv_path = write_csv(traces, out / "contact.csv")
     png_path = plot_contact(traces, out / "contact.png")
     for trace in traces:
-        peak = {j: float(abs(trace.leader_current_ma[:, j - 1]).max()) for j in FIGURE_JOINTS}
+        peak = {j: float(abs(trace.leader_goal_current_ma[:, j - 1]).max()) for j in FIGURE_JOINTS}
         print(
             f"{trace.controller:>4}: peak leader current "
             + ", ".join(f"joint {j} {v:.0f} mA" for j, v in peak.items())

@@ -18,7 +18,7 @@
     ws.onopen = () => { wsState.textContent = "telemetry: live"; };
     ws.onmessage = (ev) => {
       const s = JSON.parse(ev.data); last = s;
-      tauPlot.push(s.t_s, s.tau_ext); curPlot.push(s.t_s, s.leader_current_ma);
+      tauPlot.push(s.t_s, s.tau_ext); curPlot.push(s.t_s, s.leader_goal_current_ma);
       wsState.textContent = `telemetry: live (tick ${s.tick}, dropped ${s.dropped})`;
     };
     ws.onclose = () => { wsState.textContent = "telemetry: disconnected, retrying…"; setTimeout(connect, 1000); };

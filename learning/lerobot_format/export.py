@@ -63,6 +63,7 @@ class _Layout:
     fps: int
     has_true_tau: bool
     env_width: int
+    has_goal_current: bool
 
     @classmethod
     def of(cls, episode: Episode) -> _Layout:
@@ -80,6 +81,7 @@ class _Layout:
             fps=int(round(rate)),
             has_true_tau=episode.tau_ext_true_nm is not None,
             env_width=0 if episode.env_state is None else int(episode.env_state.shape[1]),
+            has_goal_current=episode.leader_goal_current_ma is not None,
         )
 
 
@@ -104,6 +106,8 @@ def _features(layout: _Layout) -> dict[str, dict[str, Any]]:
     for key, attr in schema.EXTRA_FEATURES.items():
         if attr == "tau_ext_true_nm" and not layout.has_true_tau:
             continue
+        if attr == "leader_goal_current_ma" and not layout.has_goal_current:
+            continue  # recorded before format 3
         if attr == "env_state":
             if layout.env_width:
                 names = [f"env_{i}" for i in range(layout.env_width)]

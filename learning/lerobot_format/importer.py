@@ -280,6 +280,9 @@ def _import_episode(dataset: _Dataset, row: dict[str, Any], root: Path) -> int:
         raise LeRobotFormatError(
             f"{where}: {schema.EFFORT} has {effort.shape[1]} columns, more than the {dof} joints"
         )
+    present_current = column("gelloforce.leader_present_current_ma")
+    if present_current is None:  # an export of format 2 or earlier, or not ours
+        present_current = extra(schema.LEGACY_LEADER_CURRENT, zeros, "leader_present_current_ma")
     arrays: dict[str, np.ndarray | None] = {
         "qpos": extra("gelloforce.leader_qpos", action, "qpos (= action)"),
         "qvel": extra("gelloforce.leader_qvel", zeros, "qvel"),
@@ -287,7 +290,10 @@ def _import_episode(dataset: _Dataset, row: dict[str, Any], root: Path) -> int:
         "action": action,
         "follower_qpos": state,
         "follower_qvel": extra("gelloforce.follower_qvel", zeros, "follower_qvel"),
-        "leader_current_ma": extra("gelloforce.leader_current_ma", zeros, "leader_current_ma"),
+        "leader_present_current_ma": present_current,
+        "leader_goal_current_ma": extra(
+            "gelloforce.leader_goal_current_ma", zeros, "leader_goal_current_ma"
+        ),
         "leader_torque_nm": extra("gelloforce.leader_torque_nm", zeros, "leader_torque_nm"),
         "tau_ext_true_nm": column("gelloforce.tau_ext_true_nm"),
         "env_state": column("gelloforce.env_state"),

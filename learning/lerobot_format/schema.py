@@ -54,11 +54,14 @@ EXTRA_FEATURES: dict[str, str] = {
     "gelloforce.leader_qpos": "qpos",
     "gelloforce.leader_qvel": "qvel",
     "gelloforce.follower_qvel": "follower_qvel",
-    "gelloforce.leader_current_ma": "leader_current_ma",
+    "gelloforce.leader_present_current_ma": "leader_present_current_ma",
+    "gelloforce.leader_goal_current_ma": "leader_goal_current_ma",
     "gelloforce.leader_torque_nm": "leader_torque_nm",
     "gelloforce.tau_ext_true_nm": "tau_ext_true_nm",
     "gelloforce.env_state": "env_state",
 }
+#: Exports of episode format 2 and earlier: the one (present) leader current.
+LEGACY_LEADER_CURRENT = "gelloforce.leader_current_ma"
 #: The recorded timestamps (float64); ``timestamp`` is frame_index / fps as LeRobot needs.
 TIMESTAMP_S = "gelloforce.timestamp_s"
 

@@ -22,12 +22,12 @@ def test_contact_figure_leader_current_opposes_the_push_under_fp_only(tmp_path, 
     assert len(by["none"]) == len(by["fp"]) > 200  # 6 s at 50 Hz each
     for j in (2, 4):
         # `none`: nothing ever reaches the leader, even pressed hard into the block.
-        assert np.all(_column(by["none"], f"leader_current_j{j}_ma") == 0.0)
+        assert np.all(_column(by["none"], f"leader_goal_current_j{j}_ma") == 0.0)
         assert np.abs(_column(by["none"], f"tau_ext_true_j{j}_nm")).max() > 5.0
         fp = by["fp"]
         held = _column(fp, "press_fraction") == 1.0
         free = (_column(fp, "press_fraction") == 0.0) & (_column(fp, "t_s") < 1.0)
-        current = _column(fp, f"leader_current_j{j}_ma")
+        current = _column(fp, f"leader_goal_current_j{j}_ma")
         tau_l = _column(fp, f"tau_leader_j{j}_nm")
         tau_ext = _column(fp, f"tau_ext_j{j}_nm")
         tau_true = _column(fp, f"tau_ext_true_j{j}_nm")

@@ -57,7 +57,9 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
 
         with client.websocket_connect("/ws/telemetry?rate_hz=20") as ws:
             samples = [ws.receive_json() for _ in range(3)]
-        assert all(len(x["tau_ext"]) == 7 and len(x["leader_current_ma"]) == 8 for x in samples)
+        assert all(
+            len(x["tau_ext"]) == 7 and len(x["leader_goal_current_ma"]) == 8 for x in samples
+        )
         assert samples[0]["tick"] < samples[-1]["tick"]
 
         sid = client.post("/api/studies", json=study_body(practice_duration_s=0)).json()["id"]

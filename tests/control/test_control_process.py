@@ -45,7 +45,7 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     # One sample per tick at the control rate (50 Hz): consecutive ticks, 20 ms apart.
     assert ticks == list(range(ticks[0], ticks[0] + len(ticks)))
     assert (ticks[-1] - ticks[0]) / span_s == pytest.approx(50.0, rel=0.05)
-    assert len(samples[-1]["q_follower"]) == 7 and len(samples[-1]["leader_current_ma"]) == 8
+    assert len(samples[-1]["q_follower"]) == 7 and len(samples[-1]["leader_goal_current_ma"]) == 8
 
     time.sleep(0.6)  # let start-up bias calibration finish
     assert client.engage()["engaged"] is True

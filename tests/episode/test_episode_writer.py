@@ -36,7 +36,8 @@ def make_step(i: int, *, true_tau: bool = False) -> EpisodeStep:
         action=q + 0.02,
         follower_qpos=q - 0.01,
         follower_qvel=np.full(DOF, 0.4),
-        leader_current_ma=np.full(DOF, 10.0 * i),
+        leader_present_current_ma=np.full(DOF, 9.0 * i),
+        leader_goal_current_ma=np.full(DOF, 10.0 * i),
         leader_torque_nm=np.full(DOF, -0.1 * i),
         timestamp_s=0.02 * i,
         images={c: np.full((h, w, 3), i % 256, np.uint8) for c, (h, w) in CAMERAS.items()},
@@ -160,7 +161,8 @@ _KILLED_WRITER = textwrap.dedent(
         writer.append(EpisodeStep(
             qpos=np.zeros(8), qvel=np.zeros(8), tau_ext_nm=np.zeros(7), action=np.zeros(8),
             follower_qpos=np.zeros(8), follower_qvel=np.zeros(8),
-            leader_current_ma=np.zeros(8), leader_torque_nm=np.zeros(8),
+            leader_present_current_ma=np.zeros(8), leader_goal_current_ma=np.zeros(8),
+            leader_torque_nm=np.zeros(8),
             timestamp_s=0.02 * i, images={"cam": np.zeros((8, 8, 3), np.uint8)}))
         i += 1
         if i == 20:

@@ -233,7 +233,7 @@ class Viewer:
         self.frames_drawn += 1
 
     def _plot(self, sample: dict[str, Any]) -> None:
-        tau, cur = sample.get("tau_ext"), sample.get("leader_current_ma")
+        tau, cur = sample.get("tau_ext"), sample.get("leader_goal_current_ma")
         if tau is None or cur is None or sample.get("t_s") is None:
             return
         t = float(sample["t_s"])

@@ -19,7 +19,7 @@ router = APIRouter(tags=["telemetry"])
 
 #: Fields the plots and the status bar use; everything else stays server side.
 FIELDS = (
-    "t_s", "tick", "tau_ext", "leader_current_ma", "q_leader", "q_follower", "engaged",
+    "t_s", "tick", "tau_ext", "leader_goal_current_ma", "q_leader", "q_follower", "engaged",
     "estop", "controller", "k_f", "measured_rate_hz", "overruns", "bus_errors", "fault",
     "recording",
 )  # fmt: skip

@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "disengage": (),
     "estop": (),
     "clear_estop": (),
+    "recover": (),
     "set_controller": ("name",),
     "set_kf": ("k_f",),
     "set_hand_target": ("q_rad", "gripper"),
@@ -332,6 +333,10 @@ class ControlClient:
 
     def clear_estop(self) -> dict[str, Any]:
         return self.request("clear_estop")
+
+    def recover(self) -> dict[str, Any]:
+        """After a robot fault: the robot's error recovery, then the loop's fault cleared."""
+        return self.request("recover")
 
     def set_controller(self, name: str) -> dict[str, Any]:
         return self.request("set_controller", name=name)

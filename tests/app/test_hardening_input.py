@@ -114,7 +114,8 @@ def test_f2_tlx_form_odd_integers_get_422_and_link_stays_usable(
 
 
 @pytest.mark.parametrize(
-    "name", ["a\x00b", "a" * 2000, "a" * 2000 + ".hdf5", "x/" + "b" * 300 + ".hdf5", "../../etc/passwd"]
+    "name",
+    ["a\x00b", "a" * 2000, "a" * 2000 + ".hdf5", "x/" + "b" * 300 + ".hdf5", "../../etc/passwd"],
 )
 def test_f3_replay_name_with_nul_or_too_long_gets_4xx(authed: TestClient, name: str) -> None:
     resp = authed.post("/api/control/episodes/replay", params={"name": name})

@@ -1,0 +1,1 @@
+"""franka-sim support files: the mesh-less FR3 MJCF, its generator, the server launcher."""

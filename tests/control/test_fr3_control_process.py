@@ -1,0 +1,157 @@
+"""`gelloforce control --follower fr3 --robot 127.0.0.1` against franka-sim, with the
+virtual GELLO on a pty: engage from an offset, a stalled robot process, a vanished robot.
+
+Its own module (not test_fr3_franka_sim.py): that module's server holds libfranka's
+fixed port for the module's lifetime, and this test needs a server of its own to kill.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pylibfranka")
+
+from .conftest import free_port  # noqa: E402
+from .franka_sim_server import HOST, franka_sim_python, running_franka_sim  # noqa: E402
+from .test_fr3_franka_sim import OFFSET, SIM_Q0, STALE_AFTER_S, _violations  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def fsim_python() -> Path:
+    python, why = franka_sim_python()
+    if python is None:
+        pytest.skip(why)
+    return python
+
+
+def _args(values) -> str:
+    return ",".join(f"{v:.6f}" for v in values)
+
+
+def _wait_for(predicate, timeout_s: float, poll_s: float = 0.05):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll_s)
+    return predicate()
+
+
+def _robot_process_pid(control_pid: int) -> int:
+    children = Path(f"/proc/{control_pid}/task/{control_pid}/children").read_text().split()
+    for pid in children:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+        if b"control.follower.fr3_realtime" in cmdline:
+            return int(pid)
+    raise AssertionError(f"no robot process among {children}")
+
+
+def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
+    fsim_python, tmp_path
+):
+    from control.calibration import GelloCalibration
+    from control.ipc import ControlClient, ControlEndpoints, TelemetrySubscriber
+
+    calibration = GelloCalibration().save(tmp_path / "gello.toml")
+    leader_q = SIM_Q0 + OFFSET
+    gello = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "virtual-gello", "--initial-q", _args([*leader_q, 0])],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    control = None
+    try:
+        port = next(t for t in gello.stdout.readline().split() if t.startswith("/dev/"))
+        with running_franka_sim(fsim_python, tmp_path) as server:
+            ep = ControlEndpoints(
+                f"tcp://127.0.0.1:{free_port()}",
+                f"tcp://127.0.0.1:{free_port()}",
+                keys_dir=str(tmp_path / "data" / "control_keys"),
+            )
+            control = subprocess.Popen(
+                [
+                    sys.executable, "-m", "app.cli", "control",
+                    "--leader-port", port, "--calibration", str(calibration),
+                    "--follower", "fr3", "--robot", HOST,
+                    "--command", ep.command, "--telemetry", ep.telemetry,
+                    "--data-dir", str(tmp_path / "data"),
+                ],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                env={**os.environ, "MUJOCO_GL": "egl", "GELLOFORCE_FR3_STALE_AFTER_S": STALE_AFTER_S},
+            )  # fmt: skip
+            line = control.stdout.readline()
+            assert line.startswith("control ready"), line + control.stdout.read()
+            client = ControlClient(ep, timeout_s=5.0)
+            time.sleep(0.8)  # bias calibration
+
+            # 1. engage from 0.78 rad off on joints 2 and 4: the ramp completes, no reflex
+            assert client.engage()["engaged"] is True
+            time.sleep(2.5)
+            status = client.status()
+            assert status["engaged"] and status["fault"] is None, status
+            with TelemetrySubscriber(ep.telemetry) as sub:
+                sample = _wait_for(lambda: sub.recv(0.5), 2.0)
+            err = np.abs(np.asarray(sample["q_follower"]) - np.asarray(sample["q_leader"])).max()
+            assert err < 0.01, err
+            assert not _violations(server)
+
+            # 2. the robot process stalls (as a stuck computer would): a fault, not a crash;
+            #    recover then engage works in the same control process
+            robot_pid = _robot_process_pid(control.pid)
+            os.kill(robot_pid, signal.SIGSTOP)
+            time.sleep(0.8)
+            os.kill(robot_pid, signal.SIGCONT)
+            status = _wait_for(lambda: (s := client.status())["fault"] and s, 2.0)
+            assert status and not status["engaged"], status
+            assert "127.0.0.1" in status["fault"] and "stopped answering" in status["fault"]
+            with pytest.raises(Exception, match="faulted"):
+                client.engage()
+            assert client.recover()["fault"] is None
+            assert client.engage()["engaged"] is True
+            time.sleep(1.5)
+            status = client.status()
+            assert status["engaged"] and status["fault"] is None, status
+
+            # 3. the robot vanishes while engaged: fault naming it within 100 ms, leader
+            #    goal currents zero, the control process still answering
+            with TelemetrySubscriber(ep.telemetry) as sub:
+                assert _wait_for(lambda: sub.recv(0.5), 2.0)["engaged"]
+                server.kill()
+                t_kill = time.monotonic()
+                faulted = None
+                while faulted is None and time.monotonic() - t_kill < 2.0:
+                    msg = sub.recv(0.1)
+                    if msg is not None and msg["fault"]:
+                        faulted, t_seen = msg, time.monotonic()
+            assert faulted is not None, "no fault within 2 s of the server's death"
+            assert "127.0.0.1" in faulted["fault"]
+            assert t_seen - t_kill < 0.1, f"fault seen {1e3 * (t_seen - t_kill):.0f} ms after"
+            assert not faulted["engaged"] and not np.any(faulted["tau_leader"])
+            status = client.status()
+            assert status["fault"] and not status["engaged"]
+            assert control.poll() is None
+            with pytest.raises(Exception, match="127.0.0.1"):
+                client.recover()  # nothing listens any more: a clear refusal, still up
+            assert client.status()["fault"]
+            client.shutdown()
+            assert control.wait(timeout=15) == 0
+    finally:
+        if control is not None and control.poll() is None:
+            control.kill()
+            control.wait()
+        gello.terminate()
+        gello.wait(10)

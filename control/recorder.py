@@ -55,7 +55,7 @@ class EpisodeRecorder:
     ) -> None:
         """``env_state`` (simulation) returns the task objects' state to store with each
         step; ``label_offset`` returns a (7,) joint offset the operator added on purpose
-        this tick (DART noise, :mod:`sim.dart`) that the stored ``action`` must not
+        this tick (DART noise, :mod:`gelloforce.sim.dart`) that the stored ``action`` must not
         contain: the label is what the operator meant, the leader shows what it did."""
         ratio = loop_rate_hz / config.record_hz
         if abs(ratio - round(ratio)) > 1e-6 or ratio < 1:

@@ -32,7 +32,7 @@ class DemonstrationSettings:
     """Operator-like variation in the expert (random speed, pauses, missed first grasps);
     off by default: randomness a policy cannot observe is label noise to it."""
     dart_fraction: float = 0.0
-    """Share of episodes recorded with DART noise in free-space phases (:mod:`sim.dart`)."""
+    """Share of episodes recorded with DART noise in free-space phases (:mod:`gelloforce.sim.dart`)."""
     dart_sigma_rad: float = 0.03
     env_state: bool = True
     """Store the task objects' state with every step (for the diagnostic learner)."""

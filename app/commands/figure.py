@@ -1,6 +1,6 @@
 """`gelloforce figure contact`: the paper's Fig. 2 (leader current in contact), from one command.
 
-Runs the simulated contact scenario (:mod:`sim.contact_episode`) under ``none`` and
+Runs the simulated contact scenario (:mod:`gelloforce.sim.contact_episode`) under ``none`` and
 ``fp`` and writes, into ``--out``:
 
 - ``contact.csv``: one row per controller and loop tick, with the hand's press depth,

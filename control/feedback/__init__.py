@@ -2,8 +2,8 @@
 
 Each law maps the follower's (conditioned) external torque to a raw leader joint torque.
 Shared conditioning (bias, deadband, low-pass, damping, saturation, rate limit) and the
-passivity guard live in :mod:`control.feedback.conditioning` and
-:mod:`control.feedback.passivity`, so every law gets identical safety treatment.
+passivity guard live in :mod:`gelloforce.control.feedback.conditioning` and
+:mod:`gelloforce.control.feedback.passivity`, so every law gets identical safety treatment.
 """
 
 from gelloforce.control.feedback.laws import (

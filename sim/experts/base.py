@@ -9,7 +9,7 @@ exactly as a person's would.
 
 :class:`ScriptedExpert` plans in Cartesian space for the follower's TCP (timed line and
 arc motions), turns the plan into joint targets with the DLS IK, and closes the loop on
-the follower's measured joints (:mod:`sim.experts.tracking`). Subclasses are phase
+the follower's measured joints (:mod:`gelloforce.sim.experts.tracking`). Subclasses are phase
 machines: a dict from phase name to a handler, each handler deciding when to move on.
 """
 

@@ -161,7 +161,9 @@ def _connect_and_run(settings: RealtimeSettings, block: SharedBlock) -> str | No
             state, period = control.readOnce()
             ticks += 1
             if block.target.sequence != stale_seq:
-                target, _ = block.target.read()
+                latest = block.target.try_read()  # None mid-write: keep the last target
+                if latest is not None:
+                    target = latest[0]
             q = np.asarray(state.q, dtype=float)
             dq = np.asarray(state.dq, dtype=float)
             q_d = setpoint.step(target, period.to_sec() or 1e-3)

@@ -119,7 +119,7 @@ class PylibfrankaFollower:
             time.sleep(0.005)
         status = int(block.words[rt.STATUS])
         if status == rt.RUNNING:
-            self._last, _ = block.state.read()
+            self._last, _ = block.state.read(timeout_s=1.0)  # a loaded machine: be patient
             self._q_target = self._last[rt.Q : rt.Q + DOF].copy()
             block.target.write(self._q_target)  # a fresh target: the process may follow it
             self._connection = ConnectionWatch(process.pid, FCI_COMMAND_PORT)

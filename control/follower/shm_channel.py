@@ -63,6 +63,16 @@ class SeqlockArray:
     def sequence(self) -> int:
         return int(self._seq[0])
 
+    def try_read(self) -> tuple[np.ndarray, int] | None:
+        """One attempt, never waiting: a consistent copy, or None while a write is under
+        way. The 1 kHz robot loop uses this: a writer descheduled mid-write (a loaded
+        machine) must cost it one cycle on the previous target, never a fault."""
+        before = int(self._seq[0])
+        if before & 1:
+            return None
+        out = self._data.copy()
+        return (out, before) if int(self._seq[0]) == before else None
+
     def read(self, timeout_s: float = 0.01) -> tuple[np.ndarray, int]:
         """A consistent copy and its sequence number (even; 0 = never written)."""
         deadline = time.monotonic() + timeout_s

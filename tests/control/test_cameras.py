@@ -90,7 +90,9 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task=None))
-    video = _video(tmp_path / "cam.avi", frames=40)  # 2 s, then it stops
+    # 3 s, then it stops: room for the 0.4 s good episode even when a loaded machine
+    # starts the first tick a second or two after the file was opened.
+    video = _video(tmp_path / "cam.avi", frames=150)
     loop = make_loop(rig, clock="realtime")
     # The file plays in real time from the moment it is opened: open it last, so a slow
     # (loaded) machine building the rig does not use up the frames before the first tick.
@@ -111,8 +113,8 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
         assert episode.images["wrist"][:, 12, 16, 0].min() > 200  # red frames were kept
         # Then the file ends mid-episode: the loop keeps ticking, the episode is aborted.
         recorder.start(out, {"task": "camera test"})
-        loop.run(lambda: False, max_ticks=loop.tick_count + 200)  # 4 s
-        assert loop.tick_count >= 220 and loop.last_sample is not None
+        loop.run(lambda: False, max_ticks=loop.tick_count + 300)  # 6 s
+        assert loop.tick_count >= 320 and loop.last_sample is not None
         assert not recorder.recording
         assert "camera 'wrist'" in (recorder.aborted or "")
         with pytest.raises(RuntimeError, match="recording aborted after .* stopped delivering"):

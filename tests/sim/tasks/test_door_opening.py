@@ -96,7 +96,7 @@ def test_turning_the_handle_then_pulling_opens(scene) -> None:
     _drive(task, model, data, handle_target_rad=release + 0.1, pull_n=PULL_N)
     metrics = task.metrics(model, data)
     assert metrics["hinge_rad"] > 0.3
-    assert metrics["hinge_rad"] <= 0.41  # the hinge stops at its 0.4 rad limit
+    assert metrics["hinge_rad"] <= 0.61  # the hinge stops at its 0.6 rad limit
     assert metrics["latched"] == 0.0
     assert task.success(model, data)
 
@@ -225,13 +225,13 @@ def test_reset_closes_and_latches_an_open_door(scene) -> None:
 
 
 def test_ranges_are_radians_even_in_a_degree_spec() -> None:
-    """MjSpec defaults to degrees; a task must not turn 0.4 rad into 0.4 degrees."""
+    """MjSpec defaults to degrees; a task must not turn 0.6 rad into 0.6 degrees."""
     task = DoorOpening()
     spec = mujoco.MjSpec()
     assert spec.compiler.degree
     task.build(spec, 0.0)
     model = spec.compile()
-    np.testing.assert_allclose(model.joint("door_opening/hinge").range, [0.0, 0.4])
+    np.testing.assert_allclose(model.joint("door_opening/hinge").range, [0.0, 0.6])
     np.testing.assert_allclose(model.joint("door_opening/handle_hinge").range, [0.0, 1.0])
     assert model.qpos_spring[model.joint("door_opening/handle_hinge").qposadr[0]] == pytest.approx(
         -0.2
@@ -242,7 +242,7 @@ def test_ranges_are_radians_even_in_a_degree_spec() -> None:
     "kwargs, message",
     [
         ({"hinge_range_rad": (0.1, 0.4)}, "start at 0"),
-        ({"success_hinge_rad": 0.5}, "inside the hinge range"),
+        ({"success_hinge_rad": 0.7}, "inside the hinge range"),
         ({"handle_range_rad": (0.0, 0.3)}, "could never open"),
         ({"hinge_damping_nms": 0.0}, "hinge_damping_nms"),
         ({"frame_y_range_m": (0.1, -0.1)}, "low <= high"),

@@ -28,6 +28,13 @@ def plot_loss_curve(history: Sequence[dict[str, Any]], path: Path) -> Path:
         ax.legend()
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def save_figure(fig: Any, path: Path) -> Path:
+    """Write ``fig`` to ``path`` by rename (a reader never sees half a PNG) and close it."""
+    import matplotlib.pyplot as plt
+
     tmp = path.with_name(path.stem + ".tmp.png")
     fig.savefig(tmp)
     plt.close(fig)

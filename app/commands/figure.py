@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gelloforce.app.cli import CommandError
+from gelloforce.learning.plot import save_figure
 from gelloforce.sim.contact_episode import ContactTrace
 
 #: Joints the figure shows (1-based, as the paper names them).
@@ -119,11 +120,7 @@ def plot_contact(traces: Sequence[ContactTrace], path: Path) -> Path:
         ax.set_xlabel("time since the hand started (s)")
     fig.suptitle("Pushing the follower into a fixed block through the virtual GELLO")
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)
 
 
 def _shade_contact(ax, trace: ContactTrace) -> None:

@@ -88,3 +88,14 @@ def spawn_control(*extra: str):
         proc.kill()
         raise RuntimeError(line + proc.stdout.read())
     return proc, ep
+
+
+@pytest.fixture(scope="module")
+def fsim_python():
+    """The interpreter of franka-sim's own venv (built if missing), or skip with why."""
+    from .franka_sim_server import franka_sim_python
+
+    python, why = franka_sim_python()
+    if python is None:
+        pytest.skip(why)
+    return python

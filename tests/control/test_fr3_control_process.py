@@ -20,18 +20,10 @@ import pytest
 pytest.importorskip("pylibfranka")
 
 from .conftest import free_port  # noqa: E402
-from .franka_sim_server import HOST, franka_sim_python, running_franka_sim  # noqa: E402
+from .franka_sim_server import HOST, running_franka_sim  # noqa: E402
 from .test_fr3_franka_sim import OFFSET, SIM_Q0, STALE_AFTER_S, _violations  # noqa: E402
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def fsim_python() -> Path:
-    python, why = franka_sim_python()
-    if python is None:
-        pytest.skip(why)
-    return python
 
 
 def _args(values) -> str:

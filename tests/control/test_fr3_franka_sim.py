@@ -10,7 +10,6 @@ MuJoCo (test_teleop_contact.py); it tests connection, control, limits, faults, r
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +19,7 @@ pytest.importorskip("pylibfranka")
 from gelloforce.control.follower.franka_common import FrankaConfig  # noqa: E402
 from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower  # noqa: E402
 
-from .franka_sim_server import HOST, franka_sim_python, running_franka_sim  # noqa: E402
+from .franka_sim_server import HOST, running_franka_sim  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -33,14 +32,6 @@ OFFSET = np.array([0.0, 0.78, 0.0, 0.78, 0.0, 0.0, 0.0])
 #: goes 50 ms, the adapter's default, without a state). A dead server is still seen at
 #: once, through its closed connection.
 STALE_AFTER_S = "0.5"
-
-
-@pytest.fixture(scope="module")
-def fsim_python() -> Path:
-    python, why = franka_sim_python()
-    if python is None:
-        pytest.skip(why)
-    return python
 
 
 @pytest.fixture(scope="module")

@@ -92,7 +92,7 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
     rig = build_sim_rig(SimRigConfig(task=None))
     # 3 s, then it stops: room for the 0.4 s good episode even when a loaded machine
     # starts the first tick a second or two after the file was opened.
-    video = _video(tmp_path / "cam.avi", frames=150)
+    video = _video(tmp_path / "cam.avi", frames=int(3 * FPS))
     loop = make_loop(rig, clock="realtime")
     # The file plays in real time from the moment it is opened: open it last, so a slow
     # (loaded) machine building the rig does not use up the frames before the first tick.

@@ -13,10 +13,17 @@ from __future__ import annotations
 import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# The `lerobot-bench` extra brings draccus, which installs a top-level `tests` package
+# into site-packages; a regular package there beats this checkout's namespace `tests`,
+# so name ours explicitly before importing the suite's helpers.
+_tests = types.ModuleType("tests")
+_tests.__path__ = [str(ROOT / "tests")]
+sys.modules["tests"] = _tests
 
 import httpx  # noqa: E402
 

@@ -1,10 +1,9 @@
 """LeRobot v3.0 export and import (issue 16): round trip, LeRobot's own loader, bad input.
 
 The LeRobot tests use lerobot 0.4.4 when it is installed (benchmarks/install_lerobot.sh)
-and skip otherwise. That venv has no video decoder LeRobot can call (torchcodec is not
-installed and torchvision 0.29 has dropped ``torchvision.io.VideoReader``, LeRobot's
-``pyav`` path), so those tests give torchvision a small PyAV-backed ``VideoReader``; the
-rest of LeRobot's decoding (which file, which timestamps, the tolerance check) is its own.
+and skip otherwise. Videos are decoded by LeRobot's own default backend, torchcodec (the
+``lerobot-bench`` extra installs it; it loads the system's FFmpeg, which the README's test
+command installs with apt): nothing of LeRobot's reading path is replaced here.
 """
 
 from __future__ import annotations
@@ -216,7 +215,7 @@ def test_state_and_action_of_different_widths_are_refused(exported, tmp_path):
 
 @pytest.fixture
 def lerobot(monkeypatch, tmp_path):
-    """LeRobot's dataset module, with a VideoReader for torchvision if it has none."""
+    """LeRobot's dataset module, its parquet cache kept under the test's directory."""
     try:
         from lerobot.datasets import lerobot_dataset
     except Exception as exc:  # noqa: BLE001 - any import failure means "not installed here"
@@ -224,45 +223,25 @@ def lerobot(monkeypatch, tmp_path):
             f"lerobot is not importable ({type(exc).__name__}: {exc}); install it "
             "with benchmarks/install_lerobot.sh"
         )
-    import importlib.util
-
     import datasets.config
-    import torch
-    import torchvision.io
 
     # LeRobot reads parquet through `datasets`, which caches Arrow files: keep them here.
     monkeypatch.setattr(datasets.config, "HF_DATASETS_CACHE", str(tmp_path / "hf_cache"))
-
-    if importlib.util.find_spec("torchcodec") is None and not hasattr(
-        torchvision.io, "VideoReader"
-    ):
-
-        class PyAVVideoReader:
-            """The part of torchvision's VideoReader that LeRobot's pyav path uses."""
-
-            def __init__(self, path: str, stream: str = "video") -> None:
-                self.container = av.open(path)
-                self._stream = self.container.streams.video[0]
-
-            def seek(self, time_s: float, keyframes_only: bool = True):
-                self.container.seek(
-                    int(time_s / self._stream.time_base), stream=self._stream, backward=True
-                )
-                return self
-
-            def __iter__(self):
-                for frame in self.container.decode(self._stream):
-                    yield {
-                        "pts": float(frame.pts * self._stream.time_base),
-                        "data": torch.from_numpy(frame.to_ndarray(format="rgb24")).permute(2, 0, 1),
-                    }
-
-        monkeypatch.setattr(torchvision.io, "VideoReader", PyAVVideoReader, raising=False)
     return lerobot_dataset
 
 
+def test_lerobot_decodes_with_torchcodec(lerobot):
+    """LeRobot's default backend is torchcodec, and it loads here (not a PyAV fallback)."""
+    from lerobot.datasets.video_utils import get_safe_default_codec
+
+    assert get_safe_default_codec() == "torchcodec"
+    from torchcodec.decoders import VideoDecoder  # loads libtorchcodec and FFmpeg
+
+    assert VideoDecoder is not None
+
+
 def test_lerobot_loads_the_export(lerobot, source, exported):
-    dataset = lerobot.LeRobotDataset(repo_id="local/test", root=exported, video_backend="pyav")
+    dataset = lerobot.LeRobotDataset(repo_id="local/test", root=exported, video_backend="torchcodec")
     assert len(dataset) == 2 * STEPS and dataset.num_episodes == 2 and dataset.fps == 50
     assert dataset.meta.video_keys == [f"observation.images.{c}" for c in CAMERAS]
     episodes = [load_episode(p) for p in list_episodes(source)]

@@ -15,11 +15,11 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from gelloforce.control.follower.panda_constants import HOME_Q_RAD  # noqa: E402
-from gelloforce.sim.panda_scene import ROBOT_BASE_POS, add_fixed_block  # noqa: E402
-from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower  # noqa: E402
+from gelloforce.control.follower.panda_constants import HOME_Q_RAD
+from gelloforce.sim.panda_scene import ROBOT_BASE_POS, add_fixed_block
+from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower
 
 
 def main() -> int:

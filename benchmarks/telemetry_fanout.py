@@ -82,8 +82,8 @@ def _tick_times_us(telemetry: str, seconds: float) -> np.ndarray:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             sample = sub.recv(timeout_s=0.2)
-            if sample and sample.get("stage_us"):
-                work.append(sum(sample["stage_us"].values()))
+            if sample is not None and sample.stage_us:
+                work.append(sum(sample.stage_us.values()))
     return np.asarray(work)
 
 

@@ -44,11 +44,13 @@ def example_robot_data_dir() -> pathlib.Path:
     candidates: list[pathlib.Path] = []
     try:
         dist = importlib.metadata.distribution("example-robot-data")
-        candidates.append(pathlib.Path(dist.locate_file("cmeel.prefix/share/example-robot-data")))
+        candidates.append(
+            pathlib.Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data")))
+        )
     except importlib.metadata.PackageNotFoundError:
         pass
     try:
-        import example_robot_data  # type: ignore[import-not-found]
+        import example_robot_data
 
         candidates.append(pathlib.Path(example_robot_data.getModelPath(URDF_RELATIVE)))
     except (ImportError, AttributeError, OSError):

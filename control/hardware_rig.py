@@ -11,10 +11,9 @@ import numpy as np
 
 from gelloforce.control.calibration import GelloCalibration
 from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.follower.base import Follower
 from gelloforce.control.leader import GelloLeader, LeaderConfig
-
-#: See sim/rig.py: the Franka GELLO's link lengths relative to the Panda's.
-GELLO_LENGTH_SCALE = 0.6
+from gelloforce.control.rig import GELLO_LENGTH_SCALE
 
 
 @dataclass
@@ -23,7 +22,7 @@ class HardwareRig:
 
     bus: DynamixelBus
     leader: GelloLeader
-    follower: Any
+    follower: Follower
     calibration: GelloCalibration
     dynamics: Any
     length_scale: float = GELLO_LENGTH_SCALE

@@ -2,7 +2,8 @@
 
 Only the control process touches the hardware (ARCHITECTURE.md §1). Others talk to it
 through two sockets: a REQ/REP command channel (one request, one reply, typed here) and
-a PUB telemetry stream at the control rate. msgpack carries plain lists and scalars —
+a PUB telemetry stream at the control rate. What crosses them is typed in
+``control/messages.py``; this module only moves it. msgpack carries plain lists and scalars —
 never pickle, which would let whoever reaches the socket run code in the robot's owner.
 PUB never blocks the loop: with a small send high-water mark, ZeroMQ drops samples for a
 slow subscriber instead of waiting for it.
@@ -21,28 +22,30 @@ import numpy as np
 import zmq
 
 from gelloforce.control.ipc_auth import ControlKeys, ensure_keys, load_keys
+from gelloforce.control.messages import (
+    ClearEstop,
+    Command,
+    ControlStatus,
+    DiscardEpisode,
+    Disengage,
+    Engage,
+    Estop,
+    Recover,
+    ResetTask,
+    SetController,
+    SetHandTarget,
+    SetKf,
+    Shutdown,
+    StartEpisode,
+    Status,
+    StopEpisode,
+    Telemetry,
+    decode_command,
+)
 
 #: Commands answered per second at most (sustained / at once); more get an error reply.
 MAX_COMMAND_RATE_HZ = 200.0
 COMMAND_BURST = 50
-
-#: Commands the control process understands, with their required argument names.
-COMMANDS: dict[str, tuple[str, ...]] = {
-    "status": (),
-    "engage": (),
-    "disengage": (),
-    "estop": (),
-    "clear_estop": (),
-    "recover": (),
-    "set_controller": ("name",),
-    "set_kf": ("k_f",),
-    "set_hand_target": ("q_rad", "gripper"),
-    "reset_task": ("seed",),
-    "start_episode": ("out_dir", "metadata"),
-    "stop_episode": ("success",),
-    "discard_episode": (),
-    "shutdown": (),
-}
 
 
 @dataclass(frozen=True)
@@ -87,24 +90,11 @@ def unpack(data: bytes) -> dict[str, Any]:
     return message
 
 
-def validate_request(message: dict[str, Any]) -> tuple[str, dict[str, Any]]:
-    """Check a request against :data:`COMMANDS`; raises ValueError with the reason."""
-    command = message.get("command")
-    if command not in COMMANDS:
-        raise ValueError(f"unknown command {command!r}; known: {sorted(COMMANDS)}")
-    args = message.get("args") or {}
-    if not isinstance(args, dict):
-        raise ValueError("args must be a map")
-    missing = [name for name in COMMANDS[command] if name not in args]
-    if missing:
-        raise ValueError(f"{command} needs argument(s) {missing}")
-    return command, args
-
-
 class CommandServer:
     """REP socket served on its own thread; each request is answered by ``handler``.
 
-    ``handler(command, args) -> dict`` runs on this thread; the control process makes it
+    ``handler(command) -> dict`` gets the decoded :class:`~control.messages.Command` and
+    runs on this thread; the control process makes it
     hand the work to the loop thread (``TeleopLoop.submit``), so state only changes
     between ticks. Exceptions become ``{"ok": False, "error": str}`` replies.
 
@@ -117,8 +107,8 @@ class CommandServer:
     def __init__(
         self,
         endpoint: str,
-        handler: Callable[[str, dict[str, Any]], dict[str, Any]],
-        context: zmq.Context | None = None,
+        handler: Callable[[Command], dict[str, Any]],
+        context: zmq.Context[zmq.Socket[bytes]] | None = None,
         keys_dir: str | None = None,
         max_rate_hz: float = MAX_COMMAND_RATE_HZ,
         burst: int = COMMAND_BURST,
@@ -159,8 +149,8 @@ class CommandServer:
                     raise RuntimeError(
                         f"too many commands: at most {self._limiter.rate_hz:g} per second"
                     )
-                command, args = validate_request(unpack(data))
-                reply = {"ok": True, **(self.handler(command, args) or {})}
+                command = decode_command(unpack(data))
+                reply = {"ok": True, **(self.handler(command) or {})}
             except Exception as exc:  # every failure is answered, never raised here
                 reply = {"ok": False, "error": str(exc) or type(exc).__name__}
             self._socket.send(pack(reply))
@@ -204,7 +194,7 @@ class _OneClientKey:
         return key == self.client_public
 
 
-def _start_authenticator(context: zmq.Context, keys: ControlKeys) -> Any:
+def _start_authenticator(context: zmq.Context[zmq.Socket[bytes]], keys: ControlKeys) -> Any:
     from zmq.auth.thread import ThreadAuthenticator
 
     auth = ThreadAuthenticator(context, log=_quiet_log())
@@ -224,16 +214,18 @@ def _quiet_log() -> Any:
 class TelemetryPublisher:
     """PUB socket; ``publish`` never blocks (samples are dropped for slow peers)."""
 
-    def __init__(self, endpoint: str, context: zmq.Context | None = None, hwm: int = 100) -> None:
+    def __init__(
+        self, endpoint: str, context: zmq.Context[zmq.Socket[bytes]] | None = None, hwm: int = 100
+    ) -> None:
         self._socket = (context or zmq.Context.instance()).socket(zmq.PUB)
         self._socket.setsockopt(zmq.SNDHWM, hwm)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.bind(endpoint)
         self.dropped = 0
 
-    def publish(self, sample: dict[str, Any]) -> None:
+    def publish(self, sample: Telemetry) -> None:
         try:
-            self._socket.send(pack(sample), flags=zmq.NOBLOCK)
+            self._socket.send(pack(sample.to_wire()), flags=zmq.NOBLOCK)
         except zmq.Again:
             self.dropped += 1
 
@@ -244,13 +236,19 @@ class TelemetryPublisher:
 class TelemetrySubscriber:
     """SUB socket for the telemetry stream; ``recv`` returns None on timeout.
 
+    A sample that does not decode raises :class:`~control.messages.MessageError`
+    (a control process of another version, or something else on the port).
+
     Args:
         conflate: keep only the newest sample (for viewers); leave False to get every
             tick (for a plot or a benchmark that counts samples).
     """
 
     def __init__(
-        self, endpoint: str, conflate: bool = False, context: zmq.Context | None = None
+        self,
+        endpoint: str,
+        conflate: bool = False,
+        context: zmq.Context[zmq.Socket[bytes]] | None = None,
     ) -> None:
         self._socket = (context or zmq.Context.instance()).socket(zmq.SUB)
         if conflate:
@@ -260,10 +258,10 @@ class TelemetrySubscriber:
         self._socket.setsockopt(zmq.SUBSCRIBE, b"")
         self._socket.connect(endpoint)
 
-    def recv(self, timeout_s: float = 0.1) -> dict[str, Any] | None:
+    def recv(self, timeout_s: float = 0.1) -> Telemetry | None:
         if not self._socket.poll(int(timeout_s * 1000)):
             return None
-        return unpack(self._socket.recv())
+        return Telemetry.from_wire(unpack(self._socket.recv()))
 
     def close(self) -> None:
         self._socket.close(0)
@@ -286,11 +284,11 @@ class ControlClient:
     def __init__(self, endpoints: ControlEndpoints | None = None, timeout_s: float = 1.0) -> None:
         self.endpoints = endpoints or ControlEndpoints()
         self.timeout_s = timeout_s
-        self._context = zmq.Context.instance()
-        self._socket: zmq.Socket | None = None
+        self._context: zmq.Context[zmq.Socket[bytes]] = zmq.Context.instance()
+        self._socket: zmq.Socket[bytes] | None = None
         self._lock = threading.Lock()
 
-    def _connect(self) -> zmq.Socket:
+    def _connect(self) -> zmq.Socket[bytes]:
         if self._socket is None:
             sock = self._context.socket(zmq.REQ)
             sock.setsockopt(zmq.LINGER, 0)
@@ -303,66 +301,65 @@ class ControlClient:
             self._socket = sock
         return self._socket
 
-    def request(self, command: str, **args: Any) -> dict[str, Any]:
+    def request(self, command: Command) -> dict[str, Any]:
+        """Send one command; its reply without ``ok`` (ControlError if refused)."""
         with self._lock:
             sock = self._connect()
-            sock.send(pack({"command": command, "args": args}))
+            sock.send(pack(command.to_wire()))
             if not sock.poll(int(self.timeout_s * 1000)):
                 sock.close(0)
                 self._socket = None
                 raise ControlTimeout(
                     f"control process at {self.endpoints.command} did not answer "
-                    f"{command!r} within {self.timeout_s:.1f} s"
+                    f"{command.command!r} within {self.timeout_s:.1f} s"
                 )
             reply = unpack(sock.recv())
         if not reply.pop("ok", False):
             raise ControlError(reply.get("error", "refused"))
         return reply
 
-    def status(self) -> dict[str, Any]:
-        return self.request("status")
+    def status(self) -> ControlStatus:
+        return ControlStatus.from_wire(self.request(Status()))
 
     def engage(self) -> dict[str, Any]:
-        return self.request("engage")
+        return self.request(Engage())
 
     def disengage(self) -> dict[str, Any]:
-        return self.request("disengage")
+        return self.request(Disengage())
 
     def estop(self) -> dict[str, Any]:
-        return self.request("estop")
+        return self.request(Estop())
 
     def clear_estop(self) -> dict[str, Any]:
-        return self.request("clear_estop")
+        return self.request(ClearEstop())
 
     def recover(self) -> dict[str, Any]:
         """After a robot fault: the robot's error recovery, then the loop's fault cleared."""
-        return self.request("recover")
+        return self.request(Recover())
 
     def set_controller(self, name: str) -> dict[str, Any]:
-        return self.request("set_controller", name=name)
+        return self.request(SetController(name=name))
 
     def set_kf(self, k_f: float) -> dict[str, Any]:
-        return self.request("set_kf", k_f=float(k_f))
+        return self.request(SetKf(k_f=float(k_f)))
 
     def set_hand_target(self, q_rad: list[float], gripper: float) -> dict[str, Any]:
-        return self.request(
-            "set_hand_target", q_rad=[float(x) for x in q_rad], gripper=float(gripper)
-        )
+        return self.request(SetHandTarget(q_rad=[float(x) for x in q_rad], gripper=float(gripper)))
 
     def reset_task(self, seed: int | None = None) -> dict[str, Any]:
-        return self.request("reset_task", seed=seed)
+        return self.request(ResetTask(seed=seed))
 
     def start_episode(self, out_dir: str, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
-        return self.request("start_episode", out_dir=str(out_dir), metadata=metadata or {})
+        return self.request(StartEpisode(out_dir=str(out_dir), metadata=metadata or {}))
 
     def stop_episode(self, success: bool | None = None) -> dict[str, Any]:
-        return self.request("stop_episode", success=success)
+        return self.request(StopEpisode(success=success))
 
     def discard_episode(self) -> dict[str, Any]:
-        return self.request("discard_episode")
+        return self.request(DiscardEpisode())
 
     def shutdown(self) -> dict[str, Any]:
-        return self.request("shutdown")
+        return self.request(Shutdown())
 
     def close(self) -> None:
         with self._lock:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -42,6 +43,11 @@ class Leader(Protocol):
     def connect(self) -> None: ...
     def read(self) -> LeaderState: ...
     def command_torque(self, tau_nm: np.ndarray) -> np.ndarray: ...
+    def max_torque_nm(self) -> np.ndarray:
+        """(dof,) the largest joint torque ``command_torque`` may apply: the loop's
+        saturation of the feedback (zeros for a leader with no actuators)."""
+        ...
+
     def zero_torque(self) -> None: ...
     def disconnect(self) -> None: ...
 
@@ -74,7 +80,7 @@ class GelloLeader:
         bus: DynamixelBus,
         calibration: GelloCalibration,
         config: LeaderConfig | None = None,
-        clock: callable = time.monotonic,  # type: ignore[valid-type]
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.bus = bus
         self.calibration = calibration

@@ -8,7 +8,11 @@ The contact reaches the leader in the same tick that the follower measured it.
 
 Commands (engage, e-stop, set controller/k_f) may come from another thread (the IPC
 server); they are queued and applied at the start of the next tick so the loop's state
-only ever changes at a tick boundary.
+only ever changes at a tick boundary. A follower that can fault
+(:class:`~control.follower.base.FaultReporting`, the FR3) is asked for its fault at
+the same point: a robot reflex or a robot that stopped answering disengages the loop
+and becomes its fault in that tick, so the leader's goal current is zero from that
+tick on and no stale target is sent.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import queue
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -29,8 +33,9 @@ from gelloforce.control.feedback import make_feedback_law
 from gelloforce.control.feedback.conditioning import ConditioningConfig, TorqueConditioner
 from gelloforce.control.feedback.laws import FEEDBACK_LAWS, FeedbackLaw
 from gelloforce.control.feedback.passivity import PassivityGuard
-from gelloforce.control.follower.base import Follower
+from gelloforce.control.follower.base import FaultReporting, Follower
 from gelloforce.control.leader import Leader, LeaderState
+from gelloforce.control.rig import Advanceable, Rig
 from gelloforce.control.safety import EngageRefused, SafetyConfig, SafetySupervisor
 
 #: Largest k_f for which the simulated rig stays in steady contact at 50 Hz without the
@@ -42,10 +47,8 @@ from gelloforce.control.safety import EngageRefused, SafetyConfig, SafetySupervi
 K_F_SAFE_MAX = 0.02
 
 
-class Advanceable(Protocol):
-    """Something simulated whose time the loop advances (virtual GELLO, MuJoCo)."""
-
-    def advance(self, dt_s: float) -> None: ...
+#: How a follower's fault reads in the loop's ``fault`` (status, telemetry, the console).
+FOLLOWER_FAULT_PREFIX = "follower fault: "
 
 
 @dataclass
@@ -106,6 +109,8 @@ class LoopSample:
 
 
 Listener = Callable[[LoopSample], None]
+#: Where a submitted command's result (ok, value or exception) comes back.
+_Reply = queue.SimpleQueue[tuple[bool, Any]]
 
 
 class TeleopLoop:
@@ -129,7 +134,7 @@ class TeleopLoop:
         self.simulated = list(simulated)
         self._jacobians = (follower_jacobian, leader_jacobian, leader_length_scale)
         self.safety = SafetySupervisor(self.config.safety)
-        saturation = getattr(leader, "max_torque_nm", lambda: np.full(7, 0.3))()
+        saturation = leader.max_torque_nm()
         self.conditioner = TorqueConditioner(self.config.conditioning, saturation_nm=saturation)
         self.guard = PassivityGuard()
         self.law: FeedbackLaw = self._make_law(self.config.controller, self.config.k_f)
@@ -138,18 +143,23 @@ class TeleopLoop:
         self.tick_count = 0
         self.bus_errors = 0
         self.last_sample: LoopSample | None = None
-        self._commands: queue.SimpleQueue[tuple[Callable[[], Any], queue.SimpleQueue]] = (
-            queue.SimpleQueue()
-        )
+        self._commands: queue.SimpleQueue[tuple[Callable[[], Any], _Reply]] = queue.SimpleQueue()
         self._bias_samples: list[np.ndarray] = []
         self._bias_done = False
         self._last_leader: LeaderState | None = None
         self._gain = 0.0
+        self._faulting = follower if isinstance(follower, FaultReporting) else None
+        self._follower_fault: str | None = None
+
+    @property
+    def can_recover(self) -> bool:
+        """Whether the follower reports faults (and so ``recover`` means something)."""
+        return self._faulting is not None
 
     @classmethod
     def for_rig(
         cls,
-        rig: Any,
+        rig: Rig,
         config: LoopConfig | None = None,
         clock: RealTimeClock | SteppedClock | None = None,
     ) -> TeleopLoop:
@@ -188,7 +198,7 @@ class TeleopLoop:
     # -- commands (thread-safe: queued, applied at the next tick) ----------------------
     def submit(self, fn: Callable[[], Any], timeout_s: float = 2.0) -> Any:
         """Run ``fn`` on the loop thread at the next tick boundary and return its result."""
-        reply: queue.SimpleQueue = queue.SimpleQueue()
+        reply: _Reply = queue.SimpleQueue()
         self._commands.put((fn, reply))
         ok, value = reply.get(timeout=timeout_s)
         if not ok:
@@ -250,7 +260,36 @@ class TeleopLoop:
         self.config.k_f = k_f
         self.law.k_f = k_f if self.law.name != "none" else 0.0
 
+    def clear_follower_fault(self) -> None:
+        """After the follower's ``recover``: the loop's follower fault is cleared, unless
+        the follower still reports one."""
+        if self._faulting is not None and self._faulting.fault is not None:
+            return
+        fault = self.safety.fault
+        if fault is not None and fault.startswith(FOLLOWER_FAULT_PREFIX):
+            self.safety.fault = None
+        self._follower_fault = None
+
     # -- the tick ------------------------------------------------------------------------
+    def _watch_follower(self) -> None:
+        """While the follower is faulted: disengaged, and its fault is the loop's fault.
+
+        Checked every tick, not only when the fault appears, so that clearing the loop's
+        fault (``clear_estop``) while the robot is still faulted does not allow engage.
+        """
+        if self._faulting is None:
+            return
+        fault = self._faulting.fault
+        self._follower_fault = fault
+        if fault is None:
+            return
+        self.engaged = False
+        if not (self.safety.fault or "").startswith(FOLLOWER_FAULT_PREFIX):
+            self.safety.fault = (
+                f"{FOLLOWER_FAULT_PREFIX}{fault}; follower stopped, leader current zeroed; "
+                "send recover once the robot is safe"
+            )
+
     def _zero_leader(self) -> None:
         # If the bus is what failed, the servos' Bus Watchdog zeroes them by itself.
         with contextlib.suppress(DynamixelError):
@@ -261,9 +300,11 @@ class TeleopLoop:
         stages: dict[str, float] = {}
         t0 = time.perf_counter()
         self._drain_commands()
+        self._watch_follower()
 
         # 1. leader
         bus_fault = False
+        leader_state: LeaderState | None
         try:
             leader_state = self.leader.read()
             self.safety.bus_ok()
@@ -384,19 +425,7 @@ class TeleopLoop:
             self.tick()
             self.clock.wait()
 
-    def status(self) -> dict[str, Any]:
-        return {
-            "engaged": self.engaged,
-            "estop": self.safety.estopped,
-            "fault": self.safety.fault,
-            "controller": self.config.controller,
-            "k_f": self.config.k_f,
-            "k_f_max": self.config.k_f_max,
-            "k_f_safe_max": K_F_SAFE_MAX,
-            "passivity_guard": self.config.passivity_guard,
-            "rate_hz": self.config.rate_hz,
-            "overruns": self.clock.overruns,
-            "bus_errors": self.bus_errors,
-            "tick": self.tick_count,
-            "bias_calibrated": self._bias_done,
-        }
+    @property
+    def bias_calibrated(self) -> bool:
+        """Whether the free-motion bias and deadband of ``tau_ext`` are calibrated yet."""
+        return self._bias_done

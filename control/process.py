@@ -6,23 +6,35 @@ commands take effect between ticks and never race the tick. Telemetry is publish
 loop listener with a non-blocking send. SIGTERM and SIGINT stop the loop at a tick
 boundary; the leader is then set limp and an unfinished episode is discarded, so a
 stopped process leaves neither current on the servos nor a half-written file.
+
+What crosses the sockets is typed in ``control/messages.py``: commands arrive decoded
+and are dispatched by their class, status and telemetry go out as
+:class:`~control.messages.ControlStatus` and :class:`~control.messages.Telemetry`.
+A follower that can fault (the FR3) is watched by the loop itself every tick
+(``control/loop.py``); ``recover`` runs the robot's error recovery on the command
+thread, so the loop keeps ticking (disengaged) while libfranka takes its second.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
+import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gelloforce.control import messages as msg
 from gelloforce.control.clock import CLOCKS
+from gelloforce.control.follower.base import FaultReporting
 from gelloforce.control.ipc import CommandServer, ControlEndpoints, TelemetryPublisher
-from gelloforce.control.loop import LoopConfig, LoopSample, TeleopLoop
+from gelloforce.control.loop import K_F_SAFE_MAX, LoopConfig, LoopSample, TeleopLoop
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from gelloforce.control.rig import Rig, SimulatedRig
 
 
 @dataclass
@@ -45,43 +57,60 @@ class ControlProcessConfig:
 
 
 def telemetry_message(
-    sample: LoopSample, loop: TeleopLoop, extra: dict[str, Any]
-) -> dict[str, Any]:
-    return {
-        "t_s": sample.t_s,
-        "tick": sample.tick,
-        "q_leader": sample.q_leader,
-        "gripper_leader": sample.gripper_leader,
-        "q_follower": sample.q_follower,
-        "gripper_follower": sample.gripper_follower,
-        "q_target": sample.q_target,
-        "tau_ext": sample.tau_ext,
-        "tau_ext_true": sample.tau_ext_true,
-        "leader_goal_current_ma": sample.leader_goal_current_ma,
-        "leader_present_current_ma": sample.leader_present_current_ma,
-        "tau_leader": sample.tau_leader,
-        "engaged": sample.engaged,
-        "estop": sample.estop,
-        "fault": sample.fault,
-        "controller": sample.controller,
-        "k_f": sample.k_f,
-        "overruns": loop.clock.overruns,
-        "bus_errors": loop.bus_errors,
-        "stage_us": {k: v * 1e6 for k, v in sample.stage_s.items()},
-        **extra,
-    }
+    sample: LoopSample,
+    loop: TeleopLoop,
+    *,
+    measured_rate_hz: float,
+    recording: bool,
+    episode_steps: int,
+    task: str | None,
+    hand_target: np.ndarray | None = None,
+    object_qpos: np.ndarray | None = None,
+) -> msg.Telemetry:
+    """The tick's sample as the telemetry message."""
+    return msg.Telemetry(
+        t_s=sample.t_s,
+        tick=sample.tick,
+        q_leader=sample.q_leader.tolist(),
+        gripper_leader=sample.gripper_leader,
+        q_follower=sample.q_follower.tolist(),
+        gripper_follower=sample.gripper_follower,
+        q_target=sample.q_target.tolist(),
+        tau_ext=sample.tau_ext.tolist(),
+        tau_ext_true=None if sample.tau_ext_true is None else sample.tau_ext_true.tolist(),
+        leader_goal_current_ma=sample.leader_goal_current_ma.tolist(),
+        leader_present_current_ma=sample.leader_present_current_ma.tolist(),
+        tau_leader=sample.tau_leader.tolist(),
+        engaged=sample.engaged,
+        estop=sample.estop,
+        fault=sample.fault,
+        controller=sample.controller,
+        k_f=sample.k_f,
+        overruns=loop.clock.overruns,
+        bus_errors=loop.bus_errors,
+        stage_us={k: v * 1e6 for k, v in sample.stage_s.items()},
+        measured_rate_hz=measured_rate_hz,
+        recording=recording,
+        episode_steps=episode_steps,
+        task=task,
+        hand_target=None if hand_target is None else hand_target.tolist(),
+        object_qpos=None if object_qpos is None else object_qpos.tolist(),
+    )
 
 
 class ControlProcess:
     """Rig + loop + recorder + IPC, with a clean shutdown."""
 
     def __init__(
-        self, rig: Any, config: ControlProcessConfig, task_name: str | None, sim: bool
+        self, rig: Rig, config: ControlProcessConfig, task_name: str | None, sim: bool
     ) -> None:
         self.rig = rig
         self.config = config
         self.task_name = task_name
         self.sim = sim
+        self._sim_rig = rig if sim and isinstance(rig, SimulatedRig) else None
+        if sim and self._sim_rig is None:
+            raise TypeError(f"sim=True needs a simulated rig, got {type(rig).__name__}")
         clock = CLOCKS[config.clock](config.loop.rate_hz)
         self.loop = TeleopLoop.for_rig(rig, config.loop, clock=clock)
         renderer = rig.render if config.recording.cameras else None
@@ -95,11 +124,24 @@ class ControlProcess:
         self._stop = threading.Event()
         self._tick_times: deque[float] = deque(maxlen=max(2, int(config.loop.rate_hz) + 1))
         self.measured_rate_hz = 0.0
+        #: Commands answered on the loop thread, at the next tick boundary.
+        self._on_loop: dict[type[msg.Command], Callable[[Any], dict[str, Any]]] = {
+            msg.Status: lambda _: self.status().to_wire(),
+            msg.Engage: self._cmd_engage,
+            msg.Disengage: self._cmd_disengage,
+            msg.Estop: self._cmd_estop,
+            msg.ClearEstop: self._cmd_clear_estop,
+            msg.SetController: self._cmd_set_controller,
+            msg.SetKf: self._cmd_set_kf,
+            msg.SetHandTarget: self._cmd_set_hand_target,
+            msg.ResetTask: self._cmd_reset_task,
+            msg.StartEpisode: self._cmd_start_episode,
+            msg.StopEpisode: self._cmd_stop_episode,
+            msg.DiscardEpisode: self._cmd_discard_episode,
+        }
 
     # -- telemetry -------------------------------------------------------------------------
     def _publish(self, sample: LoopSample) -> None:
-        import time
-
         # Achieved rate over the last second of ticks (ticks / elapsed), which is what the
         # operator's health view means by "loop rate"; averaging 1/dt would overstate it.
         self._tick_times.append(time.monotonic())
@@ -109,92 +151,126 @@ class ControlProcess:
                 self.measured_rate_hz = (len(self._tick_times) - 1) / span
         if sample.tick % self.config.telemetry_every:
             return
-        extra: dict[str, Any] = {
-            "measured_rate_hz": self.measured_rate_hz,
-            "recording": self.recorder.recording,
-            "episode_steps": self.recorder.steps,
-            "task": self.task_name,
-        }
-        if self.sim:
-            extra["hand_target"] = self.rig.gello.hand.target_q_rad
-            # Full MuJoCo qpos: the viewer replays it on its own copy of the model, which
-            # shows the task objects without a per-task telemetry schema.
-            extra["object_qpos"] = self.rig.follower.data.qpos.tolist()
-        self.publisher.publish(telemetry_message(sample, self.loop, extra))
+        sim = self._sim_rig
+        self.publisher.publish(
+            telemetry_message(
+                sample,
+                self.loop,
+                measured_rate_hz=self.measured_rate_hz,
+                recording=self.recorder.recording,
+                episode_steps=self.recorder.steps,
+                task=self.task_name,
+                hand_target=None if sim is None else sim.hand_target(),
+                object_qpos=None if sim is None else sim.scene_qpos(),
+            )
+        )
 
     # -- commands ----------------------------------------------------------------------------
-    def status(self) -> dict[str, Any]:
-        return {
-            **self.loop.status(),
-            "measured_rate_hz": self.measured_rate_hz,
-            "recording": self.recorder.recording,
-            "episode_steps": self.recorder.steps,
-            "recording_aborted": self.recorder.aborted,
-            "task": self.task_name,
-            "sim": self.sim,
-            "bus": self.rig.bus.stats.as_dict(),
-        }
+    def status(self) -> msg.ControlStatus:
+        loop = self.loop
+        return msg.ControlStatus(
+            engaged=loop.engaged,
+            estop=loop.safety.estopped,
+            fault=loop.safety.fault,
+            controller=loop.controller,
+            k_f=loop.k_f,
+            k_f_max=loop.config.k_f_max,
+            k_f_safe_max=K_F_SAFE_MAX,
+            passivity_guard=loop.config.passivity_guard,
+            rate_hz=loop.config.rate_hz,
+            overruns=loop.clock.overruns,
+            bus_errors=loop.bus_errors,
+            tick=loop.tick_count,
+            bias_calibrated=loop.bias_calibrated,
+            measured_rate_hz=self.measured_rate_hz,
+            recording=self.recorder.recording,
+            episode_steps=self.recorder.steps,
+            recording_aborted=self.recorder.aborted,
+            task=self.task_name,
+            sim=self.sim,
+            can_recover=loop.can_recover,
+            bus=self.rig.bus.stats.as_dict(),
+        )
 
-    def _handle(self, command: str, args: dict[str, Any]) -> dict[str, Any]:
-        if command == "status":
-            return self.loop.submit(self.status)
-        if command == "shutdown":
+    def _handle(self, command: msg.Command) -> dict[str, Any]:
+        """On the command thread: hand the work to the loop (or stop, or recover)."""
+        if isinstance(command, msg.Shutdown):
             self._stop.set()
             return {"stopping": True}
-        handler = getattr(self, f"_cmd_{command}")
-        return self.loop.submit(lambda: handler(**args))
+        if isinstance(command, msg.Recover):
+            return self._recover()
+        handler = self._on_loop[type(command)]
+        result: dict[str, Any] = self.loop.submit(lambda: handler(command))
+        return result
 
-    def _cmd_engage(self) -> dict[str, Any]:
+    def _recover(self) -> dict[str, Any]:
+        """The robot's error recovery, on the command thread, not the loop's: libfranka
+        takes from a fraction of a second to seconds, during which the loop keeps
+        ticking disengaged (the follower ignores commands until it is back)."""
+        follower = self.rig.follower
+        if not isinstance(follower, FaultReporting):
+            raise RuntimeError(
+                f"the {type(follower).__name__} follower has no faults to recover from"
+            )
+        follower.recover()
+        self.loop.submit(self.loop.clear_follower_fault)
+        return {"recovered": True, "fault": self.loop.safety.fault}
+
+    def _cmd_engage(self, _: msg.Engage) -> dict[str, Any]:
         self.loop.engage()
         return {"engaged": True}
 
-    def _cmd_disengage(self) -> dict[str, Any]:
+    def _cmd_disengage(self, _: msg.Disengage) -> dict[str, Any]:
         self.loop.disengage()
         return {"engaged": False}
 
-    def _cmd_estop(self) -> dict[str, Any]:
+    def _cmd_estop(self, _: msg.Estop) -> dict[str, Any]:
         self.loop.estop()
         return {"estop": True}
 
-    def _cmd_clear_estop(self) -> dict[str, Any]:
+    def _cmd_clear_estop(self, _: msg.ClearEstop) -> dict[str, Any]:
         self.loop.clear_estop()
         return {"estop": False}
 
-    def _cmd_set_controller(self, name: str) -> dict[str, Any]:
-        self.loop.set_controller(str(name))
+    def _cmd_set_controller(self, command: msg.SetController) -> dict[str, Any]:
+        self.loop.set_controller(command.name)
         return {"controller": self.loop.controller}
 
-    def _cmd_set_kf(self, k_f: float) -> dict[str, Any]:
-        self.loop.set_kf(float(k_f))
+    def _cmd_set_kf(self, command: msg.SetKf) -> dict[str, Any]:
+        self.loop.set_kf(command.k_f)
         return {"k_f": self.loop.k_f}
 
-    def _cmd_set_hand_target(self, q_rad: list[float], gripper: float) -> dict[str, Any]:
-        if not self.sim:
-            raise RuntimeError("set_hand_target only exists for the simulated operator hand")
-        q = np.asarray(q_rad, dtype=float)
+    def _simulated(self, what: str) -> SimulatedRig:
+        if self._sim_rig is None:
+            raise RuntimeError(f"{what} needs the simulated rig")
+        return self._sim_rig
+
+    def _cmd_set_hand_target(self, command: msg.SetHandTarget) -> dict[str, Any]:
+        rig = self._simulated("set_hand_target (the simulated operator's hand)")
+        q = np.asarray(command.q_rad, dtype=float)
         if q.shape != (7,) or not np.all(np.isfinite(q)):
             raise ValueError("q_rad must be 7 finite joint angles")
-        grip = float(gripper)
-        if not np.isfinite(grip):  # np.clip keeps NaN: the hand would chase it
-            raise ValueError(f"gripper must be a finite fraction in [0, 1], got {gripper!r}")
-        self.rig.set_hand_target(q, float(np.clip(grip, 0.0, 1.0)))
-        return {"hand_target": q}
+        if not np.isfinite(command.gripper):  # np.clip keeps NaN: the hand would chase it
+            raise ValueError(
+                f"gripper must be a finite fraction in [0, 1], got {command.gripper!r}"
+            )
+        rig.set_hand_target(q, float(np.clip(command.gripper, 0.0, 1.0)))
+        return {"hand_target": q.tolist()}
 
-    def _cmd_reset_task(self, seed: int | None) -> dict[str, Any]:
-        if not self.sim:
-            raise RuntimeError("reset_task needs the simulated rig; reset real tasks by hand")
+    def _cmd_reset_task(self, command: msg.ResetTask) -> dict[str, Any]:
+        rig = self._simulated("reset_task (reset real tasks by hand)")
         if self.loop.engaged:
             raise RuntimeError("disengage before resetting the task")
-        return {"seed": self.rig.reset(seed)}
+        return {"seed": rig.reset(command.seed)}
 
-    def _cmd_start_episode(self, out_dir: str, metadata: dict[str, Any]) -> dict[str, Any]:
-        metadata = dict(metadata or {})
+    def _cmd_start_episode(self, command: msg.StartEpisode) -> dict[str, Any]:
+        metadata = dict(command.metadata)
         # ``record_images: false`` records this episode without the cameras.
         images = bool(metadata.pop("record_images", True))
         meta = {
             "task": self.task_name,
             "rate_hz": self.config.loop.rate_hz,
-            "seed": getattr(self.rig, "seed", None),
+            "seed": self.rig.seed,
             "calibration": self.rig.calibration.to_toml(),
             **metadata,
             # What the loop runs, never what a caller says it should run.
@@ -202,7 +278,7 @@ class ControlProcess:
             "controller": self.loop.controller,
             "k_f": self.loop.k_f,
         }
-        path = self.recorder.start(self._confined(out_dir), meta, images=images)
+        path = self.recorder.start(self._confined(command.out_dir), meta, images=images)
         return {"path": str(path)}
 
     def _confined(self, out_dir: str) -> Path:
@@ -219,19 +295,22 @@ class ControlProcess:
             raise ValueError(f"out_dir must lie inside the data directory {root}, got {out_dir!r}")
         return path
 
-    def _cmd_stop_episode(self, success: bool | None) -> dict[str, Any]:
-        if success is None and self.sim and self.rig.task is not None:
-            success = bool(self.rig.task.success(self.rig.follower.model, self.rig.follower.data))
-        return self.recorder.stop(success)
+    def _cmd_stop_episode(self, command: msg.StopEpisode) -> dict[str, Any]:
+        success = command.success
+        if success is None and self._sim_rig is not None:
+            success = self._sim_rig.task_success()
+        result: dict[str, Any] = self.recorder.stop(success)
+        return result
 
-    def _cmd_discard_episode(self) -> dict[str, Any]:
-        return self.recorder.discard()
+    def _cmd_discard_episode(self, _: msg.DiscardEpisode) -> dict[str, Any]:
+        result: dict[str, Any] = self.recorder.discard()
+        return result
 
     # -- life cycle ----------------------------------------------------------------------------
     def request_stop(self, *_: object) -> None:
         self._stop.set()
 
-    def run(self, max_ticks: int | None = None, ready: Any = None) -> None:
+    def run(self, max_ticks: int | None = None, ready: Callable[[], None] | None = None) -> None:
         self.server.start()
         if ready is not None:
             ready()

@@ -128,7 +128,7 @@ class EpisodeRecorder:
                     name: self.renderer(name, hw[1], hw[0])  # type: ignore[misc]
                     for name, hw in self._cameras.items()
                 }
-            except Exception as exc:  # noqa: BLE001 - any camera failure ends the episode
+            except Exception as exc:
                 # This runs inside the control loop's tick: raising would stop the loop
                 # (and the follower with it) over a camera. End the episode instead; an
                 # episode with a hole in its images is not a demonstration.

@@ -82,7 +82,7 @@ def stored_digests(file: h5py.File) -> dict[str, str]:
     try:
         value = file.attrs[ATTR_CHECKSUMS]
         digests = json.loads(value)
-    except Exception as exc:  # noqa: BLE001 - a damaged attribute is any of several errors
+    except Exception as exc:  # a damaged attribute is any of several errors
         raise ChecksumMismatch(ATTR_CHECKSUMS, f"checksum attribute unreadable ({exc})") from None
     if not isinstance(digests, dict):
         raise ChecksumMismatch(ATTR_CHECKSUMS, "checksum attribute is not a map")
@@ -153,7 +153,7 @@ def verify(
 
 def checksums_required(version: object) -> bool:
     """Whether an episode of format ``version`` must carry checksums."""
-    return not isinstance(version, int | np.integer) or version >= CHECKSUMS_SINCE_VERSION
+    return not isinstance(version, int | np.integer) or bool(version >= CHECKSUMS_SINCE_VERSION)
 
 
 def check_dataset(
@@ -166,7 +166,7 @@ def check_dataset(
             if values is not None
             else dataset_digest(file[name])
         )
-    except Exception as exc:  # noqa: BLE001 - h5py raises OSError, KeyError, ValueError...
+    except Exception as exc:  # h5py raises OSError, KeyError, ValueError...
         raise ChecksumMismatch(name, f"unreadable ({type(exc).__name__}: {exc})") from None
     if actual != expected:
         raise ChecksumMismatch(name, "data do not match the checksum written with the episode")

@@ -149,7 +149,7 @@ def dataset_info(directory: str | os.PathLike[str], *, verify: bool = False) -> 
         except IncompleteEpisodeError as exc:
             damaged[path.name] = str(exc)
             continue
-        except Exception as exc:  # noqa: BLE001 - h5py reports damage as many error types
+        except Exception as exc:
             damaged[path.name] = f"{path}: damaged ({type(exc).__name__}: {exc})"
             continue
         summaries.append(summary)

@@ -67,7 +67,8 @@ class Episode:
     @property
     def effort_dof(self) -> int:
         """Measured torque columns (the rest of ``effort`` is padding)."""
-        return int(self.metadata.get("effort_dof", self.effort.shape[1]))
+        stored = self.metadata.get("effort_dof")
+        return int(self.effort.shape[1] if stored is None else stored)
 
 
 def check_complete(file: h5py.File, path: Path) -> None:
@@ -117,7 +118,7 @@ def load_episode(path: str | os.PathLike[str], *, load_images: bool = True) -> E
             return _read_episode(file, path, load_images)
         except IncompleteEpisodeError:
             raise
-        except Exception as exc:  # noqa: BLE001 - h5py reports damage as many error types
+        except Exception as exc:  # h5py reports damage as many error types
             raise DamagedEpisodeError(
                 f"{path}: damaged HDF5 structure ({type(exc).__name__}: {exc})"
             ) from None
@@ -161,7 +162,7 @@ def _read_episode(file: h5py.File, path: Path, load_images: bool) -> Episode:
     def read(name: str) -> np.ndarray:
         try:
             values = np.asarray(file[name][()])
-        except Exception as exc:  # noqa: BLE001 - OSError, KeyError, ValueError from h5py
+        except Exception as exc:  # OSError, KeyError, ValueError from h5py
             raise DamagedEpisodeError(
                 f"{path}: dataset {name} is damaged ({type(exc).__name__}: {exc})"
             ) from None

@@ -168,7 +168,7 @@ class EpisodeWriter:
             file[f"{layout.IMAGES_GROUP}/{cam}"][i] = image
             self._digests.update(f"{layout.IMAGES_GROUP}/{cam}", image, np.uint8)
         file[layout.TIMESTAMP][i] = step.timestamp_s
-        self._digests.update(layout.TIMESTAMP, np.float64(step.timestamp_s), np.float64)
+        self._digests.update(layout.TIMESTAMP, np.asarray(step.timestamp_s, np.float64), np.float64)
         self._last_timestamp_s = float(step.timestamp_s)
         self._num_steps += 1
 

@@ -161,7 +161,9 @@ class ChunkDataset:
         frames = [self._frame(*map(int, self.index[int(i)])) for i in rows]
         return torch.from_numpy(np.stack(frames))
 
-    def batch(self, indices: Sequence[int] | torch.Tensor, device: torch.device) -> dict:
+    def batch(
+        self, indices: Sequence[int] | np.ndarray | torch.Tensor, device: torch.device
+    ) -> dict:
         """Normalised tensors for the given sample indices (see ACTModel.forward)."""
         rows = torch.as_tensor(np.asarray(indices, dtype=np.int64))
         chunk_rows = self._action_row[rows].unsqueeze(1) + self._offsets  # (B, k)
@@ -192,7 +194,7 @@ class ChunkDataset:
             qpos.append(stats.normalize("qpos", episode_state(ep, cfg)[t]))
             effort.append(stats.normalize("effort", ep.effort[t, : cfg.effort_dim]))
             if cfg.env_state_dim:
-                env.append(stats.normalize("env_state", ep.env_state[t]))  # type: ignore[index]
+                env.append(stats.normalize("env_state", ep.env_state[t]))
             if cfg.camera_names:
                 images.append(self._frame(int(e), int(t)))
             future = stats.normalize("action", ep.action[t : t + k])
@@ -235,5 +237,5 @@ def compute_stats(episodes: Sequence[Path], config: ACTConfig) -> NormStats:
         missing = [e.path.name for e in loaded if e.env_state is None]
         if missing:
             raise ValueError(f"episodes without env_state: {missing[:3]}")
-        arrays["env_state"] = [e.env_state for e in loaded]
+        arrays["env_state"] = [e.env_state for e in loaded if e.env_state is not None]
     return NormStats.from_arrays(arrays)

@@ -153,7 +153,7 @@ def run_experiment(
     # experiment reports the cost of the whole experiment, not only of its last leg.
     previous_path = out / "experiment_results.json"
     previous = json.loads(previous_path.read_text()) if previous_path.exists() else {}
-    legs = [*previous.get("legs_wall_s", []), time.perf_counter() - t0]
+    legs_wall_s = [*previous.get("legs_wall_s", []), time.perf_counter() - t0]
     report = {
         "results": results,
         # A resumed leg's record/<task> entry only checked the data; keep the real cost.
@@ -165,8 +165,8 @@ def run_experiment(
                 if not (k.startswith("record/") and k in previous.get("timings_s", {}))
             },
         },
-        "wall_s": legs[-1],
-        "legs_wall_s": legs,
+        "wall_s": legs_wall_s[-1],
+        "legs_wall_s": legs_wall_s,
         #: The stages this call actually ran (the rest was reused from disk).
         "stages_run": sorted(timings),
         "table": table,
@@ -388,7 +388,7 @@ def env_state_width(data_dir: Path) -> int:
 
 def fisher_tests(
     counts: dict[str, dict[str, list[int]]], inputs: tuple[str, ...]
-) -> dict[str, dict[str, float]]:
+) -> dict[str, dict[str, Any]]:
     """Two-sided Fisher's exact test per task between the first two input sets, on the
     rollouts pooled over seeds (success/failure counts; scipy.stats.fisher_exact)."""
     from scipy.stats import fisher_exact

@@ -89,6 +89,11 @@ class PolicyLeader:
         """No device to feel it: the feedback is dropped (zero current reported)."""
         return np.zeros(8)
 
+    def max_torque_nm(self) -> np.ndarray:
+        """No actuators: the loop's feedback saturates at zero (nothing is computed to be
+        dropped, and nothing pretends a limit that no device has)."""
+        return np.zeros(7)
+
     def zero_torque(self) -> None:
         return None
 

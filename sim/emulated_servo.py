@@ -202,7 +202,7 @@ def _write_span(table: ControlTable, address: int, length: int) -> _WriteSpan:
     span = _SPAN_CACHE.get(key)
     if span is None:
         end = address + length
-        regs = []
+        regs: list[Register] = []
         partial = False
         for reg in table.registers.values():
             reg_end = reg.address + reg.size

@@ -96,6 +96,8 @@ def run_episode(
     sample = settle(loop, engage_ticks)
     loop.engage()
     if recorder is not None:
+        if out_dir is None:
+            raise ValueError("recording an episode needs out_dir")
         recorder.start(out_dir, {**(metadata or {}), "seed": seed}, episode_index)
     rate = loop.config.rate_hz
     max_ticks = int(operator.max_duration_s * rate)

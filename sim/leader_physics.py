@@ -144,8 +144,8 @@ class LeaderPhysics:
     """State and integrator of the leader's joints."""
 
     config: LeaderPhysicsConfig = field(default_factory=LeaderPhysicsConfig)
-    q_rad: np.ndarray = field(default=None)  # type: ignore[assignment]
-    dq_rad_s: np.ndarray = field(default=None)  # type: ignore[assignment]
+    q_rad: np.ndarray = field(default=None)  # type: ignore[arg-type]  # None: zeros
+    dq_rad_s: np.ndarray = field(default=None)  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         n = self.config.n_joints

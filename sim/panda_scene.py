@@ -24,10 +24,10 @@ import numpy as np
 # headless, CPU-only machine. A value the user set wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
+import mujoco
 
-from gelloforce.control.dynamics import DEFAULT_ARMATURE_KGM2  # noqa: E402
-from gelloforce.control.follower.panda_constants import (  # noqa: E402
+from gelloforce.control.dynamics import DEFAULT_ARMATURE_KGM2
+from gelloforce.control.follower.panda_constants import (
     ARM_JOINT_NAMES,
     FINGER_JOINT_NAMES,
     FINGER_OPEN_M,

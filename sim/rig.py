@@ -20,10 +20,8 @@ import numpy as np
 from gelloforce.control.calibration import PANDA_HOME_RAD, GelloCalibration, solve_offsets
 from gelloforce.control.dynamixel.bus import DynamixelBus
 from gelloforce.control.leader import GelloLeader, LeaderConfig
-
-#: GELLO's Franka build is a scaled-down Panda; its linear size relative to the follower.
-#: Measured on the CAD of the Franka GELLO, link lengths are roughly 0.6 of the Panda's.
-GELLO_LENGTH_SCALE = 0.6
+from gelloforce.control.rig import GELLO_LENGTH_SCALE
+from gelloforce.sim.operator_hand import OperatorHandConfig
 
 #: Quarter-turn horn offsets and servo directions planted in the virtual GELLO, so that
 #: the start-up calibration has real work to do (a real GELLO is never at zero either).
@@ -31,15 +29,13 @@ PLANTED_OFFSETS_RAD = tuple(k * math.pi / 2 for k in (0, 1, -1, 2, 0, -1, 1)) + 
 PLANTED_SIGNS = (1, -1, 1, 1, -1, 1, 1, 1)
 
 
-def DEFAULT_HAND():  # noqa: N802 - a constant that must be built lazily (imports sim)
+def default_hand() -> OperatorHandConfig:
     """A person holding GELLO firmly: 5 Nm/rad and 0.2 Nm s/rad on the big joints.
 
     The damping is lower on the light distal joints and the trigger: the emulator applies
     it explicitly at a 1 ms step, which is stable only while damping * dt / inertia < 2
     (trigger: 5e-5 kg m², so at most 0.1 Nm s/rad; 0.02 leaves a wide margin).
     """
-    from gelloforce.sim.operator_hand import OperatorHandConfig
-
     return OperatorHandConfig(
         stiffness_nm_per_rad=5.0,
         damping_nms_per_rad=(0.2, 0.2, 0.2, 0.2, 0.1, 0.1, 0.05, 0.02),
@@ -99,6 +95,17 @@ class SimRig:
     def set_hand_target(self, q_rad: np.ndarray, gripper: float) -> None:
         self.gello.hand.set_target(np.asarray(q_rad, dtype=float), float(gripper))
 
+    def hand_target(self) -> np.ndarray:
+        return np.asarray(self.gello.hand.target_q_rad, dtype=float)
+
+    def scene_qpos(self) -> np.ndarray:
+        return np.asarray(self.follower.data.qpos)
+
+    def task_success(self) -> bool | None:
+        if self.task is None:
+            return None
+        return bool(self.task.success(self.follower.model, self.follower.data))
+
     def reset(self, seed: int | None = None) -> int:
         """New episode: robot and GELLO to home, task objects re-randomised in place."""
         if seed is not None:
@@ -126,11 +133,14 @@ def build_sim_rig(config: SimRigConfig | None = None) -> SimRig:
     from gelloforce.sim.panda_scene import TABLE_TOP_Z
     from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower
     from gelloforce.sim.tasks import make_task
+    from gelloforce.sim.tasks.base import SimTask
     from gelloforce.sim.transports import InProcessPort
     from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
     config = config or SimRigConfig()
     task = make_task(config.task) if config.task else None
+    if task is not None and not isinstance(task, SimTask):
+        raise ValueError(f"task {config.task!r} is a real-robot task; it has no simulation")
     extras = tuple(config.scene_extras)
     if task is not None:
         extras += (lambda spec: task.build(spec, TABLE_TOP_Z),)
@@ -145,7 +155,7 @@ def build_sim_rig(config: SimRigConfig | None = None) -> SimRig:
             joint_signs=PLANTED_SIGNS,
             initial_q_rad=(*PANDA_HOME_RAD, 0.0),
             seed=config.seed,
-            hand=config.hand or DEFAULT_HAND(),
+            hand=config.hand or default_hand(),
         )
     )
     port = InProcessPort(gello)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from gelloforce.control.dynamics import DEFAULT_ARMATURE_KGM2, ModelError, PandaDynamics
@@ -40,7 +41,6 @@ from gelloforce.sim.panda_scene import (
     MAX_RENDER_SIZE,
     SceneExtra,
     build_panda_spec,
-    mujoco,
     set_home,
 )
 
@@ -162,6 +162,7 @@ class SimPandaFollower:
         self._qfrc_contact = np.zeros(m.nv)
         self.velocity_limit_hits = 0
         """Physics steps in which some joint exceeded its velocity limit (braked)."""
+        self._q_target: np.ndarray  # set by reset(), with the rest of the episode's state
         self.reset()
 
     # -- Follower protocol -----------------------------------------------------------

@@ -25,5 +25,9 @@ def checkpoint_wal(session: Session) -> None:
     bind = session.get_bind()
     if bind.dialect.name != "sqlite":
         return
-    with bind.connect() as conn:
-        conn.connection.dbapi_connection.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    # On the DB-API connection itself: through SQLAlchemy the PRAGMA would run inside a
+    # transaction it begins, where SQLite refuses to checkpoint ("table is locked").
+    with bind.engine.connect() as conn:
+        raw = conn.connection.dbapi_connection
+        if raw is not None:
+            raw.cursor().execute("PRAGMA wal_checkpoint(TRUNCATE)")

@@ -158,7 +158,10 @@ def collect_pairs(session: Session, study: Study) -> PairedAnswers:
                 store[k].append(float(getattr(r, k)))
             store[RAW_TLX].append(float(r.raw_score))
             if weighted_ok:
-                store[WEIGHTED_TLX].append(float(r.weighted_score()))
+                weighted = r.weighted_score()
+                if weighted is None:  # weighted_ok says every answer has its pairwise part
+                    raise ValueError(f"participant {p.code}: weighted TLX missing")
+                store[WEIGHTED_TLX].append(weighted)
     if not weighted_ok:
         del a[WEIGHTED_TLX], b[WEIGHTED_TLX]
     return PairedAnswers(codes, sequences, a, b, excluded)

@@ -83,10 +83,10 @@ def render_markdown(result: AnalysisResult) -> str:
         "| Subscale | Period 1 | Period 2 | W | p | r_rb |",
         "|---|---|---|---|---|---|",
     ]
-    for row in result.order_rows:
+    for order in result.order_rows:
         lines.append(
-            f"| {row.title} | {_num(row.mean_p1)} ± {_num(row.sd_p1)} | {_num(row.mean_p2)} ± {_num(row.sd_p2)} "
-            f"| {_num(row.test.statistic)} | {_p(row.test.p_value)} | {_num(row.test.effect_size, 2)} |"
+            f"| {order.title} | {_num(order.mean_p1)} ± {_num(order.sd_p1)} | {_num(order.mean_p2)} ± {_num(order.sd_p2)} "
+            f"| {_num(order.test.statistic)} | {_p(order.test.p_value)} | {_num(order.test.effect_size, 2)} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy.orm import Session
 
@@ -67,7 +68,7 @@ def next_step(participant: Participant, now: datetime | None = None) -> Step:
     return Step("done")
 
 
-def _step(kind: str, s: ConditionSession, **kwargs: object) -> Step:
+def _step(kind: str, s: ConditionSession, **kwargs: Any) -> Step:
     return Step(kind, s.period, s.condition.key, s.condition.blind_label, **kwargs)
 
 
@@ -137,8 +138,8 @@ def _end(
         )
     ended = _not_before(at or utcnow(), getattr(s, f"{kind}_started_at"), f"{kind} end")
     setattr(s, f"{kind}_ended_at", ended)
-    if kind == "trial":
-        s.task_time_s = (s.trial_ended_at - s.trial_started_at).total_seconds()
+    if kind == "trial" and s.trial_started_at is not None:
+        s.task_time_s = (ended - s.trial_started_at).total_seconds()
     commit(session, f"could not end {kind}")
     return s
 

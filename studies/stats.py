@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -90,7 +91,7 @@ def paired_wilcoxon(
     r_plus = float(ranks[nonzero > 0].sum())
     r_minus = float(ranks[nonzero < 0].sum())
     effect = (r_plus - r_minus) / (r_plus + r_minus) if nonzero.size else math.nan
-    common = dict(
+    common: dict[str, Any] = dict(
         zero_method=zero_method,
         zero_handling=_ZERO_HANDLING[zero_method],
         n_pairs=int(d.size),

@@ -74,12 +74,20 @@ def _lookup(session: Session, token: str, now: datetime | None) -> TLXToken:
     return row
 
 
+def _who(session: Session, row: TLXToken) -> tuple[Participant, Condition]:
+    """The participant and condition a looked-up token belongs to."""
+    participant = session.get(Participant, row.participant_id)
+    condition = session.get(Condition, row.condition_id)
+    if participant is None or condition is None:  # the foreign keys forbid it
+        raise TokenError("this link is no longer valid")
+    return participant, condition
+
+
 def resolve_tlx_token(
     session: Session, token: str, *, now: datetime | None = None
 ) -> tuple[Participant, Condition]:
     """Who and which condition a token opens, without consuming it (to render the form)."""
-    row = _lookup(session, token, now)
-    return session.get(Participant, row.participant_id), session.get(Condition, row.condition_id)
+    return _who(session, _lookup(session, token, now))
 
 
 def redeem_tlx_token(
@@ -87,9 +95,10 @@ def redeem_tlx_token(
 ) -> tuple[Participant, Condition]:
     """Consume a token and return (participant, condition); refuses unknown, used, expired ones."""
     row = _lookup(session, token, now)
+    who = _who(session, row)
     row.used_at = now or utcnow()
     commit(session, "could not redeem token")
-    return session.get(Participant, row.participant_id), session.get(Condition, row.condition_id)
+    return who
 
 
 def submit_tlx_with_token(
@@ -102,8 +111,7 @@ def submit_tlx_with_token(
 ) -> TLXResponse:
     """Store the answers of the form a token opened and consume the token, atomically."""
     row = _lookup(session, token, now)
-    participant = session.get(Participant, row.participant_id)
-    condition = session.get(Condition, row.condition_id)
+    participant, condition = _who(session, row)
     response = submit_tlx(session, participant, condition, ratings, pairwise, at=now, commit=False)
     row.used_at = now or utcnow()
     commit(session, "could not store answers")

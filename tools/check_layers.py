@@ -17,6 +17,7 @@ Exit code 0: contract kept; 1: broken or the tree is wrong.
 from __future__ import annotations
 
 import argparse
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -26,7 +27,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def install_tree(target: Path) -> None:
-    """``pip install --no-deps --target`` of this checkout: the wheel's own layout."""
+    """``pip install --no-deps --target`` of this checkout: the wheel's own layout.
+
+    setuptools builds in the checkout's ``build/`` and never removes what an earlier
+    build left there, so a deleted module would still be installed (and checked):
+    that folder goes first.
+    """
+    shutil.rmtree(ROOT / "build", ignore_errors=True)
     subprocess.run(
         [
             sys.executable,

@@ -68,10 +68,7 @@ def run(args: argparse.Namespace) -> int:
             rig = hardware_rig_from_args(args, cameras)
     except (DynamixelError, FollowerError, CameraError, FileNotFoundError, ValueError) as exc:
         raise CommandError(str(exc)) from None
-    from gelloforce.control.follower_faults import RobotControlProcess, follower_can_fault
-
-    kind = RobotControlProcess if follower_can_fault(rig.follower) else ControlProcess
-    process = kind(rig, config, task_name=args.task, sim=args.sim)
+    process = ControlProcess(rig, config, task_name=args.task, sim=args.sim)
     process.install_signal_handlers()
 
     def ready() -> None:

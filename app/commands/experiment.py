@@ -121,7 +121,12 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     def wait_for_start(i: int) -> None:
         input(f"Rollout {i + 1}/{args.rollouts}: reset the scene, then press Enter to start... ")
         print(f"running; press Enter to stop early (it stops by itself after {args.max_seconds} s)")
-        stopper[:] = [threading.Thread(target=lambda: (input(), stop.set()), daemon=True)]
+
+        def wait_for_enter() -> None:
+            input()
+            stop.set()
+
+        stopper[:] = [threading.Thread(target=wait_for_enter, daemon=True)]
         stopper[0].start()
 
     def judge(rollout) -> bool:

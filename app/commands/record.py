@@ -175,6 +175,7 @@ def replay(args: argparse.Namespace) -> int:
     print(
         f"replayed {len(actions)} steps of {args.episode} ({task}, recorded success={meta.get('success')})"
     )
+    success: bool | None
     try:
         if args.through_loop:
             success = _replay_through_loop(rig, episode, seed)

@@ -43,7 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run_serve)
 
 
-def settings_from_args(args: argparse.Namespace):  # noqa: ANN201 - Settings imported lazily
+def settings_from_args(args: argparse.Namespace):
     """Environment first (GELLOFORCE_*), then the flags given on the command line."""
     from pydantic import ValidationError
 

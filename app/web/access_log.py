@@ -51,7 +51,7 @@ class PollingRequestFilter(logging.Filter):
         _, method, full_path, _, status = args
         path = str(full_path).split("?", 1)[0]
         try:
-            ok = int(status) < 400
+            ok = int(str(status)) < 400
         except (TypeError, ValueError):
             return True
         return not (method == "GET" and path in POLLED_PATHS and ok)

@@ -34,7 +34,7 @@ def migrations_dir() -> Path:
     return Path(__file__).resolve().parent / "migrations"
 
 
-def alembic_config(engine: Engine):  # noqa: ANN201 - alembic imported lazily
+def alembic_config(engine: Engine):
     """An Alembic config built in code, bound to ``engine`` (no alembic.ini needed)."""
     from alembic.config import Config
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 from urllib.parse import quote
 
@@ -56,7 +56,7 @@ def _finite(value: Any) -> Any:
 
 
 def safe_json_response(
-    content: Any, status_code: int, headers: dict[str, str] | None = None
+    content: Any, status_code: int, headers: Mapping[str, str] | None = None
 ) -> Response:
     """A JSON response that cannot fail to render: an error handler must never raise."""
     try:
@@ -97,7 +97,7 @@ def _validation_error(request: Request, exc: Exception) -> Response:
         return _unexpected(request, exc)
     try:
         details = validation_details(exc)
-    except Exception:  # noqa: BLE001 - the handler itself must not fail
+    except Exception:  # the handler itself must not fail
         details = [{"type": "invalid", "loc": [], "msg": "invalid request"}]
     if wants_html(request):
         return _error_response(request, 422, "; ".join(d["msg"] for d in details))
@@ -129,7 +129,8 @@ def _unexpected(request: Request, exc: Exception) -> Response:
     )
 
 
-def _http_exception(request: Request, exc: StarletteHTTPException) -> Response:
+def _http_exception(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, StarletteHTTPException)  # registered for that class only
     if wants_html(request) and exc.status_code >= 400:
         return _error_response(request, exc.status_code, str(exc.detail))
     return safe_json_response({"detail": exc.detail}, exc.status_code, headers=exc.headers)

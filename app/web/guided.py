@@ -92,13 +92,13 @@ def confirm_controller(state: AppState, law: str, k_f: float, label: str) -> tup
         raise ControllerNotConfirmed(
             f"{label} could not be applied: {exc}; wait until the rig is running and try again"
         ) from None
-    except Exception as exc:  # noqa: BLE001 - ControlError/ControlTimeout: the step stops
+    except Exception as exc:  # ControlError/ControlTimeout: the step stops
         log.warning("rig refused %s (%s, k_f %s): %s", label, law, k_f, exc)
         raise ControllerNotConfirmed(
             f"the rig refused the settings of {label} ({type(exc).__name__}; details in the "
             "server log); check the study's conditions against the rig's limits"
         ) from None
-    running = (str(status.get("controller")), float(status.get("k_f", float("nan"))))
+    running = (status.controller, status.k_f)
     if running[0] != law or not abs(running[1] - float(k_f)) <= K_F_TOLERANCE:
         log.warning("rig runs %s, k_f %s instead of %s, k_f %s", *running, law, k_f)
         raise ControllerNotConfirmed(
@@ -258,7 +258,7 @@ def _start_practice(state: AppState, db: Session, p: Any, data: ActionInput) -> 
     recording = _start_recording(state, p, cond, step.period, phase="practice", required=False)
     try:
         start_practice(db, p, key, restart=restart)
-    except Exception:
+    except Exception:  # nothing was being recorded, or the rig is gone
         _discard_recording(state, p)
         raise
     return ActionResult(
@@ -321,7 +321,7 @@ def _stop_recording(state: AppState, db: Session, p: Any, key: str, kind: str) -
             saved = f"episode saved ({episode.get('steps', '?')} steps)"
         except RigOffline:
             saved = "rig offline, no episode"
-        except Exception as exc:  # noqa: BLE001 - e.g. the control process restarted mid-step
+        except Exception as exc:  # e.g. the control process restarted mid-step
             saved = f"no episode: {exc}"
     rig_note(state, p, "stop recording", saved)
     return saved
@@ -390,7 +390,7 @@ def _discard_recording(state: AppState, p: Any) -> None:
     try:
         state.rig.call("discard_episode")
         rig_note(state, p, "discard recording", "discarded")
-    except Exception:  # noqa: BLE001 - nothing was being recorded, or the rig is gone
+    except Exception:
         pass
 
 
@@ -425,7 +425,7 @@ def _start_recording(
     }
     try:
         state.rig.call("start_episode", str(out_dir), metadata)
-    except Exception as exc:  # noqa: BLE001 - RigOffline, ControlError: the trial stops here
+    except Exception as exc:  # RigOffline, ControlError: the trial stops here
         rig_note(state, p, "start recording", f"not started: {exc}")
         if not required:
             return "not started"

@@ -65,7 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     return app
 
 
-def build_state(settings: Settings):  # noqa: ANN201 - AppState imported lazily
+def build_state(settings: Settings):
     """Migrate the database and build every long-lived object (no threads started yet)."""
     from gelloforce.app.web.bootstrap import ensure_admin
     from gelloforce.app.web.db import upgrade_all
@@ -102,8 +102,8 @@ def build_state(settings: Settings):  # noqa: ANN201 - AppState imported lazily
     )
 
 
-def _control_client_factory(settings: Settings):  # noqa: ANN202
-    def make():  # noqa: ANN202
+def _control_client_factory(settings: Settings):
+    def make():
         from gelloforce.control.ipc import ControlClient, ControlEndpoints
         from gelloforce.control.ipc_auth import KEYS_DIRNAME
 
@@ -118,8 +118,8 @@ def _control_client_factory(settings: Settings):  # noqa: ANN202
     return make
 
 
-def _subscriber_factory(settings: Settings):  # noqa: ANN202
-    def make():  # noqa: ANN202
+def _subscriber_factory(settings: Settings):
+    def make():
         from gelloforce.control.ipc import TelemetrySubscriber
 
         return TelemetrySubscriber(settings.control_telemetry)
@@ -127,7 +127,7 @@ def _subscriber_factory(settings: Settings):  # noqa: ANN202
     return make
 
 
-async def _tick_jobs(state) -> None:  # noqa: ANN001
+async def _tick_jobs(state) -> None:
     while True:
         try:
             await asyncio.to_thread(state.jobs.tick)

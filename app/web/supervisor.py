@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gelloforce.control.messages import ControlStatus
+
 log = logging.getLogger(__name__)
 
 READY_LINE = "control ready"
@@ -88,7 +90,7 @@ class ControlSupervisor:
         self.restarts = 0
         self.last_exit_code: int | None = None
         self.last_error: str | None = None
-        self.last_status: dict[str, Any] | None = None
+        self.last_status: ControlStatus | None = None
         self.last_status_at: float | None = None
         self.ready_at: float | None = None
         self.events: list[tuple[float, str]] = []
@@ -194,7 +196,7 @@ class ControlSupervisor:
                 stderr=subprocess.STDOUT,
                 text=True,
                 env=env,
-                preexec_fn=_die_with_parent,  # noqa: PLW1509 - only prctl, async-signal-safe enough
+                preexec_fn=_die_with_parent,
             )
         except OSError as exc:
             self.last_error = f"could not start control process: {exc}"
@@ -283,13 +285,14 @@ class ControlSupervisor:
             try:
                 self.last_status = self.call("status")
                 self.last_status_at = time.time()
-            except Exception as exc:  # noqa: BLE001 - recorded, shown as health
+            except Exception as exc:  # recorded, shown as health
                 self.last_error = f"status: {exc}"
 
     def health(self) -> dict[str, Any]:
         """What the console shows: process state, restarts and the loop's own numbers."""
         age = None if self.last_status_at is None else time.time() - self.last_status_at
         status = self.last_status if self._state == "ready" else None
+        # As plain values: health is served as JSON (rig_limits.py reads it back).
         return {
             "state": self._state if self._client_factory is not None else "offline",
             "description": self.describe_state(),
@@ -298,6 +301,6 @@ class ControlSupervisor:
             "last_exit_code": self.last_exit_code,
             "last_error": self.last_error,
             "status_age_s": age,
-            "status": status,
+            "status": None if status is None else status.to_wire(),
             "events": [{"t": t, "text": text} for t, text in self.events[-10:]],
         }

@@ -17,6 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from gelloforce.control.messages import MessageError, Telemetry
+
 log = logging.getLogger(__name__)
 
 
@@ -24,12 +26,12 @@ log = logging.getLogger(__name__)
 class ClientQueue:
     """One subscriber (a websocket, the 3D viewer, a benchmark client)."""
 
-    queue: asyncio.Queue[dict[str, Any]]
+    queue: asyncio.Queue[Telemetry]
     dropped: int = 0
     """Samples discarded because this client fell behind."""
     delivered: int = 0
 
-    def offer(self, sample: dict[str, Any]) -> None:
+    def offer(self, sample: Telemetry) -> None:
         """Enqueue without ever waiting; drop the oldest sample when full."""
         if self.queue.full():
             with contextlib.suppress(asyncio.QueueEmpty):
@@ -45,10 +47,10 @@ class TelemetryHub:
 
     queue_size: int = 64
     clients: set[int] = field(default_factory=set)
-    latest: dict[str, Any] | None = None
+    latest: Telemetry | None = None
     received: int = 0
     _queues: dict[int, ClientQueue] = field(default_factory=dict)
-    _listeners: list[Callable[[dict[str, Any]], None]] = field(default_factory=list)
+    _listeners: list[Callable[[Telemetry], None]] = field(default_factory=list)
 
     def subscribe(self) -> ClientQueue:
         client = ClientQueue(asyncio.Queue(maxsize=self.queue_size))
@@ -58,7 +60,7 @@ class TelemetryHub:
     def unsubscribe(self, client: ClientQueue) -> None:
         self._queues.pop(id(client), None)
 
-    def add_listener(self, callback: Callable[[dict[str, Any]], None]) -> None:
+    def add_listener(self, callback: Callable[[Telemetry], None]) -> None:
         """A synchronous consumer of the latest sample (the 3D viewer keeps only the newest)."""
         self._listeners.append(callback)
 
@@ -66,7 +68,7 @@ class TelemetryHub:
     def client_count(self) -> int:
         return len(self._queues)
 
-    def publish(self, sample: dict[str, Any]) -> None:
+    def publish(self, sample: Telemetry) -> None:
         self.latest = sample
         self.received += 1
         for client in list(self._queues.values()):
@@ -81,7 +83,7 @@ class TelemetryHub:
 class TelemetryReader:
     """Receive samples from the control process in a thread and publish them on the loop.
 
-    ``make_subscriber()`` returns an object with ``recv(timeout_s) -> dict | None`` and
+    ``make_subscriber()`` returns an object with ``recv(timeout_s) -> Telemetry | None`` and
     ``close()`` (``control.ipc.TelemetrySubscriber``). The ZeroMQ socket lives and dies in
     this one thread (ZeroMQ sockets are not thread-safe); samples cross to the event loop
     with ``call_soon_threadsafe``, which never blocks the reader. The subscriber is rebuilt
@@ -101,6 +103,15 @@ class TelemetryReader:
         self._poll_timeout_s = poll_timeout_s
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="telemetry-reader", daemon=True)
+        self._mismatches: set[str] = set()
+        self.rejected = 0
+        """Samples that did not match :class:`~control.messages.Telemetry`."""
+
+    def _report_mismatch(self, reason: str) -> None:
+        self.rejected += 1
+        if reason not in self._mismatches and len(self._mismatches) < 20:
+            self._mismatches.add(reason)
+            log.error("telemetry sample rejected: %s", reason)
 
     def start(self) -> None:
         self._thread.start()
@@ -113,13 +124,19 @@ class TelemetryReader:
         while not self._stop.is_set():
             try:
                 sub = self._make_subscriber()
-            except Exception as exc:  # noqa: BLE001 - retried; the endpoint may not exist yet
+            except Exception as exc:  # retried; the endpoint may not exist yet
                 log.debug("telemetry subscriber not ready: %s", exc)
                 self._stop.wait(1.0)
                 continue
             try:
                 while not self._stop.is_set():
-                    sample = sub.recv(timeout_s=self._poll_timeout_s)
+                    try:
+                        sample = sub.recv(timeout_s=self._poll_timeout_s)
+                    except MessageError as exc:
+                        # Another version of the control process: say what differs, once
+                        # per kind of difference, and keep reading the rest.
+                        self._report_mismatch(str(exc))
+                        continue
                     if sample is not None:
                         self._loop.call_soon_threadsafe(self._hub.publish, sample)
             except RuntimeError:

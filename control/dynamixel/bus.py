@@ -366,6 +366,8 @@ class DynamixelBus:
                     return out
                 if not isinstance(last_error, CommunicationError):
                     break
+        if last_error is None:  # retries < 0 would skip every attempt
+            raise RuntimeError(f"{operation}: no attempt was made")
         self.stats.failures[type(last_error).__name__] += 1
         if last_error.servo_id is not None:
             self.stats.failures_by_id[last_error.servo_id] += 1

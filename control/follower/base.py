@@ -59,3 +59,22 @@ class SimulatedFollower(Follower, Protocol):
     def advance(self, dt_s: float) -> None: ...
     def render(self, camera: str, width: int, height: int) -> np.ndarray: ...
     def reset(self, q_rad: np.ndarray | None = None) -> None: ...
+
+
+@runtime_checkable
+class FaultReporting(Protocol):
+    """A follower that can fault (a robot's reflex, a lost connection) and recover.
+
+    While faulted it keeps answering ``state`` with its last reading and ignores
+    ``command``, so the loop never raises; the loop reads ``fault`` at the start of every
+    tick and turns it into its own fault state (``control/loop.py``).
+    """
+
+    @property
+    def fault(self) -> str | None:
+        """A sentence naming the robot's address and the reason, or None."""
+        ...
+
+    def recover(self) -> None:
+        """The robot's own error recovery (libfranka's ``automaticErrorRecovery``)."""
+        ...

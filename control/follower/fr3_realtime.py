@@ -24,6 +24,7 @@ import json
 import sys
 import time
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -90,7 +91,7 @@ def run(settings: RealtimeSettings) -> None:
     reason = None
     try:
         reason = _connect_and_run(settings, block)
-    except BaseException as exc:  # noqa: BLE001 - everything becomes the fault's text
+    except BaseException as exc:  # everything becomes the fault's text
         reason = _describe(exc)
         del exc  # the traceback holds libfranka's objects, and with them the connection
     finally:
@@ -190,7 +191,9 @@ def _connect_and_run(settings: RealtimeSettings, block: SharedBlock) -> str | No
         del robot
 
 
-def _publish(block: SharedBlock, out: np.ndarray, state, ticks: int, q_d, tau) -> None:
+def _publish(
+    block: SharedBlock, out: np.ndarray, state: Any, ticks: int, q_d: np.ndarray, tau: np.ndarray
+) -> None:
     out[T_MONO] = time.monotonic()
     out[T_ROBOT] = state.time.to_sec()
     out[TICKS] = ticks

@@ -8,6 +8,8 @@ the real FR3 enforces its own limits, so these are used for clipping targets onl
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 DOF = 7
@@ -49,7 +51,9 @@ def clip_to_joint_limits(q_rad: np.ndarray, margin_rad: float = 0.0) -> np.ndarr
     return np.clip(q_rad, Q_MIN_RAD + margin_rad, Q_MAX_RAD - margin_rad)
 
 
-def validate_joint_vector(name: str, value: np.ndarray | list[float], dof: int = DOF) -> np.ndarray:
+def validate_joint_vector(
+    name: str, value: np.ndarray | Sequence[float], dof: int = DOF
+) -> np.ndarray:
     """Return ``value`` as a float (dof,) array or raise ValueError naming ``name``.
 
     Bad commands must fail loudly before they reach a motor: NaN, wrong length.

@@ -41,6 +41,10 @@ from gelloforce.control.follower.tcp_watch import ConnectionWatch
 STALE_AFTER_S = float(os.environ.get("GELLOFORCE_FR3_STALE_AFTER_S", "0.05"))
 #: libfranka's command connection (TCP): watched for the robot closing it.
 FCI_COMMAND_PORT = 1337
+#: After a reflex the robot closes the connection as libfranka raises; the robot process
+#: needs a moment to publish libfranka's reason. A closed connection waits this long for
+#: it before it is reported as the fault (a killed server then reads as "closed").
+REASON_GRACE_S = 0.03
 CONNECT_TIMEOUT_S = 20.0
 
 
@@ -70,6 +74,7 @@ class PylibfrankaFollower:
         self._q_target = np.zeros(DOF)
         self._last = np.zeros(rt.STATE_SIZE)
         self._fault: str | None = None
+        self._closed_since: float | None = None
         self._lock = threading.Lock()
         self._t0 = 0.0
         self._connection: ConnectionWatch | None = None
@@ -124,6 +129,7 @@ class PylibfrankaFollower:
             block.target.write(self._q_target)  # a fresh target: the process may follow it
             self._connection = ConnectionWatch(process.pid, FCI_COMMAND_PORT)
             self._fault = None
+            self._closed_since = None
             return
         reason = block.read_text() or (
             "no answer" if process.poll() is None else f"exit code {process.returncode}"
@@ -200,6 +206,11 @@ class PylibfrankaFollower:
             code = None if process is None else process.returncode
             return f"the FR3 control process for {host} ended (exit code {code})"
         if self._connection is not None and self._connection.closed():
+            now = time.monotonic()
+            if self._closed_since is None:
+                self._closed_since = now
+            if now - self._closed_since < REASON_GRACE_S:
+                return None  # the robot process may still say why (a reflex)
             return f"the FR3 at {host} closed the connection (robot or FCI server gone)"
         self._refresh()
         age_s = time.monotonic() - self._last[rt.T_MONO]

@@ -18,7 +18,7 @@ ESTABLISHED = "01"
 
 def socket_inodes(pid: int) -> set[int]:
     """Inodes of the sockets process ``pid`` holds open (empty where /proc is not)."""
-    inodes = set()
+    inodes: set[int] = set()
     fd_dir = Path(f"/proc/{pid}/fd")
     try:
         names = os.listdir(fd_dir)

@@ -36,6 +36,9 @@
       const s = h.status;
       const fault = document.getElementById("rig-fault");
       fault.hidden = !(s && s.fault); fault.textContent = s && s.fault ? s.fault : "";
+      // Recover exists only for a follower that reports faults (a real FR3), and only
+      // means something while it is faulted.
+      document.getElementById("recover-row").hidden = !(s && s.can_recover && s.fault);
       document.getElementById("rate").textContent = s ? fmt(s.measured_rate_hz, 1) + " Hz" : "—";
       document.getElementById("overruns").textContent = s ? s.overruns : "—";
       document.getElementById("bus-errors").textContent = s ? s.bus_errors : "—";
@@ -64,6 +67,10 @@
   }
   document.querySelectorAll("[data-cmd]").forEach((b) => b.addEventListener("click", () =>
     run(b.dataset.cmd, b.dataset.body ? JSON.parse(b.dataset.body) : (b.dataset.cmd.startsWith("episode/") ? {} : undefined))));
+  const recoverButton = document.getElementById("recover");
+  recoverButton.addEventListener("click", () => {
+    if (window.confirm(recoverButton.dataset.confirm)) run("recover");
+  });
   controller.addEventListener("change", () => run("controller", { controller: controller.value }));
   kf.addEventListener("input", () => { kfValue.textContent = fmt(parseFloat(kf.value), 3); });
   // Never clamp silently: a value outside the rig's range is refused here with the range,

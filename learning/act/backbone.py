@@ -94,6 +94,9 @@ class ResNet18Backbone(nn.Module):
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
 
+    mean: torch.Tensor  # ImageNet normalisation, registered as buffers in __init__
+    std: torch.Tensor
+
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """images: (B, 3, H, W) float in [0, 1] -> (B, C, h, w)."""
         return self.body((images - self.mean) / self.std)

@@ -29,6 +29,8 @@ class ACTOutput:
 
 
 class ACTModel(nn.Module):
+    vae_pos: torch.Tensor  # fixed sine positions of the CVAE encoder (a buffer)
+
     def __init__(self, config: ACTConfig) -> None:
         super().__init__()
         self.config = config
@@ -158,6 +160,8 @@ class ACTModel(nn.Module):
 
         state_in = qpos
         if cfg.uses_force and cfg.force_mode == "concat":
+            if effort is None:
+                raise ValueError("this policy reads force: give effort")
             state_in = torch.cat([qpos, effort], dim=-1)
         extra = [self.latent_proj(z), self.state_proj(state_in)]
         if self.force_proj is not None:

@@ -187,7 +187,7 @@ class _Dataset:
             for i, image in read_frames(path, from_s, from_s + length / self.fps, self.fps):
                 if 0 <= i < length:
                     images[i] = image
-        except Exception as exc:  # noqa: BLE001 - PyAV raises many error types
+        except Exception as exc:  # PyAV raises many error types
             raise LeRobotFormatError(
                 f"{path}: cannot decode ({type(exc).__name__}: {exc})"
             ) from None
@@ -316,7 +316,7 @@ def _import_episode(dataset: _Dataset, row: dict[str, Any], root: Path) -> int:
             for t in range(n):
                 writer.append(
                     EpisodeStep(
-                        **{k: None if v is None else v[t] for k, v in arrays.items()},
+                        **{k: None if v is None else v[t] for k, v in arrays.items()},  # type: ignore[arg-type]  # the optional ones are None
                         timestamp_s=float(timestamps[t]),
                         images={camera: frames[t] for camera, frames in images.items()},
                     )
@@ -335,6 +335,7 @@ def _metadata(
     """(metadata, success, episode file stem) of one imported episode."""
     source = {"format": f"lerobot {schema.CODEBASE_VERSION}", "episode_index": row["episode_index"]}
     stored = row.get(schema.EP_METADATA_JSON)
+    metadata: dict[str, Any]
     if stored:
         try:
             metadata = json.loads(stored)
@@ -348,7 +349,7 @@ def _metadata(
     else:
         tasks = row.get("tasks") or []
         instruction = str(tasks[0]) if tasks else "unknown task"
-        metadata: dict[str, Any] = {
+        metadata = {
             "task": schema.task_for(instruction),
             "task_instruction": instruction,
             "rate_hz": float(dataset.fps),

@@ -71,7 +71,7 @@ class ImageHistogram:
             "count": np.array([self.frames]),
         }
         for key, q in zip(QUANTILE_KEYS, QUANTILES, strict=True):
-            stats[key] = channel([levels[np.searchsorted(cdf[c], q)] for c in range(3)])
+            stats[key] = channel(np.array([levels[np.searchsorted(cdf[c], q)] for c in range(3)]))
         return stats
 
 

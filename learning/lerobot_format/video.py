@@ -49,8 +49,13 @@ class VideoWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.height, self.width = height, width
-        self._container = av.open(str(self.path), "w")
-        self._stream = self._container.add_stream(codec, rate=fps)
+        container = av.open(str(self.path), "w")
+        stream = container.add_stream(codec, rate=fps)
+        if not isinstance(stream, av.VideoStream):
+            container.close()
+            raise ValueError(f"{codec!r} is not a video codec")
+        self._container: av.container.OutputContainer | None = container
+        self._stream = stream
         self._stream.width = width
         self._stream.height = height
         self._stream.pix_fmt = pix_fmt
@@ -66,6 +71,8 @@ class VideoWriter:
             )
         frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
         frame.pts = self.frames
+        if self._container is None:
+            raise ValueError(f"{self.path.name}: the video is closed")
         for packet in self._stream.encode(frame):
             self._container.mux(packet)
         self.frames += 1
@@ -88,7 +95,7 @@ class VideoWriter:
                 "video.codec": stream.codec_context.codec.canonical_name,
                 "video.pix_fmt": stream.pix_fmt,
                 "video.is_depth_map": False,
-                "video.fps": int(stream.base_rate or stream.average_rate),
+                "video.fps": int(stream.base_rate or stream.average_rate or 0),
                 "video.channels": 3,
                 "has_audio": False,
             }
@@ -101,13 +108,16 @@ def read_frames(
     half = 0.5 / fps
     with av.open(str(path)) as container:
         stream = container.streams.video[0]
+        time_base = stream.time_base
+        if time_base is None:
+            raise ValueError(f"{path}: the video stream has no time base")
         if from_s > 0:
             # Seek to the keyframe at or before the start, then decode forward.
-            container.seek(int(from_s / stream.time_base), stream=stream, backward=True)
+            container.seek(int(from_s / time_base), stream=stream, backward=True)
         for frame in container.decode(stream):
             if frame.pts is None:
                 continue
-            t_s = float(frame.pts * stream.time_base)
+            t_s = float(frame.pts * time_base)
             if t_s < from_s - half:
                 continue
             if t_s >= to_s - half:

@@ -14,7 +14,7 @@ from gelloforce.sim.experts.base import (
 from gelloforce.sim.experts.door_opening import DoorOpeningExpert
 from gelloforce.sim.experts.nut_assembly import NutAssemblyExpert
 
-EXPERTS: dict[str, Callable[[], ScriptedExpert]] = {
+EXPERTS: dict[str, Callable[..., ScriptedExpert]] = {
     NutAssemblyExpert.task_name: NutAssemblyExpert,
     DoorOpeningExpert.task_name: DoorOpeningExpert,
 }

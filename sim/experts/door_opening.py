@@ -134,8 +134,8 @@ class DoorOpeningExpert(ScriptedExpert):
                 flipped[4], flipped[5] = q5, 2.4
                 seeds.append(flipped)
             jitter = float(self.draw(-0.05, 0.05))
-            tilts = (0.35 + jitter, 0.5 + jitter, 0.65 + jitter)
-            signs = (1.0, -1.0)
+            tilts: tuple[float, ...] = (0.35 + jitter, 0.5 + jitter, 0.65 + jitter)
+            signs: tuple[float, ...] = (1.0, -1.0)
         else:
             seeds = [np.asarray(REFERENCE_PREGRASP_Q_RAD, dtype=float)]
             self.set_rest_posture(seeds[0])
@@ -265,7 +265,11 @@ class DoorOpeningExpert(ScriptedExpert):
         if (
             opened
             or (slipped and past_success)
-            or (self.motion_finished() and self.phase_time_s > self._motion.duration_s + 1.0)
+            or (
+                self._motion is not None
+                and self.motion_finished()
+                and self.phase_time_s > self._motion.duration_s + 1.0
+            )
         ):
             self.pause()
             self.gripper = 0.0

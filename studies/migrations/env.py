@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import MutableMapping
+from typing import Any
+
 from alembic import context
 
 import gelloforce.studies.models  # noqa: F401 - registers the tables on Base.metadata
@@ -10,14 +13,14 @@ from gelloforce.studies.db import VERSION_TABLE, Base, make_engine
 target_metadata = Base.metadata
 
 
-def include_name(name: str | None, type_: str, parent_names: dict[str, str | None]) -> bool:
+def include_name(name: str | None, type_: str, parent_names: MutableMapping[Any, Any]) -> bool:
     """Only look at our own tables, so autogenerate never proposes dropping the web app's."""
     if type_ == "table":
         return name in target_metadata.tables
     return True
 
 
-def _configure(**kwargs: object) -> None:
+def _configure(**kwargs: Any) -> None:
     context.configure(
         target_metadata=target_metadata,
         version_table=VERSION_TABLE,
@@ -39,10 +42,9 @@ def run_offline() -> None:
 def run_online() -> None:
     # studies.db.upgrade_database passes its engine in; the alembic CLI (studies/alembic.ini)
     # falls back to the URL from the config or the default database URL.
-    engine = context.config.attributes.get("engine")
-    owned = engine is None
-    if owned:
-        engine = make_engine(context.config.get_main_option("sqlalchemy.url") or None)
+    given = context.config.attributes.get("engine")
+    owned = given is None
+    engine = given or make_engine(context.config.get_main_option("sqlalchemy.url") or None)
     try:
         with engine.connect() as connection:
             _configure(connection=connection)

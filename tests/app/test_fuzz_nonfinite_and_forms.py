@@ -89,7 +89,7 @@ def test_schemathesis_bodies_with_non_finite_numbers_get_422(tmp_path: Path) -> 
                 suppress_health_check=list(HealthCheck),
                 database=None,
             )
-            def check(case, choice: int) -> None:  # noqa: ANN001 - schemathesis Case
+            def check(case, choice: int) -> None:
                 nonlocal sent
                 marked, hit = _mark_numbers(case.body, choice)
                 if not hit:

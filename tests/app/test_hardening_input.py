@@ -142,7 +142,7 @@ def test_f6_replaying_a_damaged_episode_is_422_naming_the_dataset(
     from gelloforce.episode.synthetic import write_synthetic_episode
 
     class LoadingViewer:  # what the real viewer does first: load the episode
-        def replay(self, path):  # noqa: ANN001, ANN202
+        def replay(self, path):
             return load_episode(path, load_images=False).num_steps
 
         def stop(self) -> None:

@@ -75,7 +75,7 @@ def test_f11_f10_jobs_get_a_minimal_environment_without_secrets(
     seen: list[dict[str, str]] = []
     real = subprocess.Popen
 
-    def recording(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+    def recording(*args, **kwargs):
         seen.append(kwargs["env"])
         return real(*args, **kwargs)
 
@@ -100,7 +100,7 @@ def test_f10_control_child_gets_no_secrets(tmp_path: Path, monkeypatch: pytest.M
     monkeypatch.setenv("GELLOFORCE_ADMIN_PASSWORD", "s3cret-admin")
     seen: list[dict[str, str]] = []
 
-    def refuse(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+    def refuse(*args, **kwargs):
         seen.append(kwargs["env"])
         raise OSError("not started in this test")
 

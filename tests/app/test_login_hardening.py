@@ -13,7 +13,7 @@ from tests.app.conftest import ADMIN_PASSWORD, login, page_csrf
 SESSION_COOKIE = "gelloforce_session"
 
 
-def _try(client: TestClient, username: str, password: str):  # noqa: ANN202
+def _try(client: TestClient, username: str, password: str):
     token = page_csrf(client)
     return client.post(
         "/login",
@@ -54,7 +54,7 @@ def test_f8_unknown_user_costs_one_scrypt_like_a_known_one(
     calls: list[int] = []
     real = hashlib.scrypt
 
-    def counting(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+    def counting(*args, **kwargs):
         calls.append(kwargs.get("n", 0))
         return real(*args, **kwargs)
 

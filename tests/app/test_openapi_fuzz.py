@@ -50,7 +50,7 @@ def test_no_operation_answers_5xx(tmp_path: Path) -> None:
                 suppress_health_check=list(HealthCheck),
                 database=None,
             )
-            def check(case) -> None:  # noqa: ANN001 - schemathesis Case
+            def check(case) -> None:
                 try:
                     response = case.call(headers={"Authorization": f"Bearer {TOKEN}"})
                 except (

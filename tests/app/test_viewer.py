@@ -57,7 +57,7 @@ def test_sample_moves_follower_frames_and_ghost_follows_the_leader(viewer: Viewe
     mujoco.mj_kinematics(model, data)
     leader = list(HOME)
     leader[0] = 0.5
-    viewer.draw({"object_qpos": data.qpos.tolist(), "q_leader": leader, "q_follower": HOME})
+    viewer.draw(list(HOME), q_leader=list(leader), object_qpos=data.qpos.tolist())
     hand = model.body("panda_hand").id
     assert np.allclose(viewer._follower_frames[hand].position, data.xpos[hand], atol=1e-6)
     ghost = np.asarray(viewer._ghost_frames[hand].position)

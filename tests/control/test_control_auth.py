@@ -18,6 +18,7 @@ from gelloforce.control.ipc import (
     ControlTimeout,
 )
 from gelloforce.control.ipc_auth import ControlKeyError, ensure_keys, load_keys
+from gelloforce.control.messages import Shutdown, Status
 
 from .conftest import free_port, spawn_control
 
@@ -25,7 +26,7 @@ from .conftest import free_port, spawn_control
 def _server(tmp_path, **kwargs):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     keys_dir = str(tmp_path / "keys")
-    server = CommandServer(endpoint, lambda c, a: {"echo": c}, keys_dir=keys_dir, **kwargs)
+    server = CommandServer(endpoint, lambda c: {"echo": c.command}, keys_dir=keys_dir, **kwargs)
     server.start()
     return server, ControlEndpoints(command=endpoint, keys_dir=keys_dir)
 
@@ -33,10 +34,10 @@ def _server(tmp_path, **kwargs):
 def test_f9_command_socket_refuses_clients_without_the_key(tmp_path):
     server, ep = _server(tmp_path)
     try:
-        assert ControlClient(ep, timeout_s=2).status() == {"echo": "status"}
+        assert ControlClient(ep, timeout_s=2).request(Status()) == {"echo": "status"}
         # Anyone else on the machine: no keys at all (the old, open socket) ...
         with pytest.raises(ControlTimeout):
-            ControlClient(ControlEndpoints(command=ep.command), timeout_s=0.5).request("shutdown")
+            ControlClient(ControlEndpoints(command=ep.command), timeout_s=0.5).request(Shutdown())
         # ... or a well-formed CURVE client with its own key pair and the public server key.
         keys = load_keys(ep.keys_dir)
         public, secret = zmq.curve_keypair()
@@ -76,13 +77,13 @@ def test_f9_command_rate_is_limited_in_the_server(tmp_path):
         refused = 0
         for _ in range(30):
             try:
-                client.status()
+                client.request(Status())
             except ControlError as exc:
                 assert "too many commands" in str(exc)
                 refused += 1
         assert refused >= 15
         time.sleep(0.3)
-        assert client.status() == {"echo": "status"}
+        assert client.request(Status()) == {"echo": "status"}
     finally:
         server.stop()
 
@@ -113,7 +114,7 @@ def test_f9_control_process_confines_episodes_and_enforces_k_f(tmp_path):
         for k_f in (0.5, math.nan, math.inf, -0.01):
             with pytest.raises(ControlError, match="k_f"):
                 client.set_kf(k_f)
-        assert client.status()["k_f"] <= client.status()["k_f_max"]
+        assert client.status().k_f <= client.status().k_f_max
         with pytest.raises(ControlError, match="gripper must be a finite"):
             client.set_hand_target([0.0] * 7, math.nan)
         with pytest.raises(ControlError, match="7 finite"):

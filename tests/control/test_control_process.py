@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import signal
 import time
+from dataclasses import dataclass
+from typing import ClassVar
 
 import pytest
 
@@ -13,8 +15,16 @@ from gelloforce.control.ipc import (
     ControlError,
     TelemetrySubscriber,
 )
+from gelloforce.control.messages import Command
 
 from .conftest import free_port, spawn_control
+
+
+@dataclass(frozen=True)
+class _SelfDestruct(Command):
+    """A command this version of the control process has never heard of."""
+
+    command: ClassVar[str] = "self_destruct"
 
 
 @pytest.fixture
@@ -30,7 +40,8 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     proc, ep = control_process
     client = ControlClient(ep, timeout_s=3.0)
     status = client.status()
-    assert status["sim"] and status["controller"] == "fp" and not status["engaged"]
+    assert status.sim and status.controller == "fp" and not status.engaged
+    assert not status.can_recover  # the simulated Panda never faults
 
     with TelemetrySubscriber(ep.telemetry) as sub:
         samples = []
@@ -40,12 +51,12 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
             if sample is not None:
                 samples.append(sample)
     assert len(samples) >= 40
-    ticks = [s["tick"] for s in samples]
-    span_s = samples[-1]["t_s"] - samples[0]["t_s"]
+    ticks = [s.tick for s in samples]
+    span_s = samples[-1].t_s - samples[0].t_s
     # One sample per tick at the control rate (50 Hz): consecutive ticks, 20 ms apart.
     assert ticks == list(range(ticks[0], ticks[0] + len(ticks)))
     assert (ticks[-1] - ticks[0]) / span_s == pytest.approx(50.0, rel=0.05)
-    assert len(samples[-1]["q_follower"]) == 7 and len(samples[-1]["leader_goal_current_ma"]) == 8
+    assert len(samples[-1].q_follower) == 7 and len(samples[-1].leader_goal_current_ma) == 8
 
     time.sleep(0.6)  # let start-up bias calibration finish
     assert client.engage()["engaged"] is True
@@ -56,13 +67,15 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
         client.set_controller("magic")
     assert client.set_controller("fp_jacobian")["controller"] == "fp_jacobian"
     with pytest.raises(ControlError, match="unknown command"):
-        client.request("self_destruct")
+        client.request(_SelfDestruct())
     path = client.start_episode(str(tmp_path / "eps"), {"operator": "test"})["path"]
     time.sleep(0.5)
     stopped = client.stop_episode(False)
     assert stopped["path"] == path and stopped["steps"] >= 15
     assert client.estop()["estop"] is True
-    assert client.status()["estop"] is True
+    assert client.status().estop is True
+    with pytest.raises(ControlError, match="has no faults to recover from"):
+        client.recover()
 
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=10) == 0

@@ -19,9 +19,9 @@ import pytest
 
 pytest.importorskip("pylibfranka")
 
-from .conftest import free_port  # noqa: E402
-from .franka_sim_server import HOST, running_franka_sim  # noqa: E402
-from .test_fr3_franka_sim import OFFSET, SIM_Q0, STALE_AFTER_S, _violations  # noqa: E402
+from .conftest import free_port
+from .franka_sim_server import HOST, running_franka_sim
+from .test_fr3_franka_sim import OFFSET, SIM_Q0, STALE_AFTER_S, _violations
 
 pytestmark = pytest.mark.slow
 
@@ -101,10 +101,10 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
             assert client.engage()["engaged"] is True
             time.sleep(2.5)
             status = client.status()
-            assert status["engaged"] and status["fault"] is None, status
+            assert status.engaged and status.fault is None, status
             with TelemetrySubscriber(ep.telemetry) as sub:
                 sample = _wait_for(lambda: sub.recv(0.5), 2.0)
-            err = np.abs(np.asarray(sample["q_follower"]) - np.asarray(sample["q_leader"])).max()
+            err = np.abs(np.asarray(sample.q_follower) - np.asarray(sample.q_leader)).max()
             assert err < 0.01, err
             assert not _violations(server)
 
@@ -114,38 +114,38 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
             os.kill(robot_pid, signal.SIGSTOP)
             time.sleep(0.8)
             os.kill(robot_pid, signal.SIGCONT)
-            status = _wait_for(lambda: (s := client.status())["fault"] and s, 2.0)
-            assert status and not status["engaged"], status
-            assert "127.0.0.1" in status["fault"] and "stopped answering" in status["fault"]
+            status = _wait_for(lambda: (s := client.status()).fault and s, 2.0)
+            assert status and not status.engaged, status
+            assert "127.0.0.1" in status.fault and "stopped answering" in status.fault
             with pytest.raises(Exception, match="faulted"):
                 client.engage()
             assert client.recover()["fault"] is None
             assert client.engage()["engaged"] is True
             time.sleep(1.5)
             status = client.status()
-            assert status["engaged"] and status["fault"] is None, status
+            assert status.engaged and status.fault is None, status
 
             # 3. the robot vanishes while engaged: fault naming it within 100 ms, leader
             #    goal currents zero, the control process still answering
             with TelemetrySubscriber(ep.telemetry) as sub:
-                assert _wait_for(lambda: sub.recv(0.5), 2.0)["engaged"]
+                assert _wait_for(lambda: sub.recv(0.5), 2.0).engaged
                 server.kill()
                 t_kill = time.monotonic()
                 faulted = None
                 while faulted is None and time.monotonic() - t_kill < 2.0:
                     msg = sub.recv(0.1)
-                    if msg is not None and msg["fault"]:
+                    if msg is not None and msg.fault:
                         faulted, t_seen = msg, time.monotonic()
             assert faulted is not None, "no fault within 2 s of the server's death"
-            assert "127.0.0.1" in faulted["fault"]
+            assert "127.0.0.1" in faulted.fault
             assert t_seen - t_kill < 0.1, f"fault seen {1e3 * (t_seen - t_kill):.0f} ms after"
-            assert not faulted["engaged"] and not np.any(faulted["tau_leader"])
+            assert not faulted.engaged and not np.any(faulted.tau_leader)
             status = client.status()
-            assert status["fault"] and not status["engaged"]
+            assert status.fault and not status.engaged
             assert control.poll() is None
             with pytest.raises(Exception, match="127.0.0.1"):
                 client.recover()  # nothing listens any more: a clear refusal, still up
-            assert client.status()["fault"]
+            assert client.status().fault
             client.shutdown()
             assert control.wait(timeout=15) == 0
     finally:

@@ -16,10 +16,10 @@ import pytest
 
 pytest.importorskip("pylibfranka")
 
-from gelloforce.control.follower.franka_common import FrankaConfig  # noqa: E402
-from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower  # noqa: E402
+from gelloforce.control.follower.franka_common import FrankaConfig
+from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower
 
-from .franka_sim_server import HOST, running_franka_sim  # noqa: E402
+from .franka_sim_server import HOST, running_franka_sim
 
 pytestmark = pytest.mark.slow
 

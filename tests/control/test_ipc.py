@@ -4,15 +4,14 @@ import numpy as np
 import pytest
 
 from gelloforce.control.ipc import (
-    COMMANDS,
     CommandServer,
     ControlClient,
     ControlEndpoints,
     ControlError,
     pack,
     unpack,
-    validate_request,
 )
+from gelloforce.control.messages import Status
 
 
 def test_numpy_round_trips_as_plain_lists_and_pickle_is_never_used():
@@ -23,15 +22,6 @@ def test_numpy_round_trips_as_plain_lists_and_pickle_is_never_used():
         unpack(pack([1, 2]))  # type: ignore[arg-type]
 
 
-def test_requests_are_validated():
-    assert validate_request({"command": "set_kf", "args": {"k_f": 0.1}}) == ("set_kf", {"k_f": 0.1})
-    with pytest.raises(ValueError, match="needs argument"):
-        validate_request({"command": "set_kf"})
-    with pytest.raises(ValueError, match="unknown command"):
-        validate_request({"command": "__import__"})
-    assert "engage" in COMMANDS
-
-
 def test_server_answers_errors_and_garbage_without_dying(tmp_path):
     import socket
 
@@ -40,16 +30,16 @@ def test_server_answers_errors_and_garbage_without_dying(tmp_path):
         port = s.getsockname()[1]
     endpoint = f"tcp://127.0.0.1:{port}"
 
-    def handler(command, args):
-        if command == "engage":
+    def handler(command):
+        if command.command == "engage":
             raise RuntimeError("leader and follower are not aligned")
-        return {"echo": command}
+        return {"echo": command.command}
 
     server = CommandServer(endpoint, handler)
     server.start()
     try:
         client = ControlClient(ControlEndpoints(command=endpoint), timeout_s=2)
-        assert client.status() == {"echo": "status"}
+        assert client.request(Status()) == {"echo": "status"}
         with pytest.raises(ControlError, match="not aligned"):
             client.engage()
         import zmq
@@ -59,7 +49,11 @@ def test_server_answers_errors_and_garbage_without_dying(tmp_path):
         raw.send(b"\xc1 not msgpack")
         assert raw.poll(2000)
         assert unpack(raw.recv())["ok"] is False
+        raw.send(pack({"command": "set_kf", "args": {"k_f": "high"}}))
+        assert raw.poll(2000)
+        reply = unpack(raw.recv())
+        assert reply == {"ok": False, "error": "set_kf.k_f must be a number, got 'high'"}
         raw.close(0)
-        assert client.status() == {"echo": "status"}  # still serving
+        assert client.request(Status()) == {"echo": "status"}  # still serving
     finally:
         server.stop()

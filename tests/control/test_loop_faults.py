@@ -38,7 +38,7 @@ def test_silent_bus_holds_follower_zeroes_leader_and_says_why(rig):
         assert rig.gello.servo(servo_id).get(Reg.GOAL_CURRENT) == 0
     # ...and the follower holds where it was instead of chasing a stale target.
     assert np.allclose(last.q_follower, q_before, atol=0.05)
-    assert "stopped answering" in loop.status()["fault"]
+    assert "stopped answering" in loop.safety.fault
     with pytest.raises(EngageRefused, match="faulted"):
         loop.engage()
     rig.gello.unsilence(4)

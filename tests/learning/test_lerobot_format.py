@@ -218,7 +218,7 @@ def lerobot(monkeypatch, tmp_path):
     """LeRobot's dataset module, its parquet cache kept under the test's directory."""
     try:
         from lerobot.datasets import lerobot_dataset
-    except Exception as exc:  # noqa: BLE001 - any import failure means "not installed here"
+    except Exception as exc:  # any import failure means "not installed here"
         pytest.skip(
             f"lerobot is not importable ({type(exc).__name__}: {exc}); install it "
             "with benchmarks/install_lerobot.sh"
@@ -241,7 +241,9 @@ def test_lerobot_decodes_with_torchcodec(lerobot):
 
 
 def test_lerobot_loads_the_export(lerobot, source, exported):
-    dataset = lerobot.LeRobotDataset(repo_id="local/test", root=exported, video_backend="torchcodec")
+    dataset = lerobot.LeRobotDataset(
+        repo_id="local/test", root=exported, video_backend="torchcodec"
+    )
     assert len(dataset) == 2 * STEPS and dataset.num_episodes == 2 and dataset.fps == 50
     assert dataset.meta.video_keys == [f"observation.images.{c}" for c in CAMERAS]
     episodes = [load_episode(p) for p in list_episodes(source)]

@@ -6,18 +6,18 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import mujoco
+import numpy as np
+import pytest
 
-from gelloforce.control.dynamics import PandaDynamics  # noqa: E402
-from gelloforce.control.follower.panda_constants import (  # noqa: E402
+from gelloforce.control.dynamics import PandaDynamics
+from gelloforce.control.follower.panda_constants import (
     ARM_JOINT_NAMES,
     HOME_Q_RAD,
     Q_MAX_RAD,
     Q_MIN_RAD,
 )
-from gelloforce.sim.panda_scene import (  # noqa: E402
+from gelloforce.sim.panda_scene import (
     CAMERAS,
     ROBOT_BASE_POS,
     ROBOT_CONTYPE,

@@ -6,18 +6,18 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from gelloforce.control.follower import SimulatedFollower  # noqa: E402
-from gelloforce.control.follower.panda_constants import (  # noqa: E402
+from gelloforce.control.follower import SimulatedFollower
+from gelloforce.control.follower.panda_constants import (
     DQ_MAX_RAD_S,
     HOME_Q_RAD,
     Q_MAX_RAD,
     TAU_MAX_NM,
 )
-from gelloforce.sim.panda_scene import ROBOT_BASE_POS, add_fixed_block  # noqa: E402
-from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower  # noqa: E402
+from gelloforce.sim.panda_scene import ROBOT_BASE_POS, add_fixed_block
+from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower
 
 TICK_S = 0.02  # the paper's 50 Hz control rate
 

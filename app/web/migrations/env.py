@@ -10,7 +10,7 @@ from gelloforce.app.web.db import VERSION_TABLE, AppBase
 target_metadata = AppBase.metadata
 
 
-def include_name(name, type_, parent_names) -> bool:  # noqa: ANN001 - alembic hook signature
+def include_name(name, type_, parent_names) -> bool:
     """Only our own tables, so autogenerate never proposes dropping the studies library's."""
     if type_ == "table":
         return name in target_metadata.tables

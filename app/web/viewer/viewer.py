@@ -23,6 +23,7 @@ import numpy as np
 
 from gelloforce.app.web.viewer.geoms import geom_mesh
 from gelloforce.app.web.viewer.ik import solve_ik
+from gelloforce.control.messages import Telemetry
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,7 @@ class Viewer:
         self._ghost_frames = self._add_bodies(
             "/leader_ghost", opacity=GHOST_OPACITY, robot_only=True
         )
-        self._latest: dict[str, Any] | None = None
+        self._latest: Telemetry | None = None
         self._replay: list[dict[str, Any]] = []
         self._history: deque[tuple[float, list[float], list[float]]] = deque()
         self.frames_drawn = 0
@@ -93,8 +94,8 @@ class Viewer:
             if robot_only and not name.startswith(ROBOT_BODY_PREFIX):
                 continue
             geoms = range(m.body_geomadr[body], m.body_geomadr[body] + m.body_geomnum[body])
-            meshes = [(g, geom_mesh(m, g)) for g in geoms if m.geom_rgba[g][3] > 0]
-            meshes = [(g, mesh) for g, mesh in meshes if mesh is not None]
+            found = [(g, geom_mesh(m, g)) for g in geoms if m.geom_rgba[g][3] > 0]
+            meshes = [(g, mesh) for g, mesh in found if mesh is not None]
             if not meshes:
                 continue
             path = f"{root}/{name.replace('/', '_')}"
@@ -123,8 +124,8 @@ class Viewer:
         handle = self.server.scene.add_transform_controls(
             "/operator_hand",
             scale=0.15,
-            position=tuple(self._data.site_xpos[site]),
-            wxyz=tuple(quat),
+            position=self._data.site_xpos[site].copy(),
+            wxyz=quat,
         )
         self._ik_q = self._data.qpos[self._arm_qpos].copy()
         self._last_drag_s = 0.0
@@ -169,7 +170,7 @@ class Viewer:
         return plots
 
     # -- inputs -----------------------------------------------------------------------------
-    def on_sample(self, sample: dict[str, Any]) -> None:
+    def on_sample(self, sample: Telemetry) -> None:
         """Called for every telemetry sample (on the event loop): keep the newest only."""
         self._latest = sample
 
@@ -197,16 +198,16 @@ class Viewer:
         self._last_drag_s = now
         site = self.model.site(HAND_SITE).id
         latest = self._latest
-        if latest is not None and latest.get("hand_target") is not None and not self._dragging:
+        if latest is not None and latest.hand_target is not None and not self._dragging:
             # Start each drag from where the hand really is (a script may have moved it).
-            self._ik_q = np.asarray(latest["hand_target"][:ARM_DOF], dtype=float)
+            self._ik_q = np.asarray(latest.hand_target[:ARM_DOF], dtype=float)
         self._dragging = True
         self._ik_q = solve_ik(
             self.model, self._ik_data, site, self._ik_q, pos, wxyz, self._arm_qpos, self._arm_dof
         )
         try:
             self._hand_target(self._ik_q.tolist(), 0.0)
-        except Exception as exc:  # noqa: BLE001 - rig offline: the handle just does nothing
+        except Exception as exc:  # rig offline: the handle just does nothing
             log.debug("hand target not sent: %s", exc)
 
     # -- drawing ----------------------------------------------------------------------------
@@ -215,29 +216,31 @@ class Viewer:
             frame.position = data.xpos[body]
             frame.wxyz = data.xquat[body]
 
-    def draw(self, sample: dict[str, Any]) -> None:
-        """Move every frame to ``sample`` (qpos of the whole scene when the sample has it)."""
-        qpos = sample.get("object_qpos")
-        if isinstance(qpos, list) and len(qpos) == self.model.nq:
-            self._data.qpos[:] = qpos
-        elif sample.get("q_follower") is not None:
-            self._data.qpos[self._arm_qpos] = sample["q_follower"][:ARM_DOF]
+    def draw(
+        self,
+        q_follower: list[float],
+        q_leader: list[float] | None = None,
+        object_qpos: list[float] | None = None,
+    ) -> None:
+        """Move every frame: the whole scene's ``object_qpos`` when given (it holds the
+        arm), else the arm at ``q_follower``; the ghost at ``q_leader``."""
+        if object_qpos is not None and len(object_qpos) == self.model.nq:
+            self._data.qpos[:] = object_qpos
+        else:
+            self._data.qpos[self._arm_qpos] = q_follower[:ARM_DOF]
         mujoco.mj_kinematics(self.model, self._data)
-        if sample.get("q_leader") is not None:
+        if q_leader is not None:
             self._ghost_data.qpos[:] = self._data.qpos
-            self._ghost_data.qpos[self._arm_qpos] = sample["q_leader"][:ARM_DOF]
+            self._ghost_data.qpos[self._arm_qpos] = q_leader[:ARM_DOF]
             mujoco.mj_kinematics(self.model, self._ghost_data)
         with self.server.atomic():
             self._pose(self._data, self._follower_frames)
             self._pose(self._ghost_data, self._ghost_frames)
         self.frames_drawn += 1
 
-    def _plot(self, sample: dict[str, Any]) -> None:
-        tau, cur = sample.get("tau_ext"), sample.get("leader_goal_current_ma")
-        if tau is None or cur is None or sample.get("t_s") is None:
-            return
-        t = float(sample["t_s"])
-        self._history.append((t, list(tau), list(cur)))
+    def _plot(self, sample: Telemetry) -> None:
+        t = sample.t_s
+        self._history.append((t, list(sample.tau_ext), list(sample.leader_goal_current_ma)))
         while self._history and self._history[0][0] < t - PLOT_WINDOW_S:
             self._history.popleft()
 
@@ -263,13 +266,13 @@ class Viewer:
                     while len(self._replay) > 1 and self._replay[1]["t_s"] <= elapsed:
                         self._replay.pop(0)
                     frame = self._replay.pop(0) if len(self._replay) == 1 else self._replay[0]
-                    self.draw(frame)
+                    self.draw(frame["q_follower"], frame["q_leader"])
                     continue
                 replay_start = 0.0
                 sample = self._latest
                 if sample is None:
                     continue
-                self.draw(sample)
+                self.draw(sample.q_follower, sample.q_leader, sample.object_qpos)
                 self._plot(sample)
                 if time.monotonic() >= next_plot:
                     self._flush_plots()

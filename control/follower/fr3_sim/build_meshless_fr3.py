@@ -28,6 +28,21 @@ ARMATURE = (0.5, 0.5, 0.4, 0.4, 0.25, 0.25, 0.25)
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 
 
+def _at(node: ET.Element, path: str) -> ET.Element:
+    """The child at ``path``; a URDF without it is not the FR3's."""
+    found = node.find(path)
+    if found is None:
+        raise ValueError(f"<{node.tag} name={node.get('name')!r}> has no <{path}>")
+    return found
+
+
+def _attr(node: ET.Element, name: str, default: str | None = None) -> str:
+    value = node.get(name, default)
+    if value is None:
+        raise ValueError(f"<{node.tag}> has no attribute {name!r}")
+    return value
+
+
 def _quat(rpy: str) -> str:
     """URDF roll-pitch-yaw (fixed axes x, y, z) as a MuJoCo quaternion (w x y z)."""
     r, p, y = (float(v) for v in rpy.split())
@@ -43,24 +58,24 @@ def _quat(rpy: str) -> str:
 
 def build(urdf_path: Path) -> str:
     root = ET.parse(urdf_path).getroot()
-    links = {link.get("name"): link for link in root.findall("link")}
-    joints = {j.get("name"): j for j in root.findall("joint")}
+    links = {_attr(link, "name"): link for link in root.findall("link")}
+    joints = {_attr(j, "name"): j for j in root.findall("joint")}
     child_of = {
-        j.find("parent").get("link"): j for j in joints.values() if j.get("name") in ARM_JOINTS
+        _attr(_at(j, "parent"), "link"): j for j in joints.values() if j.get("name") in ARM_JOINTS
     }
 
     def inertial(link: ET.Element, indent: str) -> str:
-        node = link.find("inertial")
-        pos = node.find("origin").get("xyz")
-        mass = node.find("mass").get("value")
-        i = node.find("inertia").attrib
+        node = _at(link, "inertial")
+        pos = _attr(_at(node, "origin"), "xyz")
+        mass = _attr(_at(node, "mass"), "value")
+        i = _at(node, "inertia").attrib
         full = " ".join(i[k] for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"))
         return f'{indent}<inertial pos="{pos}" mass="{mass}" fullinertia="{full}"/>\n'
 
     def capsule(link: ET.Element, indent: str) -> str:
         # From the link origin to its centre of mass and on to the same length past it:
         # a rough stand-in for the arm's shape in a viewer; it collides with nothing.
-        x, y, z = (float(v) for v in link.find("inertial").find("origin").get("xyz").split())
+        x, y, z = (float(v) for v in _attr(_at(_at(link, "inertial"), "origin"), "xyz").split())
         return (
             f'{indent}<geom name="{link.get("name")}_visual" type="capsule" size="0.045" '
             f'fromto="0 0 0 {2 * x:.4f} {2 * y:.4f} {2 * z:.4f}" contype="0" conaffinity="0" '
@@ -85,16 +100,16 @@ def build(urdf_path: Path) -> str:
     depth = 0
     while parent in child_of:
         joint = child_of[parent]
-        child = joint.find("child").get("link")
-        origin = joint.find("origin")
-        limit = joint.find("limit")
-        damping = joint.find("dynamics").get("damping", "0")
+        child = _attr(_at(joint, "child"), "link")
+        origin = _at(joint, "origin")
+        limit = _at(joint, "limit")
+        damping = _at(joint, "dynamics").get("damping", "0")
         out.append(
-            f'{indent}<body name="{child}" pos="{origin.get("xyz")}" quat="{_quat(origin.get("rpy"))}">\n'
+            f'{indent}<body name="{child}" pos="{origin.get("xyz")}" quat="{_quat(_attr(origin, "rpy"))}">\n'
         )
         indent += "  "
         out.append(
-            f'{indent}<joint name="{joint.get("name")}" axis="{joint.find("axis").get("xyz")}" '
+            f'{indent}<joint name="{joint.get("name")}" axis="{_attr(_at(joint, "axis"), "xyz")}" '
             f'range="{limit.get("lower")} {limit.get("upper")}" actuatorfrcrange="-{limit.get("effort")} '
             f'{limit.get("effort")}" armature="{ARMATURE[depth]}" damping="{damping}"/>\n'
         )
@@ -102,7 +117,7 @@ def build(urdf_path: Path) -> str:
         out.append(capsule(links[child], indent))
         parent = child
         depth += 1
-    flange = joints["joint8"].find("origin").get("xyz")
+    flange = _attr(_at(joints["joint8"], "origin"), "xyz")
     out.append(f'{indent}<body name="link8" pos="{flange}"/>\n')
     for _ in range(depth):
         indent = indent[:-2]

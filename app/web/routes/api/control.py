@@ -69,6 +69,18 @@ def clear_estop(user: CurrentUser, state: State) -> ControlReply:
     return _reply(state.rig.call("clear_estop"))
 
 
+#: libfranka's error recovery takes from a fraction of a second to a few seconds.
+RECOVER_TIMEOUT_S = 30.0
+
+
+@router.post("/recover", response_model=ControlReply)
+def recover(user: CurrentUser, state: State) -> ControlReply:
+    """After a robot fault (a reflex, a lost connection), once the operator has checked
+    that the robot is safe: the robot's own error recovery, then the loop's fault cleared.
+    Refused (409) for a follower that cannot fault (the simulated Panda)."""
+    return _reply(state.rig.call("recover", timeout_s=RECOVER_TIMEOUT_S))
+
+
 def refuse_during_study_step(state: Any, what: str) -> None:
     """409 while a study practice or trial runs: its controller and recording are the study's.
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
@@ -17,17 +16,7 @@ from gelloforce.app.web.security.sessions import SESSION_ID_KEY, session_user
 
 router = APIRouter(tags=["telemetry"])
 
-#: Fields the plots and the status bar use; everything else stays server side.
-FIELDS = (
-    "t_s", "tick", "tau_ext", "leader_goal_current_ma", "q_leader", "q_follower", "engaged",
-    "estop", "controller", "k_f", "measured_rate_hz", "overruns", "bus_errors", "fault",
-    "recording",
-)  # fmt: skip
 MAX_RATE_HZ = 100.0
-
-
-def slim(sample: dict[str, Any]) -> dict[str, Any]:
-    return {k: sample.get(k) for k in FIELDS}
 
 
 async def _logged_in(websocket: WebSocket) -> bool:
@@ -69,7 +58,8 @@ async def telemetry(websocket: WebSocket, rate_hz: float = 30.0) -> None:
             if now + slack_s < next_send:
                 continue
             next_send = max(next_send + period_s, now)
-            await websocket.send_json({**slim(sample), "dropped": client.dropped})
+            # The fields the plots and the status bar use (Telemetry.PLOT_FIELDS).
+            await websocket.send_json({**sample.plot_view(), "dropped": client.dropped})
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:

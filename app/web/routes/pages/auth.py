@@ -26,7 +26,7 @@ def safe_next(target: str) -> str:
 
 
 @router.get("/login")
-def login_page(request: Request, next: str = "/") -> Response:  # noqa: A002 - query name
+def login_page(request: Request, next: str = "/") -> Response:
     return render(request, "login.html", {"next": safe_next(next)})
 
 

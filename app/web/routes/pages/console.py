@@ -81,22 +81,28 @@ def create_study_form(
     from gelloforce.studies.errors import StudyError
 
     try:
-        body = StudyCreate(
-            name=form_str(form, "name"),
-            task=form_str(form, "task", "nut_assembly"),
-            protocol=form_str(form, "protocol"),
-            practice_duration_s=form_float(form, "practice_duration_s", 120.0),
-            tlx_timing=form_str(form, "tlx_timing", "per_condition"),
-            condition_a=ConditionCreate(
-                blind_label=form_str(form, "a_label", "Controller A"),
-                feedback_law=form_str(form, "a_law"),
-                k_f=form_float(form, "a_kf", 0.0),
-            ),
-            condition_b=ConditionCreate(
-                blind_label=form_str(form, "b_label", "Controller B"),
-                feedback_law=form_str(form, "b_law"),
-                k_f=form_float(form, "b_kf", 0.0),
-            ),
+        body = StudyCreate.model_validate(
+            {
+                "name": form_str(form, "name"),
+                "task": form_str(form, "task", "nut_assembly"),
+                "protocol": form_str(form, "protocol"),
+                "practice_duration_s": form_float(form, "practice_duration_s", 120.0),
+                "tlx_timing": form_str(form, "tlx_timing", "per_condition"),
+                "condition_a": ConditionCreate.model_validate(
+                    {
+                        "blind_label": form_str(form, "a_label", "Controller A"),
+                        "feedback_law": form_str(form, "a_law"),
+                        "k_f": form_float(form, "a_kf", 0.0),
+                    }
+                ),
+                "condition_b": ConditionCreate.model_validate(
+                    {
+                        "blind_label": form_str(form, "b_label", "Controller B"),
+                        "feedback_law": form_str(form, "b_law"),
+                        "k_f": form_float(form, "b_kf", 0.0),
+                    }
+                ),
+            }
         )
         study = create_study(db, checked_study_spec(body, state))
     except (ValidationError, StudyError) as exc:
@@ -133,11 +139,13 @@ def enroll_form(
         body = ParticipantCreate(
             code=form_str(form, "code") or None,
             consent=form.get("consent") == "on",
-            demographics=DemographicsCreate(
-                age_years=form_int(form, "age_years"),
-                gender=form_str(form, "gender") or None,
-                robot_experience=form_str(form, "robot_experience") or None,
-                teleoperation_experience=form_str(form, "teleoperation_experience") or None,
+            demographics=DemographicsCreate.model_validate(
+                {
+                    "age_years": form_int(form, "age_years"),
+                    "gender": form_str(form, "gender") or None,
+                    "robot_experience": form_str(form, "robot_experience") or None,
+                    "teleoperation_experience": form_str(form, "teleoperation_experience") or None,
+                }
             ),
         )
         participant = enroll(db, study, body)

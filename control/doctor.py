@@ -13,19 +13,13 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gelloforce.control.dynamixel.bus import BAUD_RATE_VALUES, DynamixelBus, OperatingMode
+from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.dynamixel.constants import BAUD_RATE_BPS, OperatingMode
 from gelloforce.control.dynamixel.control_table import Reg
 from gelloforce.control.dynamixel.errors import DynamixelError, decode_hardware_error
 
 RECOMMENDED_BAUD = 4_000_000
-OPERATING_MODE_NAMES = {
-    OperatingMode.CURRENT: "current",
-    OperatingMode.VELOCITY: "velocity",
-    OperatingMode.POSITION: "position",
-    OperatingMode.EXTENDED_POSITION: "extended position",
-    OperatingMode.CURRENT_BASED_POSITION: "current-based position",
-    OperatingMode.PWM: "PWM",
-}
+OPERATING_MODE_NAMES = {int(mode): mode.label for mode in OperatingMode}
 
 
 @dataclass
@@ -100,7 +94,7 @@ def diagnose(bus: DynamixelBus, device: str, ids: range | list[int] = range(1, 9
                 model_number=model,
                 model_name=bus.table(servo_id).model_name.upper().replace("_", "-"),
                 firmware=bus.read(servo_id, Reg.FIRMWARE_VERSION),
-                baud_rate_bps=BAUD_RATE_VALUES.get(baud_value, -1),
+                baud_rate_bps=BAUD_RATE_BPS.get(baud_value, -1),
                 return_delay_us=2 * bus.read(servo_id, Reg.RETURN_DELAY_TIME),
                 operating_mode=OPERATING_MODE_NAMES.get(
                     bus.read(servo_id, Reg.OPERATING_MODE), "unknown"

@@ -18,7 +18,8 @@ from typing import Protocol
 import numpy as np
 
 from gelloforce.control.calibration import GelloCalibration
-from gelloforce.control.dynamixel.bus import DynamixelBus, OperatingMode
+from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.dynamixel.constants import OperatingMode
 from gelloforce.control.dynamixel.control_table import Reg
 from gelloforce.control.dynamixel.errors import DynamixelError, HardwareAlertError
 from gelloforce.control.dynamixel.servo_specs import servo_spec

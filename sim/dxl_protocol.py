@@ -53,23 +53,6 @@ class Instruction(IntEnum):
     FAST_BULK_READ = 0x9A
 
 
-class ErrorCode(IntEnum):
-    """Error numbers in bits 0..6 of a status packet's error byte."""
-
-    NONE = 0x00
-    RESULT_FAIL = 0x01
-    INSTRUCTION = 0x02
-    CRC = 0x03
-    DATA_RANGE = 0x04
-    DATA_LENGTH = 0x05
-    DATA_LIMIT = 0x06
-    ACCESS = 0x07
-
-
-#: Bit 7 of the error byte: the device has a non-zero Hardware Error Status.
-ALERT_BIT = 0x80
-
-
 def _make_crc_table() -> tuple[int, ...]:
     table = []
     for byte in range(256):

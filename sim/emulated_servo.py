@@ -22,6 +22,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+from gelloforce.control.dynamixel.constants import (
+    BAUD_RATE_BPS,
+    HardwareError,
+    OperatingMode,
+    StatusError,
+)
 from gelloforce.control.dynamixel.control_table import (
     SIGNED_REGISTERS,
     ControlTable,
@@ -30,7 +36,7 @@ from gelloforce.control.dynamixel.control_table import (
     control_table,
 )
 from gelloforce.control.dynamixel.servo_specs import ServoSpec, servo_spec
-from gelloforce.sim.dxl_protocol import MAX_SERVO_ID, ErrorCode
+from gelloforce.sim.dxl_protocol import MAX_SERVO_ID
 
 #: Registers the firmware treats as read-only (names as in the `.model` files).
 READ_ONLY_REGISTERS: frozenset[str] = frozenset(
@@ -61,32 +67,8 @@ GOAL_REGISTERS: frozenset[str] = frozenset(
     {Reg.GOAL_PWM, Reg.GOAL_CURRENT, Reg.GOAL_VELOCITY, Reg.GOAL_POSITION}
 )
 
-#: Baud Rate register value -> bits per second (X-series).
-BAUD_RATE_BY_VALUE: dict[int, int] = {
-    0: 9_600,
-    1: 57_600,
-    2: 115_200,
-    3: 1_000_000,
-    4: 2_000_000,
-    5: 3_000_000,
-    6: 4_000_000,
-    7: 4_500_000,
-}
-VALUE_BY_BAUD_RATE: dict[int, int] = {bps: value for value, bps in BAUD_RATE_BY_VALUE.items()}
-
-#: Operating Mode values the X-series accept (current, velocity, position, extended
-#: position, current-based position, PWM).
-OPERATING_MODES: frozenset[int] = frozenset({0, 1, 3, 4, 5, 16})
-MODE_CURRENT = 0
-MODE_POSITION = 3
-MODE_CURRENT_BASED_POSITION = 5
-
-#: Hardware Error Status bits (X-series e-manual).
-HW_ERROR_INPUT_VOLTAGE = 0x01
-HW_ERROR_OVERHEATING = 0x04
-HW_ERROR_ENCODER = 0x08
-HW_ERROR_ELECTRICAL_SHOCK = 0x10
-HW_ERROR_OVERLOAD = 0x20
+#: Operating Mode values the X-series accept.
+OPERATING_MODES: frozenset[int] = frozenset(int(mode) for mode in OperatingMode)
 
 #: Bus Watchdog LSB.
 BUS_WATCHDOG_UNIT_S = 0.020
@@ -96,7 +78,7 @@ _COMMON_DEFAULTS: dict[str, int] = {
     "Model Information": 0,
     Reg.RETURN_DELAY_TIME: 250,
     Reg.DRIVE_MODE: 0,
-    Reg.OPERATING_MODE: MODE_POSITION,
+    Reg.OPERATING_MODE: OperatingMode.POSITION,
     "Secondary(Shadow) ID": 255,
     "Protocol Type": 2,
     Reg.HOMING_OFFSET: 0,
@@ -107,7 +89,9 @@ _COMMON_DEFAULTS: dict[str, int] = {
     Reg.MAX_POSITION_LIMIT: 4095,
     Reg.MIN_POSITION_LIMIT: 0,
     "PWM Slope": 140,
-    Reg.SHUTDOWN: HW_ERROR_OVERHEATING | HW_ERROR_ELECTRICAL_SHOCK | HW_ERROR_OVERLOAD,
+    Reg.SHUTDOWN: HardwareError.OVERHEATING
+    | HardwareError.ELECTRICAL_SHOCK
+    | HardwareError.OVERLOAD,
     Reg.TORQUE_ENABLE: 0,
     Reg.LED: 0,
     Reg.STATUS_RETURN_LEVEL: 2,
@@ -146,40 +130,44 @@ class _TableView(Protocol):
     def get(self, name: str) -> int: ...
 
 
-Validator = Callable[[_TableView, int], ErrorCode]
+Validator = Callable[[_TableView, int], StatusError]
 
 
 def _in_set(allowed: frozenset[int]) -> Validator:
-    return lambda _servo, value: ErrorCode.NONE if value in allowed else ErrorCode.DATA_RANGE
+    return lambda _servo, value: StatusError.NONE if value in allowed else StatusError.DATA_RANGE
 
 
 def _in_range(low: int, high: int) -> Validator:
-    return lambda _servo, value: ErrorCode.NONE if low <= value <= high else ErrorCode.DATA_RANGE
+    return lambda _servo, value: (
+        StatusError.NONE if low <= value <= high else StatusError.DATA_RANGE
+    )
 
 
 def _abs_within(limit_register: str) -> Validator:
-    def check(servo: _TableView, value: int) -> ErrorCode:
-        return ErrorCode.NONE if abs(value) <= servo.get(limit_register) else ErrorCode.DATA_LIMIT
+    def check(servo: _TableView, value: int) -> StatusError:
+        return (
+            StatusError.NONE if abs(value) <= servo.get(limit_register) else StatusError.DATA_LIMIT
+        )
 
     return check
 
 
-def _goal_position(servo: _TableView, value: int) -> ErrorCode:
-    if servo.get(Reg.OPERATING_MODE) != MODE_POSITION:
-        return ErrorCode.NONE if abs(value) <= 1_048_575 else ErrorCode.DATA_RANGE
+def _goal_position(servo: _TableView, value: int) -> StatusError:
+    if servo.get(Reg.OPERATING_MODE) != OperatingMode.POSITION:
+        return StatusError.NONE if abs(value) <= 1_048_575 else StatusError.DATA_RANGE
     low, high = servo.get(Reg.MIN_POSITION_LIMIT), servo.get(Reg.MAX_POSITION_LIMIT)
-    return ErrorCode.NONE if low <= value <= high else ErrorCode.DATA_LIMIT
+    return StatusError.NONE if low <= value <= high else StatusError.DATA_LIMIT
 
 
-def _current_limit(servo: _TableView, value: int) -> ErrorCode:
+def _current_limit(servo: _TableView, value: int) -> StatusError:
     top = servo.spec.default_current_limit_raw
-    return ErrorCode.NONE if 0 <= value <= top else ErrorCode.DATA_RANGE
+    return StatusError.NONE if 0 <= value <= top else StatusError.DATA_RANGE
 
 
 #: Value checks per register, applied to writes (registry, not an if/elif chain).
 VALIDATORS: dict[str, Validator] = {
     Reg.ID: _in_range(0, MAX_SERVO_ID),
-    Reg.BAUD_RATE: _in_set(frozenset(BAUD_RATE_BY_VALUE)),
+    Reg.BAUD_RATE: _in_set(frozenset(BAUD_RATE_BPS)),
     Reg.RETURN_DELAY_TIME: _in_range(0, 254),
     Reg.OPERATING_MODE: _in_set(OPERATING_MODES),
     Reg.CURRENT_LIMIT: _current_limit,
@@ -241,8 +229,8 @@ class EmulatedServo:
     ) -> None:
         if not 0 <= servo_id <= MAX_SERVO_ID:
             raise ValueError(f"servo id must be 0..{MAX_SERVO_ID}, got {servo_id}")
-        if baud_rate_value not in BAUD_RATE_BY_VALUE:
-            raise ValueError(f"baud_rate_value must be one of {sorted(BAUD_RATE_BY_VALUE)}")
+        if baud_rate_value not in BAUD_RATE_BPS:
+            raise ValueError(f"baud_rate_value must be one of {sorted(BAUD_RATE_BPS)}")
         self.table: ControlTable = control_table(model_number)
         self.spec: ServoSpec = servo_spec(model_number)
         size = max(r.address + r.size for r in self.table.registers.values())
@@ -316,48 +304,48 @@ class EmulatedServo:
 
     @property
     def baud_rate_bps(self) -> int:
-        return BAUD_RATE_BY_VALUE[self.memory[self._baud_addr]]
+        return BAUD_RATE_BPS[self.memory[self._baud_addr]]
 
     # ------------------------------------------------------------------ protocol-level I/O
-    def read(self, address: int, length: int) -> tuple[ErrorCode, bytes]:
+    def read(self, address: int, length: int) -> tuple[StatusError, bytes]:
         """Bytes ``[address, address+length)``; unnamed (reserved) bytes read as stored."""
         if length <= 0:
-            return ErrorCode.DATA_LENGTH, b""
+            return StatusError.DATA_LENGTH, b""
         if address < 0 or address + length > len(self.memory):
-            return ErrorCode.ACCESS, b""
-        return ErrorCode.NONE, bytes(self.memory[address : address + length])
+            return StatusError.ACCESS, b""
+        return StatusError.NONE, bytes(self.memory[address : address + length])
 
-    def check_write(self, address: int, data: bytes) -> ErrorCode:
+    def check_write(self, address: int, data: bytes) -> StatusError:
         """The error a write of ``data`` at ``address`` would get (NONE if it is accepted)."""
         if not data:
-            return ErrorCode.DATA_LENGTH
+            return StatusError.DATA_LENGTH
         if address < 0 or address + len(data) > len(self.memory):
-            return ErrorCode.ACCESS
+            return StatusError.ACCESS
         span = _write_span(self.table, address, len(data))
         if span.partial:
-            return ErrorCode.DATA_LENGTH
+            return StatusError.DATA_LENGTH
         if span.eeprom and self.torque_enabled:
-            return ErrorCode.ACCESS
+            return StatusError.ACCESS
         # Validate against the table as it will be after this write (a write may set
         # Current Limit and Goal Current together), so stage it on a copy.
         staged = _Staged(self, address, data)
         for reg in span.registers:
             if reg.name in READ_ONLY_REGISTERS:
-                return ErrorCode.ACCESS
+                return StatusError.ACCESS
             value = staged.get(reg.name)
             if self.watchdog_error and reg.name in GOAL_REGISTERS:
-                return ErrorCode.DATA_RANGE
+                return StatusError.DATA_RANGE
             if reg.name == Reg.TORQUE_ENABLE and value == 1 and self.hardware_error_status:
                 # A latched hardware error keeps torque off until REBOOT.
-                return ErrorCode.RESULT_FAIL
+                return StatusError.RESULT_FAIL
             validator = VALIDATORS.get(reg.name)
             if validator is not None:
                 error = validator(staged, value)
                 if error:
                     return error
-        return ErrorCode.NONE
+        return StatusError.NONE
 
-    def write(self, address: int, data: bytes, now_s: float = 0.0) -> ErrorCode:
+    def write(self, address: int, data: bytes, now_s: float = 0.0) -> StatusError:
         """Apply a write if the firmware would accept it; returns the error number."""
         error = self.check_write(address, data)
         if error:
@@ -369,7 +357,7 @@ class EmulatedServo:
             hook = _WRITE_HOOKS.get(reg.name)
             if hook is not None:
                 hook(self, now_s, torque_was_on)
-        return ErrorCode.NONE
+        return StatusError.NONE
 
     # --------------------------------------------------------------- device-level events
     def factory_reset(self, option: int = 0xFF) -> None:

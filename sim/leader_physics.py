@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gelloforce.control.dynamixel.constants import OperatingMode
+
 
 @dataclass(frozen=True)
 class LeaderPhysicsConfig:
@@ -185,9 +187,11 @@ class LeaderPhysics:
         on = drive.torque_on
         mode = drive.mode
         limit = drive.current_limit_a
-        current_mode = on & (mode == 0)
-        position_mode = on & ((mode == 3) | (mode == 4))
-        current_based = on & (mode == 5)
+        current_mode = on & (mode == OperatingMode.CURRENT)
+        position_mode = on & (
+            (mode == OperatingMode.POSITION) | (mode == OperatingMode.EXTENDED_POSITION)
+        )
+        current_based = on & (mode == OperatingMode.CURRENT_BASED_POSITION)
         fixed = np.where(current_mode, np.clip(drive.goal_current_a, -limit, limit), 0.0)
         servo_limit = np.where(
             position_mode,

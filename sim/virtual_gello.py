@@ -26,22 +26,22 @@ from enum import StrEnum
 import numpy as np
 
 from gelloforce.control.calibration import PANDA_HOME_RAD
+from gelloforce.control.dynamixel.constants import (
+    ALERT_BIT,
+    BAUD_RATE_VALUE,
+    HardwareError,
+    StatusError,
+)
 from gelloforce.control.dynamixel.control_table import Reg
 from gelloforce.sim.dxl_protocol import (
-    ALERT_BIT,
     BROADCAST_ID,
-    ErrorCode,
     Instruction,
     Packet,
     PacketParser,
     crc16,
     encode_status,
 )
-from gelloforce.sim.emulated_servo import (
-    HW_ERROR_INPUT_VOLTAGE,
-    VALUE_BY_BAUD_RATE,
-    EmulatedServo,
-)
+from gelloforce.sim.emulated_servo import EmulatedServo
 from gelloforce.sim.leader_physics import DriveCommand, LeaderPhysics, LeaderPhysicsConfig
 from gelloforce.sim.operator_hand import N_ARM_JOINTS, OperatorHand, OperatorHandConfig
 
@@ -100,9 +100,9 @@ class VirtualGelloConfig:
             raise ValueError(f"servo_ids must be {n} distinct IDs in 0..252, got {self.servo_ids}")
         if any(s not in (1, -1) for s in self.joint_signs):
             raise ValueError(f"joint_signs must be +1 or -1, got {self.joint_signs}")
-        if self.baud_rate_bps not in VALUE_BY_BAUD_RATE:
+        if self.baud_rate_bps not in BAUD_RATE_VALUE:
             raise ValueError(
-                f"baud_rate_bps must be one of {sorted(VALUE_BY_BAUD_RATE)}, got {self.baud_rate_bps}"
+                f"baud_rate_bps must be one of {sorted(BAUD_RATE_VALUE)}, got {self.baud_rate_bps}"
             )
         if self.physics.n_joints != n:
             raise ValueError(f"physics config must describe {n} joints")
@@ -165,7 +165,7 @@ class VirtualGello:
     def __init__(self, config: VirtualGelloConfig | None = None) -> None:
         self.config = config or VirtualGelloConfig()
         c = self.config
-        baud_value = VALUE_BY_BAUD_RATE[c.baud_rate_bps]
+        baud_value = BAUD_RATE_VALUE[c.baud_rate_bps]
         self.servos: list[EmulatedServo] = [
             EmulatedServo(
                 sid, model, baud_rate_value=baud_value, return_delay_value=c.return_delay_value
@@ -387,7 +387,7 @@ class VirtualGello:
                 if packet.servo_id == BROADCAST_ID:
                     return b""
                 return b"".join(
-                    self._reply(s, packet.instruction, ErrorCode.INSTRUCTION)
+                    self._reply(s, packet.instruction, StatusError.INSTRUCTION)
                     for s in self._addressed(packet.servo_id)
                 )
             return b"".join(handler(packet))
@@ -464,7 +464,7 @@ class VirtualGello:
         if packet.servo_id == BROADCAST_ID:
             return b""
         return b"".join(
-            self._reply(s, packet.instruction, ErrorCode.CRC)
+            self._reply(s, packet.instruction, StatusError.CRC)
             for s in self._addressed(packet.servo_id)
         )
 
@@ -477,7 +477,7 @@ class VirtualGello:
         for servo in servos:
             model = servo.model_number
             params = bytes((model & 0xFF, model >> 8, servo.get(Reg.FIRMWARE_VERSION)))
-            replies.append(self._reply(servo, Instruction.PING, ErrorCode.NONE, params))
+            replies.append(self._reply(servo, Instruction.PING, StatusError.NONE, params))
         return replies
 
     def _read_reply(
@@ -494,7 +494,7 @@ class VirtualGello:
             return []
         servos = self._addressed(packet.servo_id)
         if len(packet.params) != 4:
-            return [self._reply(s, packet.instruction, ErrorCode.INSTRUCTION) for s in servos]
+            return [self._reply(s, packet.instruction, StatusError.INSTRUCTION) for s in servos]
         address, length = struct.unpack_from("<HH", packet.params)
         return [self._read_reply(s, packet.instruction, address, length) for s in servos]
 
@@ -504,7 +504,7 @@ class VirtualGello:
             return (
                 []
                 if packet.servo_id == BROADCAST_ID
-                else [self._reply(s, packet.instruction, ErrorCode.INSTRUCTION) for s in servos]
+                else [self._reply(s, packet.instruction, StatusError.INSTRUCTION) for s in servos]
             )
         address = packet.params[0] | (packet.params[1] << 8)
         data = packet.params[2:]
@@ -524,7 +524,7 @@ class VirtualGello:
             return (
                 []
                 if packet.servo_id == BROADCAST_ID
-                else [self._reply(s, packet.instruction, ErrorCode.INSTRUCTION) for s in servos]
+                else [self._reply(s, packet.instruction, StatusError.INSTRUCTION) for s in servos]
             )
         address = packet.params[0] | (packet.params[1] << 8)
         data = packet.params[2:]
@@ -542,7 +542,7 @@ class VirtualGello:
         replies = []
         for servo in self._addressed(packet.servo_id):
             pending = servo.registered_write
-            error = ErrorCode.INSTRUCTION if pending is None else ErrorCode.NONE
+            error = StatusError.INSTRUCTION if pending is None else StatusError.NONE
             if pending is not None:
                 servo.registered_write = None
                 servo.poke("Registered Instruction", 0)
@@ -558,9 +558,9 @@ class VirtualGello:
         replies = []
         for servo in self._addressed(packet.servo_id):
             if servo.torque_enabled:
-                replies.append(self._reply(servo, packet.instruction, ErrorCode.ACCESS))
+                replies.append(self._reply(servo, packet.instruction, StatusError.ACCESS))
                 continue
-            replies.append(self._reply(servo, packet.instruction, ErrorCode.NONE))
+            replies.append(self._reply(servo, packet.instruction, StatusError.NONE))
             servo.factory_reset(packet.params[0] if packet.params else 0xFF)
         self._refresh_ids()
         self._write_present_registers()
@@ -571,7 +571,7 @@ class VirtualGello:
         for servo in self._addressed(packet.servo_id):
             # The status goes out before the restart, so it still carries the Alert bit.
             if packet.servo_id != BROADCAST_ID:
-                replies.append(self._reply(servo, packet.instruction, ErrorCode.NONE))
+                replies.append(self._reply(servo, packet.instruction, StatusError.NONE))
             servo.reboot()
             servo.contact(self.time_s)
         self._write_present_registers()
@@ -734,7 +734,9 @@ class VirtualGello:
     def brown_out(self, servo_id: int) -> None:
         """Supply dip: Input Voltage error latched, torque off, Alert in every status, until REBOOT."""
         with self.lock:
-            self.servo(servo_id).raise_hardware_error(HW_ERROR_INPUT_VOLTAGE, force_torque_off=True)
+            self.servo(servo_id).raise_hardware_error(
+                HardwareError.INPUT_VOLTAGE, force_torque_off=True
+            )
             self._drive = None
 
     def clear_faults(self, servo_id: int | None = None) -> None:

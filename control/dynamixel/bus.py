@@ -28,6 +28,7 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
+from gelloforce.control.dynamixel.constants import ALERT_BIT
 from gelloforce.control.dynamixel.control_table import (
     SIGNED_REGISTERS,
     ControlTable,
@@ -35,7 +36,6 @@ from gelloforce.control.dynamixel.control_table import (
     control_table,
 )
 from gelloforce.control.dynamixel.errors import (
-    ALERT_BIT,
     CommunicationError,
     DynamixelError,
     HardwareAlertError,
@@ -56,30 +56,6 @@ PROTOCOL_VERSION = 2.0
 #: when a servo counts as silent; this only bounds each wait inside it, so a silent servo
 #: is reported no later than before.
 READ_BLOCK_S = 0.001
-
-
-#: Baud Rate register value -> bits per second (X-series).
-BAUD_RATE_VALUES: dict[int, int] = {
-    0: 9_600,
-    1: 57_600,
-    2: 115_200,
-    3: 1_000_000,
-    4: 2_000_000,
-    5: 3_000_000,
-    6: 4_000_000,
-    7: 4_500_000,
-}
-
-
-class OperatingMode:
-    """Operating Mode register values used by GELLO (X-series)."""
-
-    CURRENT = 0
-    VELOCITY = 1
-    POSITION = 3
-    EXTENDED_POSITION = 4
-    CURRENT_BASED_POSITION = 5
-    PWM = 16
 
 
 def to_signed(value: int, size: int) -> int:

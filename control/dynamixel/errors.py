@@ -17,25 +17,15 @@ from dynamixel_sdk import (
     COMM_TX_FAIL,
 )
 
-#: Protocol 2.0 status-packet error byte: bit 7 is the Alert flag, bits 0..6 a result code.
-ALERT_BIT = 0x80
-STATUS_ERROR_CODES: dict[int, str] = {
-    0x01: "result fail",
-    0x02: "instruction error",
-    0x03: "CRC error",
-    0x04: "data range error",
-    0x05: "data length error",
-    0x06: "data limit error",
-    0x07: "access error",
-}
+from gelloforce.control.dynamixel.constants import ALERT_BIT, HardwareError, StatusError
 
-#: Hardware Error Status (register 70) bits, X-series e-manual.
+#: The result codes of a status packet's error byte, as the e-manual names them.
+STATUS_ERROR_CODES: dict[int, str] = {
+    int(code): code.description for code in StatusError if code is not StatusError.NONE
+}
+#: Hardware Error Status (register 70) bit number -> name.
 HARDWARE_ERROR_BITS: dict[int, str] = {
-    0: "input voltage error",
-    2: "overheating error",
-    3: "motor encoder error",
-    4: "electrical shock error",
-    5: "overload error",
+    flag.value.bit_length() - 1: flag.description for flag in HardwareError
 }
 
 COMM_RESULT_NAMES: dict[int, str] = {

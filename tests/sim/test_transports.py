@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import dynamixel_sdk as sdk
 import pytest
 
+from gelloforce.control.dynamixel.constants import ALERT_BIT, StatusError
 from gelloforce.control.dynamixel.control_table import Reg, control_table
-from gelloforce.sim.dxl_protocol import ALERT_BIT, ErrorCode
 from gelloforce.sim.transports import InProcessPort, PtyTransport
 from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
 
@@ -114,7 +114,7 @@ def test_eeprom_write_refused_with_torque_on(link: Link) -> None:
     assert ph.write1ByteTxRx(port, 3, _addr(Reg.TORQUE_ENABLE), 1) == (sdk.COMM_SUCCESS, 0)
     assert ph.write1ByteTxRx(port, 3, _addr(Reg.OPERATING_MODE), 0) == (
         sdk.COMM_SUCCESS,
-        ErrorCode.ACCESS,
+        StatusError.ACCESS,
     )
     assert ph.read1ByteTxRx(port, 3, _addr(Reg.OPERATING_MODE)) == (3, sdk.COMM_SUCCESS, 0)
 
@@ -123,7 +123,7 @@ def test_goal_current_over_limit_reports_data_limit(link: Link) -> None:
     ph, port = link.ph, link.port
     assert ph.write2ByteTxRx(port, 1, _addr(Reg.GOAL_CURRENT), 5000) == (
         sdk.COMM_SUCCESS,
-        ErrorCode.DATA_LIMIT,
+        StatusError.DATA_LIMIT,
     )
 
 

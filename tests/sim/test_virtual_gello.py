@@ -13,10 +13,10 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
+from gelloforce.control.dynamixel.constants import StatusError
 from gelloforce.control.dynamixel.control_table import Reg, control_table
 from gelloforce.sim.dxl_protocol import (
     BROADCAST_ID,
-    ErrorCode,
     Instruction,
     PacketParser,
     encode_packet,
@@ -181,7 +181,7 @@ def test_bus_watchdog_zeroes_current_when_the_host_goes_quiet() -> None:
     assert ph.read1ByteTxRx(port, 1, XL[Reg.BUS_WATCHDOG].address)[0] == 0xFF  # -1
     assert ph.write2ByteTxRx(port, 1, XL[Reg.GOAL_CURRENT].address, 50) == (
         sdk.COMM_SUCCESS,
-        ErrorCode.DATA_RANGE,
+        StatusError.DATA_RANGE,
     )
     assert ph.write1ByteTxRx(port, 1, XL[Reg.BUS_WATCHDOG].address, 0) == (sdk.COMM_SUCCESS, 0)
     assert ph.write2ByteTxRx(port, 1, XL[Reg.GOAL_CURRENT].address, 50) == (sdk.COMM_SUCCESS, 0)
@@ -215,7 +215,7 @@ def test_bad_crc_instruction_gets_crc_error_reply() -> None:
     frame = bytearray(encode_packet(4, Instruction.PING))
     frame[-2] ^= 0x55
     (reply,) = PacketParser().feed(gello.handle(bytes(frame)))
-    assert (reply.servo_id, reply.error) == (4, ErrorCode.CRC)
+    assert (reply.servo_id, reply.error) == (4, StatusError.CRC)
     broadcast = bytearray(encode_packet(BROADCAST_ID, Instruction.PING))
     broadcast[-1] ^= 0x01
     assert gello.handle(bytes(broadcast)) == b""

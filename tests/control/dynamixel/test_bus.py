@@ -2,7 +2,7 @@
 
 import pytest
 
-from gelloforce.control.dynamixel.bus import OperatingMode
+from gelloforce.control.dynamixel.constants import OperatingMode
 from gelloforce.control.dynamixel.control_table import Reg
 from gelloforce.control.dynamixel.errors import (
     CorruptPacketError,

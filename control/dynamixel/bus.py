@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import threading
 from collections import Counter
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from dynamixel_sdk import (
@@ -44,6 +44,7 @@ from gelloforce.control.dynamixel.errors import (
 )
 
 PROTOCOL_VERSION = 2.0
+T = TypeVar("T")
 
 #: How long one ``readPort`` call may block waiting for reply bytes. The SDK opens
 #: pyserial with ``timeout=0``, so its receive loop busy-polls ``select(..., 0)`` for the
@@ -172,34 +173,65 @@ class DynamixelBus:
         self.close()
 
     # -- transactions with retry ---------------------------------------------------
-    def _run(self, servo_id: int | None, operation: str, attempt_fn: Any) -> Any:
+    def _retrying(self, operation: str, servo_id: int | None, attempt_fn: Callable[[int], T]) -> T:
+        """``attempt_fn(attempt_number)`` until it returns, with bounded retries.
+
+        The one retry policy of the bus (call it holding ``_lock``): a communication
+        error (timeout, corrupt packet) is retried after clearing the port; a servo that
+        answered and refused (a status error, a hardware alert) is not, since asking again
+        cannot help. Whatever is finally raised is counted once, in :meth:`_count`.
+        """
+        last: CommunicationError | None = None
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.stats.retries += 1
+                if servo_id is not None:
+                    self.stats.retries_by_id[servo_id] += 1
+                self.port.clearPort()
+            try:
+                return attempt_fn(attempt + 1)
+            except CommunicationError as exc:
+                last = exc
+            except DynamixelError as exc:
+                raise self._count(exc) from None
+        if last is None:  # retries < 0 would skip every attempt
+            raise RuntimeError(f"{operation}: no attempt was made")
+        raise self._count(last)
+
+    def _check_reply(
+        self, servo_id: int | None, operation: str, result: int, error: int, attempt: int
+    ) -> None:
+        """Raise what a reply's communication result and status error byte say."""
+        if result != COMM_SUCCESS:
+            raise communication_error(servo_id, operation, result, attempt)
+        if error & ~ALERT_BIT:
+            raise ServoStatusError(servo_id or 0, operation, error)
+        if error & ALERT_BIT and servo_id is not None:
+            raise self._alert(servo_id)
+
+    def _run(
+        self,
+        servo_id: int | None,
+        operation: str,
+        attempt_fn: Callable[[], tuple[Any, int, int]],
+    ) -> Any:
         """Run ``attempt_fn() -> (value, comm_result, error)`` with bounded retries."""
-        last: DynamixelError | None = None
+
+        def attempt(number: int) -> Any:
+            value, result, error = attempt_fn()
+            self._check_reply(servo_id, operation, result, error, number)
+            return value
+
         with self._lock:
             self.stats.transactions += 1
-            for attempt in range(self.retries + 1):
-                if attempt:
-                    self.stats.retries += 1
-                    if servo_id is not None:
-                        self.stats.retries_by_id[servo_id] += 1
-                    self.port.clearPort()
-                value, result, error = attempt_fn()
-                if result != COMM_SUCCESS:
-                    last = communication_error(servo_id, operation, result, attempt + 1)
-                    continue
-                if error & ~ALERT_BIT:
-                    # The servo understood us and refused: retrying cannot help.
-                    last = ServoStatusError(servo_id or 0, operation, error)
-                    break
-                if error & ALERT_BIT and servo_id is not None:
-                    last = self._alert(servo_id)
-                    break
-                return value
-        assert last is not None
-        self.stats.failures[type(last).__name__] += 1
-        if last.servo_id is not None:
-            self.stats.failures_by_id[last.servo_id] += 1
-        raise last
+            return self._retrying(operation, servo_id, attempt)
+
+    def _count(self, error: DynamixelError) -> DynamixelError:
+        """Count a failure the caller is about to raise (by kind and by servo)."""
+        self.stats.failures[type(error).__name__] += 1
+        if error.servo_id is not None:
+            self.stats.failures_by_id[error.servo_id] += 1
+        return error
 
     def _alert(self, servo_id: int) -> HardwareAlertError:
         table = self.tables.get(servo_id) or control_table(self._ping_raw(servo_id))
@@ -301,53 +333,37 @@ class DynamixelBus:
             for servo_id in ids:
                 group.addParam(servo_id)
             self._sync_reads[key] = group
-        out: dict[int, bytes] = {}
         operation = f"sync read {first}..{last}"
-        last_error: DynamixelError | None = None
+
+        def attempt(number: int) -> dict[int, bytes]:
+            result = group.txPacket()
+            if result != COMM_SUCCESS:
+                raise communication_error(None, operation, result, number)
+            out: dict[int, bytes] = {}
+            for servo_id in ids:
+                data, result, error = self.packet.readRx(self.port, servo_id, length)
+                if result != COMM_SUCCESS:
+                    self.stats.retries_by_id[servo_id] += 1  # the servo that went silent
+                self._check_reply(servo_id, operation, result, error, number)
+                out[servo_id] = bytes(data)
+            return out
+
         with self._lock:
             self.stats.transactions += 1
             if self.fast_sync_read and self._fast_sync_supported is not False:
-                fast = self._fast_sync_read(group, ids, length, operation)
+                try:
+                    fast = self._fast_sync_read(group, ids, length, operation)
+                except DynamixelError as exc:
+                    raise self._count(exc) from None
                 if fast is not None:
                     return fast
                 self.stats.retries += 1  # fall through to the slow path, which names culprits
-            for attempt in range(self.retries + 1):
-                if attempt:
-                    self.stats.retries += 1
-                    self.port.clearPort()
-                result = group.txPacket()
-                if result != COMM_SUCCESS:
-                    last_error = communication_error(None, operation, result, attempt + 1)
-                    continue
-                out.clear()
-                last_error = None
-                for servo_id in ids:
-                    data, result, error = self.packet.readRx(self.port, servo_id, length)
-                    if result != COMM_SUCCESS:
-                        self.stats.retries_by_id[servo_id] += 1
-                        last_error = communication_error(servo_id, operation, result, attempt + 1)
-                        break
-                    if error & ~ALERT_BIT:
-                        last_error = ServoStatusError(servo_id, operation, error)
-                        break
-                    if error & ALERT_BIT:
-                        last_error = self._alert(servo_id)
-                        break
-                    out[servo_id] = bytes(data)
-                if last_error is None:
-                    if self._fast_sync_supported is None and self.fast_sync_read:
-                        # Fast Sync Read has never worked on this bus but the plain one
-                        # does: old firmware. Stop trying it.
-                        self._fast_sync_supported = False
-                    return out
-                if not isinstance(last_error, CommunicationError):
-                    break
-        if last_error is None:  # retries < 0 would skip every attempt
-            raise RuntimeError(f"{operation}: no attempt was made")
-        self.stats.failures[type(last_error).__name__] += 1
-        if last_error.servo_id is not None:
-            self.stats.failures_by_id[last_error.servo_id] += 1
-        raise last_error
+            out = self._retrying(operation, None, attempt)
+            if self._fast_sync_supported is None and self.fast_sync_read:
+                # Fast Sync Read has never worked on this bus but the plain one does:
+                # old firmware. Stop trying it.
+                self._fast_sync_supported = False
+            return out
 
     def _fast_sync_read(
         self, group: GroupSyncRead, ids: tuple[int, ...], length: int, operation: str
@@ -372,19 +388,10 @@ class DynamixelBus:
             error, got_id = raw[base], raw[base + 1]
             if got_id != servo_id:
                 return None
-            if error & ~ALERT_BIT:
-                raise self._count(ServoStatusError(servo_id, operation, error))
-            if error & ALERT_BIT:
-                raise self._count(self._alert(servo_id))
+            self._check_reply(servo_id, operation, COMM_SUCCESS, error, 1)
             out[servo_id] = bytes(raw[base + 2 : base + 2 + length])
         self._fast_sync_supported = True
         return out
-
-    def _count(self, error: DynamixelError) -> DynamixelError:
-        self.stats.failures[type(error).__name__] += 1
-        if error.servo_id is not None:
-            self.stats.failures_by_id[error.servo_id] += 1
-        return error
 
     def read_state(self, ids: tuple[int, ...]) -> BlockState:
         """Present Current, Velocity and Position of ``ids`` in one sync read (126..135)."""

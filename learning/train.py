@@ -33,6 +33,7 @@ from gelloforce.learning.progress import ProgressLog
 from gelloforce.learning.seeding import deterministic, resolve_device
 from gelloforce.learning.split import split_episodes
 from gelloforce.learning.train_config import TrainConfig
+from gelloforce.learning.train_state import LossWindow, TrainState
 
 log = logging.getLogger(__name__)
 
@@ -53,19 +54,6 @@ class TrainResult:
 
 class RunExistsError(FileExistsError):
     """The run directory already holds a run and resume was not requested."""
-
-
-def _policy_payload(
-    model: ACTModel, stats: NormStats, step: int, val_loss: float, precision: str = "fp32"
-) -> dict:
-    return {
-        "precision": precision,
-        "model": model.state_dict(),
-        "model_config": model.config.to_dict(),
-        "norm_stats": stats.to_dict(),
-        "step": step,
-        "val_loss": val_loss,
-    }
 
 
 @torch.no_grad()
@@ -203,38 +191,17 @@ def _run(
     device: torch.device,
     on_progress: ProgressCallback | None,
 ) -> TrainResult:
+    """The training loop: steps, validation, logs and files (the state is a TrainState)."""
     run_dir = Path(train_cfg.out_dir)
-    model = ACTModel(model_cfg).to(device)  # initialised from the seeded torch RNG
-    optimizer = torch.optim.AdamW(
-        [
-            {"params": model.other_parameters(), "lr": train_cfg.lr},
-            {"params": model.backbone_parameters(), "lr": train_cfg.lr_backbone},
-        ],
-        weight_decay=train_cfg.weight_decay,
-        # One fused kernel per parameter group instead of a loop of small ops: the same
-        # update within float rounding (tests/learning/test_act_speed_equivalence.py).
-        fused=True,
-    )
-    base_lrs = [group["lr"] for group in optimizer.param_groups]
+    state = TrainState.new(model_cfg, train_cfg, device)
+    base_lrs = [group["lr"] for group in state.optimizer.param_groups]
     precision = resolve_precision(train_cfg.precision, device)
-    sampler = torch.Generator().manual_seed(train_cfg.seed)
     val_rng = np.random.default_rng(train_cfg.seed)
     val_indices = np.sort(
         val_rng.choice(len(val_data), min(train_cfg.val_samples, len(val_data)), replace=False)
     )
-    step, best_val = 0, float("inf")
-    history: list[dict[str, Any]] = []
-    window = {"loss": 0.0, "l1": 0.0, "kl": 0.0, "count": 0}
     if payload is not None:
-        model.load_state_dict(payload["model"])
-        optimizer.load_state_dict(payload["optimizer"])
-        torch.set_rng_state(payload["torch_rng"])
-        sampler.set_state(payload["sampler_rng"])
-        if device.type == "cuda" and "cuda_rng" in payload:
-            torch.cuda.set_rng_state(payload["cuda_rng"])
-        step, best_val = int(payload["step"]), float(payload["best_val_loss"])
-        history = list(payload["history"])
-        window = dict(payload["window"])
+        state.restore(payload, device)
     else:
         (run_dir / CONFIG_NAME).write_text(
             json.dumps(
@@ -245,25 +212,12 @@ def _run(
         (run_dir / NORM_NAME).write_text(json.dumps(stats.to_dict(), indent=2))
 
     def save_checkpoint() -> None:
-        state = {
-            "step": step,
-            "model": model.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "torch_rng": torch.get_rng_state(),
-            "sampler_rng": sampler.get_state(),
-            "model_config": model_cfg.to_dict(),
-            "train_config": train_cfg.to_dict(),
-            "norm_stats": stats.to_dict(),
-            "split": split,
-            "best_val_loss": best_val,
-            "history": history,
-            "window": window,
-        }
-        if device.type == "cuda":
-            state["cuda_rng"] = torch.cuda.get_rng_state()
-        ckpt.save_atomic(state, run_dir / ckpt.CHECKPOINT_NAME)
+        checkpoint = state.checkpoint(
+            model_cfg=model_cfg, train_cfg=train_cfg, stats=stats, split=split, device=device
+        )
+        ckpt.save_atomic(checkpoint, run_dir / ckpt.CHECKPOINT_NAME)
 
-    progress = ProgressLog(run_dir, resume_step=step if payload is not None else None)
+    progress = ProgressLog(run_dir, resume_step=state.step if payload is not None else None)
 
     def emit(event: str, **fields: Any) -> None:
         progress.write(event, **fields)
@@ -271,10 +225,10 @@ def _run(
             on_progress({"event": event, **fields})
 
     total = train_cfg.steps
-    start_step = step
+    start_step = state.step
     emit(
         "start",
-        step=step,
+        step=state.step,
         total_steps=total,
         device=str(device),
         precision=precision,
@@ -282,13 +236,13 @@ def _run(
         train_episodes=len(train_data.paths),
         val_episodes=len(val_data.paths),
         train_samples=len(train_data),
-        backbone_weights=model.backbone_weights_path,
+        backbone_weights=state.model.backbone_weights_path,
     )
     from tqdm import tqdm
 
     bar = tqdm(
         total=total,
-        initial=step,
+        initial=state.step,
         desc="train",
         unit="step",
         disable=not train_cfg.progress_bar,
@@ -296,57 +250,27 @@ def _run(
     )
     t0 = time.monotonic()
     try:
-        while step < total:
-            indices = torch.randint(len(train_data), (train_cfg.batch_size,), generator=sampler)
-            batch = train_data.batch(indices, device)
-            model.train()
-            images = random_shift(batch["images"], train_cfg.augment_shift_px)
-            with autocast(device, precision):
-                out = model(
-                    batch["qpos"],
-                    images,
-                    batch["effort"],
-                    batch["actions"],
-                    batch["is_pad"],
-                    env_state=batch.get("env_state"),
-                )
-            losses = act_loss(out, batch["actions"], batch["is_pad"], model_cfg.kl_weight)
-            optimizer.zero_grad(set_to_none=True)
-            losses["loss"].backward()
-            factor = train_cfg.lr_factor(step)
-            for group, base_lr in zip(optimizer.param_groups, base_lrs, strict=True):
-                group["lr"] = base_lr * factor
-            optimizer.step()
-            step += 1
-            for key in ("loss", "l1", "kl"):
-                window[key] += losses[key].item()
-            window["count"] += 1
+        while state.step < total:
+            _train_step(state, train_data, train_cfg, base_lrs, precision, device)
+            step = state.step
             bar.update(1)
 
             record: dict[str, Any] | None = None
             if step % train_cfg.val_every_steps == 0 or step == total:
-                val = evaluate(model, val_data, val_indices, train_cfg.batch_size, device)
+                val = evaluate(state.model, val_data, val_indices, train_cfg.batch_size, device)
                 record = {"val_loss": val["loss"], "val_l1": val["l1"]}
-                if val["loss"] < best_val:
-                    best_val = val["loss"]
+                if val["loss"] < state.best_val_loss:
+                    state.best_val_loss = val["loss"]
                     ckpt.save_atomic(
-                        _policy_payload(model, stats, step, best_val, precision),
+                        state.policy(stats, state.best_val_loss, precision),
                         run_dir / ckpt.BEST_POLICY_NAME,
                     )
             if record is not None or step % train_cfg.log_every_steps == 0:
-                count = max(window["count"], 1)
                 elapsed = time.monotonic() - t0
                 rate = (step - start_step) / elapsed if elapsed > 0 else 0.0
-                record = {
-                    "step": step,
-                    "loss": window["loss"] / count,
-                    "l1": window["l1"] / count,
-                    "kl": window["kl"] / count,
-                    "val_loss": None,
-                    **(record or {}),
-                }
-                history.append(record)
-                window = {"loss": 0.0, "l1": 0.0, "kl": 0.0, "count": 0}
+                record = {"step": step, **state.window.means(), "val_loss": None, **(record or {})}
+                state.history.append(record)
+                state.window = LossWindow()
                 bar.set_postfix(loss=f"{record['loss']:.4f}")
                 emit(
                     "step",
@@ -359,27 +283,59 @@ def _run(
             if train_cfg.snapshot_every_steps and step % train_cfg.snapshot_every_steps == 0:
                 (run_dir / ckpt.SNAPSHOT_DIR).mkdir(exist_ok=True)
                 ckpt.save_atomic(
-                    _policy_payload(model, stats, step, float("nan"), precision),
+                    state.policy(stats, float("nan"), precision),
                     run_dir / ckpt.SNAPSHOT_DIR / ckpt.snapshot_name(step),
                 )
             if step % train_cfg.checkpoint_every_steps == 0 or step == total:
                 save_checkpoint()
-                plot_loss_curve(history, run_dir / PLOT_NAME)
+                plot_loss_curve(state.history, run_dir / PLOT_NAME)
         last_val = next(
-            (r["val_loss"] for r in reversed(history) if r.get("val_loss") is not None),
+            (r["val_loss"] for r in reversed(state.history) if r.get("val_loss") is not None),
             float("nan"),
         )
-        ckpt.save_atomic(
-            _policy_payload(model, stats, step, last_val, precision),
-            run_dir / ckpt.LAST_POLICY_NAME,
-        )
+        ckpt.save_atomic(state.policy(stats, last_val, precision), run_dir / ckpt.LAST_POLICY_NAME)
         policy = ckpt.policy_path(run_dir)
-        emit("done", step=step, best_val_loss=best_val, policy=str(policy))
+        emit("done", step=state.step, best_val_loss=state.best_val_loss, policy=str(policy))
     except KeyboardInterrupt:
         save_checkpoint()
-        emit("interrupted", step=step)
+        emit("interrupted", step=state.step)
         raise
     finally:
         bar.close()
         progress.close()
-    return TrainResult(run_dir, step, best_val, history, policy)
+    return TrainResult(run_dir, state.step, state.best_val_loss, state.history, policy)
+
+
+def _train_step(
+    state: TrainState,
+    data: ChunkDataset,
+    cfg: TrainConfig,
+    base_lrs: list[float],
+    precision: str,
+    device: torch.device,
+) -> dict[str, torch.Tensor]:
+    """One optimiser step on a batch drawn by the state's sampler; adds to its window."""
+    indices = torch.randint(len(data), (cfg.batch_size,), generator=state.sampler)
+    batch = data.batch(indices, device)
+    model = state.model
+    model.train()
+    images = random_shift(batch["images"], cfg.augment_shift_px)
+    with autocast(device, precision):
+        out = model(
+            batch["qpos"],
+            images,
+            batch["effort"],
+            batch["actions"],
+            batch["is_pad"],
+            env_state=batch.get("env_state"),
+        )
+    losses = act_loss(out, batch["actions"], batch["is_pad"], model.config.kl_weight)
+    state.optimizer.zero_grad(set_to_none=True)
+    losses["loss"].backward()
+    factor = cfg.lr_factor(state.step)
+    for group, base_lr in zip(state.optimizer.param_groups, base_lrs, strict=True):
+        group["lr"] = base_lr * factor
+    state.optimizer.step()
+    state.step += 1
+    state.window.add(losses)
+    return losses

@@ -76,7 +76,7 @@ class TrainState:
             ],
             weight_decay=train_cfg.weight_decay,
             # One fused kernel per parameter group instead of a loop of small ops: the same
-            # update within float rounding (tests/learning/test_act_speed_equivalence.py).
+            # update within float rounding (tests/learning/act/test_speed_equivalence.py).
             fused=True,
         )
         sampler = torch.Generator().manual_seed(train_cfg.seed)

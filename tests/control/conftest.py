@@ -93,7 +93,7 @@ def spawn_control(*extra: str):
 @pytest.fixture(scope="module")
 def fsim_python():
     """The interpreter of franka-sim's own venv (built if missing), or skip with why."""
-    from .franka_sim_server import franka_sim_python
+    from tests.control.follower.franka_sim_server import franka_sim_python
 
     python, why = franka_sim_python()
     if python is None:

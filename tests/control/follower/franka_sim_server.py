@@ -29,7 +29,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SERVE = ROOT / "control" / "follower" / "fr3_sim" / "serve.py"
 FRANKA_SIM_REQUIREMENT = "franka-sim==1.1.7"
 HOST = "127.0.0.1"

@@ -150,7 +150,7 @@ def test_help_has_examples_and_stays_light(capsys):
         "c.register(argparse.ArgumentParser().add_subparsers()); "
         "print(sorted(m for m in ('sqlalchemy', 'scipy', 'matplotlib') if m in sys.modules))"
     )
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     done = subprocess.run(
         [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
     )

@@ -19,7 +19,8 @@ import pytest
 
 pytest.importorskip("pylibfranka")
 
-from .conftest import free_port
+from tests.control.conftest import free_port
+
 from .franka_sim_server import HOST, running_franka_sim
 from .test_fr3_franka_sim import OFFSET, SIM_Q0, STALE_AFTER_S, _violations
 

@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from gelloforce.app.web.access_log import redact_path
-from tests.app.test_access_log import _app, _get
+from tests.app.web.test_access_log import _app, _get
 
 
 @pytest.fixture

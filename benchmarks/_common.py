@@ -5,9 +5,28 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import types
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def use_checkout_tests() -> None:
+    """Make ``import tests...`` find this checkout's test helpers.
+
+    The ``lerobot-bench`` extra brings draccus, which installs a top-level ``tests``
+    package into site-packages; a regular package there beats the checkout's namespace
+    ``tests`` (docs/screenshots.py does the same).
+    """
+    module = sys.modules.get("tests")
+    if module is not None and str(ROOT / "tests") in list(getattr(module, "__path__", [])):
+        return
+    tests = types.ModuleType("tests")
+    tests.__path__ = [str(ROOT / "tests")]
+    sys.modules["tests"] = tests
 
 
 def percentiles_ms(samples_s: list[float]) -> tuple[float, float]:
@@ -16,10 +35,11 @@ def percentiles_ms(samples_s: list[float]) -> tuple[float, float]:
 
 
 @contextmanager
-def virtual_gello_process(baud: int = 4_000_000):
+def virtual_gello_process(baud: int = 4_000_000, initial_q: list[float] | None = None):
     """`gelloforce virtual-gello` in its own process (own GIL, as a real USB adapter would be)."""
+    extra = ["--initial-q", ",".join(f"{v:.6f}" for v in initial_q)] if initial_q else []
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--baud", str(baud)],
+        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--baud", str(baud), *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

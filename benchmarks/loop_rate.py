@@ -10,9 +10,13 @@ Prints (issue #3 targets in brackets):
     target, <= 0.1% of ticks late) [>= 500 Hz];
   * contact-to-leader latency in ticks: from the first tick whose true contact torque
     exceeds 1 Nm to the first tick that commands leader torque [<= 2 ticks];
-  * the simulation's real-time factor at the paper's 50 Hz in stepped mode.
+  * the simulation's real-time factor at the paper's 50 Hz in stepped mode;
+  * with ``--franka-sim``: the 50 Hz loop with the FR3 adapter against franka-sim, the
+    1 kHz robot loop in a thread (baseline) and in its own process, ``--runs`` each
+    (``benchmarks/fr3_rows.py``) [late < 0.5%, leader sync read p99 <= 2 ms].
 
     python benchmarks/loop_rate.py [--ticks 2000] [--realtime-hz 500 1000 2000] [--seconds 10]
+        [--franka-sim [--runs 3] | --only-franka-sim]
 """
 
 from __future__ import annotations
@@ -188,6 +192,16 @@ def main() -> None:
     )
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument(
+        "--franka-sim",
+        action="store_true",
+        help="also the franka-sim row: the 50 Hz loop with the FR3 adapter, in-process "
+        "(baseline) against robot process, --runs times each",
+    )
+    parser.add_argument("--runs", type=int, default=3, help="runs per franka-sim design")
+    parser.add_argument(
+        "--only-franka-sim", action="store_true", help="the franka-sim row and nothing else"
+    )
+    parser.add_argument(
         "--priority",
         type=int,
         default=None,
@@ -195,6 +209,12 @@ def main() -> None:
         "robot's own loop)",
     )
     args = parser.parse_args()
+    if args.franka_sim or args.only_franka_sim:
+        from fr3_rows import franka_sim_rows
+
+        franka_sim_rows(args.seconds, args.runs)
+        if args.only_franka_sim:
+            return
 
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 

@@ -68,6 +68,7 @@ def build_hardware_rig(
     robot_address: str,
     baud_rate: int = 4_000_000,
     camera_sources: Mapping[str, str] | None = None,
+    follower_options: Mapping[str, Any] | None = None,
 ) -> HardwareRig:
     """Open the cameras and the GELLO, connect the robot; every failure names the device.
 
@@ -83,7 +84,7 @@ def build_hardware_rig(
         bus = DynamixelBus.open(leader_port, baud_rate=baud_rate)
         leader = GelloLeader(bus, calibration, LeaderConfig())
         leader.connect()
-        follower = make_follower(follower_kind, hostname=robot_address)
+        follower = make_follower(follower_kind, hostname=robot_address, **(follower_options or {}))
         try:
             follower.connect()
         except Exception:

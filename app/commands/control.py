@@ -113,6 +113,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calibration", help="GELLO calibration file (real rig)")
     p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
     p.add_argument("--robot", help="robot address (real rig)")
+    p.add_argument(
+        "--robot-timeout-s",
+        type=float,
+        help="FR3: robot state older than this is a lost robot (default 0.05; longer only "
+        "for franka-sim on a loaded machine)",
+    )
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
     p.add_argument("--max-ticks", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)

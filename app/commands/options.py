@@ -59,4 +59,9 @@ def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> An
         args.follower,
         args.robot,
         camera_sources=real_camera_sources(cameras, args.camera_source),
+        follower_options=(
+            {"state_timeout_s": args.robot_timeout_s}
+            if getattr(args, "robot_timeout_s", None) is not None
+            else None
+        ),
     )

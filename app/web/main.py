@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import shlex
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -93,6 +94,7 @@ def build_state(settings: Settings):
         data_dir=settings.data_dir,
         task=settings.control_task,
         cameras=settings.control_cameras,
+        rig_args=tuple(shlex.split(settings.control_rig)),
     )
     client_factory = _control_client_factory(settings) if settings.start_control else None
     rig = ControlSupervisor(config, client_factory)

@@ -29,6 +29,10 @@ class Settings(BaseSettings):
     """ZeroMQ PUB endpoint of the control process."""
     start_control: bool = True
     """Start and supervise ``gelloforce control --sim``; False runs the app with the rig offline."""
+    control_rig: str = ""
+    """Arguments of ``gelloforce control`` that select a real rig, e.g. ``--follower fr3
+    --robot 172.16.0.2 --leader-port /dev/ttyUSB0 --calibration gello.toml``; empty runs
+    the simulated rig (``--sim``). The endpoints and the data directory are the app's."""
     control_task: str = "nut_assembly"
     control_cameras: str = "wrist:48x64,scene:48x64"
     """Cameras the simulated rig records (``NAME:HxW,...`` as ``gelloforce record --cameras``;
@@ -67,6 +71,22 @@ class Settings(BaseSettings):
                 raise ValueError(
                     f"host must be an IP address or 'localhost', got {value!r}"
                 ) from exc
+        return value
+
+    @field_validator("control_rig")
+    @classmethod
+    def _valid_rig(cls, value: str) -> str:
+        import shlex
+
+        args = shlex.split(value)
+        owned = {"--sim", "--command", "--telemetry", "--data-dir", "--keys-dir", "--task"}
+        taken = sorted(owned & {a.split("=", 1)[0] for a in args})
+        if taken:
+            raise ValueError(f"control_rig may not set {taken}: the app sets them itself")
+        if args and not ({"--robot", "--leader-port", "--calibration"} <= set(args)):
+            raise ValueError(
+                "control_rig needs --robot, --leader-port and --calibration (a real rig)"
+            )
         return value
 
     @model_validator(mode="after")

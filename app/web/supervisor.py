@@ -44,6 +44,8 @@ class SupervisorConfig:
     task: str = "nut_assembly"
     cameras: str = ""
     """``--cameras`` of the control process (what it records); empty records none."""
+    rig_args: tuple[str, ...] = ()
+    """``gelloforce control`` arguments of a real rig (Settings.control_rig); empty: sim."""
     ready_timeout_s: float = 60.0
     backoff_initial_s: float = 0.5
     backoff_max_s: float = 10.0
@@ -60,7 +62,8 @@ class SupervisorConfig:
 
     def argv(self) -> list[str]:
         return [
-            sys.executable, "-m", "gelloforce.app.cli", "control", "--sim",
+            sys.executable, "-m", "gelloforce.app.cli", "control",
+            *(self.rig_args or ("--sim",)),
             "--task", self.task,
             "--command", self.command_endpoint,
             "--telemetry", self.telemetry_endpoint,

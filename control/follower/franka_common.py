@@ -60,8 +60,14 @@ class FrankaConfig:
     hysteresis ``gripper_hysteresis``): the Franka Hand takes seconds per motion, so it
     follows the trigger as open/closed rather than continuously."""
     gripper_hysteresis: float = 0.1
+    state_timeout_s: float | None = None
+    """FR3 only: how old the robot's state may get before the robot counts as gone (None:
+    the adapter's default, 50 ms). Longer only for a simulated robot on a loaded machine
+    (franka-sim is a Python 1 kHz server and stalls where a real FR3 never does)."""
 
     def __post_init__(self) -> None:
+        if self.state_timeout_s is not None and not 0 < self.state_timeout_s <= 5:
+            raise ValueError(f"state_timeout_s must be in (0, 5] s, got {self.state_timeout_s}")
         if not isinstance(self.hostname, str) or not self.hostname.strip():
             raise ValueError("hostname must be the robot's IP address or host name")
         if any(c.isspace() for c in self.hostname) or "/" in self.hostname:

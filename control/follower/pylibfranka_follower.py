@@ -62,11 +62,16 @@ class PylibfrankaFollower:
     def __init__(
         self,
         config: FrankaConfig | None = None,
-        stale_after_s: float = STALE_AFTER_S,
+        stale_after_s: float | None = None,
         allow_provoke: bool = False,
     ) -> None:
         self.config = config or FrankaConfig()
-        self.stale_after_s = stale_after_s
+        #: The state-age watchdog: the argument, else the config's, else STALE_AFTER_S.
+        self.stale_after_s = (
+            stale_after_s
+            if stale_after_s is not None
+            else self.config.state_timeout_s or STALE_AFTER_S
+        )
         self._allow_provoke = allow_provoke
         self._block: SharedBlock | None = None
         self._process: Any = None

@@ -40,6 +40,7 @@ def start_serve(
     control: bool,
     viser: bool = False,
     log_name: str = "serve.log",
+    env_extra: dict[str, str] | None = None,
 ) -> tuple[subprocess.Popen, str]:
     """Start ``gelloforce serve`` on free ports and wait until it answers; returns (process, base URL)."""
     port = free_port()
@@ -50,6 +51,7 @@ def start_serve(
         GELLOFORCE_CONTROL_TELEMETRY=f"tcp://127.0.0.1:{free_port()}",
         OMP_NUM_THREADS="1",
     )
+    env.update(env_extra or {})
     argv = [
         sys.executable,
         "-m",
@@ -100,9 +102,16 @@ def stop_serve(proc: subprocess.Popen) -> None:
 
 
 @contextmanager
-def serve(data_dir: Path, password: str, *, control: bool, viser: bool = False) -> Iterator[str]:
+def serve(
+    data_dir: Path,
+    password: str,
+    *,
+    control: bool,
+    viser: bool = False,
+    env_extra: dict[str, str] | None = None,
+) -> Iterator[str]:
     """Run ``gelloforce serve`` on free ports; yields the base URL; SIGTERM at the end."""
-    proc, base = start_serve(data_dir, password, control=control, viser=viser)
+    proc, base = start_serve(data_dir, password, control=control, viser=viser, env_extra=env_extra)
     try:
         yield base
     finally:

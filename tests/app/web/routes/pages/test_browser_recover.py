@@ -1,0 +1,160 @@
+"""The operator console on a real-rig control process (FR3 adapter, franka-sim on
+127.0.0.1, the virtual GELLO on a pty) in headless Chromium: a lost robot shows as the
+rig's fault with the **Recover robot** button; recover, then engage, works (issue 13).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve
+
+pytest.importorskip("pylibfranka")
+
+from tests.control.follower.franka_sim_server import (
+    franka_sim_python,
+    running_franka_sim,
+)
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not CHROMIUM.exists(), reason="Debian chromium not installed at /usr/bin/chromium"
+    ),
+]
+PASSWORD = "recover-test-pass"
+#: franka-sim's FR3 start pose (tests/control/follower/test_fr3_franka_sim.py): the GELLO
+#: starts there too, so engage is allowed at once.
+SIM_Q0 = (0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785)
+
+
+def _robot_process_pid(control_pid: int) -> int:
+    children = Path(f"/proc/{control_pid}/task/{control_pid}/children").read_text().split()
+    for pid in children:
+        if b"gelloforce.control.follower.fr3_realtime" in Path(f"/proc/{pid}/cmdline").read_bytes():
+            return int(pid)
+    raise AssertionError(f"no robot process among {children}")
+
+
+def _status(page) -> dict:
+    return page.request.get("/api/control/health").json()["status"] or {}
+
+
+def test_a_lost_robot_shows_its_fault_and_recover_brings_it_back(tmp_path: Path) -> None:
+    from playwright.sync_api import sync_playwright
+
+    from gelloforce.control.calibration import GelloCalibration
+
+    python, why = franka_sim_python()
+    if python is None:
+        pytest.skip(why)
+    calibration = GelloCalibration().save(tmp_path / "gello.toml")
+    gello = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gelloforce.app.cli",
+            "virtual-gello",
+            "--initial-q",
+            ",".join(f"{v:.6f}" for v in (*SIM_Q0, 0.0)),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        port = next(t for t in gello.stdout.readline().split() if t.startswith("/dev/"))
+        rig = (
+            f"--follower fr3 --robot 127.0.0.1 --leader-port {port} "
+            f"--calibration {calibration} --robot-timeout-s 0.5"
+        )
+        with (
+            running_franka_sim(python, tmp_path),
+            serve(
+                tmp_path / "data",
+                PASSWORD,
+                control=True,
+                env_extra={"GELLOFORCE_CONTROL_RIG": rig, "GELLOFORCE_CONTROL_CAMERAS": ""},
+            ) as base,
+            sync_playwright() as pw,
+        ):
+            context = pw.chromium.launch_persistent_context(
+                str(tmp_path / "profile"),
+                executable_path=str(CHROMIUM),
+                args=CHROMIUM_ARGS,
+                headless=True,
+                base_url=base,
+            )
+            try:
+                page = context.new_page()
+                page.set_default_timeout(30_000)
+                page.on("dialog", lambda dialog: dialog.accept())  # the operator confirms
+                page.goto("/operator")
+                page.fill('input[name="username"]', "admin")
+                page.fill('input[name="password"]', PASSWORD)
+                page.click('button[type="submit"]')
+                page.wait_for_url(re.compile(r"/operator$"))
+                page.wait_for_function(
+                    "document.querySelector('#rig-state').textContent === 'ready'",
+                    timeout=120_000,
+                )
+                status = _status(page)
+                assert status["can_recover"] and not status["sim"] and status["fault"] is None
+                assert page.locator("#recover-row").is_hidden()  # no fault, no button
+                page.click('button[data-cmd="engage"]')
+                page.wait_for_function(
+                    "document.querySelector('#cmd-result').textContent.startsWith('engage: ok')"
+                )
+
+                # The robot goes away (its 1 kHz process dies, as on a lost connection).
+                control_pid = page.request.get("/api/control/health").json()["pid"]
+                robot = _robot_process_pid(control_pid)
+                os.kill(robot, signal.SIGKILL)
+                page.wait_for_selector("#rig-fault:not([hidden])")
+                fault = page.locator("#rig-fault").inner_text()
+                assert "follower fault" in fault and "127.0.0.1" in fault, fault
+                page.wait_for_selector("#recover-row:not([hidden])")
+                page.screenshot(path=str(tmp_path / "fault.png"))
+                status = _status(page)
+                assert (
+                    not status["engaged"]
+                    and page.request.get("/api/control/health").json()["pid"] == control_pid
+                )  # the control process stayed up
+
+                page.click("#recover")
+                page.wait_for_function(
+                    "document.querySelector('#cmd-result').textContent.startsWith('recover: ok')",
+                    timeout=60_000,
+                )
+                page.wait_for_selector("#rig-fault", state="hidden")
+                assert page.locator("#recover-row").is_hidden()
+                deadline = time.monotonic() + 20
+                while _status(page).get("fault") is not None:
+                    assert time.monotonic() < deadline, _status(page)
+                    time.sleep(0.2)
+                previous = page.locator("#cmd-result").text_content()
+                page.click('button[data-cmd="engage"]')
+                page.wait_for_function(
+                    "prev => document.querySelector('#cmd-result').textContent !== prev",
+                    arg=previous,
+                )
+                assert page.locator("#cmd-result").text_content().startswith("engage: ok")
+                deadline = time.monotonic() + 10
+                while not _status(page).get("engaged"):
+                    assert time.monotonic() < deadline, _status(page)
+                    time.sleep(0.2)
+                page.screenshot(path=str(tmp_path / "recovered.png"))
+            finally:
+                context.close()
+    finally:
+        gello.terminate()
+        gello.wait(timeout=10)

@@ -35,9 +35,12 @@ def percentiles_ms(samples_s: list[float]) -> tuple[float, float]:
 
 
 @contextmanager
-def virtual_gello_process(baud: int = 4_000_000, initial_q: list[float] | None = None):
+def virtual_gello_process(
+    baud: int = 4_000_000, initial_q: list[float] | None = None, *extra_args: str
+):
     """`gelloforce virtual-gello` in its own process (own GIL, as a real USB adapter would be)."""
     extra = ["--initial-q", ",".join(f"{v:.6f}" for v in initial_q)] if initial_q else []
+    extra += list(extra_args)
     proc = subprocess.Popen(
         [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--baud", str(baud), *extra],
         stdout=subprocess.PIPE,

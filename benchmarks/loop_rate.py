@@ -4,10 +4,13 @@ Prints (issue #3 targets in brackets):
   * stepped mode on the in-process bus, loop at 1 kHz (one physics step per tick):
     highest sustainable rate = 1 / mean tick, tick p50/p99 and the per-stage breakdown
     [>= 1 kHz, tick p99 <= 1 ms];
-  * real-time mode with the leader over a pty (virtual GELLO in its own process): the
-    SDK's busy-polling read at the first rate as a baseline, then a sweep of rates with
-    the bus's bounded blocking read; the highest rate that holds (achieved >= 99.5% of
-    target, <= 0.1% of ticks late) [>= 500 Hz];
+  * real-time mode with the leader over a pty (virtual GELLO in its own process), at the
+    first rate, ``--runs`` interleaved runs of each design, medians with their range:
+    the baseline (the SDK's busy-polling read, the GELLO stepping its physics before each
+    reply), the bus's bounded blocking read, the GELLO replying first (its default), and
+    with ``--priority`` both sides under SCHED_FIFO; then a sweep of rates: the highest
+    whose median run holds (achieved >= 99.5% of target, <= 0.1% of ticks late)
+    [>= 500 Hz];
   * contact-to-leader latency in ticks: from the first tick whose true contact torque
     exceeds 1 Nm to the first tick that commands leader torque [<= 2 ticks];
   * the simulation's real-time factor at the paper's 50 Hz in stepped mode;
@@ -16,16 +19,18 @@ Prints (issue #3 targets in brackets):
     (``benchmarks/fr3_rows.py``) [late < 0.5%, leader sync read p99 <= 2 ms].
 
     python benchmarks/loop_rate.py [--ticks 2000] [--realtime-hz 500 1000 2000] [--seconds 10]
-        [--franka-sim [--runs 3] | --only-franka-sim]
+        [--runs 3] [--priority 10] [--franka-sim [--runs 3] | --only-franka-sim]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
+from tqdm import tqdm
 
 from _common import percentiles_ms, virtual_gello_process
 from gelloforce.control.calibration import PANDA_HOME_RAD
@@ -80,6 +85,8 @@ def realtime_pty(
     seconds: float,
     priority: int | None = None,
     read_block_s: float | None = None,
+    gello_args: tuple[str, ...] = (),
+    quiet: bool = False,
 ) -> tuple[float, float]:
     """One real-time run over the pty; returns (achieved Hz, fraction of ticks late)."""
     from gelloforce.control.calibration import GelloCalibration, solve_offsets
@@ -88,7 +95,7 @@ def realtime_pty(
 
     block = READ_BLOCK_S if read_block_s is None else read_block_s
     with (
-        virtual_gello_process() as path,
+        virtual_gello_process(4_000_000, None, *gello_args) as path,
         DynamixelBus.open(path, 4_000_000, read_block_s=block) as bus,
     ):
         leader = GelloLeader(bus, GelloCalibration())
@@ -106,29 +113,98 @@ def realtime_pty(
         achieved = n / clock.now()
         leader.disconnect()
     late = clock.overruns / n
-    mode = f"SCHED_FIFO {priority}" if priority else "normal priority"
-    read = "busy-poll read" if block == 0 else f"read blocks <= {block * 1e3:.0f} ms"
-    print(
-        f"real time ({mode}, {read}), pty bus, {rate_hz:5.0f} Hz: achieved {achieved:6.0f} Hz, "
-        f"late {clock.overruns:4d} of {n} ticks ({100 * late:.2f}%)"
-    )
+    if not quiet:
+        mode = f"SCHED_FIFO {priority}" if priority else "normal priority"
+        read = "busy-poll read" if block == 0 else f"read blocks <= {block * 1e3:.0f} ms"
+        print(
+            f"real time ({mode}, {read}), pty bus, {rate_hz:5.0f} Hz: achieved "
+            f"{achieved:6.0f} Hz, late {clock.overruns:4d} of {n} ticks ({100 * late:.2f}%)"
+        )
     return achieved, late
 
 
-def realtime_sweep(rig, rates_hz: list[float], seconds: float, priority: int | None) -> None:
-    """Highest real-time rate that holds: achieved >= 99.5% of target, <= 0.1% ticks late."""
+@dataclass(frozen=True)
+class RealTimeDesign:
+    """One way to run the real-time loop against the virtual GELLO process."""
+
+    name: str
+    read_block_s: float | None = None  # None: the bus's default bounded blocking read
+    gello_args: tuple[str, ...] = ()
+    priority: int | None = None  # SCHED_FIFO of the loop and of the GELLO's responder
+
+
+def realtime_designs(priority: int | None) -> list[RealTimeDesign]:
+    """The baseline (the SDK's read, physics stepped before each reply) and each change."""
+    designs = [
+        RealTimeDesign("SDK busy-poll read, step before reply", 0.0, ("--step-before-reply",)),
+        RealTimeDesign("blocking read, step before reply", None, ("--step-before-reply",)),
+        RealTimeDesign("blocking read, reply first (default)"),
+    ]
+    if priority is not None:
+        designs.append(
+            RealTimeDesign(
+                f"reply first, SCHED_FIFO {priority} on both sides",
+                None,
+                ("--priority", str(priority)),
+                priority,
+            )
+        )
+    return designs
+
+
+def realtime_compare(
+    rig, rate_hz: float, seconds: float, runs: int, priority: int | None
+) -> dict[str, list[float]]:
+    """Every design ``runs`` times, interleaved (so a slow minute hits all of them alike)."""
+    late: dict[str, list[float]] = {}
+    designs = realtime_designs(priority)
+    for _ in tqdm(range(runs), desc=f"real time {rate_hz:.0f} Hz", unit="round", leave=False):
+        for design in designs:
+            rig.reset(0)
+            _, fraction = realtime_pty(
+                rig,
+                rate_hz,
+                seconds,
+                priority=design.priority,
+                read_block_s=design.read_block_s,
+                gello_args=design.gello_args,
+                quiet=True,
+            )
+            late.setdefault(design.name, []).append(100 * fraction)
+    for name, values in late.items():
+        v = np.array(values)
+        print(
+            f"real time, pty bus, {rate_hz:.0f} Hz, {name:<42}: late median {np.median(v):.2f}% "
+            f"(range {v.min():.2f}-{v.max():.2f}, {runs} runs)"
+        )
+    return late
+
+
+def realtime_sweep(
+    rig, rates_hz: list[float], seconds: float, runs: int, priority: int | None
+) -> None:
+    """Highest rate whose median run holds: achieved >= 99.5% of target, <= 0.1% late."""
     best = None
     for rate in rates_hz:
-        rig.reset(0)
-        achieved, late = realtime_pty(rig, rate, seconds, priority=priority)
-        if achieved >= 0.995 * rate and late <= SUSTAINED_MAX_LATE:
+        results = []
+        for _ in range(runs):
+            rig.reset(0)
+            results.append(realtime_pty(rig, rate, seconds, priority=priority, quiet=True))
+        achieved = float(np.median([a for a, _ in results]))
+        late = np.array([100 * f for _, f in results])
+        mode = f"SCHED_FIFO {priority}" if priority else "normal priority"
+        print(
+            f"real time ({mode}), pty bus, {rate:5.0f} Hz: achieved median {achieved:6.0f} Hz, "
+            f"late median {np.median(late):.2f}% (range {late.min():.2f}-{late.max():.2f})"
+        )
+        if achieved >= 0.995 * rate and np.median(late) <= 100 * SUSTAINED_MAX_LATE:
             best = rate
         else:
             break
     verdict = f"{best:.0f} Hz" if best else "none of the rates tried"
     print(
         f"real time, pty bus: highest sustained rate {verdict} "
-        f"(<= {100 * SUSTAINED_MAX_LATE:.1f}% late)  [>= 500 Hz]"
+        f"(median of {runs}, <= {100 * SUSTAINED_MAX_LATE:.1f}% late)  [>= 500 Hz]"
     )
 
 
@@ -197,7 +273,9 @@ def main() -> None:
         help="also the franka-sim row: the 50 Hz loop with the FR3 adapter, in-process "
         "(baseline) against robot process, --runs times each",
     )
-    parser.add_argument("--runs", type=int, default=3, help="runs per franka-sim design")
+    parser.add_argument(
+        "--runs", type=int, default=3, help="runs per real-time and franka-sim design"
+    )
     parser.add_argument(
         "--only-franka-sim", action="store_true", help="the franka-sim row and nothing else"
     )
@@ -220,12 +298,11 @@ def main() -> None:
 
     rig = build_sim_rig(SimRigConfig(task=None))
     stepped(rig, args.ticks)
-    # Baseline in the same process: the SDK's own busy-polling read at the first rate.
-    rig.reset(0)
-    realtime_pty(rig, args.realtime_hz[0], args.seconds, read_block_s=0.0)
-    realtime_sweep(rig, args.realtime_hz, args.seconds, priority=None)
+    # The baseline in the same run: the SDK's own busy-polling read, physics before reply.
+    realtime_compare(rig, args.realtime_hz[0], args.seconds, args.runs, args.priority)
+    realtime_sweep(rig, args.realtime_hz, args.seconds, args.runs, priority=None)
     if args.priority is not None:
-        realtime_sweep(rig, args.realtime_hz, args.seconds, priority=args.priority)
+        realtime_sweep(rig, args.realtime_hz, args.seconds, args.runs, priority=args.priority)
     rig.reset(0)
     contact_latency()
     rig.reset(0)

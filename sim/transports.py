@@ -28,8 +28,13 @@ import time
 import tty
 from types import TracebackType
 
-from gelloforce.sim.dxl_protocol import PacketParser
+from gelloforce.control.clock import request_realtime_priority
+from gelloforce.sim.dxl_protocol import Instruction, PacketParser
 from gelloforce.sim.virtual_gello import VirtualGello
+from gelloforce.sim.virtual_gello.protocol import READ_INSTRUCTIONS
+
+#: Instructions answered from the registers alone (see ``PtyTransport``'s reply_first).
+_ANSWERED_FROM_REGISTERS = READ_INSTRUCTIONS | {Instruction.PING}
 
 #: Speeds ``dynamixel_sdk.PortHandler.getCFlagBaud`` accepts (others return False there too).
 SDK_BAUD_RATES: frozenset[int] = frozenset(
@@ -179,9 +184,19 @@ class PtyTransport:
             With False, physics moves only when someone calls ``gello.step``.
         physics_period_s: background physics period. The responder also steps on every
             request, so this only bounds how stale the arm can get between requests.
+        reply_first: a read (the host waits for its reply) is answered from the
+            registers as the last step left them and the physics step follows the reply,
+            as a servo answers from its last control-loop refresh; a write still steps
+            first, so a new goal never acts on time before it arrived. False steps
+            before every request: the step's cost (0.1-0.5 ms) is then on the host's
+            critical path, twice per tick of a 500 Hz loop that reads and writes.
         enforce_baud: only servos whose Baud Rate matches the pty's speed answer.
         idle_reset_s: a half-received packet older than this is discarded, as a servo's
             inter-byte timeout does, so one truncated packet cannot wedge the parser.
+        realtime_priority: SCHED_FIFO priority of the responder thread (None: the
+            scheduler's default). A servo answers within microseconds whatever the host
+            runs; a responder at normal priority waits for a core whenever anything else
+            is runnable, and the host's loop sees that wait as read latency.
     """
 
     def __init__(
@@ -192,6 +207,8 @@ class PtyTransport:
         physics_period_s: float = 0.005,
         enforce_baud: bool = True,
         idle_reset_s: float = 0.05,
+        reply_first: bool = True,
+        realtime_priority: int | None = None,
     ) -> None:
         if physics_period_s <= 0 or idle_reset_s <= 0:
             raise ValueError("physics_period_s and idle_reset_s must be positive")
@@ -200,6 +217,8 @@ class PtyTransport:
         self.physics_period_s = physics_period_s
         self.enforce_baud = enforce_baud
         self.idle_reset_s = idle_reset_s
+        self.reply_first = reply_first
+        self.realtime_priority = realtime_priority
         self._master: int | None = None
         self._slave: int | None = None
         self._wake_r: int | None = None
@@ -302,6 +321,8 @@ class PtyTransport:
     def _serve(self) -> None:
         master, wake = self._master, self._wake_r
         assert master is not None and wake is not None
+        if self.realtime_priority is not None:
+            request_realtime_priority(self.realtime_priority)
         try:
             while not self._stop.is_set():
                 readable, _, _ = select.select([master, wake], [], [], self.idle_reset_s)
@@ -315,14 +336,21 @@ class PtyTransport:
                 if not data:
                     continue
                 with self.gello.lock:
-                    if self.realtime_physics:
+                    packets = self._parser.feed(data)
+                    step_after = self.reply_first and all(
+                        p.instruction in _ANSWERED_FROM_REGISTERS for p in packets
+                    )
+                    if self.realtime_physics and not step_after:
                         self._advance_physics()
                     baud = self._line_baud()
-                    replies = [self.gello.handle_packet(p, baud) for p in self._parser.feed(data)]
+                    replies = [self.gello.handle_packet(p, baud) for p in packets]
                     self.packets_handled += len(replies)
                 reply = b"".join(replies)
                 if reply:
                     os.write(master, reply)
+                if self.realtime_physics and step_after:
+                    with self.gello.lock:
+                        self._advance_physics()
         except BaseException as exc:  # recorded for the owner to inspect
             self.error = exc
 

@@ -52,6 +52,20 @@ def register(subparsers: Any) -> None:
         help="8 initial joint angles (rad, 7 joints + trigger); default: Franka's home pose",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the fault-injection RNG")
+    parser.add_argument(
+        "--priority",
+        type=int,
+        default=None,
+        help="SCHED_FIFO priority (1-99) of the responder thread, as a host's real-time "
+        "loop would run (needs CAP_SYS_NICE; refused: a warning, normal priority)",
+    )
+    parser.add_argument(
+        "--step-before-reply",
+        action="store_true",
+        help="step the arm's physics before answering a read too (the old behaviour: "
+        "the step's cost is then in every read's latency; benchmarks/loop_rate.py's "
+        "baseline)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -91,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
         overrides["joint_signs"] = args.signs
     if args.initial_q is not None:
         overrides["initial_q_rad"] = args.initial_q
+    if args.priority is not None and not 1 <= args.priority <= 99:
+        raise CommandError(f"--priority must be in 1..99, got {args.priority}")
     try:
         config = VirtualGelloConfig(**overrides)
     except ValueError as exc:
@@ -101,7 +117,11 @@ def run(args: argparse.Namespace) -> int:
         sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)
     }
     try:
-        with PtyTransport(VirtualGello(config)) as transport:
+        with PtyTransport(
+            VirtualGello(config),
+            reply_first=not args.step_before_reply,
+            realtime_priority=args.priority,
+        ) as transport:
             ids = config.servo_ids
             print(
                 f"virtual GELLO on {transport.device_path} "

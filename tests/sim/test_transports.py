@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -224,3 +225,37 @@ def test_pty_realtime_physics_moves_the_arm() -> None:
             moved = ph.read4ByteTxRx(port, 1, _addr(Reg.PRESENT_POSITION))[0]
         port.closePort()
     assert moved - first >= 100  # the hand pulled joint 1 in the + direction
+
+
+@pytest.mark.parametrize("reply_first", [True, False])
+def test_pty_reply_first_steps_after_a_read_and_before_a_write(reply_first: bool) -> None:
+    """A read is answered from the registers, then the physics steps; a write steps first.
+
+    The step's cost then stays off the host's critical path for reads (the host waits for
+    their reply), while a new goal still never acts on time before it arrived.
+    """
+    gello = VirtualGello(VirtualGelloConfig(baud_rate_bps=BAUD))
+    handled_at_step: list[int] = []
+    step = gello.step
+
+    def recording_step(dt_s: float) -> None:
+        handled_at_step.append(transport.packets_handled)
+        step(dt_s)
+
+    gello.step = recording_step  # type: ignore[method-assign]
+    # Only the responder steps (the background thread's period is longer than the test).
+    with PtyTransport(gello, physics_period_s=60.0, reply_first=reply_first) as transport:
+        port = sdk.PortHandler(transport.device_path)
+        assert port.openPort() and port.setBaudRate(BAUD)
+        ph = sdk.PacketHandler(2.0)
+        time.sleep(0.01)  # more than one physics step of time to catch up on
+        assert ph.read4ByteTxRx(port, 1, _addr(Reg.PRESENT_POSITION))[1] == sdk.COMM_SUCCESS
+        time.sleep(0.01)
+        assert ph.write1ByteTxOnly(port, 1, _addr(Reg.LED), 1) == sdk.COMM_SUCCESS
+        deadline = time.monotonic() + 5.0
+        while transport.packets_handled < 2 and time.monotonic() < deadline:
+            time.sleep(0.001)
+        port.closePort()
+    assert transport.error is None
+    read_step = 1 if reply_first else 0  # after the read's reply, or before it
+    assert handled_at_step == [read_step, 1]  # the write: always stepped before handling

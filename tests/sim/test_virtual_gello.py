@@ -325,3 +325,36 @@ def test_cli_rejects_bad_offsets() -> None:
     )
     assert result.returncode == 2
     assert "expected comma-separated numbers" in result.stderr
+
+
+def test_cli_priority_and_step_before_reply() -> None:
+    """Both benchmark switches start a responder that answers; a bad priority is refused."""
+    bad = subprocess.run(
+        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--priority", "0"],
+        capture_output=True,
+        text=True,
+        cwd=REPO_ROOT,
+        timeout=30,
+    )
+    assert bad.returncode != 0 and "--priority must be in 1..99" in bad.stderr
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--baud", "1000000"]
+        + ["--priority", "5", "--step-before-reply"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO_ROOT,
+    )
+    try:
+        line = proc.stdout.readline() if proc.stdout else ""
+        assert line.startswith("virtual GELLO on /dev/pts/"), line
+        port = sdk.PortHandler(line.split()[3])
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        assert sdk.PacketHandler(2.0).ping(port, 1) == (1200, sdk.COMM_SUCCESS, 0)
+        port.closePort()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

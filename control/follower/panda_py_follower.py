@@ -23,6 +23,26 @@ from gelloforce.control.follower.franka_common import (
 from gelloforce.control.follower.panda_constants import DOF
 
 
+#: What libfranka 0.9.2 says when the other end speaks another version of the protocol:
+#: a message of the wrong size (libfranka >= 0.10 servers: an FR3, franka-sim) or a
+#: version check it refuses.
+_PROTOCOL_MISMATCH = ("incorrect object size", "incompatible library version")
+
+
+def _unreachable_reason(host: str, exc: BaseException) -> str:
+    """Why ``panda_py.Panda(host)`` failed, with what to do about it."""
+    if any(marker in str(exc).lower() for marker in _PROTOCOL_MISMATCH):
+        return (
+            f"the robot at {host} answers in another Franka protocol than panda-python's "
+            f"libfranka 0.9.2 speaks (libfranka: {exc}): a Panda (FER) needs system "
+            "image 4.x; an FR3 or franka-sim needs --follower fr3 (pylibfranka)"
+        )
+    return (
+        f"could not reach the Panda at {host}: {exc} "
+        "(check the cable, the address and that FCI is activated in Desk)"
+    )
+
+
 class PandaPyFollower:
     """The Follower protocol on a real Panda via ``panda_py.Panda``."""
 
@@ -46,10 +66,7 @@ class PandaPyFollower:
         try:
             self._panda = panda_py.Panda(host)
         except Exception as exc:  # libfranka raises NetworkException as RuntimeError
-            raise FollowerUnreachableError(
-                f"could not reach the Panda at {host}: {exc} "
-                "(check the cable, the address and that FCI is activated in Desk)"
-            ) from exc
+            raise FollowerUnreachableError(_unreachable_reason(host, exc)) from exc
         try:
             if self.config.use_gripper:
                 self._gripper = GripperWorker(libfranka.Gripper(host), self.config)

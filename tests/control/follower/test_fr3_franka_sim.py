@@ -134,3 +134,24 @@ def test_a_provoked_reflex_is_a_fault_and_recover_makes_it_move_again(follower, 
     assert np.abs(follower.state().q_rad - target).max() < 1e-3
     assert follower.fault is None
     _drive(follower, q0, 1.5)
+
+
+def test_the_panda_adapter_names_the_protocol_it_cannot_speak(franka_sim):
+    """panda-python's libfranka 0.9.2 against franka-sim (libfranka >= 0.10's protocol).
+
+    franka-sim cannot serve the Panda, so the Panda adapter stays tested without it; what
+    a lab sees when it points the Panda adapter at an FR3 (or at franka-sim) is checked
+    here, and that the refused client leaves the server serving the FR3.
+    """
+    pytest.importorskip("panda_py")
+    from gelloforce.control.follower import make_follower
+    from gelloforce.control.follower.base import FollowerUnreachableError
+
+    panda = make_follower("panda", hostname=HOST, use_gripper=False)
+    with pytest.raises(FollowerUnreachableError, match="another Franka protocol") as info:
+        panda.connect()
+    assert HOST in str(info.value) and "--follower fr3" in str(info.value)
+    fr3 = PylibfrankaFollower(FrankaConfig(hostname=HOST, use_gripper=False))
+    fr3.connect()
+    assert np.isfinite(fr3.state().q_rad).all()
+    fr3.disconnect()

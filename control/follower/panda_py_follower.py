@@ -22,7 +22,6 @@ from gelloforce.control.follower.franka_common import (
 )
 from gelloforce.control.follower.panda_constants import DOF
 
-
 #: What libfranka 0.9.2 says when the other end speaks another version of the protocol:
 #: a message of the wrong size (libfranka >= 0.10 servers: an FR3, franka-sim) or a
 #: version check it refuses.

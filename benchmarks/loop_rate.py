@@ -1,9 +1,9 @@
 """Control-loop speed: stepped and real-time rates, tick breakdown, contact latency, RTF.
 
 Prints (issue #3 targets in brackets):
-  * stepped mode on the in-process bus, loop at 1 kHz (one physics step per tick):
-    highest sustainable rate = 1 / mean tick, tick p50/p99 and the per-stage breakdown
-    [>= 1 kHz, tick p99 <= 1 ms];
+  * stepped mode on the in-process bus, loop at 1 kHz (one physics step per tick),
+    ``--runs`` runs: highest sustainable rate = 1 / mean tick, tick p50/p99 (medians, p99
+    with its range) and the per-stage breakdown [>= 1 kHz, tick p99 <= 1 ms];
   * real-time mode with the leader over a pty (virtual GELLO in its own process), at the
     first rate, ``--runs`` interleaved runs of each design, medians with their range:
     the baseline (the SDK's busy-polling read, the GELLO stepping its physics before each
@@ -52,12 +52,15 @@ def _loop(rig, rate_hz: float, clock=None, leader=None) -> TeleopLoop:
     )
 
 
-def stepped(rig, ticks: int) -> None:
+def stepped_once(rig, ticks: int) -> tuple[list[float], dict[str, list[float]]]:
+    """One stepped run at 1 kHz: every tick's wall time and per-stage times."""
+    rig.reset(0)
     loop = _loop(rig, 1000.0)
     for _ in range(100):
         loop.tick()
     loop.engage()
-    times, stages = [], {}
+    times: list[float] = []
+    stages: dict[str, list[float]] = {}
     for k in range(ticks):
         rig.set_hand_target(HOME + 0.2 * np.sin(2 * np.pi * k / 2000), 0.0)
         t0 = time.perf_counter()
@@ -65,14 +68,31 @@ def stepped(rig, ticks: int) -> None:
         times.append(time.perf_counter() - t0)
         for name, value in sample.stage_s.items():
             stages.setdefault(name, []).append(value)
-    p50, p99 = percentiles_ms(times)
+    return times, stages
+
+
+def stepped(rig, ticks: int, runs: int) -> None:
+    """Stepped clock, in-process bus, 1 kHz: ``runs`` runs, medians with their range."""
+    rates, p50s, p99s = [], [], []
+    stages: dict[str, list[float]] = {}
+    for _ in range(runs):
+        times, run_stages = stepped_once(rig, ticks)
+        p50, p99 = percentiles_ms(times)
+        rates.append(1 / np.mean(times))
+        p50s.append(p50)
+        p99s.append(p99)
+        for name, values in run_stages.items():
+            stages.setdefault(name, []).extend(values)
+    p99 = np.array(p99s)
     print(
-        f"stepped, in-process bus, 1 kHz loop: max rate {1 / np.mean(times):6.0f} Hz, "
-        f"tick p50 {p50:.3f} ms p99 {p99:.3f} ms  [>= 1000 Hz, p99 <= 1 ms]"
+        f"stepped, in-process bus, 1 kHz loop ({runs} runs): max rate median "
+        f"{np.median(rates):6.0f} Hz, tick p50 median {np.median(p50s):.3f} ms, p99 median "
+        f"{np.median(p99):.3f} ms (range {p99.min():.3f}-{p99.max():.3f})  "
+        "[>= 1000 Hz, p99 <= 1 ms]"
     )
     for name, values in stages.items():
         s50, s99 = percentiles_ms(values)
-        print(f"    {name:<17} p50 {s50 * 1e3:7.1f} us  p99 {s99 * 1e3:7.1f} us")
+        print(f"    {name:<17} p50 {s50 * 1e3:7.1f} us  p99 {s99 * 1e3:7.1f} us (all runs)")
 
 
 #: A real-time rate counts as sustained when at most this fraction of ticks is late.
@@ -297,7 +317,7 @@ def main() -> None:
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task=None))
-    stepped(rig, args.ticks)
+    stepped(rig, args.ticks, args.runs)
     # The baseline in the same run: the SDK's own busy-polling read, physics before reply.
     realtime_compare(rig, args.realtime_hz[0], args.seconds, args.runs, args.priority)
     realtime_sweep(rig, args.realtime_hz, args.seconds, args.runs, priority=None)

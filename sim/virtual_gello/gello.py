@@ -98,8 +98,8 @@ class VirtualGello(ServoBus):
                         self.registers.invalidate()
             self.registers.write_present(self.physics, self.time_s)
 
-    def _tables_written(self) -> None:
-        self.registers.invalidate()
+    def _tables_written(self, address: int | None = None, length: int = 0) -> None:
+        self.registers.invalidate(address, length)
 
     def _servos_reset(self) -> None:
         self.registers.write_present(self.physics, self.time_s)

@@ -42,6 +42,17 @@ READ_INSTRUCTIONS = frozenset(
 )
 
 
+def _written_range(packet: Packet) -> tuple[int | None, int]:
+    """(address, length) a WRITE or SYNC_WRITE writes; (None, 0): possibly anything."""
+    params = packet.params
+    if packet.instruction == Instruction.WRITE and len(params) > 2:
+        return int.from_bytes(params[:2], "little"), len(params) - 2
+    if packet.instruction == Instruction.SYNC_WRITE and len(params) >= 4:
+        address, length = struct.unpack_from("<HH", params)
+        return address, length
+    return None, 0
+
+
 class ServoBus:
     """A chain of emulated servos behind one Protocol 2.0 bus."""
 
@@ -73,8 +84,12 @@ class ServoBus:
         }
 
     # -- what the owner is told
-    def _tables_written(self) -> None:
-        """A packet that may change a control table arrived (before it runs)."""
+    def _tables_written(self, address: int | None = None, length: int = 0) -> None:
+        """A packet that may change a control table arrived (before it runs).
+
+        ``address``/``length``: the one range a WRITE or SYNC_WRITE writes (on every
+        servo it addresses); None for the instructions that may change anything.
+        """
 
     def _servos_reset(self) -> None:
         """Servos were factory-reset or rebooted (their Present * registers are stale)."""
@@ -103,7 +118,8 @@ class ServoBus:
                 packet.instruction not in READ_INSTRUCTIONS
                 and packet.instruction != Instruction.PING
             ):
-                self._tables_written()  # the host may have changed a control table
+                # The host may change a control table.
+                self._tables_written(*_written_range(packet))
             if handler is None:
                 if packet.servo_id == BROADCAST_ID:
                     return b""

@@ -6,6 +6,8 @@ and :meth:`RegisterBridge.write_present` turns the arm's state into Present Posi
 Velocity, Current, PWM, Moving and Realtime Tick, packed into every servo's memory. The
 drive command is cached until something may have written a control table
 (:meth:`invalidate`): rebuilding it reads eight tables, which would dominate a 1 kHz step.
+The host writes Goal Current (or Goal Position) every tick, so a write that touches only
+those refreshes just them in the cached command (8 registers instead of 80).
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ _FORMATS = {
     (4, True): "<i",
     (4, False): "<I",
 }
+#: Goal registers a host writes every tick (see :meth:`RegisterBridge.invalidate`).
+_PER_TICK_GOALS = (Reg.GOAL_CURRENT, Reg.GOAL_POSITION)
 #: The registers written back every step, with their signedness.
 _PRESENT = (
     (Reg.PRESENT_POSITION, True),
@@ -85,19 +89,45 @@ class RegisterBridge:
         self.offset_rad = offsets_rad
         self.zero_count = zero_count
         self._drive: DriveCommand | None = None
+        self._goals_stale = False
+        #: Address ranges that hold a per-tick goal register in every servo's table.
+        spans = [
+            {
+                (s.table[name].address, s.table[name].address + s.table[name].size)
+                for name in _PER_TICK_GOALS
+                if name in s.table
+            }
+            for s in servos
+        ]
+        self._goal_spans: frozenset[tuple[int, int]] = (
+            frozenset(set.intersection(*spans)) if spans else frozenset()
+        )
         self._present_params: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.zeros(0),) * 3
         self._counts_per_rad = np.array([k.counts_per_rad for k in self.constants])
         self._velocity_unit = np.array([k.velocity_unit_rad_s for k in self.constants])
         self._current_unit = np.array([k.current_unit_a for k in self.constants])
 
-    def invalidate(self) -> None:
-        """A control table may have changed: rebuild the drive command at the next use."""
-        self._drive = None
+    def invalidate(self, address: int | None = None, length: int = 0) -> None:
+        """A control table may have changed: rebuild the drive command at the next use.
+
+        With ``address``/``length`` inside one per-tick goal register (Goal Current,
+        Goal Position), only the goals are re-read at the next use.
+        """
+        within_goal = address is not None and any(
+            start <= address and address + length <= end for start, end in self._goal_spans
+        )
+        if within_goal and self._drive is not None:
+            self._goals_stale = True
+        else:
+            self._drive = None
 
     def drive_command(self) -> DriveCommand:
         """Motor inputs from the control tables (cached until :meth:`invalidate`)."""
         if self._drive is not None:
+            if self._goals_stale:
+                self._refresh_goals(self._drive)
             return self._drive
+        self._goals_stale = False
         n = len(self.servos)
         drive = DriveCommand.idle(n)
         drive.sign = self.sign
@@ -128,6 +158,15 @@ class RegisterBridge:
         self._present_params = (homing, limit_raw, moving_threshold)
         self._drive = drive
         return drive
+
+    def _refresh_goals(self, drive: DriveCommand) -> None:
+        """Re-read Goal Current and Goal Position into the cached ``drive``."""
+        homing = self._present_params[0]
+        for i, (servo, k) in enumerate(zip(self.servos, self.constants, strict=True)):
+            drive.goal_current_a[i] = servo.get(Reg.GOAL_CURRENT) * k.current_unit_a
+            goal_counts = servo.get(Reg.GOAL_POSITION) - homing[i] - self.zero_count
+            drive.goal_shaft_rad[i] = goal_counts / k.counts_per_rad
+        self._goals_stale = False
 
     def write_present(self, physics: LeaderPhysics, time_s: float) -> None:
         """Pack the arm's state into every servo's Present * registers."""

@@ -358,3 +358,35 @@ def test_cli_priority_and_step_before_reply() -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _drive_fields(drive: DriveCommand) -> dict[str, np.ndarray]:
+    return {k: np.array(v, dtype=float) for k, v in vars(drive).items()}
+
+
+def test_goal_writes_refresh_the_cached_drive_command_as_a_rebuild_would() -> None:
+    """Goal Current/Position written every tick: only they are re-read, with the same result.
+
+    Any other write (here Operating Mode, with torque off) still rebuilds the whole command.
+    """
+    gello = VirtualGello()
+    port, ph = _connect(gello)
+    rng = np.random.default_rng(0)
+    for reg, size in ((Reg.GOAL_CURRENT, 2), (Reg.GOAL_POSITION, 4)):
+        built = gello.registers.drive_command()  # cached before the write
+        writer = sdk.GroupSyncWrite(port, ph, XL[reg].address, size)
+        for servo_id in range(1, 8):
+            value = int(rng.integers(-200, 200)) if size == 2 else int(rng.integers(1000, 3000))
+            writer.addParam(servo_id, value.to_bytes(size, "little", signed=True))
+        assert writer.txPacket() == sdk.COMM_SUCCESS
+        assert gello.registers.drive_command() is built  # refreshed, not rebuilt
+        cached = _drive_fields(built)
+        gello.registers.invalidate()
+        rebuilt = _drive_fields(gello.registers.drive_command())
+        for name, value in rebuilt.items():
+            np.testing.assert_array_equal(cached[name], value, err_msg=name)
+    before = gello.registers.drive_command()
+    assert ph.write1ByteTxRx(port, 1, XL[Reg.TORQUE_ENABLE].address, 0)[1] == sdk.COMM_SUCCESS
+    assert ph.write1ByteTxRx(port, 1, XL[Reg.OPERATING_MODE].address, 3)[1] == sdk.COMM_SUCCESS
+    after = gello.registers.drive_command()
+    assert after is not before and after.mode[0] == 3

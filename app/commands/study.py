@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 _EXAMPLES: dict[str, str] = {
     "create": (
         'gelloforce study create door-fp --task door_opening --condition "Controller A=none:0" '
-        '--condition "Controller B=fp:0.3" --block-size 4 --seed 12345'
+        '--condition "Controller B=fp:0.02" --block-size 4 --seed 12345'
     ),
     "list": "gelloforce study list --db sqlite:///data/gelloforce.sqlite3",
     "enroll": "gelloforce study enroll door-fp --code P01 --consent --age 27 --robot-experience little",
@@ -145,7 +145,7 @@ def _parse_condition(key: str, text: str) -> ConditionSpec:
     law, sep2, k_f = rest.partition(":")
     if not (sep and sep2 and label):
         raise StudyValidationError(
-            f'--condition {text!r}: expected LABEL=LAW:K_F, e.g. "Controller B=fp:0.3"'
+            f'--condition {text!r}: expected LABEL=LAW:K_F, e.g. "Controller B=fp:0.02"'
         )
     try:
         gain = float(k_f)
@@ -155,6 +155,7 @@ def _parse_condition(key: str, text: str) -> ConditionSpec:
 
 
 def _create(args: argparse.Namespace, session: Session) -> int:
+    from gelloforce.app.web.rig_limits import default_limits
     from gelloforce.studies.errors import StudyValidationError
     from gelloforce.studies.schemas import StudySpec
     from gelloforce.studies.service import create_study
@@ -183,6 +184,9 @@ def _create(args: argparse.Namespace, session: Session) -> int:
         block_size=args.block_size,
         allocation_seed=args.seed,
     )
+    # The same check the console applies: a condition the rig would refuse never reaches a
+    # participant. No control process answers here, so the loop's defaults decide.
+    default_limits().check_conditions(spec.conditions)
     study = create_study(session, spec)
     print(f"created study {study.name!r} (id {study.id}), allocation seed {study.allocation_seed}")
     for c in study.conditions:

@@ -29,7 +29,7 @@ def _create(db) -> int:
             "--condition",
             "Controller A=none:0",
             "--condition",
-            "Controller B=fp:0.3",
+            "Controller B=fp:0.02",
             "--block-size",
             "2",
             "--seed",
@@ -135,6 +135,12 @@ def test_user_errors_are_clear(db, capsys):
         == 2
     )
     assert "feedback law 'warp'" in capsys.readouterr().err
+    # A k_f the rig's loop would refuse at the session never makes it into a study.
+    too_strong = ["--condition", "A=none:0", "--condition", "B=fp:0.3"]
+    assert main(["study", "create", "x", *db, "--task", "t", *too_strong]) == 2
+    assert "k_f 0.3 is outside the range the rig allows, [0, 0.1]" in capsys.readouterr().err
+    assert main(["study", "list", *db]) == 0
+    assert "x" not in capsys.readouterr().out.split()
     assert main(["study", "list", "--db", "not a url"]) == 2
     assert "cannot use database 'not a url'" in capsys.readouterr().err
 

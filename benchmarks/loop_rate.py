@@ -107,11 +107,13 @@ def realtime_pty(
     read_block_s: float | None = None,
     gello_args: tuple[str, ...] = (),
     quiet: bool = False,
+    leader_thread: bool = False,
 ) -> tuple[float, float]:
     """One real-time run over the pty; returns (achieved Hz, fraction of ticks late)."""
     from gelloforce.control.calibration import GelloCalibration, solve_offsets
     from gelloforce.control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
     from gelloforce.control.leader import GelloLeader
+    from gelloforce.control.threaded_leader import ThreadedLeader
 
     block = READ_BLOCK_S if read_block_s is None else read_block_s
     with (
@@ -125,13 +127,16 @@ def realtime_pty(
         leader.calibration = GelloCalibration(
             joint_offsets_rad=solve_offsets(theta[:7], (1,) * 7, theta[:7]).offsets_rad
         )
+        loop_leader = ThreadedLeader(leader) if leader_thread else leader
+        if isinstance(loop_leader, ThreadedLeader):
+            loop_leader.connect()  # the GELLO is connected: starts the bus thread
         clock = RealTimeClock(rate_hz, realtime_priority=priority)
-        loop = _loop(rig, rate_hz, clock=clock, leader=leader)
+        loop = _loop(rig, rate_hz, clock=clock, leader=loop_leader)
         n = int(seconds * rate_hz)
         loop.run(lambda: False, max_ticks=n)
         # The clock's own time base: ticks over the time since its first deadline.
         achieved = n / clock.now()
-        leader.disconnect()
+        loop_leader.disconnect()
     late = clock.overruns / n
     if not quiet:
         mode = f"SCHED_FIFO {priority}" if priority else "normal priority"
@@ -151,6 +156,7 @@ class RealTimeDesign:
     read_block_s: float | None = None  # None: the bus's default bounded blocking read
     gello_args: tuple[str, ...] = ()
     priority: int | None = None  # SCHED_FIFO of the loop and of the GELLO's responder
+    leader_thread: bool = False  # the GELLO's bus on a thread (control/threaded_leader.py)
 
 
 def realtime_designs(priority: int | None) -> list[RealTimeDesign]:
@@ -158,15 +164,17 @@ def realtime_designs(priority: int | None) -> list[RealTimeDesign]:
     designs = [
         RealTimeDesign("SDK busy-poll read, step before reply", 0.0, ("--step-before-reply",)),
         RealTimeDesign("blocking read, step before reply", None, ("--step-before-reply",)),
-        RealTimeDesign("blocking read, reply first (default)"),
+        RealTimeDesign("blocking read, reply first"),
+        RealTimeDesign("reply first, bus on its thread (default)", leader_thread=True),
     ]
     if priority is not None:
         designs.append(
             RealTimeDesign(
-                f"reply first, SCHED_FIFO {priority} on both sides",
+                f"bus on its thread, SCHED_FIFO {priority} both sides",
                 None,
                 ("--priority", str(priority)),
                 priority,
+                leader_thread=True,
             )
         )
     return designs
@@ -189,6 +197,7 @@ def realtime_compare(
                 read_block_s=design.read_block_s,
                 gello_args=design.gello_args,
                 quiet=True,
+                leader_thread=design.leader_thread,
             )
             late.setdefault(design.name, []).append(100 * fraction)
     for name, values in late.items():
@@ -209,7 +218,9 @@ def realtime_sweep(
         results = []
         for _ in range(runs):
             rig.reset(0)
-            results.append(realtime_pty(rig, rate, seconds, priority=priority, quiet=True))
+            results.append(
+                realtime_pty(rig, rate, seconds, priority=priority, quiet=True, leader_thread=True)
+            )
         achieved = float(np.median([a for a, _ in results]))
         late = np.array([100 * f for _, f in results])
         mode = f"SCHED_FIFO {priority}" if priority else "normal priority"

@@ -14,6 +14,7 @@ from gelloforce.control.dynamixel.bus import DynamixelBus
 from gelloforce.control.follower.base import Follower
 from gelloforce.control.leader import GelloLeader, LeaderConfig
 from gelloforce.control.rig import GELLO_LENGTH_SCALE
+from gelloforce.control.threaded_leader import ThreadedLeader
 
 
 @dataclass
@@ -21,7 +22,8 @@ class HardwareRig:
     """Same surface as :class:`sim.rig.SimRig`, minus what only a simulation has."""
 
     bus: DynamixelBus
-    leader: GelloLeader
+    #: The GELLO, or the GELLO with its bus on a thread (``control/threaded_leader.py``).
+    leader: GelloLeader | ThreadedLeader
     follower: Follower
     calibration: GelloCalibration
     dynamics: Any
@@ -69,10 +71,14 @@ def build_hardware_rig(
     baud_rate: int = 4_000_000,
     camera_sources: Mapping[str, str] | None = None,
     follower_options: Mapping[str, Any] | None = None,
+    leader_thread: bool = False,
 ) -> HardwareRig:
     """Open the cameras and the GELLO, connect the robot; every failure names the device.
 
-    Cameras open first: a missing camera is found before anything moves.
+    Cameras open first: a missing camera is found before anything moves. With
+    ``leader_thread`` the GELLO's bus transactions run on a thread of their own
+    (:class:`~gelloforce.control.threaded_leader.ThreadedLeader`), for rates where the
+    serial round trip's tail would miss ticks.
     """
     from gelloforce.control.cameras import CameraSet
     from gelloforce.control.dynamics import PandaDynamics
@@ -82,7 +88,8 @@ def build_hardware_rig(
     cameras = CameraSet(camera_sources) if camera_sources else None
     try:
         bus = DynamixelBus.open(leader_port, baud_rate=baud_rate)
-        leader = GelloLeader(bus, calibration, LeaderConfig())
+        gello = GelloLeader(bus, calibration, LeaderConfig())
+        leader: GelloLeader | ThreadedLeader = ThreadedLeader(gello) if leader_thread else gello
         leader.connect()
         follower = make_follower(follower_kind, hostname=robot_address, **(follower_options or {}))
         try:

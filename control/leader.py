@@ -195,11 +195,23 @@ class GelloLeader:
 
     def command_torque(self, tau_nm: np.ndarray) -> np.ndarray:
         """Apply joint torques; returns the goal currents actually sent (mA, 8 servos)."""
+        raw = self.goal_current_raw(tau_nm)
+        self.write_goal_current_raw(raw)
+        return raw * self._unit_ma
+
+    def goal_current_raw(self, tau_nm: np.ndarray) -> np.ndarray:
+        """Joint torques (7,) -> Goal Current register values of all servos (int, 8)."""
         current_ma = np.zeros(len(self.ids))
         current_ma[: self.dof] = self.torque_to_current_ma(tau_nm)
-        raw = np.rint(current_ma / self._unit_ma).astype(int)
+        return np.rint(current_ma / self._unit_ma).astype(int)
+
+    def goal_current_ma(self, raw: np.ndarray) -> np.ndarray:
+        """Goal Current register values -> mA (what the servos are told)."""
+        return np.asarray(raw) * self._unit_ma
+
+    def write_goal_current_raw(self, raw: np.ndarray) -> None:
+        """One SYNC_WRITE of Goal Current (register values, one per servo in ``ids``)."""
         self.bus.sync_write(Reg.GOAL_CURRENT, dict(zip(self.ids, raw.tolist(), strict=True)))
-        return raw * self._unit_ma
 
     def zero_torque(self) -> None:
         self.bus.sync_write(Reg.GOAL_CURRENT, {i: 0 for i in self.ids})

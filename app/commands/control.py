@@ -9,6 +9,8 @@ from pathlib import Path
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
+    LEADER_THREAD_CHOICES,
+    LEADER_THREAD_HELP,
     hardware_rig_from_args,
     parse_cameras,
 )
@@ -120,5 +122,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "for franka-sim on a loaded machine)",
     )
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
+    p.add_argument(
+        "--leader-thread", choices=LEADER_THREAD_CHOICES, default="auto", help=LEADER_THREAD_HELP
+    )
     p.add_argument("--max-ticks", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)

@@ -42,6 +42,29 @@ def real_camera_sources(cameras: dict[str, tuple[int, int]], text: str | None) -
     return sources
 
 
+#: ``--leader-thread`` values.
+LEADER_THREAD_CHOICES = ("auto", "on", "off")
+#: ``--leader-thread auto`` puts the bus on its own thread above this loop rate (Hz). At
+#: the paper's 50 Hz the round trip is 2-5% of the period and a synchronous read costs
+#: nothing in age; at 500 Hz its tail is what misses ticks (``benchmarks/loop_rate.py``).
+LEADER_THREAD_AUTO_ABOVE_HZ = 100.0
+
+
+def use_leader_thread(choice: str, rate_hz: float) -> bool:
+    """Whether the GELLO's bus goes on a thread of its own (``--leader-thread``)."""
+    if choice not in LEADER_THREAD_CHOICES:
+        raise CommandError(
+            f"--leader-thread must be one of {LEADER_THREAD_CHOICES}, got {choice!r}"
+        )
+    return choice == "on" or (choice == "auto" and rate_hz > LEADER_THREAD_AUTO_ABOVE_HZ)
+
+
+LEADER_THREAD_HELP = (
+    "real rig: run the GELLO's bus transactions on a thread of their own, overlapped with "
+    "the loop's sleep (the leader state is then up to one period older); auto: above "
+    "100 Hz (default)"
+)
+
 CAMERA_SOURCE_HELP = (
     "real rig: the device of each recorded camera, e.g. wrist=/dev/video0,scene=/dev/video2 "
     "(a V4L2 path, an index, a stream URL or a video file)"
@@ -63,5 +86,8 @@ def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> An
             {"state_timeout_s": args.robot_timeout_s}
             if getattr(args, "robot_timeout_s", None) is not None
             else None
+        ),
+        leader_thread=use_leader_thread(
+            getattr(args, "leader_thread", "auto"), float(getattr(args, "rate_hz", 50.0))
         ),
     )

@@ -87,6 +87,9 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                     "--follower", "fr3", "--robot", HOST,
                     "--command", ep.command, "--telemetry", ep.telemetry,
                     "--data-dir", str(tmp_path / "data"),
+                    # The GELLO's bus on its own thread (auto turns it on above 100 Hz);
+                    # test_browser_recover.py runs the synchronous default.
+                    "--leader-thread", "on",
                 ],
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,

@@ -14,6 +14,8 @@ from typing import Any
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
+    LEADER_THREAD_CHOICES,
+    LEADER_THREAD_HELP,
     hardware_rig_from_args,
     parse_cameras,
 )
@@ -327,6 +329,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
     p.add_argument("--robot", help="robot address (real rig)")
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
+    p.add_argument(
+        "--leader-thread", choices=LEADER_THREAD_CHOICES, default="auto", help=LEADER_THREAD_HELP
+    )
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--yes", action="store_true", help=argparse.SUPPRESS)
     p.set_defaults(func=record)

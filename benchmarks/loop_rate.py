@@ -14,12 +14,16 @@ Prints (issue #3 targets in brackets):
   * contact-to-leader latency in ticks: from the first tick whose true contact torque
     exceeds 1 Nm to the first tick that commands leader torque [<= 2 ticks];
   * the simulation's real-time factor at the paper's 50 Hz in stepped mode;
+  * leader compensation (issue 17): its cost per tick, with and without, in the same run
+    (two loops on one rigid-body virtual GELLO, ticked alternately so machine load hits
+    both alike). ``--compensation-only`` runs just this part;
   * with ``--franka-sim``: the 50 Hz loop with the FR3 adapter against franka-sim, the
     1 kHz robot loop in a thread (baseline) and in its own process, ``--runs`` each
     (``benchmarks/fr3_rows.py``) [late < 0.5%, leader sync read p99 <= 2 ms].
 
     python benchmarks/loop_rate.py [--ticks 2000] [--realtime-hz 500 1000 2000] [--seconds 10]
         [--runs 3] [--priority 10] [--franka-sim [--runs 3] | --only-franka-sim]
+    python benchmarks/loop_rate.py --compensation-only --ticks 1000
 """
 
 from __future__ import annotations
@@ -285,6 +289,42 @@ def real_time_factor(rig, seconds: float = 5.0) -> None:
     print(f"simulation real-time factor at 50 Hz (20 physics steps/tick): {seconds / wall:.1f}x")
 
 
+def compensation_cost(ticks: int) -> None:
+    """Tick time and the compensation stage, compensation off vs on, interleaved."""
+    from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
+
+    rig = build_sim_rig(SimRigConfig(task=None, leader_dynamics=LeaderDynamicsConfig()))
+    loops = {
+        on: TeleopLoop.for_rig(rig, LoopConfig(rate_hz=1000.0, compensation=on))
+        for on in (False, True)
+    }
+    for loop in loops.values():
+        for _ in range(50):
+            loop.tick()
+    times: dict[bool, list[float]] = {False: [], True: []}
+    stage: list[float] = []
+    for k in range(ticks):
+        rig.set_hand_target(HOME + 0.2 * np.sin(2 * np.pi * k / 2000), 0.0)
+        for on, loop in loops.items():
+            t0 = time.perf_counter()
+            sample = loop.tick()
+            times[on].append(time.perf_counter() - t0)
+            if on:
+                stage.append(sample.stage_s["compensation"])
+    off50, off99 = percentiles_ms(times[False])
+    on50, on99 = percentiles_ms(times[True])
+    c50, c99 = percentiles_ms(stage)
+    print(
+        f"leader compensation, rigid-body virtual GELLO, {ticks} ticks each, interleaved:\n"
+        f"    tick without  p50 {off50 * 1e3:7.1f} us  p99 {off99 * 1e3:7.1f} us\n"
+        f"    tick with     p50 {on50 * 1e3:7.1f} us  p99 {on99 * 1e3:7.1f} us\n"
+        f"    compensation  p50 {c50 * 1e3:7.1f} us  p99 {c99 * 1e3:7.1f} us "
+        f"(gravity, friction, limits)"
+    )
+    rig.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -317,7 +357,15 @@ def main() -> None:
         help="also sweep under SCHED_FIFO at this priority (as libfranka recommends for the "
         "robot's own loop)",
     )
+    parser.add_argument(
+        "--compensation-only",
+        action="store_true",
+        help="only measure leader compensation's cost per tick (with and without)",
+    )
     args = parser.parse_args()
+    if args.compensation_only:
+        compensation_cost(args.ticks)
+        return
     if args.franka_sim or args.only_franka_sim:
         from fr3_rows import franka_sim_rows
 
@@ -338,6 +386,7 @@ def main() -> None:
     contact_latency()
     rig.reset(0)
     real_time_factor(rig)
+    compensation_cost(min(args.ticks, 2000))
 
 
 if __name__ == "__main__":

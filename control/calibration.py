@@ -42,6 +42,9 @@ class GelloCalibration:
     gripper_closed_rad: float = 0.8
     #: Optional per-joint torque constants (Nm/A) from a bench fit; None = model spec.
     torque_constants_nm_per_a: tuple[float, ...] | None = None
+    #: Identified leader gravity parameters (28,): per link [m, m c_x, m c_y, m c_z] in kg
+    #: and kg m (``gelloforce calibrate --dynamics``); None = the documented estimates.
+    gravity_parameters: tuple[float, ...] | None = None
     #: Free text: which GELLO, when, by whom.
     notes: str = ""
     extra: dict[str, object] = field(default_factory=dict)
@@ -58,6 +61,12 @@ class GelloCalibration:
             raise ValueError("gripper open and closed angles must differ")
         if self.torque_constants_nm_per_a is not None and len(self.torque_constants_nm_per_a) != n:
             raise ValueError("torque_constants_nm_per_a needs one value per joint")
+        if self.gravity_parameters is not None:
+            params = np.asarray(self.gravity_parameters, dtype=float)
+            if params.shape != (4 * n,) or not np.all(np.isfinite(params)):
+                raise ValueError(f"gravity_parameters needs {4 * n} finite values")
+            if np.any(params[::4] <= 0):
+                raise ValueError("gravity_parameters: every link mass must be > 0")
 
     @property
     def all_ids(self) -> tuple[int, ...]:
@@ -94,6 +103,17 @@ class GelloCalibration:
             lines.append(
                 f"torque_constants_nm_per_a = {fmt([float(x) for x in self.torque_constants_nm_per_a])}"
             )
+        if self.gravity_parameters is not None:
+            p = np.asarray(self.gravity_parameters, dtype=float).reshape(-1, 4)
+            com = p[:, 1:] / p[:, :1]
+            lines += [
+                "",
+                "# Leader masses and centres of mass (link frames), fitted by",
+                "# `gelloforce calibrate --dynamics`; used by gravity compensation.",
+                "[dynamics]",
+                f"link_masses_kg = {fmt([float(m) for m in p[:, 0]])}",
+                "link_com_m = [" + ", ".join(fmt([float(x) for x in c]) for c in com) + "]",
+            ]
         lines += [
             "",
             "[gripper]",

@@ -23,7 +23,12 @@ MAX_TORQUE_CONSTANT_NM_PER_A = 20.0
 
 _JOINT_KEYS = {"ids", "signs", "offsets_rad", "torque_constants_nm_per_a"}
 _GRIPPER_KEYS = {"id", "open_rad", "closed_rad"}
-_TOP_KEYS = {"notes", "joints", "gripper"}
+_DYNAMICS_KEYS = {"link_masses_kg", "link_com_m"}
+_TOP_KEYS = {"notes", "joints", "gripper", "dynamics"}
+#: Plausible bounds for a leader link: a printed part with a servo or two (kg), and how far
+#: its centre of mass may sit from the link frame (m).
+MAX_LINK_MASS_KG = 5.0
+MAX_LINK_COM_M = 1.0
 
 
 class CalibrationFileError(ValueError):
@@ -137,7 +142,11 @@ def parse_calibration(doc: dict[str, Any], path: Path) -> dict[str, Any]:
     closed_rad = check.angle("gripper.closed_rad", gripper["closed_rad"])
     if open_rad == closed_rad:
         raise check.fail("gripper.closed_rad", f"must differ from gripper.open_rad ({open_rad})")
+    gravity_parameters = None
+    if "dynamics" in doc:
+        gravity_parameters = _parse_dynamics(check, check.table(doc, "dynamics", _DYNAMICS_KEYS), n)
     return {
+        "gravity_parameters": gravity_parameters,
         "joint_ids": tuple(ids),
         "joint_signs": tuple(signs),
         "joint_offsets_rad": tuple(offsets),
@@ -147,3 +156,24 @@ def parse_calibration(doc: dict[str, Any], path: Path) -> dict[str, Any]:
         "torque_constants_nm_per_a": tuple(torque_constants) if torque_constants else None,
         "notes": notes,
     }
+
+
+def _parse_dynamics(check: _Checker, table: dict[str, Any], n: int) -> tuple[float, ...]:
+    """``[dynamics]`` -> gravity parameters, per link ``[m, m c_x, m c_y, m c_z]``."""
+    masses = []
+    for i, v in enumerate(check.array(table, "link_masses_kg", "dynamics.link_masses_kg", n)):
+        if not _is_number(v) or not 0 < float(v) <= MAX_LINK_MASS_KG:
+            raise check.fail(
+                f"dynamics.link_masses_kg[{i}]", f"must be in (0, {MAX_LINK_MASS_KG}] kg, got {v!r}"
+            )
+        masses.append(float(v))
+    params: list[float] = []
+    for i, c in enumerate(check.array(table, "link_com_m", "dynamics.link_com_m", n)):
+        key = f"dynamics.link_com_m[{i}]"
+        if not isinstance(c, list) or len(c) != 3:
+            raise check.fail(key, f"must be [x, y, z] in metres, got {c!r}")
+        for v in c:
+            if not _is_number(v) or not math.isfinite(float(v)) or abs(v) > MAX_LINK_COM_M:
+                raise check.fail(key, f"must hold finite numbers within ±{MAX_LINK_COM_M} m")
+        params += [masses[i], *(masses[i] * float(v) for v in c)]
+    return tuple(params)

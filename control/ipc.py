@@ -32,6 +32,7 @@ from gelloforce.control.messages import (
     Estop,
     Recover,
     ResetTask,
+    SetCompensation,
     SetController,
     SetHandTarget,
     SetKf,
@@ -342,6 +343,10 @@ class ControlClient:
 
     def set_kf(self, k_f: float) -> dict[str, Any]:
         return self.request(SetKf(k_f=float(k_f)))
+
+    def set_compensation(self, on: bool) -> dict[str, Any]:
+        """Leader compensation (gravity, friction, limits; issue 17) on or off."""
+        return self.request(SetCompensation(on=bool(on)))
 
     def set_hand_target(self, q_rad: list[float], gripper: float) -> dict[str, Any]:
         return self.request(SetHandTarget(q_rad=[float(x) for x in q_rad], gripper=float(gripper)))

@@ -215,3 +215,11 @@ class GelloLeader:
 
     def zero_torque(self) -> None:
         self.bus.sync_write(Reg.GOAL_CURRENT, {i: 0 for i in self.ids})
+
+    # -- issue 17: position goals, for the dynamics identification that holds poses ------
+    def joint_goal_counts(self, q_rad: np.ndarray) -> dict[int, int]:
+        """Goal Position (raw counts) per joint servo that puts the joints at ``q_rad`` (7,)."""
+        offsets = np.asarray(self.calibration.joint_offsets_rad, dtype=float)
+        theta = self._signs * (np.asarray(q_rad, dtype=float) + offsets)
+        counts = self._zero_count[: self.dof] + theta * self._counts_per_rad[: self.dof]
+        return dict(zip(self.ids[: self.dof], np.rint(counts).astype(int).tolist(), strict=True))

@@ -30,6 +30,11 @@ import numpy as np
 from gelloforce.control.clock import RealTimeClock, SteppedClock
 from gelloforce.control.dynamixel.errors import DynamixelError
 from gelloforce.control.feedback import make_feedback_law
+from gelloforce.control.feedback.compensation import (
+    CompensationConfig,
+    LeaderCompensation,
+    build_compensation,
+)
 from gelloforce.control.feedback.conditioning import ConditioningConfig, TorqueConditioner
 from gelloforce.control.feedback.laws import FEEDBACK_LAWS, FeedbackLaw
 from gelloforce.control.feedback.passivity import PassivityGuard
@@ -65,6 +70,9 @@ class LoopConfig:
     bias_calibration_ticks: int = 25
     conditioning: ConditioningConfig = field(default_factory=ConditioningConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    #: Leader compensation (issue 17): gravity, friction, limits added to the feedback.
+    compensation: bool = False
+    compensation_terms: CompensationConfig = field(default_factory=CompensationConfig)
 
     def __post_init__(self) -> None:
         if self.rate_hz <= 0:
@@ -106,6 +114,8 @@ class LoopSample:
     controller: str
     k_f: float
     stage_s: dict[str, float]
+    tau_compensation: np.ndarray | None = None
+    """What leader compensation added to ``tau_leader`` this tick (Nm); None when off."""
 
 
 Listener = Callable[[LoopSample], None]
@@ -150,6 +160,11 @@ class TeleopLoop:
         self._gain = 0.0
         self._faulting = follower if isinstance(follower, FaultReporting) else None
         self._follower_fault: str | None = None
+        # -- leader compensation (issue 17): None while off
+        self.compensation: LeaderCompensation | None = None
+        self._compensation_built: LeaderCompensation | None = None
+        if self.config.compensation:
+            self.set_compensation(True)
 
     @property
     def can_recover(self) -> bool:
@@ -270,6 +285,38 @@ class TeleopLoop:
             self.safety.fault = None
         self._follower_fault = None
 
+    def prepare_compensation(self) -> LeaderCompensation:
+        """Build leader compensation once, from the leader's calibration, without switching it on.
+
+        Building loads the leader model (Pinocchio, URDF) and bounds the barrier gains:
+        tens of milliseconds, a missed tick at 50 Hz. The control process calls this on its
+        command thread, so that the switch itself, on the loop thread, costs nothing.
+        """
+        if self._compensation_built is None:
+            calibration = getattr(self.leader, "calibration", None)
+            self._compensation_built = build_compensation(
+                self.config.compensation_terms, calibration, self.clock.period_s
+            )
+        return self._compensation_built
+
+    def set_compensation(self, on: bool) -> None:
+        """Switch leader compensation on or off (built on first use, see prepare_compensation)."""
+        self.compensation = self.prepare_compensation() if on else None
+        if self.compensation is not None:
+            self.compensation.reset()
+        self.config.compensation = bool(on)
+
+    def _compensate(
+        self, tau_feedback: np.ndarray, leader_state: LeaderState
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Feedback plus compensation (clipped); nothing is added under e-stop or a fault."""
+        if self.compensation is None or self.safety.estopped or self.safety.fault:
+            return tau_feedback, None
+        tau = self.compensation.add_to(
+            tau_feedback, leader_state.q_rad, leader_state.dq_rad_s, self.conditioner.saturation_nm
+        )
+        return tau, tau - tau_feedback
+
     # -- the tick ------------------------------------------------------------------------
     def _watch_follower(self) -> None:
         """While the follower is faulted: disengaged, and its fault is the loop's fault.
@@ -364,6 +411,12 @@ class TeleopLoop:
                     )
         t5 = time.perf_counter()
         stages["feedback"] = t5 - t4
+        # -- leader compensation (issue 17): added to the feedback, then the shared clip
+        tau_compensation = None
+        if self.compensation is not None and leader_state is not None and not bus_fault:
+            tau_leader, tau_compensation = self._compensate(tau_leader, leader_state)
+            t5, started = time.perf_counter(), t5
+            stages["compensation"] = t5 - started
 
         # 6. leader write (on a failed read, still try to zero the servos that can hear us)
         if bus_fault:
@@ -403,6 +456,7 @@ class TeleopLoop:
             controller=self.config.controller,
             k_f=self.config.k_f,
             stage_s=stages,
+            tau_compensation=tau_compensation,
         )
         for listener in self.listeners:
             listener(sample)

@@ -229,6 +229,15 @@ class SetKf(Command):
 
 @_command
 @dataclass(frozen=True)
+class SetCompensation(Command):
+    """Leader compensation (gravity, friction, joint-limit barriers; issue 17) on or off."""
+
+    command: ClassVar[str] = "set_compensation"
+    on: bool
+
+
+@_command
+@dataclass(frozen=True)
 class SetHandTarget(Command):
     """Where the simulated operator's hand pulls the virtual GELLO (simulation only)."""
 
@@ -321,6 +330,8 @@ class ControlStatus:
     """Whether the follower reports faults and ``recover`` exists for it."""
     bus: dict[str, Any]
     """The leader bus's counters (``control/dynamixel/bus.py`` ``BusStats``)."""
+    compensation: bool = False
+    """Whether leader compensation is on (issue 17)."""
 
     @classmethod
     def from_wire(cls, data: Any) -> ControlStatus:

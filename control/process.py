@@ -133,6 +133,7 @@ class ControlProcess:
             msg.ClearEstop: self._cmd_clear_estop,
             msg.SetController: self._cmd_set_controller,
             msg.SetKf: self._cmd_set_kf,
+            msg.SetCompensation: self._cmd_set_compensation,
             msg.SetHandTarget: self._cmd_set_hand_target,
             msg.ResetTask: self._cmd_reset_task,
             msg.StartEpisode: self._cmd_start_episode,
@@ -190,6 +191,7 @@ class ControlProcess:
             sim=self.sim,
             can_recover=loop.can_recover,
             bus=self.rig.bus.stats.as_dict(),
+            compensation=loop.config.compensation,
         )
 
     def _handle(self, command: msg.Command) -> dict[str, Any]:
@@ -199,6 +201,8 @@ class ControlProcess:
             return {"stopping": True}
         if isinstance(command, msg.Recover):
             return self._recover()
+        if isinstance(command, msg.SetCompensation) and command.on:
+            self.loop.prepare_compensation()  # the slow part, here rather than in a tick
         handler = self._on_loop[type(command)]
         result: dict[str, Any] = self.loop.submit(lambda: handler(command))
         return result
@@ -240,6 +244,10 @@ class ControlProcess:
         self.loop.set_kf(command.k_f)
         return {"k_f": self.loop.k_f}
 
+    def _cmd_set_compensation(self, command: msg.SetCompensation) -> dict[str, Any]:
+        self.loop.set_compensation(command.on)
+        return {"compensation": self.loop.config.compensation}
+
     def _simulated(self, what: str) -> SimulatedRig:
         if self._sim_rig is None:
             raise RuntimeError(f"{what} needs the simulated rig")
@@ -277,6 +285,7 @@ class ControlProcess:
             "sim": self.sim,
             "controller": self.loop.controller,
             "k_f": self.loop.k_f,
+            "compensation": self.loop.config.compensation,
         }
         path = self.recorder.start(self._confined(command.out_dir), meta, images=images)
         return {"path": str(path)}

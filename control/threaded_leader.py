@@ -33,6 +33,7 @@ import threading
 
 import numpy as np
 
+from gelloforce.control.calibration import GelloCalibration
 from gelloforce.control.dynamixel.errors import DynamixelError
 from gelloforce.control.leader import GelloLeader, LeaderState
 
@@ -109,6 +110,12 @@ class ThreadedLeader:
 
     def max_torque_nm(self) -> np.ndarray:
         return self.leader.max_torque_nm()
+
+    @property
+    def calibration(self) -> GelloCalibration:
+        """The wrapped GELLO's calibration: leader compensation takes its identified
+        masses (``[dynamics]``) from here, threaded bus or not."""
+        return self.leader.calibration
 
     # -- the bus thread --------------------------------------------------------------------
     def _post(self, raw: np.ndarray) -> None:

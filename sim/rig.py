@@ -56,6 +56,9 @@ class SimRigConfig:
     #: The simulated operator's hand (sim.operator_hand.OperatorHandConfig). The default
     #: is a person holding GELLO firmly (co-contracted arm): 5 Nm/rad, 0.2 Nm s/rad.
     hand: Any = None
+    #: Issue 17: the virtual GELLO's rigid-body arm (sim.leader_dynamics.LeaderDynamicsConfig):
+    #: gravity, link masses, stiction. None (default): the gravity-free decoupled axes.
+    leader_dynamics: Any = None
 
 
 class _GelloClock:
@@ -156,6 +159,7 @@ def build_sim_rig(config: SimRigConfig | None = None) -> SimRig:
             initial_q_rad=(*PANDA_HOME_RAD, 0.0),
             seed=config.seed,
             hand=config.hand or default_hand(),
+            rigid_body=config.leader_dynamics,
         )
     )
     port = InProcessPort(gello)

@@ -41,9 +41,12 @@ class ConditionInfo:
     blind_label: str
     feedback_law: str
     k_f: float
+    compensation: bool = False
+    """Leader compensation on (issue 17): two conditions may differ only in this."""
 
     def describe(self) -> str:
-        return f"{self.blind_label} ({self.feedback_law}, k_f = {self.k_f:g})"
+        comp = ", leader compensation" if self.compensation else ""
+        return f"{self.blind_label} ({self.feedback_law}, k_f = {self.k_f:g}{comp})"
 
 
 @dataclass(frozen=True)
@@ -178,7 +181,8 @@ def analyze_pairs(
 ) -> AnalysisResult:
     """The analysis proper, on already collected pairs."""
     cond = {
-        c.key: ConditionInfo(c.key, c.blind_label, c.feedback_law, c.k_f) for c in study.conditions
+        c.key: ConditionInfo(c.key, c.blind_label, c.feedback_law, c.k_f, bool(c.compensation))
+        for c in study.conditions
     }
     tests = {k: paired_wilcoxon(pairs.a[k], pairs.b[k], zero_method=zero_method) for k in pairs.a}
     adjusted = dict(

@@ -22,6 +22,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    false,
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import Mapped, mapped_column, relationship
@@ -109,6 +110,7 @@ class Condition(Base):
     blind_label: Mapped[str] = mapped_column(String(100))
     feedback_law: Mapped[str] = mapped_column(String(50))
     k_f: Mapped[float] = mapped_column(Float)
+    compensation: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
 
     study: Mapped[Study] = relationship(back_populates="conditions")
 

@@ -31,7 +31,19 @@ _CODE_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
 
 DEFAULT_PRACTICE_DURATION_S = 120.0
 
-_REVEALING_WORDS = {"force", "feedback", "haptic", "fp", "fp_jacobian", "jacobian", "original"}
+_REVEALING_WORDS = {
+    "force",
+    "feedback",
+    "haptic",
+    "fp",
+    "fp_jacobian",
+    "jacobian",
+    "original",
+    "compensation",
+    "compensated",
+    "gravity",
+    "weightless",
+}
 
 
 @dataclass(frozen=True)
@@ -46,6 +58,8 @@ class ConditionSpec:
     """One of :data:`FEEDBACK_LAWS`."""
     k_f: float
     """Force-feedback gain of ``tau_l = -k_f * tau_ext`` (dimensionless, >= 0)."""
+    compensation: bool = False
+    """Leader compensation (gravity, friction, joint-limit barriers) on in this condition."""
 
     def __post_init__(self) -> None:
         if self.key not in CONDITION_KEYS:
@@ -63,6 +77,8 @@ class ConditionSpec:
             raise StudyValidationError(
                 f"condition {self.key}: k_f must be finite and >= 0, got {self.k_f}"
             )
+        if not isinstance(self.compensation, bool):
+            raise StudyValidationError(f"condition {self.key}: compensation must be true or false")
         # A label that names the controller would unblind the participant.
         words = set(re.findall(r"[a-z_]+", self.blind_label.lower()))
         if words & _REVEALING_WORDS:

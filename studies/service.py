@@ -49,7 +49,11 @@ def create_study(session: Session, spec: StudySpec) -> Study:
         created_at=utcnow(),
         conditions=[
             Condition(
-                key=c.key, blind_label=c.blind_label, feedback_law=c.feedback_law, k_f=float(c.k_f)
+                key=c.key,
+                blind_label=c.blind_label,
+                feedback_law=c.feedback_law,
+                k_f=float(c.k_f),
+                compensation=bool(c.compensation),
             )
             for c in sorted(spec.conditions, key=lambda c: c.key)
         ],

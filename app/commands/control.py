@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
             controller=args.controller,
             k_f=args.k_f,
             passivity_guard=not args.no_passivity_guard,
+            compensation=args.compensation,
         )
         config = ControlProcessConfig(
             endpoints=ControlEndpoints(
@@ -57,13 +58,19 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+    if args.leader_gravity and not args.sim:
+        raise CommandError("--leader-gravity is for the simulated rig (--sim); a real GELLO has it")
     if args.camera_source and args.sim:
         raise CommandError("--camera-source is for the real rig; --sim renders its cameras")
     try:
         if args.sim:
+            from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig
             from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
-            rig = build_sim_rig(SimRigConfig(task=args.task, seed=args.seed))
+            dynamics = LeaderDynamicsConfig() if args.leader_gravity else None
+            rig = build_sim_rig(
+                SimRigConfig(task=args.task, seed=args.seed, leader_dynamics=dynamics)
+            )
         else:
             if not (args.leader_port and args.calibration and args.robot):
                 raise CommandError("without --sim, give --leader-port, --calibration and --robot")
@@ -101,6 +108,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", default="fp", help="none, fp or fp_jacobian")
     p.add_argument("--k-f", type=float, default=0.015, help="force feedback gain")
     p.add_argument("--no-passivity-guard", action="store_true")
+    p.add_argument(
+        "--compensation",
+        action="store_true",
+        help="start with leader compensation on (gravity, friction, joint-limit barriers; "
+        "uses the calibration's [dynamics] when present); set_compensation switches it",
+    )
+    p.add_argument(
+        "--leader-gravity",
+        action="store_true",
+        help="with --sim: the virtual GELLO's arm has mass, gravity and stiction "
+        "(sim/leader_dynamics.py), so compensation has something to undo",
+    )
     p.add_argument("--command", dest="command_endpoint", default="tcp://127.0.0.1:5560")
     p.add_argument("--telemetry", dest="telemetry_endpoint", default="tcp://127.0.0.1:5561")
     p.add_argument(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 
 from gelloforce.app.cli import CommandError
 
@@ -18,6 +19,8 @@ CALIBRATE_EXAMPLE = """example:
   gelloforce calibrate --port /dev/ttyUSB0 --signs 1,-1,1,1,1,-1,1 --out gello.toml
   # detect the signs from a second pose (asks you to move the arm):
   gelloforce calibrate --port /dev/ttyUSB0 --detect-signs --pose-b 0.3,-0.5,0.3,-2.0,0.3,1.9,1.0
+  # then identify the leader's masses (GELLO moves itself through 12 poses; hands off):
+  gelloforce calibrate --port /dev/ttyUSB0 --dynamics --calibration gello.toml
 """
 
 
@@ -50,8 +53,83 @@ def doctor(args: argparse.Namespace) -> int:
     return 0 if report.servos else 1
 
 
+def calibrate_dynamics(
+    args: argparse.Namespace, wait: Callable[[float], None] | None = None
+) -> int:
+    """Hold poses in position mode, read the currents, fit the masses, store them.
+
+    ``wait(seconds)`` lets the leader move and settle: ``time.sleep`` on a real GELLO; a
+    test passes the virtual GELLO's ``step`` so that simulated seconds cost no wall time.
+    """
+    import dataclasses
+    import time
+
+    import numpy as np
+
+    from gelloforce.control.calibration import GelloCalibration
+    from gelloforce.control.calibration_file import MAX_LINK_COM_M, MAX_LINK_MASS_KG
+    from gelloforce.control.dynamixel.errors import DynamixelError
+    from gelloforce.control.leader import GelloLeader
+    from gelloforce.control.leader_identification import identification_poses, identify_leader
+    from gelloforce.control.leader_model import LeaderModel
+
+    if not args.calibration:
+        raise CommandError("--dynamics needs --calibration (the file `gelloforce calibrate` wrote)")
+    if args.poses < 2:
+        raise CommandError(f"--poses must be at least 2, got {args.poses}")
+    try:
+        calibration = GelloCalibration.load(args.calibration)
+    except (FileNotFoundError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+    if sys.stdin.isatty():
+        input("GELLO will move itself through a few poses. Hands off, then press Enter... ")
+    model = LeaderModel()
+    poses = identification_poses(model, n=args.poses)
+    with _open_bus(args) as bus:
+        leader = GelloLeader(bus, calibration)
+        try:
+            leader.connect()
+            result = identify_leader(
+                leader,
+                wait or time.sleep,
+                model,
+                poses,
+                progress=lambda i, n: print(f"pose {i}/{n} held", flush=True),
+            )
+        except (DynamixelError, ValueError) as exc:
+            raise CommandError(str(exc)) from None
+        finally:
+            leader.disconnect()
+    # A fit the calibration file would refuse to load (a non-positive or implausible mass,
+    # a centre of mass metres away) means bad data: keep the old file.
+    masses, com = result.link_masses_kg, result.link_com_m
+    if np.any(masses <= 0) or masses.max() > MAX_LINK_MASS_KG or np.abs(com).max() > MAX_LINK_COM_M:
+        raise CommandError(
+            "the fit is not a physical arm (link masses "
+            + ", ".join(f"{m:.4f}" for m in masses)
+            + " kg); nothing written. Check power, the current limit and that nothing touched GELLO"
+        )
+    updated = dataclasses.replace(calibration, gravity_parameters=tuple(result.params.tolist()))
+    path = updated.save(args.out or args.calibration)
+    print(f"wrote {path}")
+    # Gravity sees only combinations of the link masses (the base parameters): these are the
+    # combination closest to the estimate, exact in the torques they give, not each link's.
+    print(
+        "link masses (kg; gravity-equivalent, see docs/control.md): "
+        + ", ".join(f"{m:.4f}" for m in result.link_masses_kg)
+    )
+    print(
+        f"holding-torque residual {1000 * result.residual_rms_nm:.1f} mNm rms "
+        f"(estimate: {1000 * result.prior_residual_rms_nm:.1f}); rank {result.rank}"
+    )
+    return 0
+
+
 def calibrate(args: argparse.Namespace) -> int:
     import numpy as np
+
+    if args.dynamics:
+        return calibrate_dynamics(args)
 
     from gelloforce.control.calibration import (
         PANDA_HOME_RAD,
@@ -106,7 +184,7 @@ def calibrate(args: argparse.Namespace) -> int:
         gripper_closed_rad=gripper_closed,
         notes=f"calibrated on {args.port} in pose {args.pose}",
     )
-    path = calibration.save(args.out)
+    path = calibration.save(args.out or "gello_calibration.toml")
     residual = np.abs(result.residuals_rad)
     print(f"wrote {path}")
     print("offsets (rad): " + ", ".join(f"{o:+.4f}" for o in result.offsets_rad))
@@ -152,5 +230,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=0.8,
         help="closed = open + span when not interactive and no --gripper-range (rad)",
     )
-    p.add_argument("--out", default="gello_calibration.toml", help="calibration file to write")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="calibration file to write (default gello_calibration.toml; with --dynamics, "
+        "the --calibration file itself)",
+    )
+    p.add_argument(
+        "--dynamics",
+        action="store_true",
+        help="identify the leader's masses (hold poses, read currents) into --calibration",
+    )
+    p.add_argument("--calibration", help="with --dynamics: the calibration file to extend")
+    p.add_argument("--poses", type=int, default=12, help="with --dynamics: poses to hold")
     p.set_defaults(func=calibrate)

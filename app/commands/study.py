@@ -107,8 +107,9 @@ def _build_create(p: argparse.ArgumentParser) -> None:
         "--condition",
         action="append",
         required=True,
-        metavar="LABEL=LAW:K_F",
-        help="blind label, feedback law (none|fp|fp_jacobian) and k_f; give twice, A first then B",
+        metavar="LABEL=LAW:K_F[:comp]",
+        help="blind label, feedback law (none|fp|fp_jacobian) and k_f, and ':comp' for leader "
+        "compensation (gravity, friction, joint limits); give twice, A first then B",
     )
     proto = p.add_mutually_exclusive_group()
     proto.add_argument("--protocol", default="", help="protocol text")
@@ -142,16 +143,24 @@ def _parse_condition(key: str, text: str) -> ConditionSpec:
     from gelloforce.studies.schemas import ConditionSpec
 
     label, sep, rest = text.rpartition("=")
-    law, sep2, k_f = rest.partition(":")
-    if not (sep and sep2 and label):
+    law, sep2, rest = rest.partition(":")
+    k_f, _, flag = rest.partition(":")
+    if not (sep and sep2 and label) or flag.strip() not in ("", "comp"):
         raise StudyValidationError(
-            f'--condition {text!r}: expected LABEL=LAW:K_F, e.g. "Controller B=fp:0.02"'
+            f"--condition {text!r}: expected LABEL=LAW:K_F or LABEL=LAW:K_F:comp, "
+            'e.g. "Controller B=fp:0.02"'
         )
     try:
         gain = float(k_f)
     except ValueError:
         raise StudyValidationError(f"--condition {text!r}: k_f {k_f!r} is not a number") from None
-    return ConditionSpec(key=key, blind_label=label.strip(), feedback_law=law.strip(), k_f=gain)
+    return ConditionSpec(
+        key=key,
+        blind_label=label.strip(),
+        feedback_law=law.strip(),
+        k_f=gain,
+        compensation=flag.strip() == "comp",
+    )
 
 
 def _create(args: argparse.Namespace, session: Session) -> int:
@@ -190,7 +199,8 @@ def _create(args: argparse.Namespace, session: Session) -> int:
     study = create_study(session, spec)
     print(f"created study {study.name!r} (id {study.id}), allocation seed {study.allocation_seed}")
     for c in study.conditions:
-        print(f"  {c.key}: {c.blind_label} -> {c.feedback_law}, k_f = {c.k_f:g}")
+        comp = ", leader compensation" if c.compensation else ""
+        print(f"  {c.key}: {c.blind_label} -> {c.feedback_law}, k_f = {c.k_f:g}{comp}")
     return 0
 
 

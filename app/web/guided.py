@@ -2,7 +2,8 @@
 
 The order of steps is the studies library's (``next_step``); this module adds what the rig
 must do at each step. A practice or trial starts only after the control process has
-confirmed the condition's controller and ``k_f`` (set, then read back from its status);
+confirmed the condition's controller, ``k_f`` and leader compensation (on or off; set,
+then read back from its status);
 an offline rig or a refusal stops the step with a message, so a participant never works
 under the wrong condition. Each trial is recorded as an episode linked to the session;
 the episode names the controller the rig ran (the control process writes it) and, once
@@ -77,8 +78,11 @@ def _rig_attached(state: AppState) -> bool:
     return bool(state.settings.start_control)
 
 
-def confirm_controller(state: AppState, law: str, k_f: float, label: str) -> tuple[str, float]:
-    """Set the rig's controller and gain and read them back; returns what the rig runs.
+def confirm_controller(
+    state: AppState, law: str, k_f: float, label: str, compensation: bool = False
+) -> tuple[str, float]:
+    """Set the rig's controller, gain and leader compensation, read them back; returns
+    what the rig runs (controller, k_f).
 
     Raises:
         ControllerNotConfirmed: the rig is offline, refused, or reports something else. The
@@ -87,6 +91,7 @@ def confirm_controller(state: AppState, law: str, k_f: float, label: str) -> tup
     try:
         state.rig.call("set_controller", law)
         state.rig.call("set_kf", k_f)
+        state.rig.call("set_compensation", bool(compensation))
         status = state.rig.call("status")
     except RigOffline as exc:
         raise ControllerNotConfirmed(
@@ -99,8 +104,19 @@ def confirm_controller(state: AppState, law: str, k_f: float, label: str) -> tup
             "server log); check the study's conditions against the rig's limits"
         ) from None
     running = (status.controller, status.k_f)
-    if running[0] != law or not abs(running[1] - float(k_f)) <= K_F_TOLERANCE:
-        log.warning("rig runs %s, k_f %s instead of %s, k_f %s", *running, law, k_f)
+    if (
+        running[0] != law
+        or not abs(running[1] - float(k_f)) <= K_F_TOLERANCE
+        or status.compensation != bool(compensation)
+    ):
+        log.warning(
+            "rig runs %s, k_f %s, compensation %s instead of %s, k_f %s, compensation %s",
+            *running,
+            status.compensation,
+            law,
+            k_f,
+            bool(compensation),
+        )
         raise ControllerNotConfirmed(
             f"the rig did not confirm the settings of {label} (it reports other ones; see the "
             "server log)"
@@ -119,7 +135,13 @@ def apply_condition(state: AppState, participant: Any, condition: Any) -> str:
         rig_note(state, participant, "controller switch", NO_RIG)
         return NO_RIG
     try:
-        confirm_controller(state, condition.feedback_law, condition.k_f, condition.blind_label)
+        confirm_controller(
+            state,
+            condition.feedback_law,
+            condition.k_f,
+            condition.blind_label,
+            bool(getattr(condition, "compensation", False)),
+        )
     except ControllerNotConfirmed as exc:
         rig_note(state, participant, "controller switch", f"not confirmed: {exc}")
         raise
@@ -146,7 +168,16 @@ def restore_rig(state: AppState) -> None:
             cond = s.condition
             started = s.trial_started_at if step.kind == "trial" else s.practice_started_at
             active.append(
-                (started, p.id, p.code, step.kind, cond.feedback_law, cond.k_f, cond.blind_label)
+                (
+                    started,
+                    p.id,
+                    p.code,
+                    step.kind,
+                    cond.feedback_law,
+                    cond.k_f,
+                    cond.blind_label,
+                    bool(cond.compensation),
+                )
             )
         db.commit()  # hold no SQLite lock while talking to the rig
     active.sort(reverse=True)
@@ -156,11 +187,11 @@ def restore_rig(state: AppState) -> None:
             interrupt_step(db, get_participant_by_id(db, pid), reason)
         rig_note(state, _Ref(pid, code), "step interrupted", reason, restart=True)
 
-    for i, (_, pid, code, kind, law, k_f, label) in enumerate(active):
+    for i, (_, pid, code, kind, law, k_f, label, compensation) in enumerate(active):
         if i == 0 and _rig_attached(state):
             state.rig_target = (law, float(k_f))
             try:
-                confirm_controller(state, law, k_f, label)
+                confirm_controller(state, law, k_f, label, compensation)
                 rig_note(state, _Ref(pid, code), "controller switch", "confirmed", restart=True)
             except ControllerNotConfirmed as exc:
                 rig_note(

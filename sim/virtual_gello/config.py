@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from gelloforce.control.calibration import PANDA_HOME_RAD
 from gelloforce.control.dynamixel.constants import BAUD_RATE_VALUE
+from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig
 from gelloforce.sim.leader_physics import LeaderPhysicsConfig
 from gelloforce.sim.operator_hand import N_ARM_JOINTS, OperatorHandConfig
 
@@ -34,6 +35,9 @@ class VirtualGelloConfig:
     initial_q_rad: tuple[float, ...] = DEFAULT_INITIAL_Q_RAD
     physics: LeaderPhysicsConfig = field(default_factory=LeaderPhysicsConfig)
     hand: OperatorHandConfig = field(default_factory=OperatorHandConfig)
+    #: Issue 17: gravity, link masses and stiction on the arm (sim/leader_dynamics.py).
+    #: None (default) keeps the decoupled, gravity-free axes of ``physics``.
+    rigid_body: LeaderDynamicsConfig | None = None
     #: Seed of the RNG behind probabilistic faults.
     seed: int = 0
 

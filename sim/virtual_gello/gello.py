@@ -9,6 +9,7 @@ import numpy as np
 
 from gelloforce.control.dynamixel.constants import BAUD_RATE_VALUE, HardwareError
 from gelloforce.sim.emulated_servo import EmulatedServo
+from gelloforce.sim.leader_dynamics import RigidBodyLeaderPhysics
 from gelloforce.sim.leader_physics import LeaderPhysics
 from gelloforce.sim.operator_hand import N_ARM_JOINTS, OperatorHand
 from gelloforce.sim.virtual_gello.config import VirtualGelloConfig
@@ -37,7 +38,12 @@ class VirtualGello(ServoBus):
             offsets_rad=np.asarray(c.joint_offsets_rad, dtype=float),
             zero_count=c.zero_count,
         )
-        self.physics = LeaderPhysics(c.physics, q_rad=np.asarray(c.initial_q_rad, dtype=float))
+        q0 = np.asarray(c.initial_q_rad, dtype=float)
+        self.physics: LeaderPhysics = (
+            LeaderPhysics(c.physics, q_rad=q0)
+            if c.rigid_body is None
+            else RigidBodyLeaderPhysics(c.rigid_body, c.physics, q_rad=q0)
+        )
         arm_q = np.asarray(c.initial_q_rad[:N_ARM_JOINTS])
         hand_cfg = c.hand
         gripper0 = (c.initial_q_rad[-1] - hand_cfg.gripper_open_rad) / (

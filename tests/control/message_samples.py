@@ -10,6 +10,7 @@ from gelloforce.control import messages as msg
 COMMAND_ARGS: dict[str, dict[str, Any]] = {
     "set_controller": {"name": "fp"},
     "set_kf": {"k_f": 0.015},
+    "set_compensation": {"on": True},
     "set_hand_target": {"q_rad": [0.1] * 7, "gripper": 0.5},
     "reset_task": {"seed": 7},
     "start_episode": {"out_dir": "data/eps", "metadata": {"operator": "p01", "n": [1, 2]}},

@@ -66,6 +66,10 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     with pytest.raises(ControlError, match="unknown feedback law"):
         client.set_controller("magic")
     assert client.set_controller("fp_jacobian")["controller"] == "fp_jacobian"
+    assert client.status().compensation is False  # off unless asked for (issue 17)
+    assert client.set_compensation(True)["compensation"] is True
+    assert client.status().compensation is True
+    assert client.set_compensation(False)["compensation"] is False
     with pytest.raises(ControlError, match="unknown command"):
         client.request(_SelfDestruct())
     path = client.start_episode(str(tmp_path / "eps"), {"operator": "test"})["path"]
@@ -85,6 +89,29 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
 
     episode = load_episode(path, load_images=False)
     assert episode.metadata["task"] == "nut_assembly"
+
+
+def test_compensation_from_the_command_line_and_in_the_episode(tmp_path):
+    """`--compensation --leader-gravity` (issue 17): on from the start, switchable, and each
+    episode's metadata says whether it was on (what the loop ran, not what was asked)."""
+    from gelloforce.episode import load_episode
+
+    proc, ep = spawn_control("--data-dir", str(tmp_path), "--compensation", "--leader-gravity")
+    try:
+        client = ControlClient(ep, timeout_s=3.0)
+        assert client.status().compensation is True
+        path = client.start_episode(str(tmp_path / "eps"), {"compensation": False})["path"]
+        time.sleep(0.3)
+        client.stop_episode(False)
+        assert client.set_compensation(False)["compensation"] is False
+        assert client.status().compensation is False
+        client.shutdown()
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert load_episode(path).metadata["compensation"] is True
 
 
 def test_a_dead_control_process_times_out_cleanly():

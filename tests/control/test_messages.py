@@ -65,6 +65,7 @@ def test_every_command_needs_the_arguments_it_declares():
             r"set_hand_target.q_rad\[1\] must be a number",
         ),
         ({"command": "stop_episode", "args": {"success": 1}}, "must be true or false"),
+        ({"command": "set_compensation", "args": {"on": "yes"}}, "must be true or false"),
     ],
 )
 def test_malformed_requests_name_what_is_wrong(request_, error):
@@ -109,4 +110,8 @@ def test_the_control_process_answers_every_command():
 
     source = inspect.getsource(ControlProcess)
     for cls in msg.COMMANDS.values():
-        assert f"msg.{cls.__name__}" in source, f"ControlProcess does not handle {cls.__name__}"
+        # An entry in the loop's dispatch table, or one of the commands answered off it.
+        handled = f"msg.{cls.__name__}: " in source or (
+            f"isinstance(command, msg.{cls.__name__})" in source
+        )
+        assert handled, f"ControlProcess does not handle {cls.__name__}"

@@ -128,3 +128,21 @@ def test_the_fp_loop_at_500_hz_tracks_with_the_bus_on_its_thread() -> None:
         assert abs(q_follower[0] - target[0]) < 0.05  # the follower followed the hand
     finally:
         rig.close()
+
+
+def test_compensation_reads_the_wrapped_gello_s_calibration(rig) -> None:
+    """Issue 17: the loop builds compensation from ``leader.calibration``; through the
+    threaded bus that must still be the GELLO's, identified masses included."""
+    import dataclasses
+
+    from gelloforce.control.feedback.compensation import build_compensation
+    from gelloforce.control.leader_model import LeaderModel
+
+    leader, _ = rig
+    identified = 1.2 * LeaderModel().gravity_parameters
+    leader.leader.calibration = dataclasses.replace(
+        leader.leader.calibration, gravity_parameters=tuple(identified.tolist())
+    )
+    assert leader.calibration is leader.leader.calibration
+    compensation = build_compensation(calibration=leader.calibration)
+    np.testing.assert_allclose(compensation.model.gravity_parameters, identified)

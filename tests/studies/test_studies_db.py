@@ -25,7 +25,7 @@ from gelloforce.studies.db import (
 from gelloforce.studies.service import get_participant, get_study
 from gelloforce.studies.tlx import PAIRS
 
-HEAD = "0003"
+HEAD = "0004"
 PREVIOUS = "0001"
 
 
@@ -157,6 +157,8 @@ def test_upgrade_from_previous_revision_keeps_data(tmp_path, ratings):
         study = get_study(session, "legacy")
         assert (study.protocol, study.block_size, study.allocation_seed) == ("protocol v1", 2, 99)
         assert study.condition("B").k_f == 0.25
+        # Conditions from before 0004 ran without leader compensation.
+        assert [c.compensation for c in study.conditions] == [False, False]
         p = get_participant(session, study, "OLD01")
         assert p.sequence == "BA" and p.consent_at == datetime(2026, 1, 1, 10, tzinfo=UTC)
         assert p.demographics.age_years == 29
@@ -205,3 +207,25 @@ def test_naive_datetimes_refused(session, study, naive):
 
     with pytest.raises(StatementError, match="naive datetime"):
         enroll_participant(session, study, "P01", consent_at=naive)
+
+
+def test_downgrade_of_condition_compensation_keeps_the_sessions(tmp_path):
+    """0004 -> 0003 drops the column in place: a rebuilt study_conditions table would take
+    every session (and its recordings) with it through ON DELETE CASCADE."""
+    path = tmp_path / "comp.sqlite3"
+    url = f"sqlite:///{path}"
+    _web_app_tables(path)
+    upgrade_database(url, PREVIOUS)
+    _insert_at_previous_revision(path)
+    upgrade_database(url)
+    downgrade_database(url, "0003")
+    assert current_revision(url) == "0003"
+    engine = make_engine(url)
+    with engine.connect() as conn:
+        columns = {c["name"] for c in inspect(conn).get_columns("study_conditions")}
+        assert "compensation" not in columns
+        assert conn.execute(text("SELECT count(*) FROM study_sessions")).scalar() == 2
+        assert conn.execute(text("SELECT count(*) FROM study_recordings")).scalar() == 1
+    engine.dispose()
+    upgrade_database(url)
+    assert current_revision(url) == HEAD

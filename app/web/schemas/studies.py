@@ -17,6 +17,8 @@ class ConditionCreate(BaseModel):
     blind_label: str = Field(min_length=1, max_length=100)
     feedback_law: FeedbackLaw
     k_f: float = Field(ge=0, le=100, allow_inf_nan=False)
+    compensation: bool = False
+    """Leader compensation (gravity, friction, joint limits) on in this condition."""
 
 
 class StudyCreate(BaseModel):
@@ -40,6 +42,7 @@ class ConditionPublic(BaseModel):
     blind_label: str
     feedback_law: str
     k_f: float
+    compensation: bool = False
 
 
 class StudyPublic(BaseModel):

@@ -115,3 +115,39 @@ def test_every_verb_has_help_with_an_example(verb, capsys):
         main([verb, "--help"])
     assert exc.value.code == 0
     assert "example" in capsys.readouterr().out.lower()
+
+
+def test_calibrate_dynamics_needs_the_calibration_file(tmp_path, capsys):
+    rc = main(["calibrate", "--port", "/dev/null", "--dynamics"])
+    assert rc == 2 and "--dynamics needs --calibration" in capsys.readouterr().err
+    rc = main(["calibrate", "--port", "/dev/null", "--dynamics", "--calibration",
+               str(tmp_path / "missing.toml")])  # fmt: skip
+    assert rc == 2 and "missing.toml" in capsys.readouterr().err
+
+
+def test_calibrate_dynamics_writes_the_masses_into_the_calibration(tmp_path, monkeypatch, capsys):
+    """`calibrate --dynamics` on a virtual GELLO with gravity (in-process, simulated time):
+    the [dynamics] table is added, everything else in the file is kept."""
+    import argparse
+    import contextlib
+
+    from gelloforce.app.commands import leader as commands
+    from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
+
+    rig = build_sim_rig(SimRigConfig(task=None, leader_dynamics=LeaderDynamicsConfig()))
+    rig.gello.hand.enabled = False  # hands off while GELLO moves itself
+    path = rig.calibration.save(tmp_path / "gello.toml")
+    monkeypatch.setattr(commands, "_open_bus", lambda args: contextlib.nullcontext(rig.bus))
+    args = argparse.Namespace(calibration=str(path), out=None, poses=3, port="virtual", baud=0)
+    try:
+        assert commands.calibrate_dynamics(args, wait=rig.gello.step) == 0
+    finally:
+        rig.close()
+    out = capsys.readouterr().out
+    assert "pose 3/3 held" in out and "link masses (kg" in out and "residual" in out
+    loaded = GelloCalibration.load(path)
+    assert loaded.gravity_parameters is not None and len(loaded.gravity_parameters) == 28
+    assert loaded.joint_offsets_rad == pytest.approx(rig.calibration.joint_offsets_rad, abs=1e-6)
+    assert loaded.joint_signs == rig.calibration.joint_signs
+    assert "[dynamics]" in path.read_text()

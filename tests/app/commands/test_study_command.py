@@ -187,3 +187,23 @@ def test_practice_in_seconds_and_one_spelling_of_per_condition(db, capsys):
         assert s3.practice_duration_s == 120.0
         assert s1.tlx_timing == s2.tlx_timing == "per_condition" and s3.tlx_timing == "end"
     engine.dispose()
+
+
+def test_a_condition_can_switch_leader_compensation_on(db, capsys):
+    """``LABEL=LAW:K_F:comp`` (issue 17): two conditions may differ only in compensation."""
+    from gelloforce.studies.db import make_engine, session_factory
+    from gelloforce.studies.service import get_study
+
+    conditions = ["--condition", "Controller A=fp:0.02", "--condition", "Controller B=fp:0.02:comp"]
+    assert main(["study", "create", "comp", *db, "--task", "t", *conditions]) == 0
+    out = capsys.readouterr().out
+    assert "B: Controller B -> fp, k_f = 0.02, leader compensation" in out
+    assert "A: Controller A -> fp, k_f = 0.02\n" in out
+    engine = make_engine(db[1])
+    with session_factory(engine)() as session:
+        by_key = {c.key: c.compensation for c in get_study(session, "comp").conditions}
+    engine.dispose()
+    assert by_key == {"A": False, "B": True}
+    bad = ["--condition", "Controller A=fp:0.02", "--condition", "Controller B=fp:0.02:gravity"]
+    assert main(["study", "create", "bad", *db, "--task", "t", *bad]) == 2
+    assert "LABEL=LAW:K_F:comp" in capsys.readouterr().err

@@ -136,7 +136,7 @@ def test_page_forms_never_answer_5xx(tmp_path: Path) -> None:
         ).json()["id"]
         forms: list[tuple[str, tuple[str, ...]]] = [
             ("/studies", ("name", "task", "protocol", "practice_duration_s", "tlx_timing")
-             + ("a_label", "a_law", "a_kf", "b_label", "b_law", "b_kf")),
+             + ("a_label", "a_law", "a_kf", "a_comp", "b_label", "b_law", "b_kf", "b_comp")),
             (f"/studies/{study_id}/participants", ("code", "consent", "age_years", "gender")
              + ("robot_experience", "teleoperation_experience")),
             (f"/participants/{pid}/session/outcome", ("success", "notes", "task_time_s")),

@@ -52,7 +52,13 @@ def study_spec(body: StudyCreate) -> Any:
     from gelloforce.studies import ConditionSpec, StudySpec
 
     conditions = tuple(
-        ConditionSpec(key=key, blind_label=c.blind_label, feedback_law=c.feedback_law, k_f=c.k_f)
+        ConditionSpec(
+            key=key,
+            blind_label=c.blind_label,
+            feedback_law=c.feedback_law,
+            k_f=c.k_f,
+            compensation=c.compensation,
+        )
         for key, c in (("A", body.condition_a), ("B", body.condition_b))
     )
     return StudySpec(

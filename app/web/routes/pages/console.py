@@ -49,7 +49,7 @@ def home(request: Request, user: CurrentUser, state: State) -> Response:
 
 STUDY_FORM_FIELDS = (
     "name", "task", "protocol", "practice_duration_s", "tlx_timing",
-    "a_label", "a_law", "a_kf", "b_label", "b_law", "b_kf",
+    "a_label", "a_law", "a_kf", "a_comp", "b_label", "b_law", "b_kf", "b_comp",
 )  # fmt: skip
 
 
@@ -93,6 +93,7 @@ def create_study_form(
                         "blind_label": form_str(form, "a_label", "Controller A"),
                         "feedback_law": form_str(form, "a_law"),
                         "k_f": form_float(form, "a_kf", 0.0),
+                        "compensation": form_str(form, "a_comp") == "on",
                     }
                 ),
                 "condition_b": ConditionCreate.model_validate(
@@ -100,6 +101,7 @@ def create_study_form(
                         "blind_label": form_str(form, "b_label", "Controller B"),
                         "feedback_law": form_str(form, "b_law"),
                         "k_f": form_float(form, "b_kf", 0.0),
+                        "compensation": form_str(form, "b_comp") == "on",
                     }
                 ),
             }

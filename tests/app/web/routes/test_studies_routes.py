@@ -209,3 +209,55 @@ def test_session_page_does_not_show_a_revealing_study_name(authed: TestClient) -
     pid = _enroll(authed, sid, "P01")["id"]
     page = authed.get(f"/participants/{pid}/session").text
     assert "FP vs original" not in page and f'href="/studies/{sid}"' in page
+
+
+def test_each_condition_chooses_leader_compensation(authed: TestClient) -> None:
+    """Issue 17: compensation on/off is part of a condition, on the form and in the API."""
+    from tests.app.conftest import page_csrf
+
+    page = authed.get("/studies").text
+    assert '<input name="a_comp" type="checkbox">' in page  # off unless ticked
+    assert '<input name="b_comp" type="checkbox">' in page
+    form = {
+        "csrf_token": page_csrf(authed, "/studies"),
+        "name": "Weightless",
+        "task": "nut_assembly",
+        "practice_duration_s": "60",
+        "tlx_timing": "per_condition",
+        "a_label": "Controller A",
+        "a_law": "fp",
+        "a_kf": "0.02",
+        "b_label": "Controller B",
+        "b_law": "fp",
+        "b_kf": "0.02",
+        "b_comp": "on",  # what a browser sends for a ticked checkbox
+    }
+    resp = authed.post("/studies", data=form, follow_redirects=False)
+    assert resp.status_code == 303, resp.text
+    (study,) = authed.get("/api/studies").json()
+    comp = {c["key"]: c["compensation"] for c in study["conditions"]}
+    assert comp == {"A": False, "B": True}
+    # A refused form comes back with the box still ticked.
+    refused = form | {"name": "Other", "b_kf": "0.5", "csrf_token": page_csrf(authed, "/studies")}
+    resp = authed.post("/studies", data=refused, follow_redirects=False)
+    assert resp.status_code == 422
+    assert '<input name="b_comp" type="checkbox" checked>' in resp.text
+    assert '<input name="a_comp" type="checkbox">' in resp.text
+    # The JSON API takes it per condition too; left out, it is off.
+    sid = _study(
+        authed,
+        name="Via API",
+        condition_a={"blind_label": "Controller A", "feedback_law": "none", "k_f": 0.0,
+                     "compensation": True},
+    )  # fmt: skip
+    conditions = authed.get(f"/api/studies/{sid}").json()["conditions"]
+    assert {c["key"]: c["compensation"] for c in conditions} == {"A": True, "B": False}
+    resp = authed.post(
+        "/api/studies",
+        json=study_body(
+            name="Bad",
+            condition_a={"blind_label": "Controller A", "feedback_law": "none", "k_f": 0.0,
+                         "compensation": "maybe"},
+        ),
+    )  # fmt: skip
+    assert resp.status_code == 422

@@ -190,6 +190,9 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
             # The default offered for B is the stable maximum, which the rig accepts.
             assert page.locator('#new-study input[name="b_kf"]').input_value() == "0.02"
             page.fill('#new-study input[name="name"]', "Nut study")
+            # Condition B also switches leader compensation on (issue 17).
+            assert not page.locator('#new-study input[name="b_comp"]').is_checked()
+            page.check('#new-study input[name="b_comp"]')
             page.click('#new-study button[type="submit"]')
             page.wait_for_url(re.compile(r"/studies/\d+$"))
             study_url = page.url
@@ -246,8 +249,9 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
     assert sorted(m["phase"] for m in metas) == ["practice"] * 4 + ["trial"] * 4
     # Every practice and trial ran under its condition, as the control process confirmed
     # and recorded it; each trial carries the outcome the experimenter entered.
-    expected = {"A": ("none", 0.0), "B": ("fp", 0.02)}
+    expected = {"A": ("none", 0.0, False), "B": ("fp", 0.02, True)}
     for meta in metas:
-        assert (meta["controller"], meta["k_f"]) == expected[meta["condition"]], meta
+        ran = (meta["controller"], meta["k_f"], meta["compensation"])
+        assert ran == expected[meta["condition"]], meta
         if meta["phase"] == "trial":
             assert meta["success"] is True and meta["outcome_notes"] == "placed the nut"

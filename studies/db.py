@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sqlite3
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -175,3 +176,29 @@ def current_revision(url: str | None = None) -> str | None:
             return ctx.get_current_revision()
     finally:
         engine.dispose()
+
+
+@contextlib.contextmanager
+def foreign_keys_off_while_migrating(connection: Connection) -> Iterator[None]:
+    """SQLite: foreign keys off while migrating, checked and back on afterwards.
+
+    Both Alembic environments (the studies' and the web app's) migrate inside it.
+
+    Batch mode rebuilds a table (copy it, DROP the old one, rename). With foreign keys on,
+    that DROP deletes every row that references the table through ON DELETE CASCADE: a
+    downgrade of the studies' 0003 took every recording of every session with it. SQLite ignores the
+    PRAGMA inside a transaction, so it goes to the DB-API connection before Alembic's.
+    """
+    if connection.dialect.name != "sqlite":
+        yield
+        return
+    cursor = connection.connection.cursor()
+    cursor.execute("PRAGMA foreign_keys=OFF")
+    try:
+        yield
+        violations = cursor.execute("PRAGMA foreign_key_check").fetchall()
+        if violations:
+            raise RuntimeError(f"the migration left rows without their parent: {violations}")
+    finally:
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.close()

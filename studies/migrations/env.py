@@ -8,7 +8,12 @@ from typing import Any
 from alembic import context
 
 import gelloforce.studies.models  # noqa: F401 - registers the tables on Base.metadata
-from gelloforce.studies.db import VERSION_TABLE, Base, make_engine
+from gelloforce.studies.db import (
+    VERSION_TABLE,
+    Base,
+    foreign_keys_off_while_migrating,
+    make_engine,
+)
 
 target_metadata = Base.metadata
 
@@ -46,7 +51,7 @@ def run_online() -> None:
     owned = given is None
     engine = given or make_engine(context.config.get_main_option("sqlalchemy.url") or None)
     try:
-        with engine.connect() as connection:
+        with engine.connect() as connection, foreign_keys_off_while_migrating(connection):
             _configure(connection=connection)
             with context.begin_transaction():
                 context.run_migrations()

@@ -229,3 +229,25 @@ def test_downgrade_of_condition_compensation_keeps_the_sessions(tmp_path):
     engine.dispose()
     upgrade_database(url)
     assert current_revision(url) == HEAD
+
+
+def test_downgrade_through_batch_mode_keeps_every_session_and_recording(tmp_path):
+    """0003's downgrade rebuilds study_sessions (batch mode): with foreign keys on, the DROP
+    of the old table deleted every recording through ON DELETE CASCADE. Migrations run with
+    them off, and the foreign-key check afterwards finds nothing orphaned."""
+    path = tmp_path / "batch.sqlite3"
+    url = f"sqlite:///{path}"
+    _web_app_tables(path)
+    upgrade_database(url, PREVIOUS)
+    _insert_at_previous_revision(path)
+    upgrade_database(url)
+    downgrade_database(url, "0002")
+    engine = make_engine(url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM study_sessions")).scalar() == 2
+        assert conn.execute(text("SELECT count(*) FROM study_recordings")).scalar() == 1
+        # Connections enforce foreign keys as before (make_engine turns them on).
+        assert conn.execute(text("PRAGMA foreign_keys")).scalar() == 1
+    engine.dispose()
+    upgrade_database(url)
+    assert current_revision(url) == HEAD

@@ -6,6 +6,7 @@ from alembic import context
 
 import gelloforce.app.web.models  # noqa: F401 - registers the tables on AppBase.metadata
 from gelloforce.app.web.db import VERSION_TABLE, AppBase
+from gelloforce.studies.db import foreign_keys_off_while_migrating
 
 target_metadata = AppBase.metadata
 
@@ -19,7 +20,7 @@ def include_name(name, type_, parent_names) -> bool:
 
 def run_online() -> None:
     engine = context.config.attributes["engine"]
-    with engine.connect() as connection:
+    with engine.connect() as connection, foreign_keys_off_while_migrating(connection):
         context.configure(
             connection=connection,
             target_metadata=target_metadata,

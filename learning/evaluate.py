@@ -25,10 +25,13 @@ EVAL_SEED_OFFSET = 1000
 
 
 def camera_sizes(run_dir: str | Path) -> dict[str, tuple[int, int]]:
-    """Camera name -> (H, W) the policy was trained on, from its training data."""
+    """Camera name -> (H, W) the policy was trained on: as the run recorded them, or
+    (runs trained before they did) from its training data."""
     from gelloforce.episode import list_episodes, load_episode
 
     config = json.loads((Path(run_dir) / "config.json").read_text())
+    if "cameras" in config:
+        return {name: (int(hw[0]), int(hw[1])) for name, hw in config["cameras"].items()}
     data_dir = config.get("train", {}).get("data_dir") or config.get("data_dir")
     episodes = list_episodes(data_dir) if data_dir and Path(data_dir).is_dir() else []
     if not episodes:

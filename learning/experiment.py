@@ -9,15 +9,37 @@ finished evaluation is never repeated.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
+import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+
+# Re-exported: the names the experiment's users import from here.
+from gelloforce.learning.stages import DIAGNOSTIC, Leg, env_state_width
+
+if TYPE_CHECKING:
+    from gelloforce.learning.backends.board import StageBoard
+    from gelloforce.learning.stages import Stage
+    from gelloforce.learning.storage import Storage
+
+__all__ = [
+    "DIAGNOSTIC",
+    "Backend",
+    "ExperimentConfig",
+    "Leg",
+    "env_state_width",
+    "fisher_tests",
+    "run_experiment",
+    "write_table",
+]
 
 
 @dataclass
@@ -83,307 +105,122 @@ class ExperimentConfig:
             raise ValueError("ACT needs at least one camera")
 
 
-#: Column label of the diagnostic learner (env_state in place of images).
-DIAGNOSTIC = "diagnostic"
-
-
-def _done_training(run_dir: Path) -> bool:
-    progress = run_dir / "progress.jsonl"
-    if not progress.exists():
-        return False
-    for line in progress.read_text().splitlines()[::-1]:
-        if line.strip():
-            return json.loads(line).get("event") == "done"
-    return False
-
-
 def run_experiment(
-    config: ExperimentConfig, out_dir: str | Path, progress: bool = True
+    config: ExperimentConfig,
+    out_dir: str | Path,
+    progress: bool = True,
+    backend: Backend | None = None,
 ) -> dict[str, Any]:
-    # Import the training stack (torchvision -> torch._dynamo -> triton's bundled LLVM)
-    # before the recorder opens MuJoCo's EGL context (Mesa's llvmpipe, another LLVM):
-    # loaded in the other order, the two LLVMs collide and the process segfaults.
-    import gelloforce.learning.train  # noqa: F401
-    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
+    """Run (or resume) the experiment into ``out_dir``; returns the report.
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "experiment_config.json").write_text(json.dumps(asdict(config), indent=2))
+    ``out_dir`` is a folder, or for a backend that runs stages elsewhere (Ray) any
+    storage root :class:`~gelloforce.learning.storage.Storage` opens (a path on a shared
+    filesystem, an fsspec URL). ``backend`` decides only where and when each stage runs
+    (default: :class:`~gelloforce.learning.backends.local.LocalBackend`); the stages,
+    the report, Table I and its plot are the same whichever ran them.
+    """
+    from gelloforce.learning.backends.board import StageBoard
+    from gelloforce.learning.backends.local import LocalBackend
+    from gelloforce.learning.stages import legs as all_legs
+    from gelloforce.learning.stages import plan
+    from gelloforce.learning.storage import Storage
+
+    backend = backend if backend is not None else LocalBackend()
+    storage = Storage(out_dir)
+    if storage.is_local:
+        storage.local_path().mkdir(parents=True, exist_ok=True)
+    storage.write_text("experiment_config.json", json.dumps(asdict(config), indent=2))
     t0 = time.perf_counter()
+    stages = plan(config)
+    board = StageBoard(stages, backend.name)
+    outcomes = backend.run(stages, config, storage, board, progress)
     timings: dict[str, float] = {}
+    for outcome in outcomes.values():
+        timings.update(outcome["timings_s"])
     results: dict[str, dict[str, list[float]]] = {}
     counts: dict[str, dict[str, list[int]]] = {}  # task -> label -> [successes, rollouts]
-    for task in config.tasks:
-        data_dir = out / "data" / task
-        start = time.perf_counter()
-        summary = record_demonstrations(
-            DemonstrationSettings(
-                task=task,
-                episodes=config.episodes,
-                controller=config.controller,
-                k_f=config.k_f,
-                cameras=config.cameras,
-                dart_fraction=config.dart_fraction,
-                expert_variation=config.expert_variation,
-            ),
-            data_dir,
-            progress=progress,
-            workers=config.record_workers,
-        )
-        timings[f"record/{task}"] = time.perf_counter() - start
-        print(f"{task}: demonstrations {summary['successes']}/{summary['episodes']} successful")
-    legs = [
-        Leg(task, label, inputs, seed)
-        for task in config.tasks
-        for label, inputs in _labels(config)
-        for seed in range(config.seeds)
-    ]
-    outcomes = _run_legs(legs, config, out, progress)
-    for leg in legs:  # in table order, whichever finished first
-        evaluation, leg_timings = outcomes[leg.tag]
-        timings.update(leg_timings)
+    for leg in all_legs(config):  # in table order, whichever finished first
+        evaluation = outcomes[f"eval/{leg.tag}"]["evaluation"]
         results.setdefault(leg.task, {}).setdefault(leg.label, [])
         results[leg.task][leg.label].append(float(evaluation["success_rate"]))
         counts.setdefault(leg.task, {}).setdefault(leg.label, [0, 0])
         counts[leg.task][leg.label][0] += sum(bool(r["success"]) for r in evaluation["rollouts"])
         counts[leg.task][leg.label][1] += len(evaluation["rollouts"])
     tests = fisher_tests(counts, config.inputs)
-    table = write_table(results, config, out, tests)
-    # Keep the timings of stages finished by earlier (interrupted) calls: a resumed
-    # experiment reports the cost of the whole experiment, not only of its last leg.
-    previous_path = out / "experiment_results.json"
-    previous = json.loads(previous_path.read_text()) if previous_path.exists() else {}
-    legs_wall_s = [*previous.get("legs_wall_s", []), time.perf_counter() - t0]
-    report = {
-        "results": results,
-        # A resumed leg's record/<task> entry only checked the data; keep the real cost.
-        "timings_s": {
-            **previous.get("timings_s", {}),
-            **{
-                k: v
-                for k, v in timings.items()
-                if not (k.startswith("record/") and k in previous.get("timings_s", {}))
+    with _report_dir(storage) as report_dir:
+        table = write_table(results, config, report_dir, tests)
+        # Keep the timings of stages finished by earlier (interrupted) calls: a resumed
+        # experiment reports the cost of the whole experiment, not only of its last leg.
+        results_name = "experiment_results.json"
+        previous = (
+            json.loads(storage.read_text(results_name)) if storage.exists(results_name) else {}
+        )
+        calls = [*previous.get("legs_wall_s", []), time.perf_counter() - t0]
+        report = {
+            "results": results,
+            # A resumed leg's record/<task> entry only checked the data; keep the real cost.
+            "timings_s": {
+                **previous.get("timings_s", {}),
+                **{
+                    k: v
+                    for k, v in timings.items()
+                    if not (k.startswith("record/") and k in previous.get("timings_s", {}))
+                },
             },
-        },
-        "wall_s": legs_wall_s[-1],
-        "legs_wall_s": legs_wall_s,
-        #: The stages this call actually ran (the rest was reused from disk).
-        "stages_run": sorted(timings),
-        "table": table,
-        "rollout_counts": counts,
-        "fisher_exact": tests,
-    }
-    (out / "experiment_results.json").write_text(json.dumps(report, indent=2))
+            "wall_s": calls[-1],
+            "legs_wall_s": calls,
+            #: The stages this call actually ran (the rest was reused from disk).
+            "stages_run": sorted(timings),
+            "backend": backend.name,
+            "stage_overhead_s": _overheads(board.snapshot()),
+            "table": table,
+            "rollout_counts": counts,
+            "fisher_exact": tests,
+        }
+        (report_dir / results_name).write_text(json.dumps(report, indent=2))
     return report
 
 
-@dataclass(frozen=True)
-class Leg:
-    """One cell's run: train one policy on a task's demonstrations, choose, evaluate."""
-
-    task: str
-    label: str
-    """Table column: an input set, or :data:`DIAGNOSTIC`."""
-    inputs: str
-    seed: int
-
-    @property
-    def tag(self) -> str:
-        return f"{self.task}/{self.label.replace('+', '_')}/seed{self.seed}"
+@contextlib.contextmanager
+def _report_dir(storage: Storage) -> Iterator[Path]:
+    """A local folder for the report files: the root itself, or one uploaded afterwards."""
+    if storage.is_local:
+        yield storage.local_path()
+        return
+    with tempfile.TemporaryDirectory(prefix="gelloforce-report-") as tmp:
+        yield Path(tmp)
+        for path in sorted(Path(tmp).iterdir()):
+            storage.push(path, path.name)
 
 
-def _labels(config: ExperimentConfig) -> list[tuple[str, str]]:
-    labels = [(inputs, inputs) for inputs in config.inputs]
-    if config.diagnostic:
-        labels.append((DIAGNOSTIC, "position"))
-    return labels
+def _overheads(snapshot: dict[str, Any]) -> dict[str, float]:
+    """Seconds each stage that ran spent outside its own work: waiting for a worker once
+    its inputs existed, starting, moving its inputs and outputs (backends that record
+    ``ready_at`` and ``run_s``; the local backend runs in place and reports none)."""
+    spent = {}
+    for status in snapshot["stages"]:
+        ready, end, run = status["ready_at"], status["finished_at"], status["run_s"]
+        if ready is not None and end is not None and run is not None:
+            spent[status["key"]] = max(0.0, end - ready - run)
+    return spent
 
 
-def _run_legs(
-    legs: list[Leg], config: ExperimentConfig, out: Path, progress: bool
-) -> dict[str, tuple[dict[str, Any], dict[str, float]]]:
-    """Every leg's evaluation and stage timings, ``config.parallel_runs`` legs at a time.
+class Backend(Protocol):
+    """Where and when an experiment's stages run (``learning/backends/``)."""
 
-    Legs are independent once the demonstrations exist. On a CPU the small networks do
-    not keep two threads busy (matrices of 64-128 wide), so two one-thread processes do
-    about twice the work of one two-thread process; each worker gets its share of the
-    cores. Workers are spawned (not forked: torch and MuJoCo hold threads), write every
-    artefact themselves, and their progress goes to each run's progress.jsonl; the main
-    process shows one bar over the legs. Resuming works as with one process.
-    """
-    if config.parallel_runs <= 1 or len(legs) <= 1:
-        return {leg.tag: run_leg(leg, config, out, progress) for leg in legs}
-    import multiprocessing
-    import os
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    name: str
 
-    from tqdm import tqdm
-
-    workers = min(config.parallel_runs, len(legs))
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    outcomes: dict[str, tuple[dict[str, Any], dict[str, float]]] = {}
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
-        futures = {pool.submit(run_leg, leg, config, out, False, threads): leg for leg in legs}
-        bar = tqdm(total=len(legs), desc="experiment legs", unit="leg", disable=not progress)
-        try:
-            for future in as_completed(futures):
-                leg = futures[future]
-                outcomes[leg.tag] = future.result()
-                bar.update(1)
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
-        finally:
-            bar.close()
-    return outcomes
-
-
-def run_leg(
-    leg: Leg, config: ExperimentConfig, out: Path, progress: bool, threads: int | None = None
-) -> tuple[dict[str, Any], dict[str, float]]:
-    """Train (or resume), choose and evaluate one leg; a finished stage is not redone.
-
-    Returns the evaluation (as stored in ``eval/``) and the wall time of each stage this
-    call ran. A module-level function so a worker process can run it.
-    """
-    from gelloforce.learning.act.config import preset
-    from gelloforce.learning.evaluate import EVAL_SEED_OFFSET
-    from gelloforce.learning.train import train
-    from gelloforce.learning.train_config import TrainConfig
-
-    if threads:
-        import torch
-
-        torch.set_num_threads(threads)
-    timings: dict[str, float] = {}
-    tag = leg.tag
-    data_dir = out / "data" / leg.task
-    run_dir = out / "runs" / tag
-    eval_path = out / "eval" / f"{tag.replace('/', '__')}.json"
-    if not _done_training(run_dir):
-        start = time.perf_counter()
-        chosen = preset(config.preset)
-        overrides = dict(chosen.train_overrides)
-        if config.steps is not None:
-            overrides["steps"] = config.steps
-        if leg.label == DIAGNOSTIC:
-            model_cfg = chosen.model.replace(
-                inputs=leg.inputs, camera_names=(), env_state_dim=env_state_width(data_dir)
-            )
-        else:
-            model_cfg = chosen.model.replace(
-                inputs=leg.inputs, camera_names=tuple(sorted(config.cameras))
-            )
-        if config.select_rollouts:
-            overrides["snapshot_every_steps"] = max(
-                1, int(overrides.get("steps", 300)) // config.snapshots
-            )
-        train_cfg = TrainConfig(
-            data_dir=str(data_dir),
-            out_dir=str(run_dir),
-            seed=leg.seed,
-            progress_bar=progress,
-            **overrides,
-        )
-        train(train_cfg, model_cfg, resume=(run_dir / "checkpoint_last.pt").exists())
-        timings[f"train/{tag}"] = time.perf_counter() - start
-    which = config.policy
-    if config.select_rollouts and not eval_path.exists():
-        start = time.perf_counter()
-        which = select_policy(
-            run_dir, leg.task, config, out / "selection" / eval_path.name, progress
-        )
-        timings[f"select/{tag}"] = time.perf_counter() - start
-    if eval_path.exists():
-        evaluation = json.loads(eval_path.read_text())
-    else:
-        start = time.perf_counter()
-        result = roll_out(
-            run_dir, leg.task, config, config.rollouts, EVAL_SEED_OFFSET, which, progress
-        )
-        evaluation = {**result.to_dict(), "policy": which}
-        eval_path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = eval_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(evaluation, indent=2, default=str))
-        tmp.replace(eval_path)
-        timings[f"eval/{tag}"] = time.perf_counter() - start
-    print(f"{tag}: success {100 * evaluation['success_rate']:.0f}%", flush=True)
-    return evaluation, timings
-
-
-#: Rollout seeds that choose a policy among a run's snapshots: neither the
-#: demonstrations' (0..) nor the held-out evaluation seeds (1000..).
-SELECTION_SEED_OFFSET = 500
-
-
-def roll_out(
-    run_dir: Path,
-    task: str,
-    config: ExperimentConfig,
-    rollouts: int,
-    seed_offset: int,
-    which: str,
-    progress: bool,
-) -> Any:
-    """Rollouts of one of a run's policies with the experiment's controller, time limit
-    and execution settings (:func:`learning.evaluate.evaluate`)."""
-    from gelloforce.learning.evaluate import evaluate
-
-    return evaluate(
-        run_dir,
-        task,
-        rollouts,
-        controller=config.controller,
-        k_f=config.k_f,
-        seed_offset=seed_offset,
-        progress=progress,
-        max_duration_s=config.rollout_seconds,
-        execution=config.execution,
-        ensemble_decay=config.ensemble_decay,
-        query_period=config.query_period,
-        which=which,
-    )
-
-
-def select_policy(
-    run_dir: Path, task: str, config: ExperimentConfig, record: Path, progress: bool
-) -> str:
-    """The run's policy with most successes over ``config.select_rollouts`` selection
-    rollouts (ties: the later one), as a ``which`` for :func:`learning.evaluate.evaluate`.
-    Each candidate's outcome is stored in ``record`` as it finishes (resumable)."""
-    from gelloforce.learning import checkpoint as ckpt
-
-    done = json.loads(record.read_text()) if record.exists() else {}
-    candidates = [f"step{step}" for step in ckpt.snapshot_steps(run_dir)] or ["last"]
-    for which in candidates:
-        if which in done:
-            continue
-        result = roll_out(
-            run_dir, task, config, config.select_rollouts, SELECTION_SEED_OFFSET, which, progress
-        )
-        done[which] = sum(bool(r["success"]) for r in result.rollouts)
-        record.parent.mkdir(parents=True, exist_ok=True)
-        tmp = record.with_suffix(".tmp")
-        tmp.write_text(json.dumps(done, indent=2))
-        tmp.replace(record)
-    best = max(candidates, key=lambda w: (done[w], candidates.index(w)))
-    print(f"{run_dir}: selection successes {done} -> {best}")
-    return best
-
-
-def env_state_width(data_dir: Path) -> int:
-    """Width of the task objects' state recorded with the demonstrations."""
-    from gelloforce.episode import list_episodes, load_episode
-
-    episode = load_episode(list_episodes(data_dir)[0], load_images=False)
-    if episode.env_state is None:
-        raise ValueError(
-            f"{data_dir}: the demonstrations have no env_state (recorded before it existed); "
-            "record them again for the diagnostic learner"
-        )
-    return int(episode.env_state.shape[1])
+    def run(
+        self,
+        stages: list[Stage],
+        config: ExperimentConfig,
+        storage: Storage,
+        board: StageBoard,
+        progress: bool,
+    ) -> dict[str, dict[str, Any]]:
+        """Each stage's outcome by key (``timings_s``; ``evaluation`` for eval stages),
+        running those not finished yet, each after the stage it depends on."""
+        ...
 
 
 def fisher_tests(

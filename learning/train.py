@@ -81,6 +81,16 @@ def evaluate(
     return {key: value / len(indices) for key, value in totals.items()}
 
 
+def _recorded_cameras(paths: list[str]) -> dict[str, list[int]]:
+    """Camera name -> [H, W] of the episodes (as their metadata records them)."""
+    from gelloforce.episode import load_episode
+
+    if not paths:
+        return {}
+    cameras = load_episode(paths[0], load_images=False).metadata.get("cameras", {})
+    return {name: [int(hw[0]), int(hw[1])] for name, hw in cameras.items()}
+
+
 def _succeeded(path: Path) -> bool:
     from gelloforce.episode.reader import load_metadata
 
@@ -205,7 +215,14 @@ def _run(
     else:
         (run_dir / CONFIG_NAME).write_text(
             json.dumps(
-                {"model": model_cfg.to_dict(), "train": train_cfg.to_dict(), "split": split},
+                {
+                    "model": model_cfg.to_dict(),
+                    "train": train_cfg.to_dict(),
+                    "split": split,
+                    # The run says what it was trained on, so it can be rolled out where
+                    # its training data is not (another node of a cluster, a robot).
+                    "cameras": _recorded_cameras(split["train"] + split["val"]),
+                },
                 indent=2,
             )
         )

@@ -16,9 +16,12 @@ EVAL_EXAMPLE = """examples:
   gelloforce eval --run runs/drawer_pf_s0 --task drawer_opening --rollouts 10 \\
       --robot 172.16.0.2 --follower panda --camera-source wrist=/dev/video0,scene=/dev/video2
 """
-EXPERIMENT_EXAMPLE = """example (the paper's Table I; resumes if interrupted):
+EXPERIMENT_EXAMPLE = """examples (the paper's Table I; resumes if interrupted):
   gelloforce experiment --tasks nut_assembly,door_opening --inputs position,position+force \\
       --seeds 3 --rollouts 15 --out runs/table1
+  # every stage a task on a Ray cluster, artefacts on a filesystem all nodes mount:
+  gelloforce experiment --seeds 3 --rollouts 15 --backend ray --ray-address 10.0.0.1:6379 \\
+      --out /shared/gelloforce/table1
 """
 
 
@@ -166,7 +169,17 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
 
 def run_experiment_cmd(args: argparse.Namespace) -> int:
     from gelloforce.app.commands.options import parse_cameras
+    from gelloforce.learning.backends import ExperimentError, make_backend
     from gelloforce.learning.experiment import ExperimentConfig, run_experiment
+    from gelloforce.learning.storage import StorageError
+
+    if args.backend != "ray" and (args.ray_address or args.max_retries is not None):
+        raise CommandError("--ray-address and --max-retries are for --backend ray")
+    options = {}
+    if args.backend == "ray":
+        options["address"] = args.ray_address
+        if args.max_retries is not None:
+            options["max_retries"] = args.max_retries
 
     if args.paper_protocol:
         args.seeds, args.rollouts = 3, 15
@@ -193,12 +206,16 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             select_rollouts=args.select_rollouts,
             snapshots=args.snapshots,
         )
-        report = run_experiment(config, args.out, progress=not args.no_progress_bar)
-    except (ValueError, FileNotFoundError) as exc:
+        backend = make_backend(args.backend, **options)
+        report = run_experiment(
+            config, args.out, progress=not args.no_progress_bar, backend=backend
+        )
+    except (ValueError, FileNotFoundError, ExperimentError, StorageError) as exc:
         raise CommandError(str(exc)) from None
     print(report["table"])
     print(
-        f"wall time {report['wall_s'] / 60:.1f} min; results in {args.out}/table1.md, table1.csv, table1.png"
+        f"wall time {report['wall_s'] / 60:.1f} min; results in {args.out}/table1.md, "
+        "table1.csv, table1.png"
     )
     return 0
 
@@ -285,7 +302,27 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="3 training seeds x 15 rollouts per cell (overrides --seeds/--rollouts)",
     )
     _execution_options(p)
-    p.add_argument("--out", required=True)
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="where stages run: this machine, or a Ray cluster (docs/cluster.md)",
+    )
+    p.add_argument(
+        "--ray-address",
+        help="the Ray head as host:port (default: RAY_ADDRESS, a cluster started on this "
+        "machine by `ray start`, else a new one-machine cluster)",
+    )
+    p.add_argument(
+        "--max-retries",
+        type=int,
+        help="Ray: reruns of a stage whose worker was lost (default 2)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        help="results folder; with --backend ray also a shared path or an fsspec URL",
+    )
     p.add_argument("--no-progress-bar", action="store_true")
     p.set_defaults(func=run_experiment_cmd, policy="last")
 

@@ -122,7 +122,7 @@ def run_train(args: argparse.Namespace) -> int:
         overrides["lr_backbone"] = args.lr
     try:
         if args.env_state:
-            from gelloforce.learning.experiment import env_state_width
+            from gelloforce.learning.stages import env_state_width
 
             observation: dict[str, Any] = {
                 "camera_names": (),

@@ -87,6 +87,7 @@ def build_state(settings: Settings):
         max_concurrent=settings.max_concurrent_jobs,
         cancel_grace_s=settings.job_cancel_grace_s,
         data_dir=settings.data_dir,
+        ray_address=settings.ray_address,
     )
     config = SupervisorConfig(
         command_endpoint=settings.control_command,

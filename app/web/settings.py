@@ -56,6 +56,10 @@ class Settings(BaseSettings):
     max_concurrent_jobs: int = Field(default=1, ge=1)
     """Jobs beyond this wait as "queued" (training is CPU-heavy)."""
     job_cancel_grace_s: float = Field(default=5.0, ge=0)
+    ray_address: str | None = Field(default=None, min_length=1, max_length=300)
+    """The Ray cluster (``host:port`` of its head) that experiment jobs with the ``ray``
+    backend run on, given to them as ``RAY_ADDRESS`` (docs/cluster.md). None: the
+    server's own ``RAY_ADDRESS``, else a cluster on this machine."""
     telemetry_queue_size: int = Field(default=64, ge=1)
     """Samples buffered per browser before the oldest are dropped."""
     public_base_url: str | None = None

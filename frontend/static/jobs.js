@@ -24,6 +24,29 @@
     });
   }
 
+  // An experiment's stages: one row each, built with textContent (never HTML from data).
+  function stages(board) {
+    const box = document.getElementById("stages-box");
+    if (!board.stages.length) return;
+    box.hidden = false;
+    document.getElementById("stages-backend").textContent = `(${board.backend} backend)`;
+    const body = document.querySelector("#stages tbody");
+    body.replaceChildren(...board.stages.map((s) => {
+      const row = document.createElement("tr");
+      row.dataset.stage = s.key;
+      const progress = s.step === null ? "—" : (s.total ? `${s.step} / ${s.total}` : `${s.step}`);
+      const node = s.node ? (s.node_id ? `${s.node} (${s.node_id})` : s.node) : "—";
+      [s.cell, s.kind, s.state, node, s.attempt ? `${s.attempt}` : "—", progress].forEach((text, i) => {
+        const cell = document.createElement("td");
+        cell.textContent = text;
+        if (i === 2) cell.className = "badge status-" + s.state;
+        row.appendChild(cell);
+      });
+      if (s.error) row.title = s.error;
+      return row;
+    }));
+  }
+
   async function tick() {
     try {
       const job = await api("GET", `/api/jobs/${id}`);
@@ -36,6 +59,7 @@
       document.getElementById("p-val").textContent = fmt(p.val_loss, 4);
       document.getElementById("p-eta").textContent = eta(p.eta_s);
       plot(p.history);
+      stages(await api("GET", `/api/jobs/${id}/stages`));
       for (;;) {
         const log = await api("GET", `/api/jobs/${id}/log?offset=${offset}`);
         if (log.text) logEl.textContent += log.text;

@@ -28,6 +28,12 @@ def test_experiment_runs_end_to_end_and_resumes(tmp_path):
     table = (tmp_path / "table1.md").read_text()
     assert "| nut_assembly |" in table and "position+force" in table
     assert "±" in table
+    # The local backend keeps the same stage board as Ray's (the web job page's table).
+    board = json.loads((tmp_path / "experiment_stages.json").read_text())
+    assert board["backend"] == "local" and first["backend"] == "local"
+    assert len(board["stages"]) == 1 + 2 * 2
+    assert {s["state"] for s in board["stages"]} == {"done"}
+    assert all(s["node"] and s["attempt"] == 1 for s in board["stages"])
 
     # An interrupted experiment: one evaluation is missing. Re-running redoes only that.
     evals = sorted((tmp_path / "eval").glob("*.json"))

@@ -71,6 +71,9 @@ class ExperimentParams(BaseModel):
     episodes: int = Field(default=25, ge=1, le=10_000)
     preset: Literal["small", "paper"] = "small"
     steps: int | None = Field(default=None, ge=1, le=10_000_000)
+    backend: Literal["local", "ray"] = "local"
+    """Where the stages run: the web server's machine, or the Ray cluster of the
+    server's ``ray_address`` setting (docs/cluster.md)."""
 
 
 def _train_argv(p: TrainParams, out_dir: Path) -> list[str]:
@@ -88,7 +91,7 @@ def _eval_argv(p: EvalParams, out_dir: Path) -> list[str]:
 def _experiment_argv(p: ExperimentParams, out_dir: Path) -> list[str]:
     argv = ["experiment", "--tasks", p.tasks, "--inputs", p.inputs, "--seeds", str(p.seeds)]
     argv += ["--rollouts", str(p.rollouts), "--episodes", str(p.episodes), "--preset", p.preset]
-    argv += ["--out", str(out_dir), "--no-progress-bar"]
+    argv += ["--out", str(out_dir), "--no-progress-bar", "--backend", p.backend]
     return argv + (["--steps", str(p.steps)] if p.steps is not None else [])
 
 

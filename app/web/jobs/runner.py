@@ -34,6 +34,7 @@ from gelloforce.app.web.jobs.paths import confine_params
 from gelloforce.app.web.jobs.procinfo import is_running, process_start_ticks
 from gelloforce.app.web.jobs.progress import read_progress, summarize
 from gelloforce.app.web.models import Job
+from gelloforce.learning.backends.board import STAGES_FILE
 
 ACTIVE_STATUSES = ("queued", "running")
 FINAL_STATUSES = ("succeeded", "failed", "cancelled", "lost")
@@ -64,6 +65,7 @@ class JobRunner:
         max_concurrent: int = 1,
         cancel_grace_s: float = 5.0,
         data_dir: Path | None = None,
+        ray_address: str | None = None,
     ) -> None:
         self._sessions = sessions
         # Absolute: a job runs with its own folder as working directory, so a relative
@@ -71,6 +73,8 @@ class JobRunner:
         self.jobs_dir = Path(jobs_dir).resolve()
         self.data_dir = Path(data_dir).resolve() if data_dir is not None else self.jobs_dir.parent
         """Jobs read their inputs only from here (``app/web/jobs/paths.py``)."""
+        self.ray_address = ray_address
+        """Given to jobs as RAY_ADDRESS: the cluster of experiments with the ray backend."""
         self.max_concurrent = max_concurrent
         self.cancel_grace_s = cancel_grace_s
         self._children: dict[int, subprocess.Popen[bytes]] = {}
@@ -137,6 +141,17 @@ class JobRunner:
             {k: p.get(k) for k in ("step", "loss", "val_loss")} for p in points if "step" in p
         ]
         return summary
+
+    def stages(self, job_id: int) -> dict[str, Any]:
+        """An experiment job's stages (state, node, attempt, progress of each cell's stage),
+        as its backend last wrote them; no stages for other jobs or before the first."""
+        self.get(job_id)
+        path = self.job_dir(job_id) / RUN_DIR_NAME / STAGES_FILE
+        try:
+            board = json.loads(path.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):  # not yet, or another kind
+            return {"backend": None, "stages": []}
+        return {"backend": board.get("backend"), "stages": board.get("stages", [])}
 
     def read_log(self, job_id: int, offset: int = 0, max_bytes: int = 65536) -> tuple[str, int]:
         """Log text from byte ``offset`` (at most ``max_bytes``) and the offset to ask next."""
@@ -212,7 +227,10 @@ class JobRunner:
             "--",
             *argv,
         ]
-        env = child_env()  # no secrets of the web process (GELLOFORCE_*)
+        # No secrets of the web process (GELLOFORCE_*); the Ray cluster, when set.
+        env = child_env()
+        if self.ray_address:
+            env["RAY_ADDRESS"] = self.ray_address
         job.argv_json = json.dumps(argv)
         try:
             with self.log_path(job.id).open("ab") as log:

@@ -56,6 +56,26 @@ class JobProgress(BaseModel):
     history: list[dict[str, Any]]
 
 
+class JobStage(BaseModel):
+    """One stage of an experiment job (learning/backends/board.py's StageStatus)."""
+
+    key: str
+    kind: str
+    cell: str
+    state: str
+    node: str | None = None
+    node_id: str | None = None
+    attempt: int = 0
+    step: int | None = None
+    total: int | None = None
+    error: str | None = None
+
+
+class JobStages(BaseModel):
+    backend: str | None
+    stages: list[JobStage]
+
+
 class JobLog(BaseModel):
     text: str
     next_offset: int

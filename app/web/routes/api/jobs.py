@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query
 
 from gelloforce.app.web.deps import CurrentUser, Id, State
 from gelloforce.app.web.jobs import JOB_KINDS
-from gelloforce.app.web.schemas.jobs import JobCreate, JobLog, JobProgress, JobPublic
+from gelloforce.app.web.schemas.jobs import JobCreate, JobLog, JobProgress, JobPublic, JobStages
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 
@@ -40,6 +40,12 @@ def read_job(job_id: Id, user: CurrentUser, state: State) -> JobPublic:
 @router.get("/{job_id}/progress", response_model=JobProgress)
 def read_progress(job_id: Id, user: CurrentUser, state: State) -> JobProgress:
     return JobProgress(**state.jobs.progress(job_id))
+
+
+@router.get("/{job_id}/stages", response_model=JobStages)
+def read_stages(job_id: Id, user: CurrentUser, state: State) -> JobStages:
+    """An experiment's stages: each cell's stage, the node running it, its progress."""
+    return JobStages(**state.jobs.stages(job_id))
 
 
 @router.get("/{job_id}/log", response_model=JobLog)

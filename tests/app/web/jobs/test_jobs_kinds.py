@@ -39,3 +39,12 @@ def test_values_travel_as_separate_arguments_never_a_shell_string(tmp_path: Path
 def test_bad_values_name_the_field(kind: str, params: dict, message: str) -> None:
     with pytest.raises(JobParamsError, match=message):
         validate_params(kind, params)
+
+
+def test_an_experiment_job_names_its_backend(tmp_path: Path) -> None:
+    """The job form's backend reaches the CLI; the cluster comes from the server's setting."""
+    argv = build_argv("experiment", validate_params("experiment", {"backend": "ray"}), tmp_path)
+    assert argv[argv.index("--backend") + 1] == "ray"
+    assert build_parser().parse_args(argv[3:]).backend == "ray"
+    with pytest.raises(JobParamsError, match="backend"):
+        validate_params("experiment", {"backend": "slurm"})

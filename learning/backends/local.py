@@ -1,0 +1,153 @@
+"""The default backend: every stage on this machine, in the experiment's own folder.
+
+Recordings first (``record_workers`` processes each), then the legs (train + choose +
+evaluate one policy), ``parallel_runs`` at a time. Legs are independent once the
+demonstrations exist. On a CPU the small networks do not keep two threads busy
+(matrices of 64-128 wide), so two one-thread processes do about twice the work of one
+two-thread process; each worker gets its share of the cores. Workers are spawned (not
+forked: torch and MuJoCo hold threads) and write every artefact themselves.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from gelloforce.learning.backends.board import StageBoard, write_snapshot
+from gelloforce.learning.stages import Leg, Stage, eval_stage, record_stage, train_stage
+
+if TYPE_CHECKING:
+    from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.learning.storage import Storage
+
+
+class LocalBackend:
+    """Runs stages in this process (or a pool of spawned ones, ``parallel_runs`` > 1)."""
+
+    name = "local"
+
+    def run(
+        self,
+        stages: list[Stage],
+        config: ExperimentConfig,
+        storage: Storage,
+        board: StageBoard,
+        progress: bool,
+    ) -> dict[str, dict[str, Any]]:
+        """Every stage's outcome by key; stages finished earlier are checked, not redone."""
+        if not storage.is_local:
+            raise ValueError(
+                f"the local backend writes to a folder on this machine, not {storage.url}; "
+                "a storage URL needs a backend that runs stages elsewhere (--backend ray)"
+            )
+        out = storage.local_path()
+        status = _StatusWriter(storage, board)
+        node = socket.gethostname()
+        outcomes: dict[str, dict[str, Any]] = {}
+        for stage in (s for s in stages if s.kind == "record"):
+            board.started(stage.key, node)
+            status.flush()
+            outcomes[stage.key] = record_stage(
+                stage.task, config, out, progress=progress, workers=config.record_workers
+            )
+            board.update(stage.key, state="done", finished_at=time.time())
+        legs = [s.leg for s in stages if s.kind == "train" and s.leg is not None]
+        for leg, (evaluation, timings) in _run_legs(legs, config, out, progress, status).items():
+            outcomes[f"train/{leg.tag}"] = {"timings_s": {}}
+            outcomes[f"eval/{leg.tag}"] = {"timings_s": timings, "evaluation": evaluation}
+        status.flush(force=True)
+        return outcomes
+
+
+class _StatusWriter:
+    """Writes the board to the status file at most once a second (progress is frequent)."""
+
+    def __init__(self, storage: Storage, board: StageBoard) -> None:
+        self.storage, self.board = storage, board
+        self._written_at = 0.0
+
+    def flush(self, force: bool = False) -> None:
+        if force or time.monotonic() - self._written_at >= 1.0:
+            write_snapshot(self.storage, self.board.snapshot())
+            self._written_at = time.monotonic()
+
+    def progress(self, key: str) -> Any:
+        def report(step: int, total: int) -> None:
+            self.board.progress(key, step, total)
+            self.flush()
+
+        return report
+
+
+def _run_legs(
+    legs: list[Leg], config: ExperimentConfig, out: Path, progress: bool, status: _StatusWriter
+) -> dict[Leg, tuple[dict[str, Any], dict[str, float]]]:
+    """Every leg's evaluation and stage timings, ``config.parallel_runs`` legs at a time."""
+    if config.parallel_runs <= 1 or len(legs) <= 1:
+        return {leg: _leg_here(leg, config, out, progress, status) for leg in legs}
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm import tqdm
+
+    workers = min(config.parallel_runs, len(legs))
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    outcomes: dict[Leg, tuple[dict[str, Any], dict[str, float]]] = {}
+    context = multiprocessing.get_context("spawn")
+    node = socket.gethostname()
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = {pool.submit(run_leg, leg, config, out, False, threads): leg for leg in legs}
+        for leg in legs:  # a pool reports no start times: "running" once submitted
+            status.board.started(f"train/{leg.tag}", node)
+        status.flush(force=True)
+        bar = tqdm(total=len(legs), desc="experiment legs", unit="leg", disable=not progress)
+        try:
+            for future in as_completed(futures):
+                leg = futures[future]
+                outcomes[leg] = future.result()
+                for kind in ("train", "eval"):
+                    status.board.update(f"{kind}/{leg.tag}", state="done", node=node)
+                status.flush()
+                bar.update(1)
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+        finally:
+            bar.close()
+    return outcomes
+
+
+def _leg_here(
+    leg: Leg, config: ExperimentConfig, out: Path, progress: bool, status: _StatusWriter
+) -> tuple[dict[str, Any], dict[str, float]]:
+    node = socket.gethostname()
+    timings: dict[str, float] = {}
+    for kind, stage_fn in (("train", train_stage), ("eval", eval_stage)):
+        key = f"{kind}/{leg.tag}"
+        status.board.started(key, node)
+        status.flush(force=True)
+        outcome = stage_fn(leg, config, out, progress=progress, on_progress=status.progress(key))
+        timings.update(outcome["timings_s"])
+        status.board.update(key, state="done", finished_at=time.time())
+    return outcome["evaluation"], timings
+
+
+def run_leg(
+    leg: Leg, config: ExperimentConfig, out: Path, progress: bool, threads: int | None = None
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """Train (or resume), choose and evaluate one leg; a finished stage is not redone.
+
+    Returns the evaluation (as stored in ``eval/``) and the wall time of each stage this
+    call ran. A module-level function so a worker process can run it.
+    """
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+    trained = train_stage(leg, config, out, progress=progress)
+    evaluated = eval_stage(leg, config, out, progress=progress)
+    return evaluated["evaluation"], {**trained["timings_s"], **evaluated["timings_s"]}

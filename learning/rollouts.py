@@ -1,0 +1,74 @@
+"""Rolling out one of a run's policies with an experiment's settings, and choosing one.
+
+Shared by the evaluation stage of every backend (:mod:`gelloforce.learning.stages`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gelloforce.learning.experiment import ExperimentConfig
+
+#: Rollout seeds that choose a policy among a run's snapshots: neither the
+#: demonstrations' (0..) nor the held-out evaluation seeds (1000..).
+SELECTION_SEED_OFFSET = 500
+
+
+def roll_out(
+    run_dir: Path,
+    task: str,
+    config: ExperimentConfig,
+    rollouts: int,
+    seed_offset: int,
+    which: str,
+    progress: bool,
+    progress_dir: Path | None = None,
+) -> Any:
+    """Rollouts of one of a run's policies with the experiment's controller, time limit
+    and execution settings (:func:`learning.evaluate.evaluate`)."""
+    from gelloforce.learning.evaluate import evaluate
+
+    return evaluate(
+        run_dir,
+        task,
+        rollouts,
+        controller=config.controller,
+        k_f=config.k_f,
+        seed_offset=seed_offset,
+        progress=progress,
+        max_duration_s=config.rollout_seconds,
+        execution=config.execution,
+        ensemble_decay=config.ensemble_decay,
+        query_period=config.query_period,
+        which=which,
+        progress_dir=progress_dir,
+    )
+
+
+def select_policy(
+    run_dir: Path, task: str, config: ExperimentConfig, record: Path, progress: bool
+) -> str:
+    """The run's policy with most successes over ``config.select_rollouts`` selection
+    rollouts (ties: the later one), as a ``which`` for :func:`learning.evaluate.evaluate`.
+    Each candidate's outcome is stored in ``record`` as it finishes (resumable)."""
+    from gelloforce.learning import checkpoint as ckpt
+
+    done = json.loads(record.read_text()) if record.exists() else {}
+    candidates = [f"step{step}" for step in ckpt.snapshot_steps(run_dir)] or ["last"]
+    for which in candidates:
+        if which in done:
+            continue
+        result = roll_out(
+            run_dir, task, config, config.select_rollouts, SELECTION_SEED_OFFSET, which, progress
+        )
+        done[which] = sum(bool(r["success"]) for r in result.rollouts)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        tmp = record.with_suffix(".tmp")
+        tmp.write_text(json.dumps(done, indent=2))
+        tmp.replace(record)
+    best = max(candidates, key=lambda w: (done[w], candidates.index(w)))
+    print(f"{run_dir}: selection successes {done} -> {best}")
+    return best

@@ -56,4 +56,9 @@ def virtual_gello_process(
         yield path
     finally:
         proc.terminate()
-        proc.wait(timeout=10)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            # Starved of CPU (the in-process FR3 baseline takes both cores): do not wait.
+            proc.kill()
+            proc.wait()

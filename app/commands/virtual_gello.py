@@ -6,7 +6,7 @@ import argparse
 import math
 import signal
 import sys
-import threading
+import time
 from typing import Any
 
 EPILOG = """\
@@ -112,9 +112,13 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CommandError(str(exc)) from None
 
-    stop = threading.Event()
+    # A flag, not a threading.Event: the handler runs in the main thread, and Event.set()
+    # there deadlocks when the signal lands while that thread is inside Event.wait()
+    # holding the Event's lock (seen: SIGTERM ignored for good under load).
+    stopping: list[int] = []
     previous = {
-        sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)
+        sig: signal.signal(sig, lambda signum, _frame: stopping.append(signum))
+        for sig in (signal.SIGINT, signal.SIGTERM)
     }
     try:
         with PtyTransport(
@@ -128,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
                 f"({len(ids)} servos, IDs {min(ids)}-{max(ids)}, {config.baud_rate_bps} bps)",
                 flush=True,
             )
-            while not stop.wait(0.2):
+            while not stopping:
+                time.sleep(0.2)  # a signal is seen within one sleep
                 if not transport.running:
                     raise CommandError(f"the pty responder stopped: {transport.error!r}")
     finally:

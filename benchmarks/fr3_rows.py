@@ -10,7 +10,11 @@ adapter, in the same run:
 * **robot process** (today's): the same loop in a process of its own, exchanging
   targets and state through shared memory.
 
-Reported per design: ticks late (overruns) and the leader's sync read (p50/p99).
+* **robot process, bus thread**: the same, with the GELLO's bus on a thread of its own
+  (``control/threaded_leader.py``), as ``--leader-thread on`` runs it.
+
+Reported per design: ticks late (overruns) and the leader's sync read (p50/p99; with the
+bus thread, timed on that thread).
 """
 
 from __future__ import annotations
@@ -91,6 +95,7 @@ def fr3_loop_run(design: str, seconds: float, fsim_python: Path, log_dir: Path) 
     from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower
     from gelloforce.control.leader import GelloLeader
     from gelloforce.control.loop import LoopConfig, TeleopLoop
+    from gelloforce.control.threaded_leader import ThreadedLeader
     from tests.control.follower.franka_sim_server import running_franka_sim
 
     rate_hz = 50.0
@@ -107,8 +112,24 @@ def fr3_loop_run(design: str, seconds: float, fsim_python: Path, log_dir: Path) 
             else PylibfrankaFollower(config, stale_after_s=stale_s)
         )
         follower.connect()
-        leader = GelloLeader(bus, GelloCalibration())
-        leader.connect()
+        gello = GelloLeader(bus, GelloCalibration())
+        gello.connect()
+        bus_reads: list[float] = []
+        leader: GelloLeader | ThreadedLeader = gello
+        if design.endswith("bus thread"):
+            # The sync read itself, timed on the bus thread (the loop's read stage then
+            # only measures how long the loop waited for it).
+            sync_read = gello.read
+
+            def timed_read() -> Any:
+                t0 = time.perf_counter()
+                state = sync_read()
+                bus_reads.append(time.perf_counter() - t0)
+                return state
+
+            gello.read = timed_read  # type: ignore[method-assign]
+            leader = ThreadedLeader(gello)
+            leader.connect()
         clock = RealTimeClock(rate_hz)
         loop = TeleopLoop(leader, follower, LoopConfig(rate_hz=rate_hz), clock=clock)
         try:
@@ -120,6 +141,7 @@ def fr3_loop_run(design: str, seconds: float, fsim_python: Path, log_dir: Path) 
             loop.listeners.append(lambda s: reads.append(s.stage_s["leader_read"]))
             loop.listeners.append(lambda s: writes.append(s.stage_s["leader_write"]))
             overruns0 = clock.overruns
+            bus_reads.clear()
             t0 = time.perf_counter()
             loop.run(lambda: False, max_ticks=loop.tick_count + n)
             wall_s = time.perf_counter() - t0
@@ -127,7 +149,7 @@ def fr3_loop_run(design: str, seconds: float, fsim_python: Path, log_dir: Path) 
         finally:
             leader.disconnect()
             follower.disconnect()
-    r50, r99 = percentiles_ms(reads)
+    r50, r99 = percentiles_ms(bus_reads or reads)
     w50, w99 = percentiles_ms(writes)
     return {
         "achieved_hz": n / wall_s,
@@ -149,7 +171,11 @@ def franka_sim_rows(seconds: float, runs: int) -> None:
     if python is None:
         print(f"franka-sim row skipped: {why}")
         return
-    results: dict[str, list[dict[str, float]]] = {"in-process": [], "robot process": []}
+    results: dict[str, list[dict[str, float]]] = {
+        "in-process": [],
+        "robot process": [],
+        "robot process, bus thread": [],
+    }
     with tempfile.TemporaryDirectory(prefix="gelloforce-fr3-bench-") as tmp:
         for k in range(runs):
             for design in results:
@@ -158,7 +184,7 @@ def franka_sim_rows(seconds: float, runs: int) -> None:
                 row = fr3_loop_run(design, seconds, python, log_dir)
                 results[design].append(row)
                 print(
-                    f"  franka-sim, FR3 {design:<13} run {k + 1}: {row['achieved_hz']:5.1f} Hz, "
+                    f"  franka-sim, FR3 {design:<25} run {k + 1}: {row['achieved_hz']:5.1f} Hz, "
                     f"late {row['late_pct']:5.2f}%, leader read p50 {row['read_p50_ms']:.2f} "
                     f"p99 {row['read_p99_ms']:.2f} ms, write p99 {row['write_p99_ms']:.2f} ms"
                     + (f"  FAULT: {row['fault']}" if row["fault"] else "")

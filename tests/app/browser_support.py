@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -12,6 +13,7 @@ import urllib.request
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -116,3 +118,35 @@ def serve(
         yield base
     finally:
         stop_serve(proc)
+
+
+@contextmanager
+def operator_page(
+    pw: Any, profile_dir: Path, base: str, password: str, ready_timeout_ms: int = 90_000
+) -> Iterator[Any]:
+    """Headless Chromium on ``base``'s operator page, logged in as admin, the rig ready.
+
+    What every operator-page test does first; the browser closes when the block ends.
+    """
+    context = pw.chromium.launch_persistent_context(
+        str(profile_dir),
+        executable_path=str(CHROMIUM),
+        args=CHROMIUM_ARGS,
+        headless=True,
+        base_url=base,
+    )
+    try:
+        page = context.new_page()
+        page.set_default_timeout(30_000)
+        page.goto("/operator")
+        page.fill('input[name="username"]', "admin")
+        page.fill('input[name="password"]', password)
+        page.click('button[type="submit"]')
+        page.wait_for_url(re.compile(r"/operator$"))
+        page.wait_for_function(
+            "document.querySelector('#rig-state').textContent === 'ready'",
+            timeout=ready_timeout_ms,
+        )
+        yield page
+    finally:
+        context.close()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve
+from tests.app.browser_support import CHROMIUM, operator_page, serve
 
 pytestmark = [
     pytest.mark.browser,
@@ -38,70 +38,48 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
     with (
         serve(tmp_path / "data", PASSWORD, control=True, viser=True) as base,
         sync_playwright() as pw,
+        operator_page(pw, tmp_path / "profile", base, PASSWORD) as page,
     ):
-        context = pw.chromium.launch_persistent_context(
-            str(tmp_path / "profile"),
-            executable_path=str(CHROMIUM),
-            args=CHROMIUM_ARGS,
-            headless=True,
-            base_url=base,
+        src = page.locator("#viser").get_attribute("src")
+        assert re.match(r"http://127\.0\.0\.1:\d+$", src)
+        assert page.request.get(src).status == 200  # Viser serves its own client
+        page.wait_for_function("document.querySelector('#ws-state').textContent.includes('live')")
+        assert re.search(r"\d+(\.\d+)? Hz", page.locator("#rate").inner_text())
+
+        page.select_option("#controller", "fp_jacobian")
+        assert _result(page, "").strip() == "controller: ok"
+        deadline = time.monotonic() + 10
+        while (
+            page.request.get("/api/control/health").json()["status"]["controller"] != "fp_jacobian"
+        ):
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        too_big = page.request.post(
+            "/api/control/kf",
+            data={"k_f": 50.0},
+            headers={
+                "X-CSRF-Token": page.locator('meta[name="csrf-token"]').get_attribute("content")
+            },
         )
-        try:
-            page = context.new_page()
-            page.set_default_timeout(30_000)
-            page.goto("/operator")
-            page.fill('input[name="username"]', "admin")
-            page.fill('input[name="password"]', PASSWORD)
-            page.click('button[type="submit"]')
-            page.wait_for_url(re.compile(r"/operator$"))
-            page.wait_for_function(
-                "document.querySelector('#rig-state').textContent === 'ready'", timeout=90_000
-            )
-            src = page.locator("#viser").get_attribute("src")
-            assert re.match(r"http://127\.0\.0\.1:\d+$", src)
-            assert page.request.get(src).status == 200  # Viser serves its own client
-            page.wait_for_function(
-                "document.querySelector('#ws-state').textContent.includes('live')"
-            )
-            assert re.search(r"\d+(\.\d+)? Hz", page.locator("#rate").inner_text())
+        assert too_big.status == 409  # beyond the control process's k_f_max
 
-            page.select_option("#controller", "fp_jacobian")
-            assert _result(page, "").strip() == "controller: ok"
-            deadline = time.monotonic() + 10
-            while (
-                page.request.get("/api/control/health").json()["status"]["controller"]
-                != "fp_jacobian"
-            ):
-                assert time.monotonic() < deadline
-                time.sleep(0.2)
-            too_big = page.request.post(
-                "/api/control/kf",
-                data={"k_f": 50.0},
-                headers={
-                    "X-CSRF-Token": page.locator('meta[name="csrf-token"]').get_attribute("content")
-                },
-            )
-            assert too_big.status == 409  # beyond the control process's k_f_max
-
-            last = _text(page)
-            page.click('[data-cmd="episode/start"]')
-            last = _result(page, last)
-            assert last.startswith("episode/start: ok")
-            time.sleep(1.0)  # record ~50 ticks
-            page.click('[data-cmd="episode/stop"][data-body*="true"]')
-            last = _result(page, last)
-            assert last.startswith("episode/stop: ok") and ".hdf5" in last
-            page.wait_for_selector("#episodes tbody button")
-            page.click("#episodes tbody button")
-            replay = _result(page, last)
-            assert replay.startswith("episodes/replay") and ": ok" in replay
-            page.click('[data-cmd="estop"]')
-            page.wait_for_function(
-                "document.querySelector('#cmd-result').textContent.startsWith('estop')"
-            )
-            deadline = time.monotonic() + 10  # health is the supervisor's 0.5 s status poll
-            while not page.request.get("/api/control/health").json()["status"]["estop"]:
-                assert time.monotonic() < deadline, "e-stop never showed in the health"
-                time.sleep(0.2)
-        finally:
-            context.close()
+        last = _text(page)
+        page.click('[data-cmd="episode/start"]')
+        last = _result(page, last)
+        assert last.startswith("episode/start: ok")
+        time.sleep(1.0)  # record ~50 ticks
+        page.click('[data-cmd="episode/stop"][data-body*="true"]')
+        last = _result(page, last)
+        assert last.startswith("episode/stop: ok") and ".hdf5" in last
+        page.wait_for_selector("#episodes tbody button")
+        page.click("#episodes tbody button")
+        replay = _result(page, last)
+        assert replay.startswith("episodes/replay") and ": ok" in replay
+        page.click('[data-cmd="estop"]')
+        page.wait_for_function(
+            "document.querySelector('#cmd-result').textContent.startsWith('estop')"
+        )
+        deadline = time.monotonic() + 10  # health is the supervisor's 0.5 s status poll
+        while not page.request.get("/api/control/health").json()["status"]["estop"]:
+            assert time.monotonic() < deadline, "e-stop never showed in the health"
+            time.sleep(0.2)

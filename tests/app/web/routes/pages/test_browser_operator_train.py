@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve
+from tests.app.browser_support import CHROMIUM, operator_page, serve
 
 pytestmark = [
     pytest.mark.browser,
@@ -44,79 +44,63 @@ def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: P
     from gelloforce.episode import list_episodes, load_episode
 
     data_dir = tmp_path / "data"
-    with serve(data_dir, PASSWORD, control=True) as base, sync_playwright() as pw:
-        context = pw.chromium.launch_persistent_context(
-            str(tmp_path / "profile"),
-            executable_path=str(CHROMIUM),
-            args=CHROMIUM_ARGS,
-            headless=True,
-            base_url=base,
+    with (
+        serve(data_dir, PASSWORD, control=True) as base,
+        sync_playwright() as pw,
+        operator_page(pw, tmp_path / "profile", base, PASSWORD) as page,
+    ):
+        assert "wrist" in page.locator("#cameras").inner_text()
+
+        # k_f beyond the rig's range: said so, nothing sent.
+        page.wait_for_function("document.querySelector('#kf-range').textContent.includes('–')")
+        page.fill("#kf-number", "0.5")
+        page.dispatch_event("#kf-number", "change")
+        warning = page.locator("#kf-warning")
+        assert warning.is_visible() and "outside the range" in warning.inner_text()
+        assert "0.1" in warning.inner_text()
+        assert page.request.get("/api/control/health").json()["status"]["k_f"] != 0.5
+
+        last = page.locator("#cmd-result").inner_text()
+        for _ in range(EPISODES):
+            page.click('[data-cmd="episode/start"]')
+            last = _result_after(page, last)
+            assert last.startswith("episode/start: ok"), last
+            time.sleep(1.5)  # ~75 ticks at 50 Hz
+            page.click('[data-cmd="episode/stop"][data-body*="true"]')
+            last = _result_after(page, last)
+            assert last.startswith("episode/stop: ok") and ".hdf5" in last, last
+
+        # The page's link opens the train form on the operator's demonstrations.
+        page.click("#train-link")
+        page.wait_for_url(re.compile(r"/jobs\?"))
+        form = page.locator("#launch-train")
+        assert form.locator('input[name="train.data"]').input_value() == "episodes/operator"
+        form.locator('select[name="train.preset"]').select_option("small")
+        form.locator('input[name="train.steps"]').fill(str(TRAIN_STEPS))
+        form.locator('button[type="submit"]').click()
+        page.wait_for_url(re.compile(r"/jobs/\d+$"))
+
+        seen: dict[str, set[str]] = {"step": set(), "loss": set(), "eta": set()}
+        deadline = time.monotonic() + 200  # a clear failure before the 300 s pytest timeout
+        status = ""
+        while time.monotonic() < deadline:
+            status = page.locator("#job-status").inner_text()
+            if status not in ("queued", "running"):
+                break
+            if status == "running":
+                for key in seen:
+                    text = page.locator(f"#p-{key}").inner_text()
+                    if text != "—":
+                        seen[key].add(text)
+            time.sleep(0.5)
+        log = page.locator("#log").inner_text()
+        assert status == "succeeded", (
+            f"{status}: {page.locator('#job-reason').inner_text()}\n{log[-2000:]}"
         )
-        try:
-            page = context.new_page()
-            page.set_default_timeout(30_000)
-            page.goto("/operator")
-            page.fill('input[name="username"]', "admin")
-            page.fill('input[name="password"]', PASSWORD)
-            page.click('button[type="submit"]')
-            page.wait_for_url(re.compile(r"/operator$"))
-            page.wait_for_function(
-                "document.querySelector('#rig-state').textContent === 'ready'", timeout=90_000
-            )
-            assert "wrist" in page.locator("#cameras").inner_text()
-
-            # k_f beyond the rig's range: said so, nothing sent.
-            page.wait_for_function("document.querySelector('#kf-range').textContent.includes('–')")
-            page.fill("#kf-number", "0.5")
-            page.dispatch_event("#kf-number", "change")
-            warning = page.locator("#kf-warning")
-            assert warning.is_visible() and "outside the range" in warning.inner_text()
-            assert "0.1" in warning.inner_text()
-            assert page.request.get("/api/control/health").json()["status"]["k_f"] != 0.5
-
-            last = page.locator("#cmd-result").inner_text()
-            for _ in range(EPISODES):
-                page.click('[data-cmd="episode/start"]')
-                last = _result_after(page, last)
-                assert last.startswith("episode/start: ok"), last
-                time.sleep(1.5)  # ~75 ticks at 50 Hz
-                page.click('[data-cmd="episode/stop"][data-body*="true"]')
-                last = _result_after(page, last)
-                assert last.startswith("episode/stop: ok") and ".hdf5" in last, last
-
-            # The page's link opens the train form on the operator's demonstrations.
-            page.click("#train-link")
-            page.wait_for_url(re.compile(r"/jobs\?"))
-            form = page.locator("#launch-train")
-            assert form.locator('input[name="train.data"]').input_value() == "episodes/operator"
-            form.locator('select[name="train.preset"]').select_option("small")
-            form.locator('input[name="train.steps"]').fill(str(TRAIN_STEPS))
-            form.locator('button[type="submit"]').click()
-            page.wait_for_url(re.compile(r"/jobs/\d+$"))
-
-            seen: dict[str, set[str]] = {"step": set(), "loss": set(), "eta": set()}
-            deadline = time.monotonic() + 200  # a clear failure before the 300 s pytest timeout
-            status = ""
-            while time.monotonic() < deadline:
-                status = page.locator("#job-status").inner_text()
-                if status not in ("queued", "running"):
-                    break
-                if status == "running":
-                    for key in seen:
-                        text = page.locator(f"#p-{key}").inner_text()
-                        if text != "—":
-                            seen[key].add(text)
-                time.sleep(0.5)
-            log = page.locator("#log").inner_text()
-            assert status == "succeeded", (
-                f"{status}: {page.locator('#job-reason').inner_text()}\n{log[-2000:]}"
-            )
-            # Progress moved while the job ran, not only at the end.
-            assert len(seen["step"]) >= 2, seen
-            assert seen["loss"] and seen["eta"], seen
-            assert page.locator("#p-step").inner_text().startswith(str(TRAIN_STEPS))
-        finally:
-            context.close()
+        # Progress moved while the job ran, not only at the end.
+        assert len(seen["step"]) >= 2, seen
+        assert seen["loss"] and seen["eta"], seen
+        assert page.locator("#p-step").inner_text().startswith(str(TRAIN_STEPS))
 
     episodes = list_episodes(data_dir / "episodes" / "operator")
     assert len(episodes) == EPISODES

@@ -6,7 +6,6 @@ rig's fault with the **Recover robot** button; recover, then engage, works (issu
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -15,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve
+from tests.app.browser_support import CHROMIUM, operator_page, serve
 
 pytest.importorskip("pylibfranka")
 
@@ -86,75 +85,57 @@ def test_a_lost_robot_shows_its_fault_and_recover_brings_it_back(tmp_path: Path)
                 env_extra={"GELLOFORCE_CONTROL_RIG": rig, "GELLOFORCE_CONTROL_CAMERAS": ""},
             ) as base,
             sync_playwright() as pw,
+            operator_page(
+                pw, tmp_path / "profile", base, PASSWORD, ready_timeout_ms=120_000
+            ) as page,
         ):
-            context = pw.chromium.launch_persistent_context(
-                str(tmp_path / "profile"),
-                executable_path=str(CHROMIUM),
-                args=CHROMIUM_ARGS,
-                headless=True,
-                base_url=base,
+            page.on("dialog", lambda dialog: dialog.accept())  # the operator confirms
+            status = _status(page)
+            assert status["can_recover"] and not status["sim"] and status["fault"] is None
+            assert page.locator("#recover-row").is_hidden()  # no fault, no button
+            page.click('button[data-cmd="engage"]')
+            page.wait_for_function(
+                "document.querySelector('#cmd-result').textContent.startsWith('engage: ok')"
             )
-            try:
-                page = context.new_page()
-                page.set_default_timeout(30_000)
-                page.on("dialog", lambda dialog: dialog.accept())  # the operator confirms
-                page.goto("/operator")
-                page.fill('input[name="username"]', "admin")
-                page.fill('input[name="password"]', PASSWORD)
-                page.click('button[type="submit"]')
-                page.wait_for_url(re.compile(r"/operator$"))
-                page.wait_for_function(
-                    "document.querySelector('#rig-state').textContent === 'ready'",
-                    timeout=120_000,
-                )
-                status = _status(page)
-                assert status["can_recover"] and not status["sim"] and status["fault"] is None
-                assert page.locator("#recover-row").is_hidden()  # no fault, no button
-                page.click('button[data-cmd="engage"]')
-                page.wait_for_function(
-                    "document.querySelector('#cmd-result').textContent.startsWith('engage: ok')"
-                )
 
-                # The robot goes away (its 1 kHz process dies, as on a lost connection).
-                control_pid = page.request.get("/api/control/health").json()["pid"]
-                robot = _robot_process_pid(control_pid)
-                os.kill(robot, signal.SIGKILL)
-                page.wait_for_selector("#rig-fault:not([hidden])")
-                fault = page.locator("#rig-fault").inner_text()
-                assert "follower fault" in fault and "127.0.0.1" in fault, fault
-                page.wait_for_selector("#recover-row:not([hidden])")
-                page.screenshot(path=str(tmp_path / "fault.png"))
-                status = _status(page)
-                assert (
-                    not status["engaged"]
-                    and page.request.get("/api/control/health").json()["pid"] == control_pid
-                )  # the control process stayed up
+            # The robot goes away (its 1 kHz process dies, as on a lost connection).
+            control_pid = page.request.get("/api/control/health").json()["pid"]
+            robot = _robot_process_pid(control_pid)
+            os.kill(robot, signal.SIGKILL)
+            page.wait_for_selector("#rig-fault:not([hidden])")
+            fault = page.locator("#rig-fault").inner_text()
+            assert "follower fault" in fault and "127.0.0.1" in fault, fault
+            page.wait_for_selector("#recover-row:not([hidden])")
+            page.screenshot(path=str(tmp_path / "fault.png"))
+            status = _status(page)
+            assert (
+                not status["engaged"]
+                and page.request.get("/api/control/health").json()["pid"] == control_pid
+            )  # the control process stayed up
 
-                page.click("#recover")
-                page.wait_for_function(
-                    "document.querySelector('#cmd-result').textContent.startsWith('recover: ok')",
-                    timeout=60_000,
-                )
-                page.wait_for_selector("#rig-fault", state="hidden")
-                assert page.locator("#recover-row").is_hidden()
-                deadline = time.monotonic() + 20
-                while _status(page).get("fault") is not None:
-                    assert time.monotonic() < deadline, _status(page)
-                    time.sleep(0.2)
-                previous = page.locator("#cmd-result").text_content()
-                page.click('button[data-cmd="engage"]')
-                page.wait_for_function(
-                    "prev => document.querySelector('#cmd-result').textContent !== prev",
-                    arg=previous,
-                )
-                assert page.locator("#cmd-result").text_content().startswith("engage: ok")
-                deadline = time.monotonic() + 10
-                while not _status(page).get("engaged"):
-                    assert time.monotonic() < deadline, _status(page)
-                    time.sleep(0.2)
-                page.screenshot(path=str(tmp_path / "recovered.png"))
-            finally:
-                context.close()
+            page.click("#recover")
+            page.wait_for_function(
+                "document.querySelector('#cmd-result').textContent.startsWith('recover: ok')",
+                timeout=60_000,
+            )
+            page.wait_for_selector("#rig-fault", state="hidden")
+            assert page.locator("#recover-row").is_hidden()
+            deadline = time.monotonic() + 20
+            while _status(page).get("fault") is not None:
+                assert time.monotonic() < deadline, _status(page)
+                time.sleep(0.2)
+            previous = page.locator("#cmd-result").text_content()
+            page.click('button[data-cmd="engage"]')
+            page.wait_for_function(
+                "prev => document.querySelector('#cmd-result').textContent !== prev",
+                arg=previous,
+            )
+            assert page.locator("#cmd-result").text_content().startswith("engage: ok")
+            deadline = time.monotonic() + 10
+            while not _status(page).get("engaged"):
+                assert time.monotonic() < deadline, _status(page)
+                time.sleep(0.2)
+            page.screenshot(path=str(tmp_path / "recovered.png"))
     finally:
         gello.terminate()
         gello.wait(timeout=10)

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 import types
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -37,28 +36,15 @@ def percentiles_ms(samples_s: list[float]) -> tuple[float, float]:
 @contextmanager
 def virtual_gello_process(
     baud: int = 4_000_000, initial_q: list[float] | None = None, *extra_args: str
-):
-    """`gelloforce virtual-gello` in its own process (own GIL, as a real USB adapter would be)."""
-    extra = ["--initial-q", ",".join(f"{v:.6f}" for v in initial_q)] if initial_q else []
-    extra += list(extra_args)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", "--baud", str(baud), *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ},
-    )
-    try:
-        line = proc.stdout.readline()
-        if "/dev/" not in line:
-            raise RuntimeError(f"virtual GELLO did not start: {line}{proc.stdout.read()}")
-        path = next(tok for tok in line.split() if tok.startswith("/dev/"))
+) -> Iterator[str]:
+    """`gelloforce virtual-gello` in its own process (own GIL, as a real USB adapter would be).
+
+    The tests' launcher (``tests/sim/virtual_gello_cli.py``): killed if it does not stop,
+    as when the in-process FR3 baseline starves it of CPU.
+    """
+    use_checkout_tests()
+    from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
+
+    extra = ["--initial-q", initial_q_arg(initial_q)] if initial_q else []
+    with running_virtual_gello("--baud", str(baud), *extra, *extra_args) as path:
         yield path
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            # Starved of CPU (the in-process FR3 baseline takes both cores): do not wait.
-            proc.kill()
-            proc.wait()

@@ -3,53 +3,28 @@
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
 
 from gelloforce.app.cli import main
 from gelloforce.control.calibration import PANDA_HOME_RAD, GelloCalibration
+from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
 
 PLANTED = [0.0, math.pi / 2, -math.pi, 0.0, math.pi / 2, -math.pi / 2, math.pi, 0.0]
 SIGNS = [1, 1, -1, 1, -1, 1, 1, 1]
 
 
-@contextmanager
-def virtual_gello(*extra: str):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gelloforce.app.cli", "virtual-gello", *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ},
-    )
-    try:
-        line = proc.stdout.readline()
-        path = next(tok for tok in line.split() if tok.startswith("/dev/"))
-        yield path
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-
-
-def _args(values) -> str:
-    return ",".join(f"{v:.6f}" for v in values)
-
-
 def test_calibration_recovers_planted_offsets(tmp_path, capsys):
     # The emulated arm rests in the home pose with quarter-turn offsets planted.
     home = [*PANDA_HOME_RAD]
-    with virtual_gello(
+    with running_virtual_gello(
         "--offsets",
-        _args(PLANTED),
+        initial_q_arg(PLANTED),
         "--signs",
         ",".join(str(s) for s in SIGNS),
         "--initial-q",
-        _args([*home, 0.0]),
+        initial_q_arg([*home, 0.0]),
     ) as port:
         out = tmp_path / "gello.toml"
         rc = main(
@@ -72,7 +47,7 @@ def test_calibration_recovers_planted_offsets(tmp_path, capsys):
 def test_calibration_refuses_a_far_pose_naming_the_joint(tmp_path, capsys):
     q = [*PANDA_HOME_RAD]
     q[2] += 0.6
-    with virtual_gello("--initial-q", _args([*q, 0.0])) as port:
+    with running_virtual_gello("--initial-q", initial_q_arg([*q, 0.0])) as port:
         rc = main(["calibrate", "--port", port, "--out", str(tmp_path / "x.toml")])
     assert rc == 2
     assert "joint 3 is 0.60 rad" in capsys.readouterr().err
@@ -80,7 +55,7 @@ def test_calibration_refuses_a_far_pose_naming_the_joint(tmp_path, capsys):
 
 
 def test_doctor_reports_servos_and_advice(capsys):
-    with virtual_gello("--baud", "57600") as port:
+    with running_virtual_gello("--baud", "57600") as port:
         rc = main(["doctor", "--port", port, "--baud", "57600"])
     out = capsys.readouterr().out
     assert rc == 0

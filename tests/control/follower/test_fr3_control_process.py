@@ -20,15 +20,12 @@ import pytest
 pytest.importorskip("pylibfranka")
 
 from tests.control.conftest import free_port
+from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
 
 from .franka_sim_server import HOST, running_franka_sim
 from .test_fr3_franka_sim import OFFSET, SIM_Q0, STALE_AFTER_S, _violations
 
 pytestmark = pytest.mark.slow
-
-
-def _args(values) -> str:
-    return ",".join(f"{v:.6f}" for v in values)
 
 
 def _wait_for(predicate, timeout_s: float, poll_s: float = 0.05):
@@ -58,103 +55,88 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
 
     calibration = GelloCalibration().save(tmp_path / "gello.toml")
     leader_q = SIM_Q0 + OFFSET
-    gello = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "gelloforce.app.cli",
-            "virtual-gello",
-            "--initial-q",
-            _args([*leader_q, 0]),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    control = None
-    try:
-        port = next(t for t in gello.stdout.readline().split() if t.startswith("/dev/"))
-        with running_franka_sim(fsim_python, tmp_path) as server:
-            ep = ControlEndpoints(
-                f"tcp://127.0.0.1:{free_port()}",
-                f"tcp://127.0.0.1:{free_port()}",
-                keys_dir=str(tmp_path / "data" / "control_keys"),
-            )
-            control = subprocess.Popen(
-                [
-                    sys.executable, "-m", "gelloforce.app.cli", "control",
-                    "--leader-port", port, "--calibration", str(calibration),
-                    "--follower", "fr3", "--robot", HOST,
-                    "--command", ep.command, "--telemetry", ep.telemetry,
-                    "--data-dir", str(tmp_path / "data"),
-                    # The GELLO's bus on its own thread (auto turns it on above 100 Hz);
-                    # test_browser_recover.py runs the synchronous default.
-                    "--leader-thread", "on",
-                ],
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                text=True,
-                env={**os.environ, "MUJOCO_GL": "egl", "GELLOFORCE_FR3_STALE_AFTER_S": STALE_AFTER_S},
-            )  # fmt: skip
-            line = control.stdout.readline()
-            assert line.startswith("control ready"), line + control.stdout.read()
-            client = ControlClient(ep, timeout_s=5.0)
-            time.sleep(0.8)  # bias calibration
+    with running_virtual_gello("--initial-q", initial_q_arg([*leader_q, 0])) as port:
+        control = None
+        try:
+            with running_franka_sim(fsim_python, tmp_path) as server:
+                ep = ControlEndpoints(
+                    f"tcp://127.0.0.1:{free_port()}",
+                    f"tcp://127.0.0.1:{free_port()}",
+                    keys_dir=str(tmp_path / "data" / "control_keys"),
+                )
+                control = subprocess.Popen(
+                    [
+                        sys.executable, "-m", "gelloforce.app.cli", "control",
+                        "--leader-port", port, "--calibration", str(calibration),
+                        "--follower", "fr3", "--robot", HOST,
+                        "--command", ep.command, "--telemetry", ep.telemetry,
+                        "--data-dir", str(tmp_path / "data"),
+                        # The GELLO's bus on its own thread (auto turns it on above 100 Hz);
+                        # test_browser_recover.py runs the synchronous default.
+                        "--leader-thread", "on",
+                    ],
+                    stdout=subprocess.PIPE,
+                    stderr=subprocess.STDOUT,
+                    text=True,
+                    env={**os.environ, "MUJOCO_GL": "egl", "GELLOFORCE_FR3_STALE_AFTER_S": STALE_AFTER_S},
+                )  # fmt: skip
+                line = control.stdout.readline()
+                assert line.startswith("control ready"), line + control.stdout.read()
+                client = ControlClient(ep, timeout_s=5.0)
+                time.sleep(0.8)  # bias calibration
 
-            # 1. engage from 0.78 rad off on joints 2 and 4: the ramp completes, no reflex
-            assert client.engage()["engaged"] is True
-            time.sleep(2.5)
-            status = client.status()
-            assert status.engaged and status.fault is None, status
-            with TelemetrySubscriber(ep.telemetry) as sub:
-                sample = _wait_for(lambda: sub.recv(0.5), 2.0)
-            err = np.abs(np.asarray(sample.q_follower) - np.asarray(sample.q_leader)).max()
-            assert err < 0.01, err
-            assert not _violations(server)
+                # 1. engage from 0.78 rad off on joints 2 and 4: the ramp completes, no reflex
+                assert client.engage()["engaged"] is True
+                time.sleep(2.5)
+                status = client.status()
+                assert status.engaged and status.fault is None, status
+                with TelemetrySubscriber(ep.telemetry) as sub:
+                    sample = _wait_for(lambda: sub.recv(0.5), 2.0)
+                err = np.abs(np.asarray(sample.q_follower) - np.asarray(sample.q_leader)).max()
+                assert err < 0.01, err
+                assert not _violations(server)
 
-            # 2. the robot process stalls (as a stuck computer would): a fault, not a crash;
-            #    recover then engage works in the same control process
-            robot_pid = _robot_process_pid(control.pid)
-            os.kill(robot_pid, signal.SIGSTOP)
-            time.sleep(0.8)
-            os.kill(robot_pid, signal.SIGCONT)
-            status = _wait_for(lambda: (s := client.status()).fault and s, 2.0)
-            assert status and not status.engaged, status
-            assert "127.0.0.1" in status.fault and "stopped answering" in status.fault
-            with pytest.raises(Exception, match="faulted"):
-                client.engage()
-            assert client.recover()["fault"] is None
-            assert client.engage()["engaged"] is True
-            time.sleep(1.5)
-            status = client.status()
-            assert status.engaged and status.fault is None, status
+                # 2. the robot process stalls (as a stuck computer would): a fault, not a crash;
+                #    recover then engage works in the same control process
+                robot_pid = _robot_process_pid(control.pid)
+                os.kill(robot_pid, signal.SIGSTOP)
+                time.sleep(0.8)
+                os.kill(robot_pid, signal.SIGCONT)
+                status = _wait_for(lambda: (s := client.status()).fault and s, 2.0)
+                assert status and not status.engaged, status
+                assert "127.0.0.1" in status.fault and "stopped answering" in status.fault
+                with pytest.raises(Exception, match="faulted"):
+                    client.engage()
+                assert client.recover()["fault"] is None
+                assert client.engage()["engaged"] is True
+                time.sleep(1.5)
+                status = client.status()
+                assert status.engaged and status.fault is None, status
 
-            # 3. the robot vanishes while engaged: fault naming it within 100 ms, leader
-            #    goal currents zero, the control process still answering
-            with TelemetrySubscriber(ep.telemetry) as sub:
-                assert _wait_for(lambda: sub.recv(0.5), 2.0).engaged
-                server.kill()
-                t_kill = time.monotonic()
-                faulted = None
-                while faulted is None and time.monotonic() - t_kill < 2.0:
-                    msg = sub.recv(0.1)
-                    if msg is not None and msg.fault:
-                        faulted, t_seen = msg, time.monotonic()
-            assert faulted is not None, "no fault within 2 s of the server's death"
-            assert "127.0.0.1" in faulted.fault
-            assert t_seen - t_kill < 0.1, f"fault seen {1e3 * (t_seen - t_kill):.0f} ms after"
-            assert not faulted.engaged and not np.any(faulted.tau_leader)
-            status = client.status()
-            assert status.fault and not status.engaged
-            assert control.poll() is None
-            with pytest.raises(Exception, match="127.0.0.1"):
-                client.recover()  # nothing listens any more: a clear refusal, still up
-            assert client.status().fault
-            client.shutdown()
-            assert control.wait(timeout=15) == 0
-    finally:
-        if control is not None and control.poll() is None:
-            control.kill()
-            control.wait()
-        gello.terminate()
-        gello.wait(10)
+                # 3. the robot vanishes while engaged: fault naming it within 100 ms, leader
+                #    goal currents zero, the control process still answering
+                with TelemetrySubscriber(ep.telemetry) as sub:
+                    assert _wait_for(lambda: sub.recv(0.5), 2.0).engaged
+                    server.kill()
+                    t_kill = time.monotonic()
+                    faulted = None
+                    while faulted is None and time.monotonic() - t_kill < 2.0:
+                        msg = sub.recv(0.1)
+                        if msg is not None and msg.fault:
+                            faulted, t_seen = msg, time.monotonic()
+                assert faulted is not None, "no fault within 2 s of the server's death"
+                assert "127.0.0.1" in faulted.fault
+                assert t_seen - t_kill < 0.1, f"fault seen {1e3 * (t_seen - t_kill):.0f} ms after"
+                assert not faulted.engaged and not np.any(faulted.tau_leader)
+                status = client.status()
+                assert status.fault and not status.engaged
+                assert control.poll() is None
+                with pytest.raises(Exception, match="127.0.0.1"):
+                    client.recover()  # nothing listens any more: a clear refusal, still up
+                assert client.status().fault
+                client.shutdown()
+                assert control.wait(timeout=15) == 0
+        finally:
+            if control is not None and control.poll() is None:
+                control.kill()
+                control.wait()

@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from tests.app.browser_support import CHROMIUM, operator_page, serve
+from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
 
 pytest.importorskip("pylibfranka")
 
@@ -57,21 +56,7 @@ def test_a_lost_robot_shows_its_fault_and_recover_brings_it_back(tmp_path: Path)
     if python is None:
         pytest.skip(why)
     calibration = GelloCalibration().save(tmp_path / "gello.toml")
-    gello = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "gelloforce.app.cli",
-            "virtual-gello",
-            "--initial-q",
-            ",".join(f"{v:.6f}" for v in (*SIM_Q0, 0.0)),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
-        port = next(t for t in gello.stdout.readline().split() if t.startswith("/dev/"))
+    with running_virtual_gello("--initial-q", initial_q_arg((*SIM_Q0, 0.0))) as port:
         rig = (
             f"--follower fr3 --robot 127.0.0.1 --leader-port {port} "
             f"--calibration {calibration} --robot-timeout-s 0.5"
@@ -136,6 +121,3 @@ def test_a_lost_robot_shows_its_fault_and_recover_brings_it_back(tmp_path: Path)
                 assert time.monotonic() < deadline, _status(page)
                 time.sleep(0.2)
             page.screenshot(path=str(tmp_path / "recovered.png"))
-    finally:
-        gello.terminate()
-        gello.wait(timeout=10)

@@ -348,6 +348,10 @@ class TeleopLoop:
         t0 = time.perf_counter()
         self._drain_commands()
         self._watch_follower()
+        t_read = time.perf_counter()
+        # Commands and the follower's fault check are timed apart from the leader read:
+        # both once hid inside "leader_read" (the FR3's connection check took 5 ms).
+        stages["commands_and_watch"] = t_read - t0
 
         # 1. leader
         bus_fault = False
@@ -365,7 +369,7 @@ class TeleopLoop:
             bus_fault = True
             leader_state = self._last_leader
         t1 = time.perf_counter()
-        stages["leader_read"] = t1 - t0
+        stages["leader_read"] = t1 - t_read
 
         # 2. follower command
         q_target = self.follower.state().q_rad if leader_state is None else leader_state.q_rad

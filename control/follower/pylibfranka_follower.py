@@ -132,6 +132,7 @@ class PylibfrankaFollower:
             self._last, _ = block.state.read(timeout_s=1.0)  # a loaded machine: be patient
             self._q_target = self._last[rt.Q : rt.Q + DOF].copy()
             block.target.write(self._q_target)  # a fresh target: the process may follow it
+            self._close_connection_watch()
             self._connection = ConnectionWatch(process.pid, FCI_COMMAND_PORT)
             self._fault = None
             self._closed_since = None
@@ -159,6 +160,11 @@ class PylibfrankaFollower:
             process.kill()
             process.wait(2.0)
 
+    def _close_connection_watch(self) -> None:
+        if self._connection is not None:
+            self._connection.close()
+            self._connection = None
+
     def _close_block(self) -> None:
         if self._block is not None:
             self._block.close()
@@ -166,6 +172,7 @@ class PylibfrankaFollower:
 
     def disconnect(self) -> None:
         self._stop_process(timeout_s=1.0)
+        self._close_connection_watch()
         if self._gripper is not None:
             self._gripper.close()
             self._gripper = None

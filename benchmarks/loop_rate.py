@@ -32,6 +32,7 @@ import argparse
 import time
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -111,12 +112,18 @@ def realtime_pty(
     read_block_s: float | None = None,
     gello_args: tuple[str, ...] = (),
     quiet: bool = False,
-    leader_thread: bool = False,
+    leader_bus: str = "sync",
+    bus_priority: int | None = None,
 ) -> tuple[float, float]:
-    """One real-time run over the pty; returns (achieved Hz, fraction of ticks late)."""
+    """One real-time run over the pty; returns (achieved Hz, fraction of ticks late).
+
+    ``leader_bus``: where the GELLO's bus runs: ``sync`` (in the loop's tick),
+    ``thread`` (``control/threaded_leader.py``), ``process`` (``control/leader_process.py``).
+    """
     from gelloforce.control.calibration import GelloCalibration, solve_offsets
     from gelloforce.control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
     from gelloforce.control.leader import GelloLeader
+    from gelloforce.control.leader_process import ProcessLeader
     from gelloforce.control.threaded_leader import ThreadedLeader
 
     block = READ_BLOCK_S if read_block_s is None else read_block_s
@@ -131,9 +138,18 @@ def realtime_pty(
         leader.calibration = GelloCalibration(
             joint_offsets_rad=solve_offsets(theta[:7], (1,) * 7, theta[:7]).offsets_rad
         )
-        loop_leader = ThreadedLeader(leader) if leader_thread else leader
-        if isinstance(loop_leader, ThreadedLeader):
+        loop_leader: Any = leader
+        if leader_bus == "thread":
+            loop_leader = ThreadedLeader(leader)
             loop_leader.connect()  # the GELLO is connected: starts the bus thread
+        elif leader_bus == "process":
+            # The bus process opens the port itself: release it here first.
+            leader.disconnect()
+            bus.close()
+            loop_leader = ProcessLeader(
+                path, leader.calibration, read_block_s=block, realtime_priority=bus_priority
+            )
+            loop_leader.connect()
         clock = RealTimeClock(rate_hz, realtime_priority=priority)
         loop = _loop(rig, rate_hz, clock=clock, leader=loop_leader)
         n = int(seconds * rate_hz)
@@ -160,7 +176,7 @@ class RealTimeDesign:
     read_block_s: float | None = None  # None: the bus's default bounded blocking read
     gello_args: tuple[str, ...] = ()
     priority: int | None = None  # SCHED_FIFO of the loop and of the GELLO's responder
-    leader_thread: bool = False  # the GELLO's bus on a thread (control/threaded_leader.py)
+    leader_bus: str = "sync"  # sync, thread (control/threaded_leader.py), process
 
 
 def realtime_designs(priority: int | None) -> list[RealTimeDesign]:
@@ -169,16 +185,17 @@ def realtime_designs(priority: int | None) -> list[RealTimeDesign]:
         RealTimeDesign("SDK busy-poll read, step before reply", 0.0, ("--step-before-reply",)),
         RealTimeDesign("blocking read, step before reply", None, ("--step-before-reply",)),
         RealTimeDesign("blocking read, reply first"),
-        RealTimeDesign("reply first, bus on its thread (default)", leader_thread=True),
+        RealTimeDesign("reply first, bus on its thread", leader_bus="thread"),
+        RealTimeDesign("reply first, bus in its own process", leader_bus="process"),
     ]
     if priority is not None:
         designs.append(
             RealTimeDesign(
-                f"bus on its thread, SCHED_FIFO {priority} both sides",
+                f"bus in its process, SCHED_FIFO {priority} both sides",
                 None,
                 ("--priority", str(priority)),
                 priority,
-                leader_thread=True,
+                leader_bus="process",
             )
         )
     return designs
@@ -201,7 +218,7 @@ def realtime_compare(
                 read_block_s=design.read_block_s,
                 gello_args=design.gello_args,
                 quiet=True,
-                leader_thread=design.leader_thread,
+                leader_bus=design.leader_bus,
             )
             late.setdefault(design.name, []).append(100 * fraction)
     for name, values in late.items():
@@ -223,7 +240,7 @@ def realtime_sweep(
         for _ in range(runs):
             rig.reset(0)
             results.append(
-                realtime_pty(rig, rate, seconds, priority=priority, quiet=True, leader_thread=True)
+                realtime_pty(rig, rate, seconds, priority=priority, quiet=True, leader_bus="process")
             )
         achieved = float(np.median([a for a, _ in results]))
         late = np.array([100 * f for _, f in results])

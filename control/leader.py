@@ -53,6 +53,53 @@ class Leader(Protocol):
     def disconnect(self) -> None: ...
 
 
+@dataclass(frozen=True)
+class CurrentUnits:
+    """Joint torque <-> Goal Current for one GELLO: signs, torque constants, the servos'
+    current unit and the clipped current limit (mA), all fixed once it is connected.
+
+    A value, so that it can cross to a process that does not own the bus (JSON)."""
+
+    signs: np.ndarray  # (7,) +1/-1 per joint
+    kt_nm_per_a: np.ndarray  # (7,) torque constant per joint servo
+    unit_ma: np.ndarray  # (n,) mA per Goal Current unit, every servo
+    limit_ma: np.ndarray  # (n,) the current limit times the configured fraction
+
+    @property
+    def dof(self) -> int:
+        return len(self.signs)
+
+    def torque_to_current_ma(self, tau_nm: np.ndarray) -> np.ndarray:
+        """Joint torque (7,) -> signed goal current per joint servo (mA), clipped."""
+        n = self.dof
+        current_ma = 1000.0 * self.signs * np.asarray(tau_nm, dtype=float) / self.kt_nm_per_a
+        return np.clip(current_ma, -self.limit_ma[:n], self.limit_ma[:n])
+
+    def goal_current_raw(self, tau_nm: np.ndarray) -> np.ndarray:
+        """Joint torques (7,) -> Goal Current register values of all servos (int)."""
+        current_ma = np.zeros(len(self.unit_ma))
+        current_ma[: self.dof] = self.torque_to_current_ma(tau_nm)
+        return np.rint(current_ma / self.unit_ma).astype(int)
+
+    def goal_current_ma(self, raw: np.ndarray) -> np.ndarray:
+        """Goal Current register values -> mA (what the servos are told)."""
+        return np.asarray(raw) * self.unit_ma
+
+    def max_torque_nm(self) -> np.ndarray:
+        """Largest joint torque the leader may apply (after the current-limit margin)."""
+        return self.limit_ma[: self.dof] * self.kt_nm_per_a / 1000.0
+
+    def to_json(self) -> dict[str, list[float]]:
+        return {name: getattr(self, name).tolist() for name in _UNIT_FIELDS}
+
+    @classmethod
+    def from_json(cls, raw: dict[str, list[float]]) -> CurrentUnits:
+        return cls(**{name: np.asarray(raw[name], dtype=float) for name in _UNIT_FIELDS})
+
+
+_UNIT_FIELDS = ("signs", "kt_nm_per_a", "unit_ma", "limit_ma")
+
+
 @dataclass
 class LeaderConfig:
     """Settings of the leader driver."""
@@ -181,17 +228,27 @@ class GelloLeader:
             time_s=self._clock(),
         )
 
+    def current_units(self) -> CurrentUnits:
+        """The conversions between joint torque and Goal Current, as the servos gave them
+        at connect (with today's joint signs): what a process that does not own the bus
+        needs to compute the same goal currents (``control/leader_process.py``)."""
+        return CurrentUnits(
+            signs=self._signs,
+            kt_nm_per_a=self._kt.copy(),
+            unit_ma=self._unit_ma.copy(),
+            limit_ma=self._limit_ma.copy(),
+        )
+
     def torque_to_current_ma(self, tau_nm: np.ndarray) -> np.ndarray:
         """Joint torque (7,) -> signed goal current per joint servo (mA), clipped."""
-        current_ma = 1000.0 * self._signs * np.asarray(tau_nm, dtype=float) / self._kt
-        return np.clip(current_ma, -self._limit_ma[: self.dof], self._limit_ma[: self.dof])
+        return self.current_units().torque_to_current_ma(tau_nm)
 
     def current_to_torque_nm(self, current_ma: np.ndarray) -> np.ndarray:
         return self._signs * np.asarray(current_ma[: self.dof], dtype=float) * self._kt / 1000.0
 
     def max_torque_nm(self) -> np.ndarray:
         """Largest joint torque the leader may apply (after the current-limit margin)."""
-        return self._limit_ma[: self.dof] * self._kt / 1000.0
+        return self.current_units().max_torque_nm()
 
     def command_torque(self, tau_nm: np.ndarray) -> np.ndarray:
         """Apply joint torques; returns the goal currents actually sent (mA, 8 servos)."""
@@ -201,9 +258,7 @@ class GelloLeader:
 
     def goal_current_raw(self, tau_nm: np.ndarray) -> np.ndarray:
         """Joint torques (7,) -> Goal Current register values of all servos (int, 8)."""
-        current_ma = np.zeros(len(self.ids))
-        current_ma[: self.dof] = self.torque_to_current_ma(tau_nm)
-        return np.rint(current_ma / self._unit_ma).astype(int)
+        return self.current_units().goal_current_raw(tau_nm)
 
     def goal_current_ma(self, raw: np.ndarray) -> np.ndarray:
         """Goal Current register values -> mA (what the servos are told)."""

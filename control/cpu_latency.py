@@ -1,0 +1,88 @@
+"""Keep the CPUs out of deep idle states while a real-time loop runs (Linux PM QoS).
+
+Why: a loop that sleeps between ticks, and the GELLO and robot processes it waits for,
+wake up on a CPU that went idle in between. How long that wake-up takes is the idle
+state's exit latency: microseconds from a shallow C-state, up to hundreds from a deep one,
+and on a virtual machine whose idle vCPUs halt, the hypervisor's time to resume the vCPU.
+Measured on the 2-core development VM (``benchmarks/loop_rate.py``): a GELLO sync read
+paced at 50 Hz, 1.1-1.3 ms p50 with the vCPUs allowed to halt, 0.7-0.9 ms with this
+request held; with franka-sim on the same machine its p99 went from 2.0-2.1 ms to
+1.3-1.5 ms (the virtual GELLO's responder at SCHED_FIFO as well).
+
+The kernel's interface for it is ``/dev/cpu_dma_latency``: a process writes the largest
+wake-up latency it tolerates (a 32-bit integer, microseconds) and the request holds as
+long as the file stays open; cpuidle then only picks idle states that wake up faster
+(0: polling idle). It is what ``cyclictest`` does while it measures, and the standard
+step of a real-time Linux set-up. Its price is power and heat: idle CPUs spin. So it is
+held only while a real-time clock runs, and released when the loop stops.
+
+Opening the file needs root (or a udev rule giving the control user write access, see
+docs/control.md); refused, the loop runs without it and says so.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from types import TracebackType
+
+DEVICE = "/dev/cpu_dma_latency"
+
+
+class CpuLatencyRequest:
+    """A held PM QoS request: CPUs wake within ``max_latency_us`` while it is open."""
+
+    def __init__(self, max_latency_us: int = 0, device: str = DEVICE) -> None:
+        if max_latency_us < 0:
+            raise ValueError("max_latency_us must be >= 0")
+        self.max_latency_us = max_latency_us
+        self.device = device
+        self._fd: int | None = None
+        #: Why the request is not held (None while it is, or before ``open``).
+        self.refused: str | None = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def describe(self) -> str:
+        """One line for logs and status: what was asked and whether the kernel took it."""
+        if self.held:
+            return f"CPU wake-up latency held at <= {self.max_latency_us} us ({self.device})"
+        return f"CPU wake-up latency not held ({self.refused or 'not requested'})"
+
+    def open(self) -> bool:
+        """Make the request; returns whether it is held (never raises for a refusal)."""
+        if self._fd is not None:
+            return True
+        try:
+            fd = os.open(self.device, os.O_WRONLY)
+        except OSError as exc:
+            self.refused = f"{self.device}: {exc.strerror or exc}"
+            return False
+        try:
+            os.write(fd, struct.pack("=i", self.max_latency_us))
+        except OSError as exc:
+            os.close(fd)
+            self.refused = f"{self.device}: {exc.strerror or exc}"
+            return False
+        self._fd, self.refused = fd, None
+        return True
+
+    def close(self) -> None:
+        """Withdraw the request (closing the file is what withdraws it)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> CpuLatencyRequest:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

@@ -240,7 +240,9 @@ def realtime_sweep(
         for _ in range(runs):
             rig.reset(0)
             results.append(
-                realtime_pty(rig, rate, seconds, priority=priority, quiet=True, leader_bus="process")
+                realtime_pty(
+                    rig, rate, seconds, priority=priority, quiet=True, leader_bus="process"
+                )
             )
         achieved = float(np.median([a for a, _ in results]))
         late = np.array([100 * f for _, f in results])

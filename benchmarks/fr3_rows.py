@@ -1,20 +1,24 @@
 """The franka-sim row of ``benchmarks/loop_rate.py``: the 50 Hz loop with the FR3 adapter.
 
 franka-sim (its own venv, ``.venv-franka-sim``; the tests' launcher) plays the FR3 on
-127.0.0.1; the virtual GELLO runs in its own process on a pty. Two designs of the FR3
-adapter, in the same run:
+127.0.0.1; the virtual GELLO runs in its own process on a pty. The designs, in the same
+run (``FR3_DESIGNS``):
 
 * **in-process** (the baseline, the design before issue 13): the 1 kHz libfranka loop
   (``control/follower/fr3_realtime.py``) runs in a thread of the control process, where
   pylibfranka's blocking ``readOnce`` holds the GIL while it waits for the robot;
-* **robot process** (today's): the same loop in a process of its own, exchanging
-  targets and state through shared memory.
-
-* **robot process, bus thread**: the same, with the GELLO's bus on a thread of its own
-  (``control/threaded_leader.py``), as ``--leader-thread on`` runs it.
+* **robot process**: the same loop in a process of its own, exchanging targets and
+  state through shared memory; the GELLO read in the tick;
+* **robot process, bus thread**: with the GELLO's bus on a thread of its own
+  (``control/threaded_leader.py``);
+* **robot process, real-time set-up**: the read in the tick, with SCHED_FIFO for the
+  loop and the virtual GELLO's responder and the CPU wake-up latency held
+  (``control/realtime_setup.py``): what ``gelloforce control`` runs at 50 Hz on a real rig;
+* **robot process, bus process, real-time**: the bus in a process of its own
+  (``control/leader_process.py``), what it runs above 100 Hz.
 
 Reported per design: ticks late (overruns) and the leader's sync read (p50/p99; with the
-bus thread, timed on that thread).
+bus thread or process, timed where the read runs).
 """
 
 from __future__ import annotations
@@ -32,6 +36,11 @@ from typing import Any
 import numpy as np
 
 from _common import ROOT, percentiles_ms, use_checkout_tests, virtual_gello_process
+from gelloforce.control.realtime_setup import (
+    BUS_PROCESS_PRIORITY,
+    LOOP_PRIORITY,
+    VIRTUAL_GELLO_PRIORITY,
+)
 
 #: The FR3 model's start pose in franka-sim (tests/control/follower/test_fr3_franka_sim.py).
 SIM_Q0 = [0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785]
@@ -96,7 +105,7 @@ class FR3Design:
     leader_bus: str = "tick"  # tick, thread (control/threaded_leader.py), process
     #: SCHED_FIFO for the loop (60), the bus process (55) and the virtual GELLO's
     #: responder (50, a servo answers whatever the host runs), and the CPU wake-up
-    #: latency request held (control/cpu_latency.py).
+    #: latency request held (control/realtime_setup.py).
     realtime: bool = False
 
 
@@ -108,8 +117,6 @@ FR3_DESIGNS = (
     FR3Design("robot process, bus process, real-time", leader_bus="process", realtime=True),
 )
 
-LOOP_PRIORITY, BUS_PRIORITY, GELLO_PRIORITY = 60, 55, 50
-
 
 def fr3_loop_run(
     design: FR3Design, seconds: float, fsim_python: Path, log_dir: Path
@@ -118,20 +125,20 @@ def fr3_loop_run(
     sys.path.insert(0, str(ROOT))  # the tests' franka-sim launcher (before site-packages)
     from gelloforce.control.calibration import GelloCalibration
     from gelloforce.control.clock import RealTimeClock
-    from gelloforce.control.cpu_latency import CpuLatencyRequest
     from gelloforce.control.dynamixel.bus import DynamixelBus
     from gelloforce.control.follower.franka_common import FrankaConfig
     from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower
     from gelloforce.control.leader import GelloLeader
     from gelloforce.control.leader_process import ProcessLeader
     from gelloforce.control.loop import LoopConfig, TeleopLoop
+    from gelloforce.control.realtime_setup import CpuLatencyRequest
     from gelloforce.control.threaded_leader import ThreadedLeader
     from tests.control.follower.franka_sim_server import running_franka_sim
 
     rate_hz = 50.0
     config = FrankaConfig(hostname="127.0.0.1", use_gripper=False)
     stale_s = 0.5  # franka-sim is a Python 1 kHz server: it stalls where a robot would not
-    gello_args = ("--priority", str(GELLO_PRIORITY)) if design.realtime else ()
+    gello_args = ("--priority", str(VIRTUAL_GELLO_PRIORITY)) if design.realtime else ()
     latency = CpuLatencyRequest(0)
     with (
         running_franka_sim(fsim_python, log_dir),
@@ -153,7 +160,7 @@ def fr3_loop_run(
             leader = ProcessLeader(
                 path,
                 GelloCalibration(),
-                realtime_priority=BUS_PRIORITY if design.realtime else None,
+                realtime_priority=BUS_PROCESS_PRIORITY if design.realtime else None,
             )
         else:
             bus = stack.enter_context(DynamixelBus.open(path, 4_000_000))

@@ -7,10 +7,12 @@ Prints (issue #3 targets in brackets):
   * real-time mode with the leader over a pty (virtual GELLO in its own process), at the
     first rate, ``--runs`` interleaved runs of each design, medians with their range:
     the baseline (the SDK's busy-polling read, the GELLO stepping its physics before each
-    reply), the bus's bounded blocking read, the GELLO replying first (its default), and
-    with ``--priority`` both sides under SCHED_FIFO; then a sweep of rates: the highest
-    whose median run holds (achieved >= 99.5% of target, <= 0.1% of ticks late)
-    [>= 500 Hz];
+    reply), the bus's bounded blocking read, the GELLO replying first, the bus on a
+    thread, the bus in a process of its own, and that with the real-time set-up
+    (SCHED_FIFO loop / bus process / GELLO responder, CPU wake-up latency held), which
+    is what ``gelloforce control`` runs above 100 Hz; then a sweep of rates with that
+    design: the highest whose median run holds (achieved >= 99.5% of target, <= 0.1% of
+    ticks late) [>= 500 Hz, < 0.5% late];
   * contact-to-leader latency in ticks: from the first tick whose true contact torque
     exceeds 1 Nm to the first tick that commands leader torque [<= 2 ticks];
   * the simulation's real-time factor at the paper's 50 Hz in stepped mode;
@@ -18,17 +20,19 @@ Prints (issue #3 targets in brackets):
     (two loops on one rigid-body virtual GELLO, ticked alternately so machine load hits
     both alike). ``--compensation-only`` runs just this part;
   * with ``--franka-sim``: the 50 Hz loop with the FR3 adapter against franka-sim, the
-    1 kHz robot loop in a thread (baseline) and in its own process, ``--runs`` each
-    (``benchmarks/fr3_rows.py``) [late < 0.5%, leader sync read p99 <= 2 ms].
+    1 kHz robot loop in a thread (baseline) and in its own process, with the bus where
+    each design puts it, ``--runs`` each (``benchmarks/fr3_rows.py``) [late < 0.5%,
+    leader sync read p99 <= 2 ms].
 
     python benchmarks/loop_rate.py [--ticks 2000] [--realtime-hz 500 1000 2000] [--seconds 10]
-        [--runs 3] [--priority 10] [--franka-sim [--runs 3] | --only-franka-sim]
+        [--runs 3] [--franka-sim [--runs 3] | --only-franka-sim]
     python benchmarks/loop_rate.py --compensation-only --ticks 1000
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -41,6 +45,11 @@ from _common import percentiles_ms, virtual_gello_process
 from gelloforce.control.calibration import PANDA_HOME_RAD
 from gelloforce.control.clock import RealTimeClock, SteppedClock
 from gelloforce.control.loop import LoopConfig, TeleopLoop
+from gelloforce.control.realtime_setup import (
+    BUS_PROCESS_PRIORITY,
+    LOOP_PRIORITY,
+    VIRTUAL_GELLO_PRIORITY,
+)
 
 HOME = np.array(PANDA_HOME_RAD)
 
@@ -104,32 +113,57 @@ def stepped(rig, ticks: int, runs: int) -> None:
 SUSTAINED_MAX_LATE = 0.001
 
 
-def realtime_pty(
-    rig,
-    rate_hz: float,
-    seconds: float,
-    priority: int | None = None,
-    read_block_s: float | None = None,
-    gello_args: tuple[str, ...] = (),
-    quiet: bool = False,
-    leader_bus: str = "sync",
-    bus_priority: int | None = None,
-) -> tuple[float, float]:
-    """One real-time run over the pty; returns (achieved Hz, fraction of ticks late).
+@dataclass(frozen=True)
+class RealTimeDesign:
+    """One way to run the real-time loop against the virtual GELLO process."""
 
-    ``leader_bus``: where the GELLO's bus runs: ``sync`` (in the loop's tick),
-    ``thread`` (``control/threaded_leader.py``), ``process`` (``control/leader_process.py``).
-    """
+    name: str
+    read_block_s: float | None = None  # None: the bus's default bounded blocking read
+    gello_args: tuple[str, ...] = ()
+    leader_bus: str = "tick"  # tick, thread (control/threaded_leader.py), process
+    #: SCHED_FIFO for the loop, the bus process and the GELLO's responder, and the CPU
+    #: wake-up latency request held (control/realtime_setup.py): ``--realtime-setup on``.
+    realtime_setup: bool = False
+
+
+#: ``gelloforce control``'s choice above 100 Hz (``--leader-bus auto --realtime-setup auto``).
+DEFAULT_FAST_DESIGN = RealTimeDesign(
+    "bus in its own process, real-time set-up (default)",
+    leader_bus="process",
+    realtime_setup=True,
+)
+
+#: The baseline (the SDK's read, physics stepped before each reply) and each change.
+REALTIME_DESIGNS = (
+    RealTimeDesign("SDK busy-poll read, step before reply", 0.0, ("--step-before-reply",)),
+    RealTimeDesign("blocking read, step before reply", None, ("--step-before-reply",)),
+    RealTimeDesign("blocking read, reply first"),
+    RealTimeDesign("reply first, bus on its thread", leader_bus="thread"),
+    RealTimeDesign("reply first, bus in its own process", leader_bus="process"),
+    DEFAULT_FAST_DESIGN,
+)
+
+
+def realtime_pty(
+    rig, rate_hz: float, seconds: float, design: RealTimeDesign, quiet: bool = False
+) -> tuple[float, float]:
+    """One real-time run over the pty; returns (achieved Hz, fraction of ticks late)."""
     from gelloforce.control.calibration import GelloCalibration, solve_offsets
     from gelloforce.control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
     from gelloforce.control.leader import GelloLeader
     from gelloforce.control.leader_process import ProcessLeader
+    from gelloforce.control.realtime_setup import CpuLatencyRequest
     from gelloforce.control.threaded_leader import ThreadedLeader
 
-    block = READ_BLOCK_S if read_block_s is None else read_block_s
+    block = READ_BLOCK_S if design.read_block_s is None else design.read_block_s
+    realtime = design.realtime_setup
+    gello_args = design.gello_args + (
+        ("--priority", str(VIRTUAL_GELLO_PRIORITY)) if realtime else ()
+    )
     with (
         virtual_gello_process(4_000_000, None, *gello_args) as path,
         DynamixelBus.open(path, 4_000_000, read_block_s=block) as bus,
+        CpuLatencyRequest(0) if realtime else contextlib.nullcontext(),
     ):
         leader = GelloLeader(bus, GelloCalibration())
         leader.connect()
@@ -139,18 +173,21 @@ def realtime_pty(
             joint_offsets_rad=solve_offsets(theta[:7], (1,) * 7, theta[:7]).offsets_rad
         )
         loop_leader: Any = leader
-        if leader_bus == "thread":
+        if design.leader_bus == "thread":
             loop_leader = ThreadedLeader(leader)
             loop_leader.connect()  # the GELLO is connected: starts the bus thread
-        elif leader_bus == "process":
+        elif design.leader_bus == "process":
             # The bus process opens the port itself: release it here first.
             leader.disconnect()
             bus.close()
             loop_leader = ProcessLeader(
-                path, leader.calibration, read_block_s=block, realtime_priority=bus_priority
+                path,
+                leader.calibration,
+                read_block_s=block,
+                realtime_priority=BUS_PROCESS_PRIORITY if realtime else None,
             )
             loop_leader.connect()
-        clock = RealTimeClock(rate_hz, realtime_priority=priority)
+        clock = RealTimeClock(rate_hz, realtime_priority=LOOP_PRIORITY if realtime else None)
         loop = _loop(rig, rate_hz, clock=clock, leader=loop_leader)
         n = int(seconds * rate_hz)
         loop.run(lambda: False, max_ticks=n)
@@ -159,97 +196,44 @@ def realtime_pty(
         loop_leader.disconnect()
     late = clock.overruns / n
     if not quiet:
-        mode = f"SCHED_FIFO {priority}" if priority else "normal priority"
-        read = "busy-poll read" if block == 0 else f"read blocks <= {block * 1e3:.0f} ms"
         print(
-            f"real time ({mode}, {read}), pty bus, {rate_hz:5.0f} Hz: achieved "
+            f"real time, pty bus, {rate_hz:5.0f} Hz, {design.name}: achieved "
             f"{achieved:6.0f} Hz, late {clock.overruns:4d} of {n} ticks ({100 * late:.2f}%)"
         )
     return achieved, late
 
 
-@dataclass(frozen=True)
-class RealTimeDesign:
-    """One way to run the real-time loop against the virtual GELLO process."""
-
-    name: str
-    read_block_s: float | None = None  # None: the bus's default bounded blocking read
-    gello_args: tuple[str, ...] = ()
-    priority: int | None = None  # SCHED_FIFO of the loop and of the GELLO's responder
-    leader_bus: str = "sync"  # sync, thread (control/threaded_leader.py), process
-
-
-def realtime_designs(priority: int | None) -> list[RealTimeDesign]:
-    """The baseline (the SDK's read, physics stepped before each reply) and each change."""
-    designs = [
-        RealTimeDesign("SDK busy-poll read, step before reply", 0.0, ("--step-before-reply",)),
-        RealTimeDesign("blocking read, step before reply", None, ("--step-before-reply",)),
-        RealTimeDesign("blocking read, reply first"),
-        RealTimeDesign("reply first, bus on its thread", leader_bus="thread"),
-        RealTimeDesign("reply first, bus in its own process", leader_bus="process"),
-    ]
-    if priority is not None:
-        designs.append(
-            RealTimeDesign(
-                f"bus in its process, SCHED_FIFO {priority} both sides",
-                None,
-                ("--priority", str(priority)),
-                priority,
-                leader_bus="process",
-            )
-        )
-    return designs
-
-
-def realtime_compare(
-    rig, rate_hz: float, seconds: float, runs: int, priority: int | None
-) -> dict[str, list[float]]:
+def realtime_compare(rig, rate_hz: float, seconds: float, runs: int) -> dict[str, list[float]]:
     """Every design ``runs`` times, interleaved (so a slow minute hits all of them alike)."""
     late: dict[str, list[float]] = {}
-    designs = realtime_designs(priority)
     for _ in tqdm(range(runs), desc=f"real time {rate_hz:.0f} Hz", unit="round", leave=False):
-        for design in designs:
+        for design in REALTIME_DESIGNS:
             rig.reset(0)
-            _, fraction = realtime_pty(
-                rig,
-                rate_hz,
-                seconds,
-                priority=design.priority,
-                read_block_s=design.read_block_s,
-                gello_args=design.gello_args,
-                quiet=True,
-                leader_bus=design.leader_bus,
-            )
+            _, fraction = realtime_pty(rig, rate_hz, seconds, design, quiet=True)
             late.setdefault(design.name, []).append(100 * fraction)
     for name, values in late.items():
         v = np.array(values)
         print(
-            f"real time, pty bus, {rate_hz:.0f} Hz, {name:<42}: late median {np.median(v):.2f}% "
+            f"real time, pty bus, {rate_hz:.0f} Hz, {name:<52}: late median {np.median(v):.2f}% "
             f"(range {v.min():.2f}-{v.max():.2f}, {runs} runs)"
         )
     return late
 
 
-def realtime_sweep(
-    rig, rates_hz: list[float], seconds: float, runs: int, priority: int | None
-) -> None:
+def realtime_sweep(rig, rates_hz: list[float], seconds: float, runs: int) -> None:
     """Highest rate whose median run holds: achieved >= 99.5% of target, <= 0.1% late."""
     best = None
     for rate in rates_hz:
         results = []
         for _ in range(runs):
             rig.reset(0)
-            results.append(
-                realtime_pty(
-                    rig, rate, seconds, priority=priority, quiet=True, leader_bus="process"
-                )
-            )
+            results.append(realtime_pty(rig, rate, seconds, DEFAULT_FAST_DESIGN, quiet=True))
         achieved = float(np.median([a for a, _ in results]))
         late = np.array([100 * f for _, f in results])
-        mode = f"SCHED_FIFO {priority}" if priority else "normal priority"
         print(
-            f"real time ({mode}), pty bus, {rate:5.0f} Hz: achieved median {achieved:6.0f} Hz, "
-            f"late median {np.median(late):.2f}% (range {late.min():.2f}-{late.max():.2f})"
+            f"real time ({DEFAULT_FAST_DESIGN.name}), pty bus, {rate:5.0f} Hz: achieved median "
+            f"{achieved:6.0f} Hz, late median {np.median(late):.2f}% "
+            f"(range {late.min():.2f}-{late.max():.2f})"
         )
         if achieved >= 0.995 * rate and np.median(late) <= 100 * SUSTAINED_MAX_LATE:
             best = rate
@@ -370,13 +354,6 @@ def main() -> None:
         "--only-franka-sim", action="store_true", help="the franka-sim row and nothing else"
     )
     parser.add_argument(
-        "--priority",
-        type=int,
-        default=None,
-        help="also sweep under SCHED_FIFO at this priority (as libfranka recommends for the "
-        "robot's own loop)",
-    )
-    parser.add_argument(
         "--compensation-only",
         action="store_true",
         help="only measure leader compensation's cost per tick (with and without)",
@@ -397,10 +374,8 @@ def main() -> None:
     rig = build_sim_rig(SimRigConfig(task=None))
     stepped(rig, args.ticks, args.runs)
     # The baseline in the same run: the SDK's own busy-polling read, physics before reply.
-    realtime_compare(rig, args.realtime_hz[0], args.seconds, args.runs, args.priority)
-    realtime_sweep(rig, args.realtime_hz, args.seconds, args.runs, priority=None)
-    if args.priority is not None:
-        realtime_sweep(rig, args.realtime_hz, args.seconds, args.runs, priority=args.priority)
+    realtime_compare(rig, args.realtime_hz[0], args.seconds, args.runs)
+    realtime_sweep(rig, args.realtime_hz, args.seconds, args.runs)
     rig.reset(0)
     contact_latency()
     rig.reset(0)

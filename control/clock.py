@@ -42,6 +42,8 @@ class RealTimeClock(_FixedRateClock):
     realtime_priority: int | None = None
     _next_s: float | None = field(default=None, init=False)
     _start_s: float = field(default=0.0, init=False)
+    #: How the loop's thread is scheduled since ``start`` (for the status and the logs).
+    scheduling: str = field(default="normal", init=False)
 
     def now(self) -> float:
         return time.monotonic() - self._start_s
@@ -52,7 +54,12 @@ class RealTimeClock(_FixedRateClock):
 
     def start(self) -> None:
         if self.realtime_priority is not None:
-            request_realtime_priority(self.realtime_priority)
+            granted = request_realtime_priority(self.realtime_priority)
+            self.scheduling = (
+                f"SCHED_FIFO {self.realtime_priority}"
+                if granted
+                else f"normal (SCHED_FIFO {self.realtime_priority} refused)"
+            )
         self._start_s = time.monotonic()
         self._next_s = self._start_s + self.period_s
         self.ticks = 0

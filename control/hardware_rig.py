@@ -13,17 +13,22 @@ from gelloforce.control.calibration import GelloCalibration
 from gelloforce.control.dynamixel.bus import DynamixelBus
 from gelloforce.control.follower.base import Follower
 from gelloforce.control.leader import GelloLeader, LeaderConfig
+from gelloforce.control.leader_process import ProcessLeader
 from gelloforce.control.rig import GELLO_LENGTH_SCALE
 from gelloforce.control.threaded_leader import ThreadedLeader
+
+#: Where the GELLO's bus can run (``build_hardware_rig``'s ``leader_bus``).
+LEADER_BUS_KINDS = ("tick", "thread", "process")
 
 
 @dataclass
 class HardwareRig:
     """Same surface as :class:`sim.rig.SimRig`, minus what only a simulation has."""
 
-    bus: DynamixelBus
-    #: The GELLO, or the GELLO with its bus on a thread (``control/threaded_leader.py``).
-    leader: GelloLeader | ThreadedLeader
+    bus: DynamixelBus | ProcessLeader
+    #: The GELLO; with its bus on a thread (``control/threaded_leader.py``) or in a process
+    #: of its own (``control/leader_process.py``, which is then ``bus`` too).
+    leader: GelloLeader | ThreadedLeader | ProcessLeader
     follower: Follower
     calibration: GelloCalibration
     dynamics: Any
@@ -71,15 +76,20 @@ def build_hardware_rig(
     baud_rate: int = 4_000_000,
     camera_sources: Mapping[str, str] | None = None,
     follower_options: Mapping[str, Any] | None = None,
-    leader_thread: bool = False,
+    leader_bus: str = "tick",
+    bus_priority: int | None = None,
 ) -> HardwareRig:
     """Open the cameras and the GELLO, connect the robot; every failure names the device.
 
-    Cameras open first: a missing camera is found before anything moves. With
-    ``leader_thread`` the GELLO's bus transactions run on a thread of their own
-    (:class:`~gelloforce.control.threaded_leader.ThreadedLeader`), for rates where the
-    serial round trip's tail would miss ticks.
+    Cameras open first: a missing camera is found before anything moves.
+    ``leader_bus`` says where the GELLO's bus transactions run: ``tick`` (the loop's
+    thread), ``thread`` (:class:`~gelloforce.control.threaded_leader.ThreadedLeader`) or
+    ``process`` (:class:`~gelloforce.control.leader_process.ProcessLeader`, SCHED_FIFO
+    ``bus_priority`` if given), for rates where the serial round trip's tail would miss
+    ticks.
     """
+    if leader_bus not in LEADER_BUS_KINDS:
+        raise ValueError(f"leader_bus must be one of {LEADER_BUS_KINDS}, got {leader_bus!r}")
     from gelloforce.control.cameras import CameraSet
     from gelloforce.control.dynamics import PandaDynamics
     from gelloforce.control.follower import make_follower
@@ -87,9 +97,20 @@ def build_hardware_rig(
     calibration = GelloCalibration.load(calibration_path)
     cameras = CameraSet(camera_sources) if camera_sources else None
     try:
-        bus = DynamixelBus.open(leader_port, baud_rate=baud_rate)
-        gello = GelloLeader(bus, calibration, LeaderConfig())
-        leader: GelloLeader | ThreadedLeader = ThreadedLeader(gello) if leader_thread else gello
+        bus: DynamixelBus | ProcessLeader
+        leader: GelloLeader | ThreadedLeader | ProcessLeader
+        if leader_bus == "process":
+            leader = bus = ProcessLeader(
+                leader_port,
+                calibration,
+                LeaderConfig(),
+                baud_rate=baud_rate,
+                realtime_priority=bus_priority,
+            )
+        else:
+            bus = DynamixelBus.open(leader_port, baud_rate=baud_rate)
+            gello = GelloLeader(bus, calibration, LeaderConfig())
+            leader = ThreadedLeader(gello) if leader_bus == "thread" else gello
         leader.connect()
         follower = make_follower(follower_kind, hostname=robot_address, **(follower_options or {}))
         try:

@@ -332,6 +332,9 @@ class ControlStatus:
     """The leader bus's counters (``control/dynamixel/bus.py`` ``BusStats``)."""
     compensation: bool = False
     """Whether leader compensation is on (issue 17)."""
+    realtime: str = ""
+    """How the loop runs: its thread's scheduling and the CPU wake-up latency request
+    (``control/realtime_setup.py``), e.g. "SCHED_FIFO 60; CPU wake-up latency held ..."."""
 
     @classmethod
     def from_wire(cls, data: Any) -> ControlStatus:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,10 +30,11 @@ from typing import Any
 import numpy as np
 
 from gelloforce.control import messages as msg
-from gelloforce.control.clock import CLOCKS
+from gelloforce.control.clock import CLOCKS, RealTimeClock, SteppedClock
 from gelloforce.control.follower.base import FaultReporting
 from gelloforce.control.ipc import CommandServer, ControlEndpoints, TelemetryPublisher
 from gelloforce.control.loop import K_F_SAFE_MAX, LoopConfig, LoopSample, TeleopLoop
+from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.control.rig import Rig, SimulatedRig
 
@@ -48,6 +50,9 @@ class ControlProcessConfig:
     telemetry_every: int = 1
     data_dir: Path = Path("data")
     recording: RecordingConfig = field(default_factory=RecordingConfig)
+    #: With the real-time clock: SCHED_FIFO for the loop's thread and the CPU wake-up
+    #: latency request held while it runs (``control/realtime_setup.py``), best effort.
+    realtime_setup: bool = False
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -111,7 +116,13 @@ class ControlProcess:
         self._sim_rig = rig if sim and isinstance(rig, SimulatedRig) else None
         if sim and self._sim_rig is None:
             raise TypeError(f"sim=True needs a simulated rig, got {type(rig).__name__}")
-        clock = CLOCKS[config.clock](config.loop.rate_hz)
+        clock: RealTimeClock | SteppedClock
+        self._latency: CpuLatencyRequest | None = None
+        if config.clock == "realtime" and config.realtime_setup:
+            clock = RealTimeClock(config.loop.rate_hz, realtime_priority=LOOP_PRIORITY)
+            self._latency = CpuLatencyRequest(0)
+        else:
+            clock = CLOCKS[config.clock](config.loop.rate_hz)
         self.loop = TeleopLoop.for_rig(rig, config.loop, clock=clock)
         renderer = rig.render if config.recording.cameras else None
         self.recorder = EpisodeRecorder(config.loop.rate_hz, config.recording, renderer)
@@ -192,7 +203,17 @@ class ControlProcess:
             can_recover=loop.can_recover,
             bus=self.rig.bus.stats.as_dict(),
             compensation=loop.config.compensation,
+            realtime=self.realtime_description(),
         )
+
+    def realtime_description(self) -> str:
+        """How the loop runs: its scheduling and the CPU wake-up latency request."""
+        clock = self.loop.clock
+        if not isinstance(clock, RealTimeClock):
+            return "stepped clock"
+        if self._latency is None:
+            return f"{clock.scheduling}; real-time set-up off"
+        return f"{clock.scheduling}; {self._latency.describe()}"
 
     def _handle(self, command: msg.Command) -> dict[str, Any]:
         """On the command thread: hand the work to the loop (or stop, or recover)."""
@@ -323,9 +344,17 @@ class ControlProcess:
         self.server.start()
         if ready is not None:
             ready()
+        if self._latency is not None and not self._latency.open():
+            warnings.warn(
+                f"{self._latency.describe()}; the loop runs with the CPUs free to idle "
+                "(see docs/control.md, 'real-time set-up')",
+                stacklevel=2,
+            )
         try:
             self.loop.run(self._stop.is_set, max_ticks=max_ticks)
         finally:
+            if self._latency is not None:
+                self._latency.close()
             self.close()
 
     def install_signal_handlers(self) -> None:

@@ -20,7 +20,6 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from gelloforce.control.calibration import GelloCalibration
-from gelloforce.control.dynamixel.bus import DynamixelBus
 from gelloforce.control.follower.base import Follower
 from gelloforce.control.leader import Leader
 
@@ -36,6 +35,23 @@ class Advanceable(Protocol):
     def advance(self, dt_s: float) -> None: ...
 
 
+class BusHealth(Protocol):
+    """The bus's counters as the status reports them (``BusStats`` and its process twin)."""
+
+    def as_dict(self) -> dict[str, Any]: ...
+
+
+class LeaderBus(Protocol):
+    """What the control process asks of the GELLO's bus: its counters, and to close it.
+
+    A :class:`DynamixelBus`, or the :class:`~control.leader_process.ProcessLeader` that
+    owns the bus in another process."""
+
+    @property
+    def stats(self) -> BusHealth: ...
+    def close(self) -> None: ...
+
+
 class Rig(Protocol):
     """What every rig offers (see the module docstring).
 
@@ -44,7 +60,7 @@ class Rig(Protocol):
     """
 
     @property
-    def bus(self) -> DynamixelBus: ...
+    def bus(self) -> LeaderBus: ...
     @property
     def leader(self) -> Leader: ...
     @property

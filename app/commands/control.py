@@ -9,10 +9,13 @@ from pathlib import Path
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
-    LEADER_THREAD_CHOICES,
-    LEADER_THREAD_HELP,
+    LEADER_BUS_CHOICES,
+    LEADER_BUS_HELP,
+    REALTIME_SETUP_CHOICES,
+    REALTIME_SETUP_HELP,
     hardware_rig_from_args,
     parse_cameras,
+    use_realtime_setup,
 )
 
 EXAMPLE = """example:
@@ -55,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
             telemetry_every=args.telemetry_every,
             data_dir=Path(args.data_dir),
             recording=RecordingConfig(cameras=cameras),
+            realtime_setup=use_realtime_setup(
+                args.realtime_setup, args.rate_hz, real_rig=not args.sim
+            ),
         )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
@@ -83,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     def ready() -> None:
         print(
             f"control ready: commands {args.command_endpoint}, telemetry {args.telemetry_endpoint}, "
-            f"{args.rate_hz:g} Hz {args.clock}",
+            f"{args.rate_hz:g} Hz {args.clock}"
+            + (" (real-time set-up)" if config.realtime_setup and args.clock == "realtime" else ""),
             flush=True,
         )
 
@@ -141,8 +148,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "for franka-sim on a loaded machine)",
     )
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
+    p.add_argument("--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP)
     p.add_argument(
-        "--leader-thread", choices=LEADER_THREAD_CHOICES, default="auto", help=LEADER_THREAD_HELP
+        "--realtime-setup", choices=REALTIME_SETUP_CHOICES, default="auto", help=REALTIME_SETUP_HELP
     )
     p.add_argument("--max-ticks", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)

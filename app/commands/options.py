@@ -42,27 +42,48 @@ def real_camera_sources(cameras: dict[str, tuple[int, int]], text: str | None) -
     return sources
 
 
-#: ``--leader-thread`` values.
-LEADER_THREAD_CHOICES = ("auto", "on", "off")
-#: ``--leader-thread auto`` puts the bus on its own thread above this loop rate (Hz). At
-#: the paper's 50 Hz the round trip is 2-5% of the period and a synchronous read costs
-#: nothing in age; at 500 Hz its tail is what misses ticks (``benchmarks/loop_rate.py``).
-LEADER_THREAD_AUTO_ABOVE_HZ = 100.0
+#: ``--leader-bus`` values: where the GELLO's bus transactions run.
+LEADER_BUS_CHOICES = ("auto", "tick", "thread", "process")
+#: ``--leader-bus auto`` moves the bus into a process of its own above this loop rate
+#: (Hz). At the paper's 50 Hz the round trip is 2-5% of the period and reading in the tick
+#: costs nothing in age; at 500 Hz its tail, and the GIL a bus thread shares with the
+#: loop, are what miss ticks (``benchmarks/loop_rate.py``).
+FAST_LOOP_ABOVE_HZ = 100.0
 
 
-def use_leader_thread(choice: str, rate_hz: float) -> bool:
-    """Whether the GELLO's bus goes on a thread of its own (``--leader-thread``)."""
-    if choice not in LEADER_THREAD_CHOICES:
+def leader_bus_for(choice: str, rate_hz: float) -> str:
+    """Where the GELLO's bus runs (``--leader-bus``): tick, thread or process."""
+    if choice not in LEADER_BUS_CHOICES:
+        raise CommandError(f"--leader-bus must be one of {LEADER_BUS_CHOICES}, got {choice!r}")
+    if choice == "auto":
+        return "process" if rate_hz > FAST_LOOP_ABOVE_HZ else "tick"
+    return choice
+
+
+LEADER_BUS_HELP = (
+    "real rig: where the GELLO's bus transactions run: in the loop's tick, on a thread, or "
+    "in a process of its own (thread/process: overlapped with the loop's sleep, the leader "
+    "state up to one period older); auto: process above 100 Hz, else tick (default)"
+)
+
+#: ``--realtime-setup`` values.
+REALTIME_SETUP_CHOICES = ("auto", "on", "off")
+
+
+def use_realtime_setup(choice: str, rate_hz: float, real_rig: bool) -> bool:
+    """Whether the loop asks for SCHED_FIFO and holds the CPU wake-up latency request."""
+    if choice not in REALTIME_SETUP_CHOICES:
         raise CommandError(
-            f"--leader-thread must be one of {LEADER_THREAD_CHOICES}, got {choice!r}"
+            f"--realtime-setup must be one of {REALTIME_SETUP_CHOICES}, got {choice!r}"
         )
-    return choice == "on" or (choice == "auto" and rate_hz > LEADER_THREAD_AUTO_ABOVE_HZ)
+    return choice == "on" or (choice == "auto" and (real_rig or rate_hz > FAST_LOOP_ABOVE_HZ))
 
 
-LEADER_THREAD_HELP = (
-    "real rig: run the GELLO's bus transactions on a thread of their own, overlapped with "
-    "the loop's sleep (the leader state is then up to one period older); auto: above "
-    "100 Hz (default)"
+REALTIME_SETUP_HELP = (
+    "with the real-time clock: SCHED_FIFO for the loop (and the bus process) and the CPUs "
+    "kept out of deep idle (/dev/cpu_dma_latency) while it runs, as libfranka asks of its "
+    "host; best effort (without the privilege a warning, normal scheduling); auto: on a "
+    "real rig or above 100 Hz (default)"
 )
 
 CAMERA_SOURCE_HELP = (
@@ -75,6 +96,7 @@ def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> An
     """The real rig from the shared flags (--leader-port, --calibration, --follower,
     --robot, --camera-source) of `record` and `control`."""
     from gelloforce.control.hardware_rig import build_hardware_rig
+    from gelloforce.control.realtime_setup import BUS_PROCESS_PRIORITY
 
     return build_hardware_rig(
         args.leader_port,
@@ -87,7 +109,16 @@ def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> An
             if getattr(args, "robot_timeout_s", None) is not None
             else None
         ),
-        leader_thread=use_leader_thread(
-            getattr(args, "leader_thread", "auto"), float(getattr(args, "rate_hz", 50.0))
+        leader_bus=leader_bus_for(
+            getattr(args, "leader_bus", "auto"), float(getattr(args, "rate_hz", 50.0))
+        ),
+        bus_priority=(
+            BUS_PROCESS_PRIORITY
+            if use_realtime_setup(
+                getattr(args, "realtime_setup", "auto"),
+                float(getattr(args, "rate_hz", 50.0)),
+                real_rig=True,
+            )
+            else None
         ),
     )

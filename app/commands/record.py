@@ -14,10 +14,13 @@ from typing import Any
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
-    LEADER_THREAD_CHOICES,
-    LEADER_THREAD_HELP,
+    LEADER_BUS_CHOICES,
+    LEADER_BUS_HELP,
+    REALTIME_SETUP_CHOICES,
+    REALTIME_SETUP_HELP,
     hardware_rig_from_args,
     parse_cameras,
+    use_realtime_setup,
 )
 
 RECORD_EXAMPLE = """examples:
@@ -117,6 +120,16 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
     except (DynamixelError, FollowerError, CameraError, FileNotFoundError, ValueError) as exc:
         raise CommandError(str(exc)) from None
     loop = _loop_for(rig, args, "realtime")
+    from gelloforce.control.clock import RealTimeClock
+    from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest
+
+    latency = CpuLatencyRequest(0)
+    if isinstance(loop.clock, RealTimeClock) and use_realtime_setup(
+        args.realtime_setup, args.rate_hz, real_rig=bool(args.leader_port)
+    ):
+        loop.clock.realtime_priority = LOOP_PRIORITY  # taken by the loop's thread at start
+        if not latency.open():
+            print(f"warning: {latency.describe()}", file=sys.stderr)
     recorder = EpisodeRecorder(
         args.rate_hz, RecordingConfig(cameras=cameras), rig.render if cameras else None
     )
@@ -147,6 +160,7 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
     finally:
         stop.set()
         thread.join(timeout=5)
+        latency.close()
         if recorder.recording:
             recorder.discard()
         rig.close()
@@ -329,8 +343,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
     p.add_argument("--robot", help="robot address (real rig)")
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
+    p.add_argument("--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP)
     p.add_argument(
-        "--leader-thread", choices=LEADER_THREAD_CHOICES, default="auto", help=LEADER_THREAD_HELP
+        "--realtime-setup", choices=REALTIME_SETUP_CHOICES, default="auto", help=REALTIME_SETUP_HELP
     )
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--yes", action="store_true", help=argparse.SUPPRESS)

@@ -79,6 +79,8 @@ def status(**changes: Any) -> msg.ControlStatus:
         "sim": True,
         "can_recover": False,
         "bus": {"reads": 100, "timeouts": 0},
+        "compensation": False,
+        "realtime": "SCHED_FIFO 60; CPU wake-up latency held at <= 0 us (/dev/cpu_dma_latency)",
     }
     fields.update(changes)
     return msg.ControlStatus(**fields)

@@ -20,6 +20,7 @@ import pytest
 pytest.importorskip("pylibfranka")
 
 from tests.control.conftest import free_port
+from tests.control.scheduling_support import may_use_fifo
 from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
 
 from .franka_sim_server import HOST, running_franka_sim
@@ -38,13 +39,16 @@ def _wait_for(predicate, timeout_s: float, poll_s: float = 0.05):
     return predicate()
 
 
-def _robot_process_pid(control_pid: int) -> int:
+def _child_pid(control_pid: int, module: bytes) -> int:
     children = Path(f"/proc/{control_pid}/task/{control_pid}/children").read_text().split()
     for pid in children:
-        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
-        if b"gelloforce.control.follower.fr3_realtime" in cmdline:
+        if module in Path(f"/proc/{pid}/cmdline").read_bytes():
             return int(pid)
-    raise AssertionError(f"no robot process among {children}")
+    raise AssertionError(f"no {module.decode()} process among {children}")
+
+
+def _robot_process_pid(control_pid: int) -> int:
+    return _child_pid(control_pid, b"gelloforce.control.follower.fr3_realtime")
 
 
 def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
@@ -71,9 +75,9 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                         "--follower", "fr3", "--robot", HOST,
                         "--command", ep.command, "--telemetry", ep.telemetry,
                         "--data-dir", str(tmp_path / "data"),
-                        # The GELLO's bus on its own thread (auto turns it on above 100 Hz);
-                        # test_browser_recover.py runs the synchronous default.
-                        "--leader-thread", "on",
+                        # The GELLO's bus in a process of its own (auto picks it above
+                        # 100 Hz); test_browser_recover.py runs the 50 Hz default (tick).
+                        "--leader-bus", "process",
                     ],
                     stdout=subprocess.PIPE,
                     stderr=subprocess.STDOUT,
@@ -90,6 +94,15 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 time.sleep(2.5)
                 status = client.status()
                 assert status.engaged and status.fault is None, status
+                # A real rig gets the real-time set-up (auto): the loop and the bus process
+                # under SCHED_FIFO where this machine allows it, and it says which.
+                bus_pid = _child_pid(control.pid, b"gelloforce.control.leader_process")
+                if may_use_fifo():
+                    assert status.realtime.startswith("SCHED_FIFO 60"), status.realtime
+                    assert os.sched_getscheduler(bus_pid) == os.SCHED_FIFO
+                else:
+                    assert "refused" in status.realtime, status.realtime
+                assert status.bus["process"] and status.bus["transactions"] > 0
                 with TelemetrySubscriber(ep.telemetry) as sub:
                     sample = _wait_for(lambda: sub.recv(0.5), 2.0)
                 err = np.abs(np.asarray(sample.q_follower) - np.asarray(sample.q_leader)).max()

@@ -1,4 +1,21 @@
-"""Keep the CPUs out of deep idle states while a real-time loop runs (Linux PM QoS).
+"""The host's real-time set-up: SCHED_FIFO priorities, and CPUs kept out of deep idle.
+
+What a libfranka host is asked to provide (a real-time scheduling class for the robot's
+loop), applied to the whole chain a tick waits for, best effort, while a real-time
+clock runs (``gelloforce control --realtime-setup``):
+
+* **SCHED_FIFO** for the loop's thread (``LOOP_PRIORITY``), the GELLO's bus process
+  below it (``BUS_PROCESS_PRIORITY``: it never preempts a tick on the loop's core, and
+  preempts everything else when its reply arrives), the FR3's robot process above both
+  (80, ``control/follower/fr3_realtime.py``: a 1 kHz loop that mostly waits). A task in
+  the normal class that wakes up waits for the running one's time slice (EEVDF: up to a
+  few ms on a busy core); a FIFO task runs at once.
+* **The CPU wake-up latency request** (:class:`CpuLatencyRequest`, below).
+
+Measured (``benchmarks/loop_rate.py``, 2-core VM, each with the baseline in the same
+run): see docs/control.md and docs/benchmarks.md.
+
+Keep the CPUs out of deep idle states while a real-time loop runs (Linux PM QoS).
 
 Why: a loop that sleeps between ticks, and the GELLO and robot processes it waits for,
 wake up on a CPU that went idle in between. How long that wake-up takes is the idle
@@ -27,6 +44,13 @@ import struct
 from types import TracebackType
 
 DEVICE = "/dev/cpu_dma_latency"
+
+#: SCHED_FIFO priorities of the real-time set-up (see the module docstring).
+LOOP_PRIORITY = 60
+BUS_PROCESS_PRIORITY = 55
+#: The virtual GELLO's responder in benchmarks and tests: it stands for servo firmware,
+#: which answers whatever the host runs.
+VIRTUAL_GELLO_PRIORITY = 50
 
 
 class CpuLatencyRequest:

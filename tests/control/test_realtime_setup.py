@@ -1,0 +1,82 @@
+"""The host's real-time set-up: the CPU wake-up latency request and the loop's scheduling."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+from gelloforce.control.clock import RealTimeClock
+from gelloforce.control.realtime_setup import DEVICE, LOOP_PRIORITY, CpuLatencyRequest
+from tests.control.scheduling_support import may_use_fifo
+
+CPUIDLE = Path("/sys/devices/system/cpu/cpu0/cpuidle")
+
+
+def test_the_request_writes_the_latency_and_holds_it_until_closed(tmp_path) -> None:
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    with CpuLatencyRequest(25, device=str(device)) as request:
+        assert request.held
+        assert int.from_bytes(device.read_bytes(), "little", signed=True) == 25
+        assert "held at <= 25 us" in request.describe()
+    assert not request.held
+
+
+def test_a_refused_request_says_why_and_does_not_raise(tmp_path) -> None:
+    request = CpuLatencyRequest(0, device=str(tmp_path / "no-such-device"))
+    assert request.open() is False
+    assert not request.held
+    assert "no-such-device" in request.describe() and "not held" in request.describe()
+    request.close()  # nothing to close: fine
+    with pytest.raises(ValueError):
+        CpuLatencyRequest(-1)
+
+
+def _deep_state_usage() -> int:
+    """Entries into every idle state but polling, over all CPUs."""
+    total = 0
+    for cpu in Path("/sys/devices/system/cpu").glob("cpu[0-9]*"):
+        for state in (cpu / "cpuidle").glob("state*"):
+            if (state / "name").read_text().strip() != "POLL":
+                total += int((state / "usage").read_text())
+    return total
+
+
+@pytest.mark.skipif(
+    not os.access(DEVICE, os.W_OK)
+    or not (CPUIDLE / "state0" / "name").exists()
+    or (CPUIDLE / "state0" / "name").read_text().strip() != "POLL",
+    reason="needs a writable /dev/cpu_dma_latency and cpuidle with a polling state",
+)
+def test_while_held_the_cpus_idle_by_polling_only() -> None:
+    with CpuLatencyRequest(0) as request:
+        assert request.held
+        time.sleep(0.05)  # idle periods that began before the request
+        before = _deep_state_usage()
+        time.sleep(0.3)
+        during = _deep_state_usage() - before
+    time.sleep(0.05)
+    before = _deep_state_usage()
+    time.sleep(0.3)
+    after = _deep_state_usage() - before
+    assert during == 0, f"{during} entries into deep idle states while the request was held"
+    assert after > 0, "without the request the CPUs never went into a deeper idle state"
+
+
+def test_the_loop_clock_reports_its_scheduling() -> None:
+    clock = RealTimeClock(100.0, realtime_priority=LOOP_PRIORITY)
+    original = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        with contextlib.nullcontext() if may_use_fifo() else pytest.warns(UserWarning):
+            clock.start()
+        if may_use_fifo():
+            assert clock.scheduling == f"SCHED_FIFO {LOOP_PRIORITY}"
+            assert os.sched_getscheduler(0) == os.SCHED_FIFO
+        else:
+            assert "refused" in clock.scheduling
+    finally:
+        os.sched_setscheduler(0, original[0], original[1])

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -73,6 +74,11 @@ def stepped_once(rig, ticks: int) -> tuple[list[float], dict[str, list[float]]]:
     for _ in range(100):
         loop.tick()
     loop.engage()
+    # Timed tick by tick rather than through run(); do what run() does first: move the
+    # set-up's objects out of the garbage collector's view (a full collection walking
+    # them is a millisecond tick).
+    gc.collect()
+    gc.freeze()
     times: list[float] = []
     stages: dict[str, list[float]] = {}
     for k in range(ticks):

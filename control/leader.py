@@ -73,7 +73,8 @@ class CurrentUnits:
         """Joint torque (7,) -> signed goal current per joint servo (mA), clipped."""
         n = self.dof
         current_ma = 1000.0 * self.signs * np.asarray(tau_nm, dtype=float) / self.kt_nm_per_a
-        return np.clip(current_ma, -self.limit_ma[:n], self.limit_ma[:n])
+        limit = self.limit_ma[:n]
+        return np.minimum(np.maximum(current_ma, -limit), limit)  # np.clip: 2x slower
 
     def goal_current_raw(self, tau_nm: np.ndarray) -> np.ndarray:
         """Joint torques (7,) -> Goal Current register values of all servos (int)."""
@@ -143,6 +144,9 @@ class GelloLeader:
         self._counts_per_rad = np.ones(len(self.ids))
         self._zero_count = np.zeros(len(self.ids))
         self.connected = False
+        self._units: CurrentUnits | None = None
+        self._units_key: tuple[int, GelloCalibration | None] = (0, None)
+        self._units_generation = 0  # bumped whenever _load_units reads the servos again
 
     @property
     def _signs(self) -> np.ndarray:
@@ -182,6 +186,7 @@ class GelloLeader:
         self.connected = True
 
     def _load_units(self) -> None:
+        self._units_generation += 1
         for k, servo_id in enumerate(self.ids):
             table = self.bus.table(servo_id)
             spec = servo_spec(self.models[servo_id])
@@ -232,12 +237,20 @@ class GelloLeader:
         """The conversions between joint torque and Goal Current, as the servos gave them
         at connect (with today's joint signs): what a process that does not own the bus
         needs to compute the same goal currents (``control/leader_process.py``)."""
-        return CurrentUnits(
-            signs=self._signs,
-            kt_nm_per_a=self._kt.copy(),
-            unit_ma=self._unit_ma.copy(),
-            limit_ma=self._limit_ma.copy(),
-        )
+        # Built once per connect and calibration (each tick asks twice).
+        if (
+            self._units is None
+            or self._units_key[0] != self._units_generation
+            or self._units_key[1] is not self.calibration
+        ):
+            self._units = CurrentUnits(
+                signs=self._signs,
+                kt_nm_per_a=self._kt.copy(),
+                unit_ma=self._unit_ma.copy(),
+                limit_ma=self._limit_ma.copy(),
+            )
+            self._units_key = (self._units_generation, self.calibration)
+        return self._units
 
     def torque_to_current_ma(self, tau_nm: np.ndarray) -> np.ndarray:
         """Joint torque (7,) -> signed goal current per joint servo (mA), clipped."""

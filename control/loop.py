@@ -410,9 +410,8 @@ class TeleopLoop:
                 tau_leader = self.conditioner.shape_output(raw, leader_state.dq_rad_s, dt)
                 if self.config.passivity_guard:
                     tau_leader = self.guard.apply(tau_leader, leader_state.dq_rad_s, dt)
-                    tau_leader = np.clip(
-                        tau_leader, -self.conditioner.saturation_nm, self.conditioner.saturation_nm
-                    )
+                    saturation = self.conditioner.saturation_nm
+                    tau_leader = np.minimum(np.maximum(tau_leader, -saturation), saturation)
         t5 = time.perf_counter()
         stages["feedback"] = t5 - t4
         # -- leader compensation (issue 17): added to the feedback, then the shared clip

@@ -91,7 +91,7 @@ class SafetySupervisor:
         return target, w
 
     def clip_target(self, q_target: np.ndarray) -> np.ndarray:
-        return np.clip(q_target, PANDA_Q_MIN_RAD, PANDA_Q_MAX_RAD)
+        return np.minimum(np.maximum(q_target, PANDA_Q_MIN_RAD), PANDA_Q_MAX_RAD)
 
     def bus_ok(self) -> None:
         self.consecutive_bus_failures = 0

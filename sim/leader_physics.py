@@ -177,7 +177,7 @@ class LeaderPhysics:
         servo = kp * (drive.goal_shaft_rad - drive.sign * (q + drive.offset_rad)) - kd * (
             drive.sign * dq
         )
-        return fixed + np.clip(servo, -servo_limit, servo_limit)
+        return fixed + np.minimum(np.maximum(servo, -servo_limit), servo_limit)
 
     @staticmethod
     def _current_terms(
@@ -192,7 +192,9 @@ class LeaderPhysics:
             (mode == OperatingMode.POSITION) | (mode == OperatingMode.EXTENDED_POSITION)
         )
         current_based = on & (mode == OperatingMode.CURRENT_BASED_POSITION)
-        fixed = np.where(current_mode, np.clip(drive.goal_current_a, -limit, limit), 0.0)
+        fixed = np.where(
+            current_mode, np.minimum(np.maximum(drive.goal_current_a, -limit), limit), 0.0
+        )
         servo_limit = np.where(
             position_mode,
             limit,

@@ -181,9 +181,10 @@ class SimPandaFollower:
         if not np.isfinite(gripper):
             raise ValueError(f"gripper must be finite, got {gripper}")
         q = clip_to_joint_limits(q, self.config.joint_limit_margin_rad)
-        step = np.clip(q - self._q_target, -self.config.max_step_rad, self.config.max_step_rad)
+        max_step = self.config.max_step_rad
+        step = np.minimum(np.maximum(q - self._q_target, -max_step), max_step)
         self._q_target = self._q_target + step
-        self._gripper_cmd = float(np.clip(gripper, 0.0, 1.0))
+        self._gripper_cmd = min(max(float(gripper), 0.0), 1.0)
         return self._q_target.copy()
 
     def hold(self) -> None:
@@ -198,7 +199,7 @@ class SimPandaFollower:
             q_rad=self.data.qpos[self._arm_qpos].copy(),
             dq_rad_s=self.data.qvel[self._arm_dof].copy(),
             tau_ext_nm=self._tau_ext_nm.copy(),
-            gripper=float(np.clip(1.0 - finger_q / FINGER_OPEN_M, 0.0, 1.0)),
+            gripper=min(max(1.0 - float(finger_q) / FINGER_OPEN_M, 0.0), 1.0),
             tau_ext_true_nm=self._tau_ext_true_nm.copy(),
             time_s=float(self.data.time),
         )

@@ -131,6 +131,7 @@ class DynamixelBus:
         self._lock = threading.RLock()
         self._sync_reads: dict[tuple[tuple[int, ...], int, int], GroupSyncRead] = {}
         self._sync_writes: dict[tuple[str, tuple[int, ...]], tuple[GroupSyncWrite, int]] = {}
+        self._state_dtypes: dict[int, tuple[Any, np.dtype]] = {}
 
     # -- opening -------------------------------------------------------------------
     @classmethod
@@ -407,8 +408,18 @@ class DynamixelBus:
         )
 
     def _state_dtype(self, servo_id: int) -> np.dtype:
-        """Little-endian signed layout of the Present Current..Position block, from the table."""
+        """Little-endian signed layout of the Present Current..Position block, from the table
+        (built once per control table: every tick's read asks for it)."""
         table = self.table(servo_id)
+        cached = self._state_dtypes.get(id(table))
+        if cached is not None and cached[0] is table:
+            return cached[1]
+        dtype = self._build_state_dtype(table)
+        self._state_dtypes[id(table)] = (table, dtype)
+        return dtype
+
+    @staticmethod
+    def _build_state_dtype(table: Any) -> np.dtype:
         start = table[Reg.PRESENT_CURRENT].address
         fields = {
             "current": Reg.PRESENT_CURRENT,

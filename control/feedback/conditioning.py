@@ -97,9 +97,9 @@ class TorqueConditioner:
         tau = np.asarray(tau_leader_nm, dtype=float) - self.config.leader_damping_nms * np.asarray(
             dq_leader_rad_s, dtype=float
         )
-        tau = np.clip(tau, -self.saturation_nm, self.saturation_nm)
+        tau = np.minimum(np.maximum(tau, -self.saturation_nm), self.saturation_nm)
         if self.config.rate_limit_nm_s > 0:
             step = self.config.rate_limit_nm_s * dt_s
-            tau = np.clip(tau, self._last_out - step, self._last_out + step)
+            tau = np.minimum(np.maximum(tau, self._last_out - step), self._last_out + step)
         self._last_out = tau
         return tau

@@ -176,13 +176,19 @@ class RegisterBridge:
         position = np.rint(self.zero_count + shaft * self._counts_per_rad) + homing
         velocity = np.rint(self.sign * physics.dq_rad_s / self._velocity_unit)
         current = np.rint(physics.motor_current_a / self._current_unit)
-        pwm = np.rint(PWM_FULL_SCALE * np.clip(current / limit_raw, -1.0, 1.0))
+        pwm = np.rint(PWM_FULL_SCALE * np.minimum(np.maximum(current / limit_raw, -1.0), 1.0))
         moving = np.abs(velocity) > moving_threshold
         tick = int(time_s * 1000) % 32768
         columns = {
-            Reg.PRESENT_POSITION: np.clip(position, -(2**31), 2**31 - 1).astype(int).tolist(),
-            Reg.PRESENT_VELOCITY: np.clip(velocity, -(2**31), 2**31 - 1).astype(int).tolist(),
-            Reg.PRESENT_CURRENT: np.clip(current, -(2**15), 2**15 - 1).astype(int).tolist(),
+            Reg.PRESENT_POSITION: np.minimum(np.maximum(position, -(2**31)), 2**31 - 1)
+            .astype(int)
+            .tolist(),
+            Reg.PRESENT_VELOCITY: np.minimum(np.maximum(velocity, -(2**31)), 2**31 - 1)
+            .astype(int)
+            .tolist(),
+            Reg.PRESENT_CURRENT: np.minimum(np.maximum(current, -(2**15)), 2**15 - 1)
+            .astype(int)
+            .tolist(),
             Reg.PRESENT_PWM: pwm.astype(int).tolist(),
             Reg.MOVING: moving.astype(int).tolist(),
             "Realtime Tick": [tick] * len(self.servos),

@@ -131,7 +131,7 @@ def fr3_loop_run(
     from gelloforce.control.leader import GelloLeader
     from gelloforce.control.leader_process import ProcessLeader
     from gelloforce.control.loop import LoopConfig, TeleopLoop
-    from gelloforce.control.realtime_setup import CpuLatencyRequest
+    from gelloforce.control.realtime_setup import CpuLatencyRequest, holds_cpu_latency
     from gelloforce.control.threaded_leader import ThreadedLeader
     from tests.control.follower.franka_sim_server import running_franka_sim
 
@@ -145,7 +145,7 @@ def fr3_loop_run(
         virtual_gello_process(4_000_000, [*SIM_Q0, 0.0], *gello_args) as path,
         contextlib.ExitStack() as stack,
     ):
-        if design.realtime:
+        if design.realtime and holds_cpu_latency(rate_hz):
             stack.enter_context(latency)
         follower = (
             _in_process_follower(config, stale_s)

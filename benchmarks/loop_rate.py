@@ -128,7 +128,8 @@ class RealTimeDesign:
     gello_args: tuple[str, ...] = ()
     leader_bus: str = "tick"  # tick, thread (control/threaded_leader.py), process
     #: SCHED_FIFO for the loop, the bus process and the GELLO's responder, and the CPU
-    #: wake-up latency request held (control/realtime_setup.py): ``--realtime-setup on``.
+    #: wake-up latency request where ``holds_cpu_latency`` says (at or below 100 Hz):
+    #: ``--realtime-setup on`` (control/realtime_setup.py).
     realtime_setup: bool = False
 
 
@@ -158,7 +159,7 @@ def realtime_pty(
     from gelloforce.control.dynamixel.bus import READ_BLOCK_S, DynamixelBus
     from gelloforce.control.leader import GelloLeader
     from gelloforce.control.leader_process import ProcessLeader
-    from gelloforce.control.realtime_setup import CpuLatencyRequest
+    from gelloforce.control.realtime_setup import CpuLatencyRequest, holds_cpu_latency
     from gelloforce.control.threaded_leader import ThreadedLeader
 
     block = READ_BLOCK_S if design.read_block_s is None else design.read_block_s
@@ -169,7 +170,9 @@ def realtime_pty(
     with (
         virtual_gello_process(4_000_000, None, *gello_args) as path,
         DynamixelBus.open(path, 4_000_000, read_block_s=block) as bus,
-        CpuLatencyRequest(0) if realtime else contextlib.nullcontext(),
+        CpuLatencyRequest(0)
+        if realtime and holds_cpu_latency(rate_hz)
+        else contextlib.nullcontext(),
     ):
         leader = GelloLeader(bus, GelloCalibration())
         leader.connect()

@@ -34,7 +34,7 @@ from gelloforce.control.clock import CLOCKS, RealTimeClock, SteppedClock
 from gelloforce.control.follower.base import FaultReporting
 from gelloforce.control.ipc import CommandServer, ControlEndpoints, TelemetryPublisher
 from gelloforce.control.loop import K_F_SAFE_MAX, LoopConfig, LoopSample, TeleopLoop
-from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest
+from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest, holds_cpu_latency
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.control.rig import Rig, SimulatedRig
 
@@ -53,10 +53,14 @@ class ControlProcessConfig:
     #: With the real-time clock: SCHED_FIFO for the loop's thread and the CPU wake-up
     #: latency request held while it runs (``control/realtime_setup.py``), best effort.
     realtime_setup: bool = False
+    #: With the real-time set-up: the CPU wake-up latency request, auto (held at or below
+    #: 100 Hz), hold or free (``control/realtime_setup.py:holds_cpu_latency``).
+    cpu_latency: str = "auto"
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {sorted(CLOCKS)}")
+        holds_cpu_latency(self.loop.rate_hz, self.cpu_latency)  # refuses an unknown choice
         if self.telemetry_every < 1:
             raise ValueError("telemetry_every must be >= 1")
 
@@ -120,7 +124,8 @@ class ControlProcess:
         self._latency: CpuLatencyRequest | None = None
         if config.clock == "realtime" and config.realtime_setup:
             clock = RealTimeClock(config.loop.rate_hz, realtime_priority=LOOP_PRIORITY)
-            self._latency = CpuLatencyRequest(0)
+            if holds_cpu_latency(config.loop.rate_hz, config.cpu_latency):
+                self._latency = CpuLatencyRequest(0)
         else:
             clock = CLOCKS[config.clock](config.loop.rate_hz)
         self.loop = TeleopLoop.for_rig(rig, config.loop, clock=clock)
@@ -211,8 +216,12 @@ class ControlProcess:
         clock = self.loop.clock
         if not isinstance(clock, RealTimeClock):
             return "stepped clock"
-        if self._latency is None:
+        if not self.config.realtime_setup:
             return f"{clock.scheduling}; real-time set-up off"
+        if self._latency is None:
+            return (
+                f"{clock.scheduling}; CPU wake-up latency not requested ({self.config.cpu_latency})"
+            )
         return f"{clock.scheduling}; {self._latency.describe()}"
 
     def _handle(self, command: msg.Command) -> dict[str, Any]:

@@ -9,6 +9,7 @@ from pathlib import Path
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
+    CPU_LATENCY_HELP,
     LEADER_BUS_CHOICES,
     LEADER_BUS_HELP,
     REALTIME_SETUP_CHOICES,
@@ -61,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
             realtime_setup=use_realtime_setup(
                 args.realtime_setup, args.rate_hz, real_rig=not args.sim
             ),
+            cpu_latency=args.cpu_latency,
         )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
@@ -151,6 +153,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP)
     p.add_argument(
         "--realtime-setup", choices=REALTIME_SETUP_CHOICES, default="auto", help=REALTIME_SETUP_HELP
+    )
+    p.add_argument(
+        "--cpu-latency", choices=("auto", "hold", "free"), default="auto", help=CPU_LATENCY_HELP
     )
     p.add_argument("--max-ticks", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)

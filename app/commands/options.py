@@ -79,6 +79,12 @@ def use_realtime_setup(choice: str, rate_hz: float, real_rig: bool) -> bool:
     return choice == "on" or (choice == "auto" and (real_rig or rate_hz > FAST_LOOP_ABOVE_HZ))
 
 
+CPU_LATENCY_HELP = (
+    "with the real-time set-up: hold the CPU wake-up latency request (idle CPUs poll), or "
+    "leave the CPUs free to idle; auto: hold at or below 100 Hz (measured: it shortens a "
+    "50 Hz loop's reads, and lengthened a 500 Hz loop's late ticks on a VM)"
+)
+
 REALTIME_SETUP_HELP = (
     "with the real-time clock: SCHED_FIFO for the loop (and the bus process) and the CPUs "
     "kept out of deep idle (/dev/cpu_dma_latency) while it runs, as libfranka asks of its "

@@ -14,6 +14,7 @@ from typing import Any
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
+    CPU_LATENCY_HELP,
     LEADER_BUS_CHOICES,
     LEADER_BUS_HELP,
     REALTIME_SETUP_CHOICES,
@@ -121,14 +122,18 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         raise CommandError(str(exc)) from None
     loop = _loop_for(rig, args, "realtime")
     from gelloforce.control.clock import RealTimeClock
-    from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest
+    from gelloforce.control.realtime_setup import (
+        LOOP_PRIORITY,
+        CpuLatencyRequest,
+        holds_cpu_latency,
+    )
 
     latency = CpuLatencyRequest(0)
     if isinstance(loop.clock, RealTimeClock) and use_realtime_setup(
         args.realtime_setup, args.rate_hz, real_rig=bool(args.leader_port)
     ):
         loop.clock.realtime_priority = LOOP_PRIORITY  # taken by the loop's thread at start
-        if not latency.open():
+        if holds_cpu_latency(args.rate_hz, args.cpu_latency) and not latency.open():
             print(f"warning: {latency.describe()}", file=sys.stderr)
     recorder = EpisodeRecorder(
         args.rate_hz, RecordingConfig(cameras=cameras), rig.render if cameras else None
@@ -346,6 +351,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP)
     p.add_argument(
         "--realtime-setup", choices=REALTIME_SETUP_CHOICES, default="auto", help=REALTIME_SETUP_HELP
+    )
+    p.add_argument(
+        "--cpu-latency", choices=("auto", "hold", "free"), default="auto", help=CPU_LATENCY_HELP
     )
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--yes", action="store_true", help=argparse.SUPPRESS)

@@ -10,7 +10,12 @@ from pathlib import Path
 import pytest
 
 from gelloforce.control.clock import RealTimeClock
-from gelloforce.control.realtime_setup import DEVICE, LOOP_PRIORITY, CpuLatencyRequest
+from gelloforce.control.realtime_setup import (
+    DEVICE,
+    LOOP_PRIORITY,
+    CpuLatencyRequest,
+    holds_cpu_latency,
+)
 from tests.control.scheduling_support import may_use_fifo
 
 CPUIDLE = Path("/sys/devices/system/cpu/cpu0/cpuidle")
@@ -80,3 +85,25 @@ def test_the_loop_clock_reports_its_scheduling() -> None:
             assert "refused" in clock.scheduling
     finally:
         os.sched_setscheduler(0, original[0], original[1])
+
+
+def test_the_latency_request_is_held_for_slow_loops_only_unless_forced() -> None:
+    assert holds_cpu_latency(50.0) and holds_cpu_latency(100.0)
+    assert not holds_cpu_latency(500.0)
+    assert holds_cpu_latency(500.0, "hold") and not holds_cpu_latency(50.0, "free")
+    with pytest.raises(ValueError, match="auto"):
+        holds_cpu_latency(50.0, "sometimes")
+
+
+def test_the_cli_turns_the_set_up_on_for_a_real_rig_or_a_fast_loop() -> None:
+    from gelloforce.app.cli import CommandError
+    from gelloforce.app.commands.options import leader_bus_for, use_realtime_setup
+
+    assert use_realtime_setup("auto", 50.0, real_rig=True)
+    assert not use_realtime_setup("auto", 50.0, real_rig=False)
+    assert use_realtime_setup("auto", 500.0, real_rig=False)
+    assert not use_realtime_setup("off", 500.0, real_rig=True)
+    assert leader_bus_for("auto", 50.0) == "tick" and leader_bus_for("auto", 500.0) == "process"
+    assert leader_bus_for("thread", 500.0) == "thread"
+    with pytest.raises(CommandError, match="--leader-bus"):
+        leader_bus_for("on", 50.0)

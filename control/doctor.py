@@ -17,6 +17,7 @@ from gelloforce.control.dynamixel.bus import DynamixelBus
 from gelloforce.control.dynamixel.constants import BAUD_RATE_BPS, OperatingMode
 from gelloforce.control.dynamixel.control_table import Reg
 from gelloforce.control.dynamixel.errors import DynamixelError, decode_hardware_error
+from gelloforce.control.realtime_setup import cpu_latency_writable, fifo_allowed, host_advice
 
 RECOMMENDED_BAUD = 4_000_000
 OPERATING_MODE_NAMES = {int(mode): mode.label for mode in OperatingMode}
@@ -41,6 +42,10 @@ class DoctorReport:
     servos: list[ServoReport] = field(default_factory=list)
     missing_ids: list[int] = field(default_factory=list)
     latency_timer_ms: int | None = None
+    #: The host's real-time set-up (``control/realtime_setup.py``): SCHED_FIFO allowed,
+    #: the CPU wake-up latency request possible.
+    realtime_fifo: bool = False
+    cpu_latency_request: bool = False
     advice: list[str] = field(default_factory=list)
 
     def render(self) -> str:
@@ -58,6 +63,12 @@ class DoctorReport:
             lines.append("  USB latency timer: not exposed by the OS for this device")
         else:
             lines.append(f"  USB latency timer: {self.latency_timer_ms} ms")
+        lines.append(
+            "Host: SCHED_FIFO "
+            + ("allowed" if self.realtime_fifo else "not allowed")
+            + ", CPU wake-up latency request "
+            + ("possible" if self.cpu_latency_request else "not possible")
+        )
         lines.append(
             "Advice:" if self.advice else "Advice: none, the bus is set up for fast operation."
         )
@@ -104,7 +115,9 @@ def diagnose(bus: DynamixelBus, device: str, ids: range | list[int] = range(1, 9
             )
         )
     report.latency_timer_ms = usb_latency_timer_ms(device)
-    report.advice = advise(report)
+    report.realtime_fifo = fifo_allowed()
+    report.cpu_latency_request = cpu_latency_writable()
+    report.advice = advise(report) + host_advice()
     return report
 
 

@@ -132,3 +132,37 @@ class CpuLatencyRequest:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def fifo_allowed() -> bool:
+    """Whether this process may use SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit):
+    tried on the calling thread at priority 1 and put back."""
+    try:
+        original = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except (OSError, AttributeError):
+        return False
+    os.sched_setscheduler(0, original[0], original[1])
+    return True
+
+
+def cpu_latency_writable(device: str = DEVICE) -> bool:
+    """Whether the CPU wake-up latency request can be made here."""
+    return os.access(device, os.W_OK)
+
+
+def host_advice() -> list[str]:
+    """What to change on this host for the real-time set-up (``gelloforce doctor``)."""
+    advice = []
+    if not fifo_allowed():
+        advice.append(
+            "allow real-time scheduling for the control user (as libfranka needs anyway): "
+            "'@realtime - rtprio 99' in /etc/security/limits.conf and the user in group "
+            "realtime, or CAP_SYS_NICE; without it the loop runs at normal priority"
+        )
+    if not cpu_latency_writable():
+        advice.append(
+            f'let the control user write {DEVICE} (udev rule: KERNEL=="cpu_dma_latency", '
+            'GROUP="realtime", MODE="0660"); without it slow loops pay the CPUs\' wake-up'
+        )
+    return advice

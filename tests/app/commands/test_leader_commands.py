@@ -63,6 +63,12 @@ def test_doctor_reports_servos_and_advice(capsys):
     assert "57600 bps" in out and "return delay 500 us" in out
     assert "set Baud Rate to 4 Mbps" in out and "Return Delay Time to 0" in out
     assert "latency timer" in out
+    # The host's side of the real-time set-up, as this machine has it.
+    from gelloforce.control.realtime_setup import cpu_latency_writable, fifo_allowed
+
+    assert ("SCHED_FIFO allowed" if fifo_allowed() else "SCHED_FIFO not allowed") in out
+    assert ("request possible" if cpu_latency_writable() else "request not possible") in out
+    assert ("rtprio" in out) is not fifo_allowed()
 
 
 def test_doctor_on_a_missing_port_is_a_clear_error(capsys):

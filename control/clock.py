@@ -30,6 +30,9 @@ class _FixedRateClock:
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
 
+    def stop(self) -> None:
+        """The end of a run (the real-time clock restores its thread's scheduling)."""
+
 
 @dataclass
 class RealTimeClock(_FixedRateClock):
@@ -44,6 +47,18 @@ class RealTimeClock(_FixedRateClock):
     _start_s: float = field(default=0.0, init=False)
     #: How the loop's thread is scheduled since ``start`` (for the status and the logs).
     scheduling: str = field(default="normal", init=False)
+    _saved_scheduling: tuple[int, os.sched_param] | None = field(default=None, init=False)
+
+    def stop(self) -> None:
+        """Give the calling thread back the scheduling it had before ``start`` (a thread
+        that runs something else after the loop must not keep the loop's priority)."""
+        saved, self._saved_scheduling = self._saved_scheduling, None
+        if saved is not None:
+            try:
+                os.sched_setscheduler(0, saved[0], saved[1])
+            except OSError:
+                return
+            self.scheduling = "normal"
 
     def now(self) -> float:
         return time.monotonic() - self._start_s
@@ -54,6 +69,8 @@ class RealTimeClock(_FixedRateClock):
 
     def start(self) -> None:
         if self.realtime_priority is not None:
+            if self._saved_scheduling is None:
+                self._saved_scheduling = (os.sched_getscheduler(0), os.sched_getparam(0))
             granted = request_realtime_priority(self.realtime_priority)
             self.scheduling = (
                 f"SCHED_FIFO {self.realtime_priority}"
@@ -104,11 +121,17 @@ class SteppedClock(_FixedRateClock):
 
 
 def request_realtime_priority(priority: int) -> bool:
-    """Run the calling thread under SCHED_FIFO; returns False (and warns) if refused."""
+    """Run the calling thread under SCHED_FIFO; returns False (and warns) if refused.
+
+    With ``SCHED_RESET_ON_FORK``: threads and processes the caller starts later (a
+    gripper worker, the virtual GELLO, franka-sim, a bus process that asks for its own
+    priority) begin in the normal class instead of inheriting the loop's priority.
+    """
     if not 1 <= priority <= 99:
         raise ValueError("realtime priority must be in 1..99")
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
     except (PermissionError, AttributeError, OSError) as exc:
         warnings.warn(
             f"could not get SCHED_FIFO priority {priority} ({exc}); running at normal "

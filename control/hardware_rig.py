@@ -112,8 +112,10 @@ def build_hardware_rig(
             gello = GelloLeader(bus, calibration, LeaderConfig())
             leader = ThreadedLeader(gello) if leader_bus == "thread" else gello
         leader.connect()
-        follower = make_follower(follower_kind, hostname=robot_address, **(follower_options or {}))
         try:
+            follower = make_follower(
+                follower_kind, hostname=robot_address, **(follower_options or {})
+            )
             follower.connect()
         except Exception:
             leader.disconnect()

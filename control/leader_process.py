@@ -37,6 +37,7 @@ import contextlib
 import json
 import os
 import select
+import signal
 import subprocess
 import sys
 import time
@@ -54,6 +55,9 @@ from gelloforce.control.leader import CurrentUnits, GelloLeader, LeaderConfig, L
 #: How long ``read`` waits for the bus process's cycle (s): it was started right after
 #: the previous tick's feedback, so normally it finished during the loop's sleep.
 DEFAULT_WAIT_S = 0.0005
+#: No completed bus cycle for this long is a bus failure (s): the servos' Bus Watchdog
+#: (100 ms by default) would have dropped their current by then anyway.
+DEFAULT_STALE_AFTER_S = 0.1
 #: How long ``connect`` waits for the bus process to find the servos.
 CONNECT_TIMEOUT_S = 20.0
 
@@ -178,9 +182,10 @@ class ProcessLeader:
         read_block_s: float | None = None,
         wait_s: float = DEFAULT_WAIT_S,
         realtime_priority: int | None = None,
+        stale_after_s: float = DEFAULT_STALE_AFTER_S,
     ) -> None:
-        if wait_s < 0:
-            raise ValueError("wait_s must be >= 0")
+        if wait_s < 0 or stale_after_s <= 0:
+            raise ValueError("wait_s must be >= 0 and stale_after_s > 0")
         self.port = port
         self.calibration = calibration
         self.config = config or LeaderConfig()
@@ -200,13 +205,19 @@ class ProcessLeader:
         self._done_r: int | None = None
         self._requested = 0
         self._latest: LeaderState | None = None
+        self._latest_at = 0.0
         self._seen_done = 0
+        #: No completed bus cycle for this long is a bus failure (s).
+        self.stale_after_s = stale_after_s
+        self._done_poll = select.poll()
         #: Cycles the bus process completed, and the newest one's SYNC_WRITE and sync read
         #: durations (s), timed where they ran: the bus's own figures, not the loop's wait.
         self.cycles = 0
         self.last_write_s = 0.0
         self.last_read_s = 0.0
         self.stats = BusProcessStats()
+        #: How the bus process is scheduled ("SCHED_FIFO 55", or why not), for the status.
+        self.bus_scheduling = "normal"
 
     @property
     def connected(self) -> bool:
@@ -218,8 +229,18 @@ class ProcessLeader:
         if self._process is not None:
             return
         block = SharedBlock(Layout(state=self._layout[-1], target=1 + len(self.ids), text=4096))
-        wake_r, wake_w = os.pipe()
-        done_r, done_w = os.pipe()
+        try:
+            wake_r, wake_w = os.pipe()
+        except OSError:
+            block.close()
+            raise
+        try:
+            done_r, done_w = os.pipe()
+        except OSError:
+            os.close(wake_r)
+            os.close(wake_w)
+            block.close()
+            raise
         os.set_blocking(wake_w, False)  # a full pipe means the process has work already
         os.set_blocking(done_r, False)
         settings = BusProcessSettings(
@@ -262,10 +283,20 @@ class ProcessLeader:
                 f"the GELLO's bus process on {self.port} "
                 + ("did not start in time" if code is None else f"ended (exit code {code})"),
             )
-        hello = json.loads(block.read_text())
-        self.units = CurrentUnits.from_json(hello["units"])
+        try:
+            hello = json.loads(block.read_text())
+            self.units = CurrentUnits.from_json(hello["units"])
+            self.bus_scheduling = str(hello.get("scheduling", "normal"))
+            self._latest = self._state_from(block.state.read(timeout_s=1.0)[0])
+        except (ValueError, KeyError, TypeError, TimeoutError) as exc:
+            self._shutdown(timeout_s=1.0)
+            raise DynamixelError(
+                None, "connect", f"the GELLO's bus process on {self.port} sent no state ({exc})"
+            ) from None
         self._requested = self._seen_done = 0
-        self._latest = self._state_from(block.state.read(timeout_s=1.0)[0])
+        self._latest_at = time.monotonic()
+        self._done_poll = select.poll()
+        self._done_poll.register(done_r, select.POLLIN)
 
     def disconnect(self) -> None:
         """Stop the bus process: it zeroes the goal currents and releases the GELLO."""
@@ -297,7 +328,16 @@ class ProcessLeader:
 
     # -- the Leader protocol ---------------------------------------------------------------
     def read(self) -> LeaderState:
-        """The state the bus process read after the last command (waits <= ``wait_s``)."""
+        """The newest state the bus process read (waits <= ``wait_s`` for the cycle the
+        last command started).
+
+        Every cycle the process completed counts, not only the one asked for last: a bus
+        slower than the loop's period (a 16 ms USB latency timer, a low baud rate) then
+        gives states a few periods old, counted in ``stale_reads``, never a frozen one;
+        and a cycle's failure is raised whichever cycle it was. No completed cycle for
+        ``stale_after_s`` is a bus failure, so the loop's watchdog trips as it would on
+        a silent servo.
+        """
         block, process = self._block, self._process
         if block is None or process is None or self._latest is None:
             raise DynamixelError(None, "read", "the leader is not connected")
@@ -306,6 +346,8 @@ class ProcessLeader:
         deadline = time.monotonic() + self.wait_s
         while (state is None or state[DONE] < self._requested) and self._wait_done(deadline):
             state = self._newest(block)
+        if state is not None and int(state[DONE]) > self._seen_done:
+            self._take(block, state)  # raises the cycle's bus error, if it failed
         if state is None or state[DONE] < self._requested:
             if process.poll() is not None:
                 raise DynamixelError(
@@ -314,22 +356,32 @@ class ProcessLeader:
                     f"the GELLO's bus process for {self.port} ended "
                     f"(exit code {process.returncode})",
                 )
+            age_s = time.monotonic() - self._latest_at
+            if age_s > self.stale_after_s:
+                raise DynamixelError(
+                    None,
+                    "read",
+                    f"the GELLO's bus process for {self.port} completed no cycle for "
+                    f"{age_s * 1e3:.0f} ms (limit {self.stale_after_s * 1e3:.0f} ms)",
+                )
             self.stale_reads += 1
-            return self._latest
-        if int(state[DONE]) > self._seen_done:
-            self._seen_done = int(state[DONE])
-            self.cycles += 1
-            self.last_write_s, self.last_read_s = float(state[WRITE_S]), float(state[READ_S])
-            stats = self.stats
-            stats.transactions, stats.retries = int(state[TRANSACTIONS]), int(state[RETRIES])
-            stats.failure_count = int(state[FAILURES])
-            if not state[OK]:
-                text = block.read_text()
-                with contextlib.suppress(ValueError, TypeError, AttributeError):
-                    stats.detail = dict(json.loads(text).get("stats") or {})
-                raise _error_from_text(text, "the bus process's read failed")
-            self._latest = self._state_from(state)
         return self._latest
+
+    def _take(self, block: SharedBlock, state: np.ndarray) -> None:
+        """Adopt a newly completed cycle: its state, its timings and the bus's counters."""
+        self._seen_done = int(state[DONE])
+        self._latest_at = time.monotonic()
+        self.cycles += 1
+        self.last_write_s, self.last_read_s = float(state[WRITE_S]), float(state[READ_S])
+        stats = self.stats
+        stats.transactions, stats.retries = int(state[TRANSACTIONS]), int(state[RETRIES])
+        stats.failure_count = int(state[FAILURES])
+        if not state[OK]:
+            text = block.read_text()  # written before the state; a later failure's at worst
+            with contextlib.suppress(ValueError, TypeError, AttributeError):
+                stats.detail = dict(json.loads(text).get("stats") or {})
+            raise _error_from_text(text, "the bus process's cycle failed")
+        self._latest = self._state_from(state)
 
     def command_torque(self, tau_nm: np.ndarray) -> np.ndarray:
         """Hand the goal currents for ``tau_nm`` to the bus process; returns them (mA)."""
@@ -373,17 +425,17 @@ class ProcessLeader:
         remaining = deadline - time.monotonic()
         if self._done_r is None or remaining <= 0:
             return False
-        readable, _, _ = select.select([self._done_r], [], [], remaining)
-        if not readable:
+        if not self._done_poll.poll(remaining * 1e3):
             return False
         self._drain_done()
         return True
 
     @staticmethod
     def _newest(block: SharedBlock) -> np.ndarray | None:
-        with contextlib.suppress(TimeoutError):  # a writer killed mid-write
-            return block.state.read(timeout_s=0.001)[0]
-        return None
+        """The published state, or None while the bus process is writing it (never spins:
+        a FIFO loop spinning on its core could keep a preempted writer from finishing)."""
+        got = block.state.try_read()
+        return None if got is None else got[0]
 
     def _state_from(self, state: np.ndarray) -> LeaderState:
         q, dq, gripper, current, end = self._layout
@@ -427,8 +479,19 @@ def run(settings: BusProcessSettings) -> int:
     size = _state_layout(n)[-1]
     block = SharedBlock(Layout(state=size, target=1 + n, text=4096), name=settings.block_name)
     block.words[PID] = os.getpid()
+    # The control process stops this one (STOP, or its end of the pipe closing) after its
+    # last tick: a Ctrl-C sent to the whole process group must not end the bus first, and
+    # a SIGTERM still ends it through the same orderly path (zero current, torque off).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, lambda *_: block.words.__setitem__(STOP, 1))
+    scheduling = "normal"
     if settings.realtime_priority is not None:
-        request_realtime_priority(settings.realtime_priority)
+        granted = request_realtime_priority(settings.realtime_priority)
+        scheduling = (
+            f"SCHED_FIFO {settings.realtime_priority}"
+            if granted
+            else f"normal (SCHED_FIFO {settings.realtime_priority} refused)"
+        )
     block_s = READ_BLOCK_S if settings.read_block_s is None else settings.read_block_s
     try:
         bus = DynamixelBus.open(settings.port, settings.baud_rate, read_block_s=block_s)
@@ -446,7 +509,9 @@ def run(settings: BusProcessSettings) -> int:
         bus.close()
         return 1
     block.state.write(_pack_state(0, True, first, size, (0.0, 0.0), bus.stats))
-    block.write_text(json.dumps({"units": leader.current_units().to_json()}))
+    block.write_text(
+        json.dumps({"units": leader.current_units().to_json(), "scheduling": scheduling})
+    )
     block.words[STATUS] = RUNNING
     try:
         _serve(settings, block, leader, size)
@@ -466,9 +531,10 @@ def _serve(
     stats = leader.bus.stats
     parent = os.getppid()
     os.set_blocking(settings.done_fd, False)  # a loop that stopped reading never blocks us
+    wake = select.poll()
+    wake.register(settings.wake_fd, select.POLLIN)
     while not block.words[STOP]:
-        readable, _, _ = select.select([settings.wake_fd], [], [], 0.1)
-        if readable:
+        if wake.poll(100):
             with contextlib.suppress(BlockingIOError):
                 if not os.read(settings.wake_fd, 4096):
                     return  # the loop's end of the pipe closed: it is gone

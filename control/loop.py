@@ -478,9 +478,12 @@ class TeleopLoop:
         gc.collect()
         gc.freeze()
         self.clock.start()
-        while not should_stop() and (max_ticks is None or self.tick_count < max_ticks):
-            self.tick()
-            self.clock.wait()
+        try:
+            while not should_stop() and (max_ticks is None or self.tick_count < max_ticks):
+                self.tick()
+                self.clock.wait()
+        finally:
+            self.clock.stop()  # the real-time clock hands back the thread's scheduling
 
     @property
     def bias_calibrated(self) -> bool:

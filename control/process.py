@@ -218,11 +218,13 @@ class ControlProcess:
             return "stepped clock"
         if not self.config.realtime_setup:
             return f"{clock.scheduling}; real-time set-up off"
+        bus = getattr(self.rig.leader, "bus_scheduling", None)  # the bus process's, if any
+        parts = [clock.scheduling] + ([f"bus process {bus}"] if bus else [])
         if self._latency is None:
-            return (
-                f"{clock.scheduling}; CPU wake-up latency not requested ({self.config.cpu_latency})"
-            )
-        return f"{clock.scheduling}; {self._latency.describe()}"
+            parts.append(f"CPU wake-up latency not requested ({self.config.cpu_latency})")
+        else:
+            parts.append(self._latency.describe())
+        return "; ".join(parts)
 
     def _handle(self, command: msg.Command) -> dict[str, Any]:
         """On the command thread: hand the work to the loop (or stop, or recover)."""

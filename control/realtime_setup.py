@@ -134,12 +134,12 @@ class CpuLatencyRequest:
         self.close()
 
 
-def fifo_allowed() -> bool:
-    """Whether this process may use SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit):
-    tried on the calling thread at priority 1 and put back."""
+def fifo_allowed(priority: int = LOOP_PRIORITY) -> bool:
+    """Whether this process may use SCHED_FIFO at ``priority`` (root, CAP_SYS_NICE or an
+    rtprio limit at least that high): tried on the calling thread and put back."""
     try:
         original = os.sched_getscheduler(0), os.sched_getparam(0)
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError):
         return False
     os.sched_setscheduler(0, original[0], original[1])

@@ -70,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError("--leader-gravity is for the simulated rig (--sim); a real GELLO has it")
     if args.camera_source and args.sim:
         raise CommandError("--camera-source is for the real rig; --sim renders its cameras")
+    if args.leader_bus != "auto" and args.sim:
+        raise CommandError(
+            "--leader-bus is for the real rig; --sim's GELLO is in the loop's process"
+        )
     try:
         if args.sim:
             from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig

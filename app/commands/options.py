@@ -120,7 +120,8 @@ def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> An
         ),
         bus_priority=(
             BUS_PROCESS_PRIORITY
-            if use_realtime_setup(
+            if getattr(args, "clock", "realtime") == "realtime"
+            and use_realtime_setup(
                 getattr(args, "realtime_setup", "auto"),
                 float(getattr(args, "rate_hz", 50.0)),
                 real_rig=True,

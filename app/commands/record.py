@@ -111,6 +111,8 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         raise CommandError(str(exc)) from None
     if args.camera_source and not args.leader_port:
         raise CommandError("--camera-source is for the real rig (with --leader-port)")
+    if args.leader_bus != "auto" and not args.leader_port:
+        raise CommandError("--leader-bus is for the real rig (with --leader-port)")
     try:
         if args.leader_port:
             rig = hardware_rig_from_args(args, cameras)

@@ -116,7 +116,8 @@ def _raise_priority() -> str:
     import os
 
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+        policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+        os.sched_setscheduler(0, policy, os.sched_param(RT_PRIORITY))
         return f"SCHED_FIFO {RT_PRIORITY}"
     except (OSError, AttributeError):
         pass

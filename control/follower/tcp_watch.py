@@ -169,8 +169,11 @@ class ConnectionWatch:
         if self.connections and sys.platform.startswith("linux"):
             try:
                 self._diag = SockDiag()
-                for connection in self.connections:
-                    self._diag.state(connection)
+                # Each connection /proc just listed as established must be found so: a
+                # kernel without the TCP diag handler also answers ENOENT, which would
+                # otherwise read as "closed" on every tick.
+                if any(self._diag.state(c) != _TCP_ESTABLISHED for c in self.connections):
+                    self.close()
             except OSError:  # netlink refused here: the /proc scan it is
                 self.close()
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -76,7 +77,10 @@ def test_the_goal_currents_are_those_the_synchronous_leader_would_send(gello_pty
     units = sync.current_units()
     sync.disconnect()
     bus.close()
-    assert CurrentUnits.from_json(units.to_json()) is not units
+    again = CurrentUnits.from_json(units.to_json())
+    np.testing.assert_array_equal(
+        again.goal_current_raw(np.full(7, 0.1)), units.goal_current_raw(np.full(7, 0.1))
+    )
     leader = ProcessLeader(path, CALIBRATION, wait_s=0.2)
     leader.connect()
     try:
@@ -122,7 +126,7 @@ def test_a_silent_servo_is_raised_by_the_next_read_and_the_bus_recovers(rig) -> 
     leader.zero_torque()
     with pytest.raises(DynamixelError) as failed:
         leader.read()
-    assert failed.value.servo_id == 4 or "4" in str(failed.value)
+    assert failed.value.servo_id == 4, failed.value
     assert leader.stats.errors >= 1 and leader.stats.as_dict()["failures"]
     gello.unsilence(4)
     leader.zero_torque()
@@ -181,3 +185,43 @@ def test_a_gello_whose_servos_do_not_answer_is_refused_at_connect(gello_pty) -> 
     leader = ProcessLeader(path, CALIBRATION)
     with pytest.raises(DynamixelError, match=r"\[3\] did not answer"):
         leader.connect()
+
+
+def test_a_bus_slower_than_the_loop_gives_older_states_never_a_frozen_one(rig) -> None:
+    leader, _, _ = rig
+    leader.wait_s = 0.0  # a loop that never waits, faster than the bus can cycle
+    first = leader.read()
+    states = []
+    for _ in range(200):
+        leader.zero_torque()
+        states.append(leader.read())
+        time.sleep(0.0003)
+    assert leader.stale_reads > 0  # the bus was behind ...
+    assert states[-1].time_s > first.time_s  # ... and its states still came through
+    assert len({s.time_s for s in states}) > 10
+
+
+def test_a_bus_process_that_stops_cycling_is_a_bus_error_after_stale_after_s(rig) -> None:
+    leader, _, path = rig
+    pid = int(leader._block.words[PID])  # type: ignore[union-attr]
+    leader.wait_s = 0.0
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        leader.zero_torque()
+        leader.read()  # stale, not yet an error
+        time.sleep(leader.stale_after_s + 0.05)
+        with pytest.raises(DynamixelError, match=f"bus process for {path} completed no cycle"):
+            leader.read()
+    finally:
+        os.kill(pid, signal.SIGCONT)
+
+
+def test_ctrl_c_to_the_process_group_leaves_the_bus_to_the_loop(rig) -> None:
+    leader, _, _ = rig
+    pid = int(leader._block.words[PID])  # type: ignore[union-attr]
+    os.kill(pid, signal.SIGINT)  # what a terminal's Ctrl-C sends the whole group
+    time.sleep(0.2)
+    assert leader._process.poll() is None  # type: ignore[union-attr]
+    leader.zero_torque()
+    leader.wait_s = 0.2
+    assert leader.read() is not None and leader.cycles >= 1

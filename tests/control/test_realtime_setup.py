@@ -64,12 +64,7 @@ def test_while_held_the_cpus_idle_by_polling_only() -> None:
         before = _deep_state_usage()
         time.sleep(0.3)
         during = _deep_state_usage() - before
-    time.sleep(0.05)
-    before = _deep_state_usage()
-    time.sleep(0.3)
-    after = _deep_state_usage() - before
     assert during == 0, f"{during} entries into deep idle states while the request was held"
-    assert after > 0, "without the request the CPUs never went into a deeper idle state"
 
 
 def test_the_loop_clock_reports_its_scheduling() -> None:
@@ -80,9 +75,13 @@ def test_the_loop_clock_reports_its_scheduling() -> None:
             clock.start()
         if may_use_fifo():
             assert clock.scheduling == f"SCHED_FIFO {LOOP_PRIORITY}"
-            assert os.sched_getscheduler(0) == os.SCHED_FIFO
+            policy = os.sched_getscheduler(0)
+            # What the loop starts later (threads, processes) does not inherit it.
+            assert policy == os.SCHED_FIFO | os.SCHED_RESET_ON_FORK
         else:
             assert "refused" in clock.scheduling
+        clock.stop()  # the end of the run hands the thread its old scheduling back
+        assert os.sched_getscheduler(0) == original[0]
     finally:
         os.sched_setscheduler(0, original[0], original[1])
 

@@ -99,7 +99,9 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 bus_pid = _child_pid(control.pid, b"gelloforce.control.leader_process")
                 if may_use_fifo():
                     assert status.realtime.startswith("SCHED_FIFO 60"), status.realtime
-                    assert os.sched_getscheduler(bus_pid) == os.SCHED_FIFO
+                    policy = os.sched_getscheduler(bus_pid) & ~os.SCHED_RESET_ON_FORK
+                    assert policy == os.SCHED_FIFO
+                    assert "bus process SCHED_FIFO 55" in status.realtime, status.realtime
                 else:
                     assert "refused" in status.realtime, status.realtime
                 assert status.bus["process"] and status.bus["transactions"] > 0

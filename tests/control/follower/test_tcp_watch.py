@@ -43,9 +43,11 @@ def _wait_closed(watch: ConnectionWatch, timeout_s: float = 2.0) -> bool:
 def test_the_robot_closing_the_connection_is_seen_without_scanning_proc(
     monkeypatch: pytest.MonkeyPatch, family: int, host: str
 ) -> None:
-    if family == socket.AF_INET6 and not socket.has_ipv6:
-        pytest.skip("no IPv6 loopback here")
-    client, robot_end, port = _connected_pair(family, host)
+    try:
+        client, robot_end, port = _connected_pair(family, host)
+    except OSError as exc:  # no ::1 configured here
+        pytest.skip(f"no loopback for {host}: {exc}")
+    watch = None
     try:
         watch = ConnectionWatch(os.getpid(), port)
         assert [c.inode for c in watch.connections] == list(watch.inodes)
@@ -63,7 +65,8 @@ def test_the_robot_closing_the_connection_is_seen_without_scanning_proc(
     finally:
         client.close()
         robot_end.close()
-    watch.close()
+        if watch is not None:
+            watch.close()
 
 
 def test_without_netlink_the_proc_scan_still_sees_the_loss(

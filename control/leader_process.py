@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import select
 import signal
@@ -425,7 +426,13 @@ class ProcessLeader:
         remaining = deadline - time.monotonic()
         if self._done_r is None or remaining <= 0:
             return False
-        if not self._done_poll.poll(remaining * 1e3):
+        # select, not poll: poll's timeout is whole milliseconds, twice this wait; select
+        # takes microseconds. poll only for a descriptor past select's FD_SETSIZE.
+        if self._done_r < 1024:
+            ready = bool(select.select([self._done_r], [], [], remaining)[0])
+        else:
+            ready = bool(self._done_poll.poll(max(1, math.ceil(remaining * 1e3))))
+        if not ready:
             return False
         self._drain_done()
         return True

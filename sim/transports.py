@@ -193,8 +193,9 @@ class PtyTransport:
         enforce_baud: only servos whose Baud Rate matches the pty's speed answer.
         idle_reset_s: a half-received packet older than this is discarded, as a servo's
             inter-byte timeout does, so one truncated packet cannot wedge the parser.
-        realtime_priority: SCHED_FIFO priority of the responder thread (None: the
-            scheduler's default). A servo answers within microseconds whatever the host
+        realtime_priority: SCHED_FIFO priority of the responder thread and of the
+            background physics thread, which shares its GIL (None: the scheduler's
+            default). A servo answers within microseconds whatever the host
             runs; a responder at normal priority waits for a core whenever anything else
             is runnable, and the host's loop sees that wait as read latency.
     """
@@ -355,6 +356,11 @@ class PtyTransport:
             self.error = exc
 
     def _physics_loop(self) -> None:
+        # The same priority as the responder: the two share the GIL, and a responder under
+        # SCHED_FIFO that waits for a GIL held by a preempted normal-class thread would
+        # answer late after all (priority inversion; measured in benchmarks/loop_rate.py).
+        if self.realtime_priority is not None:
+            request_realtime_priority(self.realtime_priority)
         while not self._stop.wait(self.physics_period_s):
             with self.gello.lock:
                 self._advance_physics()

@@ -128,8 +128,7 @@ class RealTimeDesign:
     gello_args: tuple[str, ...] = ()
     leader_bus: str = "tick"  # tick, thread (control/threaded_leader.py), process
     #: SCHED_FIFO for the loop, the bus process and the GELLO's responder, and the CPU
-    #: wake-up latency request where ``holds_cpu_latency`` says (at or below 100 Hz):
-    #: ``--realtime-setup on`` (control/realtime_setup.py).
+    #: wake-up latency request held: ``--realtime-setup on`` (control/realtime_setup.py).
     realtime_setup: bool = False
 
 

@@ -53,8 +53,8 @@ class ControlProcessConfig:
     #: With the real-time clock: SCHED_FIFO for the loop's thread and the CPU wake-up
     #: latency request held while it runs (``control/realtime_setup.py``), best effort.
     realtime_setup: bool = False
-    #: With the real-time set-up: the CPU wake-up latency request, auto (held at or below
-    #: 100 Hz), hold or free (``control/realtime_setup.py:holds_cpu_latency``).
+    #: With the real-time set-up: the CPU wake-up latency request, auto or hold (held) or
+    #: free (``control/realtime_setup.py:holds_cpu_latency``).
     cpu_latency: str = "auto"
 
     def __post_init__(self) -> None:

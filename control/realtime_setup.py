@@ -52,24 +52,22 @@ BUS_PROCESS_PRIORITY = 55
 #: which answers whatever the host runs.
 VIRTUAL_GELLO_PRIORITY = 50
 
-#: The wake-up latency request is held at or below this loop rate, not above. Measured
-#: on the 2-core VM, each pair interleaved in one run: at 50 Hz against franka-sim the
-#: GELLO read's p99 fell with it (median 2.03 -> 1.75 ms, 3 runs each); at 500 Hz, with
-#: everything else of the set-up the same, ticks late rose with it (median 0.02 -> 0.11 %,
-#: range 0.00-0.12 -> 0.02-0.44 %, 6 runs each). A slow loop sleeps long enough for the
-#: CPUs to halt, and waking them is what the request saves; a fast one leaves them little
-#: idle time, and vCPUs that poll instead of halting look busy to the hypervisor, which
-#: then preempts them more (the likely cause, not proven here). On bare metal the request
-#: is the usual real-time tuning at any rate; ``--cpu-latency hold`` forces it.
-CPU_LATENCY_AT_OR_BELOW_HZ = 100.0
 
-
+#: Whether the real-time set-up holds the wake-up latency request. Measured on the 2-core
+#: VM, each pair interleaved in one run: at 50 Hz against franka-sim the GELLO read's p99
+#: fell with it (median 2.25 -> 1.72 ms, 3 runs each); at 500 Hz it made no clear
+#: difference (ticks late, median 0.10 % without, 0.08 % with, 4 runs each). A slow
+#: loop sleeps long enough for the CPUs to halt, and waking them is what the request
+#: saves. (A first comparison had it lengthen the 500 Hz tail; in that run the loop's
+#: SCHED_FIFO leaked into every process the benchmark started afterwards, which
+#: ``request_realtime_priority`` now prevents.) Its price is that idle CPUs spin:
+#: ``--cpu-latency free`` leaves them to idle, ``auto`` (the default) and ``hold`` hold it.
 def holds_cpu_latency(rate_hz: float, choice: str = "auto") -> bool:
-    """Whether the real-time set-up holds the CPU wake-up latency request at ``rate_hz``
-    (``choice``: auto, hold or free)."""
+    """Whether the real-time set-up holds the CPU wake-up latency request (``choice``:
+    auto, hold or free; ``rate_hz`` is kept for a rate-dependent rule, none is needed)."""
     if choice not in CPU_LATENCY_CHOICES:
         raise ValueError(f"cpu latency choice must be one of {CPU_LATENCY_CHOICES}, got {choice!r}")
-    return choice == "hold" or (choice == "auto" and rate_hz <= CPU_LATENCY_AT_OR_BELOW_HZ)
+    return choice != "free"
 
 
 CPU_LATENCY_CHOICES = ("auto", "hold", "free")

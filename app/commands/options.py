@@ -80,9 +80,9 @@ def use_realtime_setup(choice: str, rate_hz: float, real_rig: bool) -> bool:
 
 
 CPU_LATENCY_HELP = (
-    "with the real-time set-up: hold the CPU wake-up latency request (idle CPUs poll), or "
-    "leave the CPUs free to idle; auto: hold at or below 100 Hz (measured: it shortens a "
-    "50 Hz loop's reads, and lengthened a 500 Hz loop's late ticks on a VM)"
+    "with the real-time set-up: hold the CPU wake-up latency request (idle CPUs poll "
+    "instead of halting, so a sleeping loop and what it waits for wake at once), or leave "
+    "the CPUs free to idle; auto: hold (default)"
 )
 
 REALTIME_SETUP_HELP = (

@@ -86,9 +86,8 @@ def test_the_loop_clock_reports_its_scheduling() -> None:
         os.sched_setscheduler(0, original[0], original[1])
 
 
-def test_the_latency_request_is_held_for_slow_loops_only_unless_forced() -> None:
-    assert holds_cpu_latency(50.0) and holds_cpu_latency(100.0)
-    assert not holds_cpu_latency(500.0)
+def test_the_latency_request_is_held_unless_the_cpus_are_left_free() -> None:
+    assert holds_cpu_latency(50.0) and holds_cpu_latency(500.0)
     assert holds_cpu_latency(500.0, "hold") and not holds_cpu_latency(50.0, "free")
     with pytest.raises(ValueError, match="auto"):
         holds_cpu_latency(50.0, "sometimes")

@@ -370,12 +370,11 @@ def main() -> None:
     if args.compensation_only:
         compensation_cost(args.ticks)
         return
-    if args.franka_sim or args.only_franka_sim:
+    if args.only_franka_sim:
         from fr3_rows import franka_sim_rows
 
         franka_sim_rows(args.seconds, args.runs)
-        if args.only_franka_sim:
-            return
+        return
 
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
@@ -389,6 +388,12 @@ def main() -> None:
     rig.reset(0)
     real_time_factor(rig)
     compensation_cost(min(args.ticks, 2000))
+    if args.franka_sim:
+        # Last: its in-process baseline leaves this process slower (measured: the stepped
+        # tick's p99 0.68-0.72 ms in a fresh process, 1.0 ms after these rows).
+        from fr3_rows import franka_sim_rows
+
+        franka_sim_rows(args.seconds, args.runs)
 
 
 if __name__ == "__main__":

@@ -120,6 +120,15 @@ def serve(
         stop_serve(proc)
 
 
+def log_in(page: Any, password: str, lands_on: str) -> None:
+    """Fill the login form the page is showing as the admin, and wait until the app has
+    sent the browser on to the URL matching ``lands_on`` (a regular expression)."""
+    page.fill('input[name="username"]', "admin")
+    page.fill('input[name="password"]', password)
+    page.click('button[type="submit"]')
+    page.wait_for_url(re.compile(lands_on))
+
+
 @contextmanager
 def operator_page(
     pw: Any, profile_dir: Path, base: str, password: str, ready_timeout_ms: int = 90_000
@@ -139,10 +148,7 @@ def operator_page(
         page = context.new_page()
         page.set_default_timeout(30_000)
         page.goto("/operator")
-        page.fill('input[name="username"]', "admin")
-        page.fill('input[name="password"]', password)
-        page.click('button[type="submit"]')
-        page.wait_for_url(re.compile(r"/operator$"))
+        log_in(page, password, r"/operator$")
         page.wait_for_function(
             "document.querySelector('#rig-state').textContent === 'ready'",
             timeout=ready_timeout_ms,

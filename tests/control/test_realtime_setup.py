@@ -14,9 +14,9 @@ from gelloforce.control.realtime_setup import (
     DEVICE,
     LOOP_PRIORITY,
     CpuLatencyRequest,
+    fifo_allowed,
     holds_cpu_latency,
 )
-from tests.control.scheduling_support import may_use_fifo
 
 CPUIDLE = Path("/sys/devices/system/cpu/cpu0/cpuidle")
 
@@ -71,9 +71,9 @@ def test_the_loop_clock_reports_its_scheduling() -> None:
     clock = RealTimeClock(100.0, realtime_priority=LOOP_PRIORITY)
     original = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
-        with contextlib.nullcontext() if may_use_fifo() else pytest.warns(UserWarning):
+        with contextlib.nullcontext() if fifo_allowed() else pytest.warns(UserWarning):
             clock.start()
-        if may_use_fifo():
+        if fifo_allowed():
             assert clock.scheduling == f"SCHED_FIFO {LOOP_PRIORITY}"
             policy = os.sched_getscheduler(0)
             # What the loop starts later (threads, processes) does not inherit it.

@@ -19,8 +19,8 @@ import pytest
 
 pytest.importorskip("pylibfranka")
 
+from gelloforce.control.realtime_setup import fifo_allowed
 from tests.control.conftest import free_port
-from tests.control.scheduling_support import may_use_fifo
 from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
 
 from .franka_sim_server import HOST, running_franka_sim
@@ -97,7 +97,7 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 # A real rig gets the real-time set-up (auto): the loop and the bus process
                 # under SCHED_FIFO where this machine allows it, and it says which.
                 bus_pid = _child_pid(control.pid, b"gelloforce.control.leader_process")
-                if may_use_fifo():
+                if fifo_allowed():
                     assert status.realtime.startswith("SCHED_FIFO 60"), status.realtime
                     policy = os.sched_getscheduler(bus_pid) & ~os.SCHED_RESET_ON_FORK
                     assert policy == os.SCHED_FIFO

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve
+from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, log_in, serve
 
 pytest.importorskip("ray")
 
@@ -66,10 +66,7 @@ def test_the_job_page_shows_ray_stages_and_cancels_them(tmp_path: Path, ray_clus
             page = browser.new_page(base_url=base)
             page.set_default_timeout(30_000)
             page.goto("/jobs")
-            page.fill('input[name="username"]', "admin")
-            page.fill('input[name="password"]', PASSWORD)
-            page.click('button[type="submit"]')
-            page.wait_for_url(re.compile(r"/jobs$"))
+            log_in(page, PASSWORD, r"/jobs$")
             form = page.locator("#launch-experiment")
             for name, value in {
                 "tasks": "nut_assembly",

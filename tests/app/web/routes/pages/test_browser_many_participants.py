@@ -9,12 +9,11 @@ link and QR code checked — and checked again for all of them at the end.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve
+from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, log_in, serve
 
 pytestmark = [
     pytest.mark.browser,
@@ -39,10 +38,7 @@ def test_f12_64_participant_study_every_page_shows_its_link_and_qr(tmp_path: Pat
             page = context.new_page()
             page.set_default_timeout(30_000)
             page.goto("/login")
-            page.fill('input[name="username"]', "admin")
-            page.fill('input[name="password"]', PASSWORD)
-            page.click('button[type="submit"]')
-            page.wait_for_url(re.compile(r"/$|/studies$"))
+            log_in(page, PASSWORD, r"/$|/studies$")
             csrf = page.locator('meta[name="csrf-token"]').get_attribute("content")
             api = {"headers": {"X-CSRF-Token": csrf}}
             study = {

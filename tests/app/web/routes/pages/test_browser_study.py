@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, serve
+from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, log_in, serve
 
 pytestmark = [
     pytest.mark.browser,
@@ -167,10 +167,7 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
             page.set_default_timeout(30_000)
             page.goto("/studies")
             assert "/login" in page.url
-            page.fill('input[name="username"]', "admin")
-            page.fill('input[name="password"]', PASSWORD)
-            page.click('button[type="submit"]')
-            page.wait_for_url(re.compile(r"/studies$"))
+            log_in(page, PASSWORD, r"/studies$")
             _wait_rig_ready(page)
 
             # Condition B with a k_f the rig would refuse: refused, naming the limit, and

@@ -156,3 +156,17 @@ def operator_page(
         yield page
     finally:
         context.close()
+
+
+def wait_recorded_steps(page: Any, steps: int, timeout_s: float = 30.0) -> int:
+    """Wait until the episode being recorded has ``steps`` ticks (as the control process
+    reports them through the web app's health), instead of sleeping for a time that
+    records that many only on a fast enough machine. Returns the count seen."""
+    from tests.waiting import wait_for
+
+    def recorded() -> int:
+        status = page.request.get("/api/control/health").json().get("status") or {}
+        count = int(status.get("episode_steps") or 0)
+        return count if status.get("recording") and count >= steps else 0
+
+    return wait_for(recorded, timeout_s, f"{steps} recorded ticks", poll_s=0.2)

@@ -16,6 +16,7 @@ from gelloforce.control.ipc import (
     TelemetrySubscriber,
 )
 from gelloforce.control.messages import Command
+from tests.waiting import wait_for
 
 from .conftest import free_port, spawn_control
 
@@ -58,7 +59,7 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     assert (ticks[-1] - ticks[0]) / span_s == pytest.approx(50.0, rel=0.05)
     assert len(samples[-1].q_follower) == 7 and len(samples[-1].leader_goal_current_ma) == 8
 
-    time.sleep(0.6)  # let start-up bias calibration finish
+    wait_for(lambda: client.status().bias_calibrated, 10.0, "start-up bias calibration")
     assert client.engage()["engaged"] is True
     assert client.set_kf(0.02)["k_f"] == 0.02
     with pytest.raises(ControlError, match="outside the allowed range"):
@@ -73,7 +74,7 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     with pytest.raises(ControlError, match="unknown command"):
         client.request(_SelfDestruct())
     path = client.start_episode(str(tmp_path / "eps"), {"operator": "test"})["path"]
-    time.sleep(0.5)
+    wait_for(lambda: client.status().episode_steps >= 15, 10.0, "15 recorded ticks")
     stopped = client.stop_episode(False)
     assert stopped["path"] == path and stopped["steps"] >= 15
     assert client.estop()["estop"] is True

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import time
 
 import h5py
 import numpy as np
@@ -17,6 +16,7 @@ from gelloforce.episode import (
     list_partial_episodes,
     load_episode,
 )
+from tests.waiting import wait_for
 
 from .conftest import make_loop, press_target, spawn_control
 
@@ -125,7 +125,7 @@ def test_sigkilled_recorder_leaves_no_file_that_looks_complete(tmp_path):
 
         client = ControlClient(endpoints, timeout_s=3)
         client.start_episode(str(tmp_path), {})
-        time.sleep(1.0)
+        wait_for(lambda: client.status().episode_steps >= 25, 30.0, "25 recorded ticks")
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:

@@ -15,6 +15,7 @@ import uvicorn
 from fastapi import FastAPI, HTTPException
 
 from gelloforce.app.web.access_log import uvicorn_log_config
+from tests.waiting import wait_for
 
 
 def _app() -> FastAPI:
@@ -77,6 +78,13 @@ def server(access_log):
     thread.join(timeout=10)
 
 
+def log_once_it_has(access_log, line: str, timeout_s: float = 10.0) -> str:
+    """The access log's text once it contains ``line``: uvicorn writes a request's line
+    after sending its response, so a test that reads the log right away can miss it."""
+    wait_for(lambda: line in access_log.read_text(), timeout_s, f"{line!r} in the access log")
+    return access_log.read_text()
+
+
 def test_successful_polls_are_dropped_failures_and_other_requests_kept(server, access_log):
     for _ in range(5):
         assert _get(server + "/api/control/health") == 200
@@ -84,8 +92,8 @@ def test_successful_polls_are_dropped_failures_and_other_requests_kept(server, a
     assert _get(server + "/api/jobs") == 200
     assert _get(server + "/api/fail", method="POST") == 200
     assert _get(server + "/api/control/health") == 503
-    time.sleep(0.2)  # the access line is written after the response
-    log = access_log.read_text()
+    # The access line is written after the response: wait for the last request's.
+    log = log_once_it_has(access_log, '"GET /api/control/health HTTP/1.1" 503')
     assert '"GET /api/jobs HTTP/1.1" 200' in log
     assert '"POST /api/fail HTTP/1.1" 200' in log
     assert '"GET /api/control/health HTTP/1.1" 503' in log  # a failing poll is news

@@ -22,21 +22,12 @@ pytest.importorskip("pylibfranka")
 from gelloforce.control.realtime_setup import fifo_allowed
 from tests.control.conftest import free_port
 from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
+from tests.waiting import wait_for
 
 from .franka_sim_server import HOST, running_franka_sim
 from .test_fr3_franka_sim import OFFSET, SIM_Q0, STALE_AFTER_S, _violations
 
 pytestmark = pytest.mark.slow
-
-
-def _wait_for(predicate, timeout_s: float, poll_s: float = 0.05):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(poll_s)
-    return predicate()
 
 
 def _child_pid(control_pid: int, module: bytes) -> int:
@@ -45,6 +36,26 @@ def _child_pid(control_pid: int, module: bytes) -> int:
         if module in Path(f"/proc/{pid}/cmdline").read_bytes():
             return int(pid)
     raise AssertionError(f"no {module.decode()} process among {children}")
+
+
+def _err(sample) -> float:
+    """The largest joint tracking error of a telemetry sample (inf for no sample)."""
+    if sample is None:
+        return float("inf")
+    return float(np.abs(np.asarray(sample.q_follower) - np.asarray(sample.q_leader)).max())
+
+
+def _ramp_done(sample):
+    """The sample once the loop's target is the leader's pose (the engage ramp is over)."""
+    if sample is None or not sample.engaged:
+        return None
+    done = np.allclose(sample.q_target, sample.q_leader, atol=1e-6)
+    return sample if done else None
+
+
+def _settled(sample):
+    """The sample once the follower tracks the leader within 0.01 rad on every joint."""
+    return sample if sample is not None and sample.engaged and _err(sample) < 0.01 else None
 
 
 def _robot_process_pid(control_pid: int) -> int:
@@ -87,11 +98,16 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 line = control.stdout.readline()
                 assert line.startswith("control ready"), line + control.stdout.read()
                 client = ControlClient(ep, timeout_s=5.0)
-                time.sleep(0.8)  # bias calibration
+                wait_for(lambda: client.status().bias_calibrated, 10.0, "bias calibration")
 
-                # 1. engage from 0.78 rad off on joints 2 and 4: the ramp completes, no reflex
+                # 1. engage from 0.78 rad off on joints 2 and 4: the ramp completes (the
+                #    target the loop sends reaches the leader), the follower then settles on
+                #    it, no reflex. Waited for, not slept: franka-sim, a Python 1 kHz server,
+                #    runs slower than real time on a slower or loaded machine.
                 assert client.engage()["engaged"] is True
-                time.sleep(2.5)
+                with TelemetrySubscriber(ep.telemetry) as sub:  # every sample, in order
+                    wait_for(lambda: _ramp_done(sub.recv(0.5)), 10.0, "ramp's end", poll_s=0)
+                    wait_for(lambda: _settled(sub.recv(0.5)), 15.0, "error < 0.01", poll_s=0)
                 status = client.status()
                 assert status.engaged and status.fault is None, status
                 # A real rig gets the real-time set-up (auto): the loop and the bus process
@@ -105,10 +121,6 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 else:
                     assert "refused" in status.realtime, status.realtime
                 assert status.bus["process"] and status.bus["transactions"] > 0
-                with TelemetrySubscriber(ep.telemetry) as sub:
-                    sample = _wait_for(lambda: sub.recv(0.5), 2.0)
-                err = np.abs(np.asarray(sample.q_follower) - np.asarray(sample.q_leader)).max()
-                assert err < 0.01, err
                 assert not _violations(server)
 
                 # 2. the robot process stalls (as a stuck computer would): a fault, not a crash;
@@ -117,7 +129,7 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 os.kill(robot_pid, signal.SIGSTOP)
                 time.sleep(0.8)
                 os.kill(robot_pid, signal.SIGCONT)
-                status = _wait_for(lambda: (s := client.status()).fault and s, 2.0)
+                status = wait_for(lambda: (s := client.status()).fault and s, 2.0, "the fault")
                 assert status and not status.engaged, status
                 assert "127.0.0.1" in status.fault and "stopped answering" in status.fault
                 with pytest.raises(Exception, match="faulted"):
@@ -131,7 +143,7 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 # 3. the robot vanishes while engaged: fault naming it within 100 ms, leader
                 #    goal currents zero, the control process still answering
                 with TelemetrySubscriber(ep.telemetry) as sub:
-                    assert _wait_for(lambda: sub.recv(0.5), 2.0).engaged
+                    assert wait_for(lambda: sub.recv(0.5), 2.0, "telemetry").engaged
                     server.kill()
                     t_kill = time.monotonic()
                     faulted = None

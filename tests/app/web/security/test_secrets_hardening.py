@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from gelloforce.app.web.access_log import redact_path
-from tests.app.web.test_access_log import _app, _get
+from tests.app.web.test_access_log import _app, _get, log_once_it_has
 
 
 @pytest.fixture
@@ -64,8 +64,7 @@ def test_f10_tlx_tokens_are_redacted_in_the_access_log(server, access_log) -> No
     _get(server + f"/api/tlx/{token}", method="POST")
     _get(server + f"/tlx/{token}?lang=en")
     _get(server + "/api/jobs")
-    time.sleep(0.2)
-    log = access_log.read_text()
+    log = log_once_it_has(access_log, '"GET /api/jobs HTTP/1.1" 200')
     assert token not in log
     assert "/tlx/<redacted>" in log and "/api/tlx/<redacted>" in log
     assert '"GET /api/jobs HTTP/1.1" 200' in log

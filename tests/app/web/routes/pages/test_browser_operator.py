@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, operator_page, serve
+from tests.app.browser_support import CHROMIUM, operator_page, serve, wait_recorded_steps
 
 pytestmark = [
     pytest.mark.browser,
@@ -67,7 +67,7 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
         page.click('[data-cmd="episode/start"]')
         last = _result(page, last)
         assert last.startswith("episode/start: ok")
-        time.sleep(1.0)  # record ~50 ticks
+        wait_recorded_steps(page, 50)  # 1 s at 50 Hz
         page.click('[data-cmd="episode/stop"][data-body*="true"]')
         last = _result(page, last)
         assert last.startswith("episode/stop: ok") and ".hdf5" in last

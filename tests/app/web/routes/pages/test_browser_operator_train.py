@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, operator_page, serve
+from tests.app.browser_support import CHROMIUM, operator_page, serve, wait_recorded_steps
 
 pytestmark = [
     pytest.mark.browser,
@@ -65,7 +65,7 @@ def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: P
             page.click('[data-cmd="episode/start"]')
             last = _result_after(page, last)
             assert last.startswith("episode/start: ok"), last
-            time.sleep(1.5)  # ~75 ticks at 50 Hz
+            wait_recorded_steps(page, 75)  # 1.5 s at 50 Hz
             page.click('[data-cmd="episode/stop"][data-body*="true"]')
             last = _result_after(page, last)
             assert last.startswith("episode/stop: ok") and ".hdf5" in last, last

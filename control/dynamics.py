@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gelloforce.control.follower.panda_constants import DOF, FINGER_JOINT_NAMES
+from gelloforce.control.momentum_observer import MomentumTerms
 
 URDF_RELATIVE = "robots/panda_description/urdf/panda.urdf"
 PACKAGE_DIR_RELATIVE = "robots/panda_description"
@@ -124,8 +125,6 @@ class PandaDynamics:
         self.data = self.model.createData()
         self.set_ee_frame(ee_frame)
 
-    _LOWER = np.tril_indices(DOF, -1)
-
     # -- configuration ---------------------------------------------------------------
     def set_ee_frame(self, frame: str) -> None:
         """Select the default frame for Jacobians and forward kinematics."""
@@ -156,19 +155,35 @@ class PandaDynamics:
         return other
 
     # -- dynamics --------------------------------------------------------------------
+    # Pinocchio's Python bindings return a fresh array from each of these algorithms
+    # (a copy of data.g / data.M / data.C), so no further .copy() is needed; and the
+    # binding of crba mirrors the upper triangle it computes into the lower one, so M
+    # comes back symmetric (tests/control/test_dynamics.py checks both).
     def gravity(self, q_rad: np.ndarray) -> np.ndarray:
         """g(q) (7,): joint torque that holds the arm still against gravity."""
-        return self._pin.computeGeneralizedGravity(self.model, self.data, q_rad).copy()
+        return self._pin.computeGeneralizedGravity(self.model, self.data, q_rad)
 
     def mass_matrix(self, q_rad: np.ndarray) -> np.ndarray:
         """M(q) (7, 7), symmetric, armature included."""
-        m = self._pin.crba(self.model, self.data, q_rad).copy()  # upper triangle filled
-        m[self._LOWER] = m.T[self._LOWER]
-        return m
+        return self._pin.crba(self.model, self.data, q_rad)
 
     def coriolis(self, q_rad: np.ndarray, dq_rad_s: np.ndarray) -> np.ndarray:
         """C(q, dq) (7, 7) with dM/dt = C + C^T (Pinocchio's factorisation)."""
-        return self._pin.computeCoriolisMatrix(self.model, self.data, q_rad, dq_rad_s).copy()
+        return self._pin.computeCoriolisMatrix(self.model, self.data, q_rad, dq_rad_s)
+
+    def momentum_terms(self, q_rad: np.ndarray, dq_rad_s: np.ndarray) -> MomentumTerms:
+        """p = M dq, C^T dq and g in one call: what a momentum observer needs per step.
+
+        The simulated follower calls this once per 1 kHz physics step and reuses ``g``
+        for its impedance law, instead of computing gravity twice and copying matrices
+        it only multiplies by ``dq``.
+        """
+        pin, model, data = self._pin, self.model, self.data
+        mass = pin.crba(model, data, q_rad)
+        coriolis = pin.computeCoriolisMatrix(model, data, q_rad, dq_rad_s)
+        gravity = pin.computeGeneralizedGravity(model, data, q_rad)
+        # ndarray.dot: the same BLAS product as @, at half the call overhead for 7x7.
+        return MomentumTerms(mass.dot(dq_rad_s), coriolis.T.dot(dq_rad_s), gravity)
 
     # -- kinematics ------------------------------------------------------------------
     def forward_kinematics(self, q_rad: np.ndarray, frame: str | None = None) -> np.ndarray:

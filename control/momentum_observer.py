@@ -15,18 +15,54 @@ negative z force).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
 
+class MomentumTerms(NamedTuple):
+    """The rigid-body terms of one observer update, all at the same (q, dq)."""
+
+    momentum: np.ndarray
+    """p = M(q) dq: the generalised momentum."""
+    coriolis_t_dq: np.ndarray
+    """C(q, dq)^T dq: with dM/dt = C + C^T, the Coriolis part of dp/dt."""
+    gravity: np.ndarray
+    """g(q)."""
+
+
 class RigidBodyModel(Protocol):
-    """What the observer needs from a dynamics model (e.g. control.dynamics.PandaDynamics)."""
+    """What the observer needs from a dynamics model (e.g. control.dynamics.PandaDynamics).
+
+    A model may also offer ``momentum_terms(q, dq) -> MomentumTerms`` (PandaDynamics
+    does): the observer then uses that one call instead of the three below.
+    """
 
     def mass_matrix(self, q_rad: np.ndarray) -> np.ndarray: ...
     def coriolis(self, q_rad: np.ndarray, dq_rad_s: np.ndarray) -> np.ndarray: ...
     def gravity(self, q_rad: np.ndarray) -> np.ndarray: ...
+
+
+def momentum_terms_of(
+    model: RigidBodyModel, q_rad: np.ndarray, dq_rad_s: np.ndarray
+) -> MomentumTerms:
+    """The observer's terms from the three protocol methods (for models without
+    ``momentum_terms``)."""
+    return MomentumTerms(
+        model.mass_matrix(q_rad) @ dq_rad_s,
+        model.coriolis(q_rad, dq_rad_s).T @ dq_rad_s,
+        model.gravity(q_rad),
+    )
+
+
+def terms_function(model: RigidBodyModel) -> Callable[[np.ndarray, np.ndarray], MomentumTerms]:
+    """``model.momentum_terms`` where the model has it, else the generic three calls."""
+    own = getattr(model, "momentum_terms", None)
+    if callable(own):
+        return own
+    return lambda q_rad, dq_rad_s: momentum_terms_of(model, q_rad, dq_rad_s)
 
 
 @dataclass(frozen=True)
@@ -64,7 +100,11 @@ class MomentumObserver:
     def __init__(self, model: RigidBodyModel, config: MomentumObserverConfig | None = None) -> None:
         self.model = model
         self.config = config or MomentumObserverConfig()
+        self.terms = terms_function(model)
+        """(q, dq) -> MomentumTerms for this model; a caller that needs g(q) too (an
+        impedance law) computes the terms once and passes them to ``update``."""
         self._gain = np.asarray(self.config.gain_per_s, dtype=float)
+        self._dt_s = self.config.dt_s
         self._p0: np.ndarray | None = None
         self._integral: np.ndarray | None = None
         self._r: np.ndarray | None = None
@@ -81,7 +121,19 @@ class MomentumObserver:
         the first update)."""
         return None if self._r is None else self._r.copy()
 
-    def update(self, q_rad: np.ndarray, dq_rad_s: np.ndarray, tau_nm: np.ndarray) -> np.ndarray:
+    @property
+    def tau_ext_nm(self) -> np.ndarray | None:
+        """Latest estimate in Franka's sign convention, ``-r``, as ``update`` returns it
+        (None before the first update)."""
+        return None if self._r is None else -self._r
+
+    def update(
+        self,
+        q_rad: np.ndarray,
+        dq_rad_s: np.ndarray,
+        tau_nm: np.ndarray,
+        terms: MomentumTerms | None = None,
+    ) -> np.ndarray:
         """Advance one period and return tau_ext in Franka's sign convention.
 
         Args:
@@ -89,17 +141,30 @@ class MomentumObserver:
             tau_nm: every modelled joint torque acting from now until the next update
                 other than gravity and inertia: the commanded motor torque minus the
                 friction model. Whatever is left out ends up in the estimate.
+            terms: ``self.terms(q_rad, dq_rad_s)`` when the caller has computed them
+                already (it must be at this q, dq); computed here otherwise.
         """
-        m = self.model.mass_matrix(q_rad)
-        c = self.model.coriolis(q_rad, dq_rad_s)
-        g = self.model.gravity(q_rad)
-        p = m @ dq_rad_s
+        self.integrate(q_rad, dq_rad_s, tau_nm, terms)
+        assert self._r is not None  # set by integrate
+        return -self._r
+
+    def integrate(
+        self,
+        q_rad: np.ndarray,
+        dq_rad_s: np.ndarray,
+        tau_nm: np.ndarray,
+        terms: MomentumTerms | None = None,
+    ) -> None:
+        """``update`` without building its return value, for a caller that reads only
+        the last of several updates (``tau_ext_nm``), as the simulated follower does."""
+        p, coriolis_t_dq, g = self.terms(q_rad, dq_rad_s) if terms is None else terms
         if self._p0 is None:
             self._p0 = p.copy()
             self._integral = np.zeros_like(p)
-            self._r = np.zeros_like(p)
+        integral = self._integral
+        assert integral is not None  # set with _p0
         # r_k from the integral over [0, t_k); then integrate the input held over the
         # next period (forward Euler), including the r_k just estimated.
-        self._r = self._gain * (p - self._p0 - self._integral)
-        self._integral += self.config.dt_s * (tau_nm + c.T @ dq_rad_s - g + self._r)
-        return -self._r
+        r = self._gain * (p - self._p0 - integral)
+        self._r = r
+        integral += self._dt_s * (tau_nm + coriolis_t_dq - g + r)

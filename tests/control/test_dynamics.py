@@ -78,6 +78,29 @@ def test_mass_matrix_is_symmetric_positive_definite_with_armature(q):
 
 
 @settings(max_examples=20, deadline=None)
+@given(q=joint_configs, dq=velocities)
+def test_momentum_terms_are_the_three_methods_exactly(q, dq):
+    p, coriolis_t_dq, g = DYN.momentum_terms(q, dq)
+    np.testing.assert_array_equal(p, DYN.mass_matrix(q) @ dq)
+    np.testing.assert_array_equal(coriolis_t_dq, DYN.coriolis(q, dq).T @ dq)
+    np.testing.assert_array_equal(g, DYN.gravity(q))
+
+
+def test_dynamics_results_are_exactly_symmetric_and_never_alias_each_other():
+    # The methods return Pinocchio's arrays without copying them: that is only safe
+    # while the bindings hand out a fresh array per call (and mirror M's triangle).
+    q, dq = HOME_Q_RAD + 0.2, np.linspace(-1.0, 1.0, 7)
+    m = DYN.mass_matrix(q)
+    np.testing.assert_array_equal(m, m.T)
+    for method, args in ((DYN.mass_matrix, (q,)), (DYN.gravity, (q,)), (DYN.coriolis, (q, dq))):
+        first = method(*args)
+        kept = first.copy()
+        second = method(*(a + 0.1 for a in args))
+        assert not np.shares_memory(first, second)
+        np.testing.assert_array_equal(first, kept)
+
+
+@settings(max_examples=20, deadline=None)
 @given(q=joint_configs)
 def test_gravity_is_the_gradient_of_potential_energy(q):
     eps = 1e-6

@@ -99,3 +99,33 @@ def test_reset_restarts_at_zero(dynamics):
 def test_config_rejects_unstable_or_invalid_settings(kwargs):
     with pytest.raises(ValueError):
         MomentumObserverConfig(**kwargs)
+
+
+class _ThreeMethodModel:
+    """A RigidBodyModel with only the protocol's three methods (no momentum_terms)."""
+
+    def __init__(self, dynamics: PandaDynamics) -> None:
+        self._dynamics = dynamics
+
+    def mass_matrix(self, q_rad):
+        return self._dynamics.mass_matrix(q_rad)
+
+    def coriolis(self, q_rad, dq_rad_s):
+        return self._dynamics.coriolis(q_rad, dq_rad_s)
+
+    def gravity(self, q_rad):
+        return self._dynamics.gravity(q_rad)
+
+
+def test_precomputed_terms_and_three_method_models_give_the_same_estimate(dynamics):
+    rng = np.random.default_rng(4)
+    observers = [MomentumObserver(dynamics), MomentumObserver(_ThreeMethodModel(dynamics))]
+    with_terms = MomentumObserver(dynamics)
+    for _ in range(50):
+        q = HOME_Q_RAD + 0.3 * rng.standard_normal(7)
+        dq, tau = rng.standard_normal(7), rng.standard_normal(7)
+        estimates = [observer.update(q, dq, tau) for observer in observers]
+        estimates.append(with_terms.update(q, dq, tau, with_terms.terms(q, dq)))
+        for estimate in estimates[1:]:
+            np.testing.assert_array_equal(estimate, estimates[0])
+        np.testing.assert_array_equal(with_terms.tau_ext_nm, estimates[0])

@@ -53,6 +53,8 @@ for _contact_type in (
 ):
     _IS_CONTACT_ROW[int(_contact_type)] = True
 
+_NEG_TAU_MAX_NM = -TAU_MAX_NM
+
 
 def _joint_tuple(name: str, value: tuple[float, ...], positive: bool) -> np.ndarray:
     arr = validate_joint_vector(name, value)
@@ -145,6 +147,7 @@ class SimPandaFollower:
         self._k = np.asarray(cfg.stiffness_nm_rad, dtype=float)
         self._d = np.asarray(cfg.damping_nms_rad, dtype=float)
         self._rate_rad_per_step = DQ_MAX_RAD_S * self._h
+        self._friction_nms_rad = cfg.joint_damping_nms_rad
 
         self.nominal_dynamics = PandaDynamics(armature_kgm2=cfg.joint_armature_kgm2)
         self.estimator_dynamics = (
@@ -194,7 +197,8 @@ class SimPandaFollower:
         self._q_desired = q.copy()
 
     def state(self) -> FollowerState:
-        finger_q = float(np.mean(self.data.qpos[self._finger_qpos]))
+        fingers = self.data.qpos[self._finger_qpos].tolist()
+        finger_q = sum(fingers) / len(fingers)  # np.mean's result, without its ~5 us overhead
         return FollowerState(
             q_rad=self.data.qpos[self._arm_qpos].copy(),
             dq_rad_s=self.data.qvel[self._arm_dof].copy(),
@@ -246,30 +250,44 @@ class SimPandaFollower:
         n_steps = int(np.floor(self._time_debt_s / self._h + 1e-6))
         self._time_debt_s = max(self._time_debt_s - n_steps * self._h, 0.0)
         self.data.ctrl[self._gripper_act] = FINGER_OPEN_M * (1.0 - self._gripper_cmd)
+        if n_steps == 0:
+            return
+        rate, neg_rate = self._rate_rad_per_step, -self._rate_rad_per_step
         for steps_left in range(n_steps, 0, -1):
             # Spread the target change over the tick, never faster than dq_max.
             step = (self._q_target - self._q_desired) / steps_left
-            rate = self._rate_rad_per_step
-            self._q_desired += np.minimum(np.maximum(step, -rate), rate)
+            self._q_desired += np.minimum(np.maximum(step, neg_rate), rate)
             self._physics_step()
+        # Only the state after the tick's last step can be read (``state``), so the
+        # estimate's noise and the exact contact torque are computed for that step alone
+        # (the noise source still advances through every step, so seeded runs repeat).
+        estimate = self.observer.tau_ext_nm
+        assert estimate is not None  # the observer has just been updated
+        self._tau_ext_nm = estimate + self._noise.sample(n_steps)
+        self._tau_ext_true_nm = self._contact_torque_on_arm()
 
     def _physics_step(self) -> None:
+        """One 1 ms step: impedance law, momentum observer update, mj_step.
+
+        The estimator's rigid-body terms are computed once and serve both the impedance
+        law (its gravity compensation) and the observer.
+        """
         d = self.data
         q = d.qpos[self._arm_qpos].copy()
         dq = d.qvel[self._arm_dof].copy()
+        terms = self.observer.terms(q, dq)
         tau = self._k * (self._q_desired - q) - self._d * dq
-        tau += self.estimator_dynamics.gravity(q)
+        tau += terms.gravity
         over = np.abs(dq) - DQ_MAX_RAD_S
-        if over.max() > 0:
+        if max(over.tolist()) > 0:  # a third of over.max()'s cost on 7 numbers
             # A real Panda would stop with a velocity-limit reflex; here: brake hard.
             self.velocity_limit_hits += 1
             tau -= np.where(over > 0, 4.0 * self._d * np.sign(dq) * over, 0.0)
-        tau = np.minimum(np.maximum(tau, -TAU_MAX_NM), TAU_MAX_NM)  # np.clip is slower
+        tau = np.minimum(np.maximum(tau, _NEG_TAU_MAX_NM), TAU_MAX_NM)  # np.clip is slower
         d.ctrl[self._arm_act] = tau
-        friction_model = self.config.joint_damping_nms_rad * dq
-        self._tau_ext_nm = self.observer.update(q, dq, tau - friction_model) + self._noise.sample()
+        tau -= self._friction_nms_rad * dq  # the observer's input: minus the friction model
+        self.observer.integrate(q, dq, tau, terms)
         mujoco.mj_step(self.model, d)
-        self._tau_ext_true_nm = self._contact_torque_on_arm()
 
     def _contact_torque_on_arm(self) -> np.ndarray:
         """Exact contact torque of the last step, Franka sign: -(J_c^T f_c) on the arm.

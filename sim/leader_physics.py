@@ -34,6 +34,13 @@ import numpy as np
 
 from gelloforce.control.dynamixel.constants import OperatingMode
 
+# The operating modes as plain ints: comparing an int array with an IntEnum member costs
+# ~3 us more per comparison than with an int, and ``step`` makes four per call.
+_MODE_CURRENT = int(OperatingMode.CURRENT)
+_MODE_POSITION = int(OperatingMode.POSITION)
+_MODE_EXTENDED_POSITION = int(OperatingMode.EXTENDED_POSITION)
+_MODE_CURRENT_BASED_POSITION = int(OperatingMode.CURRENT_BASED_POSITION)
+
 
 @dataclass(frozen=True)
 class LeaderPhysicsConfig:
@@ -187,11 +194,9 @@ class LeaderPhysics:
         on = drive.torque_on
         mode = drive.mode
         limit = drive.current_limit_a
-        current_mode = on & (mode == OperatingMode.CURRENT)
-        position_mode = on & (
-            (mode == OperatingMode.POSITION) | (mode == OperatingMode.EXTENDED_POSITION)
-        )
-        current_based = on & (mode == OperatingMode.CURRENT_BASED_POSITION)
+        current_mode = on & (mode == _MODE_CURRENT)
+        position_mode = on & ((mode == _MODE_POSITION) | (mode == _MODE_EXTENDED_POSITION))
+        current_based = on & (mode == _MODE_CURRENT_BASED_POSITION)
         fixed = np.where(
             current_mode, np.minimum(np.maximum(drive.goal_current_a, -limit), limit), 0.0
         )
@@ -227,6 +232,7 @@ class LeaderPhysics:
         kt_sign = drive.sign * drive.torque_constant_nm_per_a
         fixed, kp, kd, servo_limit = self._current_terms(drive)
         servo_active = bool(np.any(servo_limit > 0))
+        neg_servo_limit = -servo_limit
         # Back-EMF damps the joint while the position controller (a voltage output) drives it.
         base_damping = self._damping + np.where(
             servo_limit > 0, c.voltage_mode_damping_nms_per_rad, 0.0
@@ -242,16 +248,22 @@ class LeaderPhysics:
         for _ in range(n_sub):
             if servo_active:
                 servo = sign * (kp_joint * (goal_q - q) - kd_joint * dq)
-                current = fixed + np.minimum(np.maximum(servo, -servo_limit), servo_limit)
+                current = fixed + np.minimum(np.maximum(servo, neg_servo_limit), servo_limit)
             tau = kt_sign * current
             if external is not None:
                 tau = tau + external(q, dq)
             violation = q - np.minimum(np.maximum(q, lower), upper)
-            tau = tau - k_limit * violation
+            # Inside the stops (the usual case) the limit spring and damper add exact
+            # zeros, so they are skipped: same numbers, five ufuncs fewer per sub-step.
+            at_limit = violation.any()
+            if at_limit:
+                tau = tau - k_limit * violation
             # Smoothed Coulomb friction F tanh(w/eps) as an implicit secant damping
             # F tanh(w/eps)/w (even in w); at w = 0 it tends to F/eps, which the +tiny keeps.
             x = np.abs(dq) * inv_eps + 1e-12
-            damping = base_damping + friction_gain * (np.tanh(x) / x) + c_limit * (violation != 0.0)
+            damping = base_damping + friction_gain * (np.tanh(x) / x)
+            if at_limit:
+                damping = damping + c_limit * (violation != 0.0)
             dq = (dq + inv_i_h * tau) / (1.0 + inv_i_h * damping)
             q = q + h * dq
         self.q_rad, self.dq_rad_s = q, dq

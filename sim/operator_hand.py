@@ -68,6 +68,7 @@ class OperatorHand:
         self._k = _per_axis(self.config.stiffness_nm_per_rad, n, "stiffness_nm_per_rad")
         self._d = _per_axis(self.config.damping_nms_per_rad, n, "damping_nms_per_rad")
         self._limit = _per_axis(self.config.torque_limit_nm, n, "torque_limit_nm")
+        self._neg_limit = -self._limit
         #: False = the hand has let go.
         self.enabled = True
         self._target = np.zeros(n)
@@ -122,7 +123,8 @@ class OperatorHand:
         if not self.enabled:
             self.applied_torque_nm = np.zeros_like(error)
         else:
-            self.applied_torque_nm = np.clip(
-                self._k * error - self._d * dq_rad_s, -self._limit, self._limit
-            )
+            # np.minimum/np.maximum: np.clip's Python wrapper costs more than the clip
+            # itself, and the virtual GELLO's physics calls this every sub-step.
+            torque = self._k * error - self._d * dq_rad_s
+            self.applied_torque_nm = np.minimum(np.maximum(torque, self._neg_limit), self._limit)
         return self.applied_torque_nm

@@ -10,6 +10,7 @@ non-zero torques as on a real arm; the exact contact torque is kept as ground tr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -244,10 +245,11 @@ class SimPandaFollower:
         Ticks that are not a multiple of 1 ms carry the remainder to the next call, so
         simulated time tracks the sum of ``dt_s`` exactly.
         """
-        if not np.isfinite(dt_s) or dt_s < 0:
+        # math, not numpy, on these scalars: ~1 us less per call each, at 1 kHz.
+        if not math.isfinite(dt_s) or dt_s < 0:
             raise ValueError(f"dt_s must be >= 0, got {dt_s}")
         self._time_debt_s += dt_s
-        n_steps = int(np.floor(self._time_debt_s / self._h + 1e-6))
+        n_steps = math.floor(self._time_debt_s / self._h + 1e-6)
         self._time_debt_s = max(self._time_debt_s - n_steps * self._h, 0.0)
         self.data.ctrl[self._gripper_act] = FINGER_OPEN_M * (1.0 - self._gripper_cmd)
         if n_steps == 0:

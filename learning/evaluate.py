@@ -20,7 +20,9 @@ import numpy as np
 
 from gelloforce.sim.episode_runner import EpisodeResult, OperatorAction, run_episode
 
-#: Rollout seeds start here so evaluation scenes differ from the demonstrations' (0..24).
+#: Rollout seeds start here so evaluation scenes differ from the demonstrations' (0..24):
+#: `gelloforce eval`'s default, the development seeds. Table I rolls out on its own
+#: report seeds instead (ExperimentConfig.report_seed_start, learning/seed_ranges.py).
 EVAL_SEED_OFFSET = 1000
 
 

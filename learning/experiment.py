@@ -5,6 +5,11 @@ leaves its artefact on disk and is skipped when the artefact is already there, s
 interrupted experiment is re-run with the same command and resumes where it stopped:
 demonstrations are completed seed by seed, training resumes from its checkpoint, and a
 finished evaluation is never repeated.
+
+Scene seeds come from three disjoint ranges (:mod:`gelloforce.learning.seed_ranges`):
+demonstrations, policy selection and the report; a folder made with other ranges is not
+resumed. The table's statistics take the training seed as the unit of replication
+(:mod:`gelloforce.learning.table_stats`).
 """
 
 from __future__ import annotations
@@ -20,10 +25,19 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
-import numpy as np
-
 # Re-exported: the names the experiment's users import from here.
+from gelloforce.learning.seed_ranges import (
+    DEMO_SEED_START,
+    DEVELOPMENT_SEEDS,
+    REPORT_SEED_START,
+    SELECTION_SEED_START,
+    SeedRange,
+    check_disjoint,
+    range_differences,
+    seed_ranges_of,
+)
 from gelloforce.learning.stages import DIAGNOSTIC, Leg, env_state_width
+from gelloforce.learning.table_stats import describe_power, design_power, table_statistics
 
 if TYPE_CHECKING:
     from gelloforce.learning.backends.board import StageBoard
@@ -36,7 +50,6 @@ __all__ = [
     "ExperimentConfig",
     "Leg",
     "env_state_width",
-    "fisher_tests",
     "run_experiment",
     "write_table",
 ]
@@ -75,11 +88,22 @@ class ExperimentConfig:
     record_workers: int = 1
     #: Choose each run's policy by rollouts: keep ``snapshots`` policies during training
     #: (evenly spaced, the last one included) and roll each out ``select_rollouts``
-    #: times on selection seeds (500+, neither demonstrations nor the held-out
-    #: evaluation seeds); the one with most successes (ties: the later) is evaluated.
-    #: 0 keeps ``policy``.
+    #: times on the selection seeds (``selection_seed_start``...); the one with most
+    #: successes (ties: the later) is evaluated. 0 keeps ``policy``.
     select_rollouts: int = 0
     snapshots: int = 4
+    #: First scene seed of each range; the counts are ``episodes`` (the validation split
+    #: is a subset of them), ``select_rollouts`` and ``rollouts``. The three ranges must
+    #: be disjoint (:mod:`gelloforce.learning.seed_ranges`). Report seeds start at 2000:
+    #: 1000-1019 chose the recipe's settings (:data:`DEVELOPMENT_SEEDS`).
+    demo_seed_start: int = DEMO_SEED_START
+    selection_seed_start: int = SELECTION_SEED_START
+    report_seed_start: int = REPORT_SEED_START
+    #: The pair of success rates (first, second input set) whose detection power the
+    #: experiment states before it starts (default: the paper's drawer, 62 % vs 93 %),
+    #: and the between-seed spread (logit scale) assumed for it: 0 = none.
+    power_rates: tuple[float, float] = (0.62, 0.93)
+    power_seed_sd: float = 0.0
     #: Legs (train + choose + evaluate one policy) run at once, each in its own process
     #: with its share of the cores (see :func:`_run_legs`); 1 = in this process.
     parallel_runs: int = 1
@@ -103,6 +127,17 @@ class ExperimentConfig:
             raise ValueError(f"unknown inputs {bad}; choose from {list(INPUTS)}")
         if not self.cameras:
             raise ValueError("ACT needs at least one camera")
+        if self.select_rollouts < 0:
+            raise ValueError(f"select_rollouts must be >= 0, got {self.select_rollouts}")
+        if len(self.power_rates) != 2 or not all(0 <= r <= 1 for r in self.power_rates):
+            raise ValueError(f"power_rates must be two rates in [0, 1], got {self.power_rates}")
+        if self.power_seed_sd < 0:
+            raise ValueError(f"power_seed_sd must be >= 0, got {self.power_seed_sd}")
+        check_disjoint(self.seed_ranges())
+
+    def seed_ranges(self) -> tuple[SeedRange, SeedRange, SeedRange]:
+        """The scene seeds of the demonstrations, of policy selection and of the report."""
+        return seed_ranges_of(asdict(self))
 
 
 def run_experiment(
@@ -125,11 +160,17 @@ def run_experiment(
     from gelloforce.learning.stages import plan
     from gelloforce.learning.storage import Storage
 
+    check_disjoint(config.seed_ranges())  # the config may have been changed since made
     backend = backend if backend is not None else LocalBackend()
     storage = Storage(out_dir)
+    _check_resume(storage, config, out_dir)
     if storage.is_local:
         storage.local_path().mkdir(parents=True, exist_ok=True)
-    storage.write_text("experiment_config.json", json.dumps(asdict(config), indent=2))
+    storage.write_text(CONFIG_NAME, json.dumps(asdict(config), indent=2))
+    power = design_power(
+        config.power_rates, config.seeds, config.rollouts, seed_sd=config.power_seed_sd
+    )
+    print(f"Table I design: {describe_power(power)}", flush=True)
     t0 = time.perf_counter()
     stages = plan(config)
     board = StageBoard(stages, backend.name)
@@ -138,17 +179,18 @@ def run_experiment(
     for outcome in outcomes.values():
         timings.update(outcome["timings_s"])
     results: dict[str, dict[str, list[float]]] = {}
-    counts: dict[str, dict[str, list[int]]] = {}  # task -> label -> [successes, rollouts]
+    # task -> label -> (successes, rollouts) of each training seed, in seed order
+    seed_counts: dict[str, dict[str, list[tuple[int, int]]]] = {}
     for leg in all_legs(config):  # in table order, whichever finished first
         evaluation = outcomes[f"eval/{leg.tag}"]["evaluation"]
         results.setdefault(leg.task, {}).setdefault(leg.label, [])
         results[leg.task][leg.label].append(float(evaluation["success_rate"]))
-        counts.setdefault(leg.task, {}).setdefault(leg.label, [0, 0])
-        counts[leg.task][leg.label][0] += sum(bool(r["success"]) for r in evaluation["rollouts"])
-        counts[leg.task][leg.label][1] += len(evaluation["rollouts"])
-    tests = fisher_tests(counts, config.inputs)
+        successes = sum(bool(r["success"]) for r in evaluation["rollouts"])
+        seed_counts.setdefault(leg.task, {}).setdefault(leg.label, [])
+        seed_counts[leg.task][leg.label].append((successes, len(evaluation["rollouts"])))
+    statistics = table_statistics(seed_counts, config.inputs)
     with _report_dir(storage) as report_dir:
-        table = write_table(results, config, report_dir, tests)
+        table = write_table(statistics, config, report_dir, power)
         # Keep the timings of stages finished by earlier (interrupted) calls: a resumed
         # experiment reports the cost of the whole experiment, not only of its last leg.
         results_name = "experiment_results.json"
@@ -174,11 +216,69 @@ def run_experiment(
             "backend": backend.name,
             "stage_overhead_s": _overheads(board.snapshot()),
             "table": table,
-            "rollout_counts": counts,
-            "fisher_exact": tests,
+            "seed_protocol": seed_protocol(config),
+            "power": power,
+            #: Per task: each cell's per-seed rates, mean and 95 % interval; the CMH test
+            #: by training seed, the per-seed difference and the pooled Fisher test.
+            "statistics": statistics,
+            "seed_counts": seed_counts,
+            #: [successes, rollouts] pooled over training seeds.
+            "rollout_counts": {
+                task: {
+                    label: [sum(s for s, _ in c), sum(n for _, n in c)]
+                    for label, c in by_label.items()
+                }
+                for task, by_label in seed_counts.items()
+            },
         }
         (report_dir / results_name).write_text(json.dumps(report, indent=2))
     return report
+
+
+CONFIG_NAME = "experiment_config.json"
+
+
+def _check_resume(storage: Storage, config: ExperimentConfig, out_dir: str | Path) -> None:
+    """Refuse a folder whose artefacts were made with other seed ranges, as training
+    refuses to resume a run with other settings: its recordings, choices and
+    evaluations would be silently mixed with new ones (a folder saved before the ranges
+    were configurable used :data:`~gelloforce.learning.seed_ranges.LEGACY_SEED_STARTS`)."""
+    if not storage.exists(CONFIG_NAME):
+        return
+    saved = json.loads(storage.read_text(CONFIG_NAME))
+    differences = range_differences(seed_ranges_of(saved), config.seed_ranges())
+    if differences:
+        raise ValueError(
+            f"cannot resume {out_dir}: its seed ranges differ from this experiment's "
+            f"({'; '.join(differences)}); use another output folder, or the folder's ranges"
+        )
+
+
+def seed_protocol(config: ExperimentConfig) -> dict[str, Any]:
+    """The report's record of which scene seeds did what, and of the training seeds."""
+    demonstrations, selection, report = config.seed_ranges()
+    return {
+        "demonstrations": demonstrations.to_dict(),
+        "selection": selection.to_dict(),
+        "report": report.to_dict(),
+        "training_seeds": list(range(config.seeds)),
+        "development": DEVELOPMENT_SEEDS.to_dict(),
+        "report_overlaps_development": report.overlaps(DEVELOPMENT_SEEDS),
+    }
+
+
+def describe_seed_protocol(config: ExperimentConfig) -> str:
+    """The table caption's line on the seeds, flagging a report on development seeds."""
+    demonstrations, selection, report = config.seed_ranges()
+    held_out = (
+        f"not held out: they overlap the {DEVELOPMENT_SEEDS}, which chose the recipe's settings"
+        if report.overlaps(DEVELOPMENT_SEEDS)
+        else f"held out from the others and from the {DEVELOPMENT_SEEDS}"
+    )
+    return (
+        f"Scene seeds: {demonstrations} (the validation split among them), {selection}, "
+        f"{report} ({held_out}); training seeds 0-{config.seeds - 1}."
+    )
 
 
 @contextlib.contextmanager
@@ -223,102 +323,170 @@ class Backend(Protocol):
         ...
 
 
-def fisher_tests(
-    counts: dict[str, dict[str, list[int]]], inputs: tuple[str, ...]
-) -> dict[str, dict[str, Any]]:
-    """Two-sided Fisher's exact test per task between the first two input sets, on the
-    rollouts pooled over seeds (success/failure counts; scipy.stats.fisher_exact)."""
-    from scipy.stats import fisher_exact
+#: table1.csv's columns: one row per cell; the comparison columns (the second input set
+#: against the first) are filled on the second input set's row only.
+CSV_COLUMNS = [
+    "task",
+    "inputs",
+    "seeds",
+    "successes",
+    "rollouts",
+    "mean_success_pct",
+    "ci_low_pct",
+    "ci_high_pct",
+    "interval",
+    "std_success_pct",
+    "per_seed_pct",
+    "diff_vs",
+    "diff_per_seed_pct",
+    "diff_mean_pct",
+    "diff_ci_low_pct",
+    "diff_ci_high_pct",
+    "cmh_p",
+    "cmh_odds_ratio",
+    "cmh_odds_ratio_ci_low",
+    "cmh_odds_ratio_ci_high",
+    "fisher_pooled_p",
+    "demonstration_seeds",
+    "selection_seeds",
+    "report_seeds",
+]
 
-    if len(inputs) < 2:
-        return {}
-    a, b = inputs[0], inputs[1]
-    tests = {}
-    for task, by_label in counts.items():
-        if a not in by_label or b not in by_label:
-            continue
-        (sa, na), (sb, nb) = by_label[a], by_label[b]
-        odds, p_value = fisher_exact([[sa, na - sa], [sb, nb - sb]])
-        tests[task] = {
-            "a": a,
-            "b": b,
-            "successes_a": sa,
-            "rollouts_a": na,
-            "successes_b": sb,
-            "rollouts_b": nb,
-            "odds_ratio": float(odds),
-            "p_value": float(p_value),
-        }
-    return tests
+
+def _pct(value: float | None) -> str:
+    return "" if value is None else f"{100 * value:.1f}"
 
 
-def write_table(
-    results: dict[str, dict[str, list[float]]],
-    config: ExperimentConfig,
-    out: Path,
-    tests: dict[str, dict[str, float]] | None = None,
-) -> str:
-    """Table I layout (success rate %, mean ± std over seeds) as Markdown, CSV and a bar plot."""
-    import matplotlib
+def _num(value: float | None) -> str:
+    return "—" if value is None else f"{value:.3g}"
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    columns = list(config.inputs) + ([DIAGNOSTIC] if config.diagnostic else [])
-    header = "| Task | " + " | ".join(columns) + " |"
-    lines = [header, "|" + "---|" * (len(columns) + 1)]
-    buffer = io.StringIO()
-    writer = csv.writer(buffer)
-    writer.writerow(
-        ["task", "inputs", "seeds", "mean_success_pct", "std_success_pct", "per_seed_pct"]
+def _span(seeds: SeedRange) -> str:
+    return "" if seeds.count == 0 else f"{seeds.start}-{seeds.stop - 1}"
+
+
+def _cell_text(cell: dict[str, Any]) -> str:
+    """``mean [low, high]`` (%), then the seeds' own rates, or the counts for one seed."""
+    text = f"{_pct(cell['mean_rate'])} [{_pct(cell['ci_low'])}, {_pct(cell['ci_high'])}]"
+    if cell["seeds"] >= 2:
+        return text + " (seeds: " + ", ".join(_pct(r) for r in cell["per_seed_rate"]) + ")"
+    return text + f" ({cell['successes']}/{cell['rollouts']})"
+
+
+def _comparison_row(task: str, comparison: dict[str, Any]) -> str:
+    """The markdown comparison row of one task (differences in percentage points)."""
+    cmh, diff, fisher = comparison["cmh"], comparison["difference"], comparison["fisher_pooled"]
+    per_seed = ", ".join(f"{100 * d:+.1f}" for d in diff["per_seed"])
+    mean = f"{100 * diff['mean']:+.1f}"
+    if diff["ci_low"] is not None:
+        mean += f" [{100 * diff['ci_low']:+.1f}, {100 * diff['ci_high']:+.1f}]"
+    odds = f"{_num(cmh['odds_ratio'])} [{_num(cmh['odds_ratio_ci_low'])}, "
+    odds += f"{_num(cmh['odds_ratio_ci_high'])}]"
+    return (
+        f"| {task} | {per_seed} | {mean} | {odds} | {_num(cmh['p_value'])} | "
+        f"{_num(fisher['p_value'])} |"
     )
-    for task, by_inputs in results.items():
-        cells = []
+
+
+def _csv_rows(
+    statistics: dict[str, dict[str, Any]], columns: list[str], config: ExperimentConfig
+) -> list[list[Any]]:
+    """One row of :data:`CSV_COLUMNS` per cell present."""
+    spans = [_span(r) for r in config.seed_ranges()]
+    rows = []
+    for task, entry in statistics.items():
+        comparison = entry["comparison"]
         for inputs in columns:
-            if inputs not in by_inputs:
-                cells.append("—")
+            cell = entry["cells"].get(inputs)
+            if cell is None:
                 continue
-            rates = 100 * np.asarray(by_inputs[inputs])
-            cells.append(f"{rates.mean():.1f} ± {rates.std():.1f}")
-            writer.writerow(
+            compared = [""] * 10
+            if comparison is not None and inputs == comparison["b"]:
+                cmh, diff = comparison["cmh"], comparison["difference"]
+                compared = [
+                    comparison["a"],
+                    " ".join(f"{100 * d:.1f}" for d in diff["per_seed"]),
+                    _pct(diff["mean"]),
+                    _pct(diff["ci_low"]),
+                    _pct(diff["ci_high"]),
+                    *("" if v is None else f"{v:.4g}" for v in (cmh["p_value"], cmh["odds_ratio"])),
+                    *(
+                        "" if v is None else f"{v:.4g}"
+                        for v in (cmh["odds_ratio_ci_low"], cmh["odds_ratio_ci_high"])
+                    ),
+                    f"{comparison['fisher_pooled']['p_value']:.4g}",
+                ]
+            rows.append(
                 [
                     task,
                     inputs,
-                    len(rates),
-                    f"{rates.mean():.2f}",
-                    f"{rates.std():.2f}",
-                    " ".join(f"{r:.1f}" for r in rates),
+                    cell["seeds"],
+                    cell["successes"],
+                    cell["rollouts"],
+                    f"{100 * cell['mean_rate']:.2f}",
+                    f"{100 * cell['ci_low']:.2f}",
+                    f"{100 * cell['ci_high']:.2f}",
+                    cell["interval"],
+                    f"{100 * cell['std_rate']:.2f}",
+                    " ".join(_pct(r) for r in cell["per_seed_rate"]),
+                    *compared,
+                    *spans,
                 ]
             )
-        lines.append(f"| {task} | " + " | ".join(cells) + " |")
-    markdown = "\n".join(lines) + (
-        f"\n\nSuccess rate (%) over {config.rollouts} rollouts, mean ± std over {config.seeds} seed(s); "
-        f"ACT preset `{config.preset}`, {config.episodes} demonstrations per task.\n"
-    )
-    for task, test in (tests or {}).items():
-        markdown += (
-            f"\n{task}: {test['a']} {test['successes_a']}/{test['rollouts_a']} vs "
-            f"{test['b']} {test['successes_b']}/{test['rollouts_b']}, Fisher's exact test "
-            f"(two-sided) p = {test['p_value']:.3g}"
-        )
-    if tests:
-        markdown += "\n"
-    (out / "table1.md").write_text(markdown)
-    (out / "table1.csv").write_text(buffer.getvalue())
+    return rows
 
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    width = 0.8 / len(columns)
-    tasks = list(results)
-    for k, inputs in enumerate(columns):
-        means = [100 * np.mean(results[t].get(inputs, [np.nan])) for t in tasks]
-        stds = [100 * np.std(results[t].get(inputs, [np.nan])) for t in tasks]
-        ax.bar(np.arange(len(tasks)) + k * width, means, width, yerr=stds, capsize=4, label=inputs)
-    ax.set_xticks(np.arange(len(tasks)) + width * (len(columns) - 1) / 2, tasks)
-    ax.set_ylabel("success rate (%)")
-    ax.set_ylim(0, 100)
-    ax.legend()
-    ax.set_title("ACT success rate: position vs position+force")
-    fig.tight_layout()
-    fig.savefig(out / "table1.png", dpi=120)
-    plt.close(fig)
+
+def write_table(
+    statistics: dict[str, dict[str, Any]],
+    config: ExperimentConfig,
+    out: Path,
+    power: dict[str, Any] | None = None,
+) -> str:
+    """Table I (success rate %, mean over training seeds [95 % interval]) and the
+    seed-level comparison of the first two input sets, as Markdown and CSV, and its bar
+    plot; ``statistics`` is :func:`~gelloforce.learning.table_stats.table_statistics`'s."""
+    from gelloforce.learning.plot import plot_table1
+
+    columns = list(config.inputs) + ([DIAGNOSTIC] if config.diagnostic else [])
+    lines = ["| Task | " + " | ".join(columns) + " |", "|" + "---|" * (len(columns) + 1)]
+    for task, entry in statistics.items():
+        cells = [entry["cells"].get(inputs) for inputs in columns]
+        lines.append(
+            f"| {task} | " + " | ".join("—" if c is None else _cell_text(c) for c in cells) + " |"
+        )
+    one_seed = config.seeds == 1
+    markdown = "\n".join(lines) + (
+        f"\n\nSuccess rate (%): mean over {config.seeds} training seed(s) of each seed's "
+        f"success over {config.rollouts} rollouts, [95 % interval]: "
+        + (
+            "with 1 training seed a Wilson interval over the rollouts (rollout-level: it "
+            "says nothing of another training seed)"
+            if one_seed
+            else "a t interval over the training seeds"
+        )
+        + f". ACT preset `{config.preset}`, {config.episodes} demonstrations per task.\n"
+        f"{describe_seed_protocol(config)}\n"
+    )
+    comparisons = {t: e["comparison"] for t, e in statistics.items() if e["comparison"]}
+    if comparisons:
+        first = next(iter(comparisons.values()))
+        markdown += (
+            f"\n{first['b']} against {first['a']}, training seed as the unit:\n\n"
+            "| Task | per-seed difference (pp) | mean difference (pp) [95 % t interval] | "
+            "CMH odds ratio [95 %] | CMH p | pooled Fisher p |\n|---|---|---|---|---|---|\n"
+            + "\n".join(_comparison_row(t, c) for t, c in comparisons.items())
+            + "\n\nCMH: Cochran-Mantel-Haenszel test stratified by training seed (one 2x2 "
+            "table per seed; odds ratio > 1: the second input set succeeds more). Pooled "
+            "Fisher: Fisher's exact test (two-sided) on the rollouts pooled over seeds "
+            "(treats rollouts as independent).\n"
+        )
+    if power is not None:
+        markdown += f"\nDesign: {describe_power(power)}.\n"
+    (out / "table1.md").write_text(markdown)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(CSV_COLUMNS)
+    writer.writerows(_csv_rows(statistics, columns, config))
+    (out / "table1.csv").write_text(buffer.getvalue())
+    plot_table1(statistics, columns, out / "table1.png")
     return markdown

@@ -12,10 +12,6 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from gelloforce.learning.experiment import ExperimentConfig
 
-#: Rollout seeds that choose a policy among a run's snapshots: neither the
-#: demonstrations' (0..) nor the held-out evaluation seeds (1000..).
-SELECTION_SEED_OFFSET = 500
-
 
 def roll_out(
     run_dir: Path,
@@ -51,9 +47,11 @@ def roll_out(
 def select_policy(
     run_dir: Path, task: str, config: ExperimentConfig, record: Path, progress: bool
 ) -> str:
-    """The run's policy with most successes over ``config.select_rollouts`` selection
-    rollouts (ties: the later one), as a ``which`` for :func:`learning.evaluate.evaluate`.
-    Each candidate's outcome is stored in ``record`` as it finishes (resumable)."""
+    """The run's policy with most successes over ``config.select_rollouts`` rollouts on
+    the selection seeds (``config.selection_seed_start``..., disjoint from the
+    demonstrations' and the report's), ties: the later one, as a ``which`` for
+    :func:`learning.evaluate.evaluate`. Each candidate's outcome is stored in ``record``
+    as it finishes (resumable)."""
     from gelloforce.learning import checkpoint as ckpt
 
     done = json.loads(record.read_text()) if record.exists() else {}
@@ -62,7 +60,13 @@ def select_policy(
         if which in done:
             continue
         result = roll_out(
-            run_dir, task, config, config.select_rollouts, SELECTION_SEED_OFFSET, which, progress
+            run_dir,
+            task,
+            config,
+            config.select_rollouts,
+            config.selection_seed_start,
+            which,
+            progress,
         )
         done[which] = sum(bool(r["success"]) for r in result.rollouts)
         record.parent.mkdir(parents=True, exist_ok=True)

@@ -136,10 +136,10 @@ def is_done(stage: Stage, storage: Storage, config: ExperimentConfig) -> bool:
         if not storage.exists(path):
             return False
         summary = json.loads(storage.read_text(path))
-        return (
-            len(summary.get("seeds", [])) == config.episodes
-            and summary.get("settings", {}).get("task") == stage.task
-        )
+        demonstrations = config.seed_ranges()[0]
+        return summary.get("seeds", []) == list(
+            range(demonstrations.start, demonstrations.stop)
+        ) and (summary.get("settings", {}).get("task") == stage.task)
     if stage.kind == "train":
         path = f"runs/{stage.leg.tag}/{RUN_PROGRESS}"
         return storage.exists(path) and training_done(storage.read_text(path))
@@ -220,6 +220,7 @@ def record_stage(
                 cameras=config.cameras,
                 dart_fraction=config.dart_fraction,
                 expert_variation=config.expert_variation,
+                seed_start=config.demo_seed_start,
             ),
             data_dir,
             progress=progress,
@@ -298,8 +299,8 @@ def eval_stage(
     progress: bool = False,
     on_progress: ProgressFn | None = None,
 ) -> dict[str, Any]:
-    """Choose (``select_rollouts``) and evaluate one leg's policy into ``out/eval/``."""
-    from gelloforce.learning.evaluate import EVAL_SEED_OFFSET
+    """Choose (``select_rollouts``) and evaluate one leg's policy into ``out/eval/``, on
+    the report seeds (``config.report_seed_start``...)."""
     from gelloforce.learning.rollouts import roll_out, select_policy
 
     timings: dict[str, float] = {}
@@ -326,7 +327,7 @@ def eval_stage(
                 leg.task,
                 config,
                 config.rollouts,
-                EVAL_SEED_OFFSET,
+                config.report_seed_start,
                 which,
                 progress,
                 progress_dir=progress_dir if on_progress else None,

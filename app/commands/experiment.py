@@ -205,6 +205,11 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             parallel_runs=args.parallel_runs,
             select_rollouts=args.select_rollouts,
             snapshots=args.snapshots,
+            demo_seed_start=args.demo_seed_start,
+            selection_seed_start=args.selection_seed_start,
+            report_seed_start=args.report_seed_start,
+            power_rates=args.power_rates,
+            power_seed_sd=args.power_seed_sd,
         )
         backend = make_backend(args.backend, **options)
         report = run_experiment(
@@ -296,6 +301,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="choose each run's policy among --snapshots by this many rollouts (0: --policy)",
     )
     p.add_argument("--snapshots", type=int, default=4, help="policies kept per run for it")
+    _seed_range_options(p)
     p.add_argument(
         "--paper-protocol",
         action="store_true",
@@ -325,6 +331,60 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-progress-bar", action="store_true")
     p.set_defaults(func=run_experiment_cmd, policy="last")
+
+
+def _rate_pair(text: str) -> tuple[float, float]:
+    """``A,B``: two success rates in [0, 1] (argparse type of --power-rates)."""
+    try:
+        rates = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        rates = ()
+    if len(rates) != 2 or not all(0.0 <= r <= 1.0 for r in rates):
+        raise argparse.ArgumentTypeError(f"expected two rates in [0, 1] as A,B, got {text!r}")
+    return rates[0], rates[1]
+
+
+def _seed_range_options(p: argparse.ArgumentParser) -> None:
+    """The scene-seed protocol (learning/seed_ranges.py) and the stated power's rates."""
+    from gelloforce.learning.seed_ranges import (
+        DEMO_SEED_START,
+        REPORT_SEED_START,
+        SELECTION_SEED_START,
+    )
+
+    p.add_argument(
+        "--demo-seed-start",
+        type=int,
+        default=DEMO_SEED_START,
+        help="first demonstration seed (the next --episodes are recorded)",
+    )
+    p.add_argument(
+        "--selection-seed-start",
+        type=int,
+        default=SELECTION_SEED_START,
+        help="first seed of the --select-rollouts rollouts that choose a policy",
+    )
+    p.add_argument(
+        "--report-seed-start",
+        type=int,
+        default=REPORT_SEED_START,
+        help="first seed of Table I's --rollouts (default 2000: 1000-1019 are development "
+        "seeds); the three ranges must be disjoint",
+    )
+    p.add_argument(
+        "--power-rates",
+        type=_rate_pair,
+        default=(0.62, 0.93),
+        metavar="A,B",
+        help="success rates whose detection power is stated before the run (default: the "
+        "paper's drawer, 0.62,0.93)",
+    )
+    p.add_argument(
+        "--power-seed-sd",
+        type=float,
+        default=0.0,
+        help="between-seed spread (logit scale) assumed for that power (default 0)",
+    )
 
 
 def _execution_options(p: argparse.ArgumentParser) -> None:

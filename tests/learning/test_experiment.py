@@ -27,7 +27,17 @@ def test_experiment_runs_end_to_end_and_resumes(tmp_path):
         assert (tmp_path / name).exists()
     table = (tmp_path / "table1.md").read_text()
     assert "| nut_assembly |" in table and "position+force" in table
-    assert "±" in table
+    # One training seed: the interval is the rollouts' Wilson interval, and says so.
+    assert "Wilson interval over the rollouts (rollout-level" in table
+    assert "report seed 2000 (held out" in table and "CMH" in table
+    # The seed protocol and the stated power are in the report, as the config saved them.
+    assert first["seed_protocol"]["report"] == {"start": 2000, "stop": 2001, "count": 1}
+    assert first["seed_protocol"]["report_overlaps_development"] is False
+    assert 0.0 <= first["power"]["power_cmh"] <= 1.0
+    saved = json.loads((tmp_path / "experiment_config.json").read_text())
+    assert (saved["demo_seed_start"], saved["report_seed_start"]) == (0, 2000)
+    evaluation = json.loads((tmp_path / "eval" / "nut_assembly__position__seed0.json").read_text())
+    assert evaluation["rollouts"][0]["seed"] == 2000
     # The local backend keeps the same stage board as Ray's (the web job page's table).
     board = json.loads((tmp_path / "experiment_stages.json").read_text())
     assert board["backend"] == "local" and first["backend"] == "local"
@@ -82,10 +92,11 @@ def test_experiment_runs_end_to_end_and_resumes(tmp_path):
     assert json.loads(out.read_text())["rollouts"][0]["seed"] == 1000
 
 
-def test_diagnostic_leg_selection_by_rollouts_and_fisher_test(tmp_path):
+def test_diagnostic_leg_selection_by_rollouts_and_seed_level_tests(tmp_path):
     """The recipe's experiment options at toy size: DART demonstrations, the diagnostic
     learner as a third column, each run's policy chosen among snapshots by rollouts on
-    the selection seeds, Fisher's exact test per task in the report and the table."""
+    the selection seeds, the CMH test by training seed and the pooled Fisher test (so
+    labelled) per task in the report and the table."""
     from gelloforce.learning.checkpoint import snapshot_steps
 
     config = ExperimentConfig(
@@ -118,11 +129,16 @@ def test_diagnostic_leg_selection_by_rollouts_and_fisher_test(tmp_path):
         (tmp_path / "eval" / "door_opening__diagnostic__seed0.json").read_text()
     )
     assert evaluation["policy"] in {"step4", "step8"}
-    assert evaluation["rollouts"][0]["seed"] == 1000
-    fisher = report["fisher_exact"]["door_opening"]
+    assert evaluation["rollouts"][0]["seed"] == 2000
+    assert report["seed_protocol"]["selection"] == {"start": 500, "stop": 501, "count": 1}
+    comparison = report["statistics"]["door_opening"]["comparison"]
+    fisher = comparison["fisher_pooled"]
     assert fisher["rollouts_a"] == fisher["rollouts_b"] == 1 and 0.0 <= fisher["p_value"] <= 1.0
-    assert "Fisher's exact test" in (tmp_path / "table1.md").read_text()
-    assert (tmp_path / "table1.md").read_text().splitlines()[0].endswith("| diagnostic |")
+    assert fisher["note"] == "pooled over seeds (treats rollouts as independent)"
+    assert comparison["cmh"]["strata"] == 1
+    table = (tmp_path / "table1.md").read_text()
+    assert "pooled Fisher p" in table and "(treats rollouts as independent)" in table
+    assert table.splitlines()[0].endswith("| diagnostic |")
 
 
 def test_parallel_legs_train_the_same_policies_as_sequential_ones(tmp_path):

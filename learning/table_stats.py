@@ -51,18 +51,20 @@ def seed_rates(counts: Sequence[Counts]) -> np.ndarray:
     return np.array([s / n for s, n in counts], dtype=float)
 
 
-def t_interval(values: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float]:
+def t_interval(
+    values: Sequence[float] | np.ndarray, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
     """Student-t interval of the mean of ``values`` (>= 2): the seeds are the sample.
     Identical values give the degenerate interval at their mean (no spread observed)."""
     from scipy import stats
 
-    values = np.asarray(values, dtype=float)
-    if len(values) < 2:
+    sample = np.asarray(values, dtype=float)
+    if len(sample) < 2:
         raise ValueError("a t interval needs at least 2 values")
-    mean, sem = float(values.mean()), float(stats.sem(values))
+    mean, sem = float(sample.mean()), float(stats.sem(sample))
     if sem == 0.0:
         return mean, mean
-    low, high = stats.t.interval(confidence, df=len(values) - 1, loc=mean, scale=sem)
+    low, high = stats.t.interval(confidence, df=len(sample) - 1, loc=mean, scale=sem)
     return float(low), float(high)
 
 

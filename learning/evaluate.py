@@ -1,11 +1,21 @@
 """Policy rollouts in the simulated task, through the same loop as teleoperation.
 
-The policy takes the operator's place: each tick it sees what the recorded data contained
-(the follower's joints + gripper as its state, or the leader's for policies trained that
-way, camera images, the follower's ``tau_ext`` as effort) and outputs leader joint targets, which the simulated hand moves
-GELLO to. The follower, the bus, the FP feedback and the force path are therefore
-exactly those of the demonstrations. Success follows ACT's evaluation: the task's
-success check holding at any point, confirmed after a short settle.
+Each tick the policy sees what the recorded data contained (the follower's joints +
+gripper as its state, or the leader's for policies trained that way, camera images, the
+follower's ``tau_ext`` as effort) and outputs leader joint targets. Two rollout modes
+say where those targets go:
+
+* ``leader`` (the default, the paper's deployment): the targets replace the leader in
+  the 50 Hz loop (:mod:`learning.sim_rollout`); no simulated hand, no virtual GELLO,
+  no feedback torque anywhere. The labels are the leader's positions, so the follower
+  is commanded exactly what the policy was taught to output.
+* ``operator_hand``: the targets move the simulated operator's hand, which moves the
+  virtual GELLO, whose joints the loop reads (:class:`PolicyOperator`): the bus and the
+  FP feedback stay in the loop, and in contact the feedback shifts the executed command
+  again. Kept for comparison with earlier results, which used it.
+
+Success follows ACT's evaluation: the task's success check holding at any point,
+confirmed after a short settle while the policy keeps acting.
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from gelloforce.learning.sim_rollout import ROLLOUT_MODES, leader_place_loop, run_leader_rollout
 from gelloforce.sim.episode_runner import EpisodeResult, OperatorAction, run_episode
 
 #: Rollout seeds start here so evaluation scenes differ from the demonstrations' (0..24):
@@ -166,6 +177,18 @@ class _TickProgress:
         )
 
 
+def _filming(
+    counter: _TickProgress, rig: Any, frames: list[np.ndarray], camera: str = "scene"
+) -> Any:
+    """An on_tick that also keeps each tick's frame of ``camera`` for the rollout's GIF."""
+
+    def on_tick(sample: Any, target: Any) -> None:
+        frames.append(rig.render(camera, 320, 240))
+        counter(sample, target)
+
+    return on_tick
+
+
 def evaluate(
     run_dir: str | Path,
     task: str,
@@ -182,8 +205,13 @@ def evaluate(
     which: str = "best",
     progress_dir: str | Path | None = None,
     precision: str | None = None,
+    rollout_mode: str = "leader",
 ) -> EvaluationResult:
     """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes.
+
+    ``rollout_mode`` (module docstring): ``leader`` puts the policy in the leader's place
+    (``controller`` and ``k_f`` then do nothing: no feedback law runs), ``operator_hand``
+    on the simulated hand with ``controller`` and ``k_f`` as in teleoperation.
 
     Progress moves with the control ticks, not only per rollout (one rollout can take
     minutes on a CPU): a tick bar under the rollout bar, and with ``progress_dir`` a
@@ -199,6 +227,8 @@ def evaluate(
 
     if rollouts < 1:
         raise ValueError("rollouts must be >= 1")
+    if rollout_mode not in ROLLOUT_MODES:
+        raise ValueError(f"rollout_mode must be one of {ROLLOUT_MODES}, got {rollout_mode!r}")
     policy = ACTPolicy.load(
         run_dir,
         which=which,
@@ -213,7 +243,10 @@ def evaluate(
         else {}
     )
     rig = build_sim_rig(SimRigConfig(task=task, seed=seed_offset))
-    loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=50.0, controller=controller, k_f=k_f))
+    if rollout_mode == "leader":
+        loop = leader_place_loop(rig, policy, cameras)
+    else:
+        loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=50.0, controller=controller, k_f=k_f))
     result = EvaluationResult(run_dir=str(run_dir), task=task)
     bar = tqdm(
         range(rollouts),
@@ -226,7 +259,6 @@ def evaluate(
     counter = _TickProgress(rollouts * ticks_per_rollout, ticks_per_rollout, log)
     for i in bar:
         frames: list[np.ndarray] | None = [] if (video_path is not None and i == 0) else None
-        operator = PolicyOperator(policy, cameras, max_duration_s=max_duration_s, frames=frames)
         ticks = tqdm(
             total=ticks_per_rollout,
             desc=f"rollout {i + 1}/{rollouts}",
@@ -236,9 +268,21 @@ def evaluate(
             disable=not progress,
         )
         counter.start_rollout(i, ticks)
-        episode: EpisodeResult = run_episode(rig, loop, operator, seed_offset + i, on_tick=counter)
+        seed = seed_offset + i
+        episode: EpisodeResult
+        if rollout_mode == "leader":
+            on_tick = counter if frames is None else _filming(counter, rig, frames)
+            episode = run_leader_rollout(
+                rig, loop, seed, max_duration_s=max_duration_s, on_tick=on_tick
+            )
+            if frames is not None and not frames:  # refused at engage: show the scene
+                frames.append(rig.render("scene", 320, 240))
+        else:
+            operator = PolicyOperator(policy, cameras, max_duration_s=max_duration_s, frames=frames)
+            episode = run_episode(rig, loop, operator, seed, on_tick=counter)
         ticks.close()
         outcome = asdict(episode)
+        outcome["rollout_mode"] = rollout_mode
         if frames:
             outcome["video"] = str(save_gif(frames, video_path))  # type: ignore[arg-type]
         result.rollouts.append(outcome)

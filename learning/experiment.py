@@ -36,6 +36,7 @@ from gelloforce.learning.seed_ranges import (
     range_differences,
     seed_ranges_of,
 )
+from gelloforce.learning.sim_rollout import ROLLOUT_MODES
 from gelloforce.learning.stages import DIAGNOSTIC, Leg, env_state_width
 from gelloforce.learning.table_stats import describe_power, design_power, table_statistics
 
@@ -80,6 +81,11 @@ class ExperimentConfig:
     diagnostic: bool = False
     execution: str = "temporal_ensembling"
     ensemble_decay: float = 0.01
+    #: Where a rollout's targets go (:mod:`gelloforce.learning.evaluate`): ``leader``,
+    #: the paper's deployment (the policy replaces the leader, no feedback anywhere), or
+    #: ``operator_hand`` (the simulated hand on the virtual GELLO, FP feedback on; what
+    #: the experiments before table1_cpu_v5 used).
+    rollout_mode: str = "leader"
     query_period: int | None = None
     #: Which policy of a run is rolled out: ``last`` or ``best`` (lowest validation loss,
     #: a loss that uses the CVAE latent of the true future, so a weak criterion).
@@ -118,6 +124,8 @@ class ExperimentConfig:
             raise ValueError("seeds and rollouts must be >= 1 and episodes >= 2")
         if self.execution not in SCHEDULERS:
             raise ValueError(f"execution must be one of {sorted(SCHEDULERS)}")
+        if self.rollout_mode not in ROLLOUT_MODES:
+            raise ValueError(f"rollout_mode must be one of {ROLLOUT_MODES}")
         if self.policy not in ("last", "best"):
             raise ValueError(f"policy must be 'last' or 'best', got {self.policy!r}")
         if not 0.0 <= self.dart_fraction <= 1.0:
@@ -247,10 +255,15 @@ def _check_resume(storage: Storage, config: ExperimentConfig, out_dir: str | Pat
         return
     saved = json.loads(storage.read_text(CONFIG_NAME))
     differences = range_differences(seed_ranges_of(saved), config.seed_ranges())
+    # Saved before the mode was a setting: every rollout then moved the operator's hand.
+    saved_mode = saved.get("rollout_mode", "operator_hand")
+    if saved_mode != config.rollout_mode:
+        differences.append(f"rollout mode {saved_mode} vs {config.rollout_mode}")
     if differences:
         raise ValueError(
-            f"cannot resume {out_dir}: its seed ranges differ from this experiment's "
-            f"({'; '.join(differences)}); use another output folder, or the folder's ranges"
+            f"cannot resume {out_dir}: its seed ranges or rollout mode differ from this "
+            f"experiment's ({'; '.join(differences)}); use another output folder, or the "
+            "folder's settings"
         )
 
 

@@ -11,9 +11,10 @@ step limits, the collision check on ``tau_ext`` and the e-stop, as well as the r
 The feedback torque the loop computes for the leader has no device to go to and is
 dropped.
 
-The simulated rollouts of ``gelloforce eval`` keep the policy on the operator's hand
-instead (``learning/evaluate.py``), so that the simulated force path is also the
-teleoperated one; this class is for a robot without a GELLO in the loop.
+The simulated rollouts of ``gelloforce eval`` and of the experiment put the policy here
+too by default (``learning/evaluate.py``, rollout mode ``leader``): the paper's
+deployment, where the policy's joint targets replace the leader and nothing reacts to
+force but the policy itself.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ class PolicyLeader:
         follower: the follower it drives (read for the state and ``tau_ext``).
         render: ``render(camera, width, height)``, e.g. ``HardwareRig.render``.
         cameras: camera name -> (H, W) the policy was trained on.
+        env_state: for a policy that reads the objects' state (the diagnostic learner,
+            simulation only), a callable that returns it each tick.
     """
 
     dof = 7
@@ -46,7 +49,10 @@ class PolicyLeader:
         follower: Any,
         render: Renderer,
         cameras: Mapping[str, tuple[int, int]],
+        env_state: Callable[[], np.ndarray] | None = None,
     ) -> None:
+        if policy.config.env_state_dim and env_state is None:
+            raise ValueError("the policy reads the task's object state: pass env_state")
         missing = set(policy.camera_names) - set(cameras)
         if missing:
             raise ValueError(f"the policy reads cameras {sorted(missing)} that were not given")
@@ -54,12 +60,23 @@ class PolicyLeader:
         self.follower = follower
         self.render = render
         self.cameras = {name: cameras[name] for name in policy.camera_names}
+        self.env_state = env_state if policy.config.env_state_dim else None
         self._last: np.ndarray | None = None
+        self._holding = False
         self.queries = 0
 
     def connect(self) -> None:
+        """A fresh start: the policy's ensemble emptied, the policy asked from now on."""
         self.policy.reset()
         self._last = None
+        self._holding = False
+
+    def hold(self) -> None:
+        """Until the next :meth:`connect`, read the follower's own pose without asking the
+        policy: while the loop ticks disengaged before a rollout (the scene settles, the
+        torque bias is calibrated), queries would only fill the ensemble with actions
+        nobody executes."""
+        self._holding = True
 
     def _state(self, follower_state: Any) -> np.ndarray:
         if self.policy.config.state_source == "follower":
@@ -69,10 +86,26 @@ class PolicyLeader:
             return np.append(follower_state.q_rad, follower_state.gripper)
         return self._last
 
+    @property
+    def last_target(self) -> np.ndarray | None:
+        """The policy's latest target (7 joints + gripper), None before its first."""
+        return None if self._last is None else self._last.copy()
+
     def read(self) -> LeaderState:
         fs = self.follower.state()
+        if self._holding:
+            return LeaderState(
+                q_rad=fs.q_rad.copy(),
+                dq_rad_s=np.zeros(7),
+                gripper=float(fs.gripper),
+                current_ma=np.zeros(8),
+                time_s=float(fs.time_s),
+            )
         images = {name: self.render(name, hw[1], hw[0]) for name, hw in self.cameras.items()}
-        target = np.asarray(self.policy.act(self._state(fs), images, fs.tau_ext_nm), dtype=float)
+        env = None if self.env_state is None else self.env_state()
+        target = np.asarray(
+            self.policy.act(self._state(fs), images, fs.tau_ext_nm, env), dtype=float
+        )
         self.queries += 1
         previous = self._last
         self._last = target

@@ -23,8 +23,8 @@ def roll_out(
     progress: bool,
     progress_dir: Path | None = None,
 ) -> Any:
-    """Rollouts of one of a run's policies with the experiment's controller, time limit
-    and execution settings (:func:`learning.evaluate.evaluate`)."""
+    """Rollouts of one of a run's policies with the experiment's rollout mode, controller,
+    time limit and execution settings (:func:`learning.evaluate.evaluate`)."""
     from gelloforce.learning.evaluate import evaluate
 
     return evaluate(
@@ -41,6 +41,7 @@ def roll_out(
         query_period=config.query_period,
         which=which,
         progress_dir=progress_dir,
+        rollout_mode=config.rollout_mode,
     )
 
 

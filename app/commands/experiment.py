@@ -50,12 +50,15 @@ def run_eval(args: argparse.Namespace) -> int:
             which=args.policy,
             progress_dir=_eval_progress_dir(args.out),
             precision=getattr(args, "precision", None),
+            rollout_mode=args.rollout_mode,
         )
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise CommandError(str(exc)) from None
     for r in result.rollouts:
+        why = f"  ({r['fault']})" if r.get("fault") else ""
         print(
-            f"  {'ok  ' if r['success'] else 'FAIL'} seed {r['seed']}  {r['sim_duration_s']:.1f} s"
+            f"  {'ok  ' if r['success'] else 'FAIL'} seed {r['seed']}  "
+            f"{r['sim_duration_s']:.1f} s{why}"
         )
     print(
         f"success rate {100 * result.success_rate:.0f}% ({len(result.rollouts)} rollouts, {args.task})"
@@ -199,6 +202,7 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             diagnostic=args.diagnostic,
             execution=args.execution,
             ensemble_decay=args.ensemble_decay,
+            rollout_mode=args.rollout_mode,
             query_period=args.query_period,
             policy=args.policy,
             record_workers=args.workers,
@@ -389,6 +393,7 @@ def _seed_range_options(p: argparse.ArgumentParser) -> None:
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
     from gelloforce.learning.act.ensembling import SCHEDULERS
+    from gelloforce.learning.sim_rollout import ROLLOUT_MODES
 
     p.add_argument(
         "--execution",
@@ -400,6 +405,14 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
         "--ensemble-decay", type=float, default=0.01, help="temporal ensembling's m (ACT: 0.01)"
     )
     p.add_argument("--query-period", type=int, help="receding horizon's n (default k // 5)")
+    p.add_argument(
+        "--rollout-mode",
+        choices=ROLLOUT_MODES,
+        default=ROLLOUT_MODES[0],
+        help="simulated rollouts: leader (the policy's targets replace the leader, as "
+        "deployed; no feedback) or operator_hand (they move the simulated hand on the "
+        "virtual GELLO, FP feedback on; earlier results); a robot is always led",
+    )
     p.add_argument(
         "--precision",
         choices=["fp32", "bf16", "auto"],

@@ -9,7 +9,7 @@ from gelloforce.app.cli import main
 from gelloforce.episode.synthetic import write_synthetic_dataset
 
 
-def test_eval_writes_tick_progress_beside_its_results(tmp_path: Path) -> None:
+def test_eval_writes_tick_progress_beside_its_results(tmp_path: Path, capsys) -> None:
     data = tmp_path / "data"
     write_synthetic_dataset(data, 3, num_steps=30, cameras=("wrist",), image_hw=(24, 32))
     run = tmp_path / "run"
@@ -18,6 +18,12 @@ def test_eval_writes_tick_progress_beside_its_results(tmp_path: Path) -> None:
     out = tmp_path / "job" / "eval.json"
     out.parent.mkdir()
     argv = ["eval", "--run", str(run), "--task", "nut_assembly", "--rollouts", "2"]
+    # Trained on synthetic joints, this policy's first target is nowhere near the arm: in
+    # the leader's place (the default) every rollout is refused at engage, and says so.
+    assert main([*argv, "--max-seconds", "2", "--no-progress-bar"]) == 0
+    assert "engage refused" in capsys.readouterr().out
+    # On the simulated hand the rollouts run their whole time limit: ticks to count.
+    argv += ["--rollout-mode", "operator_hand"]
     assert main([*argv, "--max-seconds", "2", "--out", str(out), "--no-progress-bar"]) == 0
     records = [
         json.loads(line) for line in (out.parent / "progress.jsonl").read_text().splitlines()

@@ -116,3 +116,55 @@ def test_robot_evaluation_refuses_without_a_terminal(run_dir, capsys):
     argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--camera-source", "wrist=0"]
     assert main(argv) == 2
     assert "--robot" in capsys.readouterr().err
+
+
+def test_a_simulated_rollout_in_the_leaders_place_sends_the_policys_targets(rig, run_dir):
+    """Rollout mode ``leader`` (issue 26, the paper's deployment): the follower is
+    commanded the policy's own joint targets (after the ramp-in, exactly), the virtual
+    GELLO is never stepped, no feedback torque is computed, and the policy is not asked
+    while the scene settles before engaging."""
+    from gelloforce.learning.sim_rollout import leader_place_loop, run_leader_rollout
+
+    policy = ACTPolicy.load(run_dir, which="last")
+    loop = leader_place_loop(rig, policy, CAMERAS)
+    seen: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    gello_time = rig.gello.time_s
+    result = run_leader_rollout(
+        rig,
+        loop,
+        seed=2000,
+        max_duration_s=2.0,
+        on_tick=lambda sample, target: seen.append(
+            (sample.q_target.copy(), target.copy(), sample.tau_leader.copy())
+        ),
+    )
+    assert result.fault is None and result.steps == len(seen) == 100
+    assert result.phases == {"policy": 100}
+    assert loop.leader.queries == len(seen) + 1  # + the first target, none while settling
+    assert rig.gello.time_s == gello_time  # nobody holds GELLO: it is not simulated
+    ramp_ticks = int(loop.config.safety.ramp_s * loop.config.rate_hz)
+    for q_target, target, tau_leader in seen[ramp_ticks + 1 :]:
+        np.testing.assert_allclose(q_target, target[:7], atol=1e-12)
+        assert not np.any(tau_leader)
+    # The policy reaches: the follower moved with it, away from home.
+    assert np.abs(rig.follower.state().q_rad - HOME).max() > 0.1
+
+
+def test_evaluate_rolls_out_in_the_leaders_place_by_default_and_names_the_mode(run_dir):
+    from gelloforce.learning.evaluate import evaluate
+
+    leader = evaluate(run_dir, "nut_assembly", 1, progress=False, max_duration_s=0.6, which="last")
+    hand = evaluate(
+        run_dir,
+        "nut_assembly",
+        1,
+        progress=False,
+        max_duration_s=0.6,
+        which="last",
+        rollout_mode="operator_hand",
+    )
+    assert leader.rollouts[0]["rollout_mode"] == "leader"
+    assert hand.rollouts[0]["rollout_mode"] == "operator_hand"
+    assert leader.rollouts[0]["steps"] == hand.rollouts[0]["steps"] == 30
+    with pytest.raises(ValueError, match="rollout_mode must be one of"):
+        evaluate(run_dir, "nut_assembly", 1, progress=False, rollout_mode="hand")

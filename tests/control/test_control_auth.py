@@ -43,14 +43,22 @@ def test_f9_command_socket_refuses_clients_without_the_key(tmp_path):
         public, secret = zmq.curve_keypair()
         sock = zmq.Context.instance().socket(zmq.REQ)
         sock.setsockopt(zmq.LINGER, 0)
+        # The server rejects the handshake: if it does so before the request is queued,
+        # the REQ socket has no connection to queue it on and send would wait forever
+        # (a race a slower machine loses); not even being able to send is a refusal too.
+        sock.setsockopt(zmq.SNDTIMEO, 2000)
         sock.curve_serverkey, sock.curve_publickey, sock.curve_secretkey = (
             keys.server_public,
             public,
             secret,
         )
         sock.connect(ep.command)
-        sock.send(b"\x81\xa7command\xa6engage")
-        assert not sock.poll(500), "an unknown client key got an answer"
+        try:
+            sock.send(b"\x81\xa7command\xa6engage")
+        except zmq.Again:
+            pass  # no connection survived the handshake: refused
+        else:
+            assert not sock.poll(500), "an unknown client key got an answer"
         sock.close(0)
     finally:
         server.stop()

@@ -185,7 +185,7 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             options["max_retries"] = args.max_retries
 
     if args.paper_protocol:
-        args.seeds, args.rollouts = 3, 15
+        _apply_paper_protocol(args)
     try:
         config = ExperimentConfig(
             tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
@@ -227,6 +227,17 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
         "table1.csv, table1.png"
     )
     return 0
+
+
+def _apply_paper_protocol(args: argparse.Namespace) -> None:
+    """Set the paper's settings on ``args`` and print what changed and what still differs."""
+    from gelloforce.learning.act.backbone import find_imagenet_weights
+    from gelloforce.learning.paper_protocol import apply_paper_settings, remaining_differences
+
+    for change in apply_paper_settings(args):
+        print(f"--paper-protocol: {change}")
+    for difference in remaining_differences(find_imagenet_weights() is not None):
+        print(f"--paper-protocol: still differs: {difference}")
 
 
 def _eval_progress_dir(out: str | None) -> Path | None:
@@ -309,7 +320,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--paper-protocol",
         action="store_true",
-        help="3 training seeds x 15 rollouts per cell (overrides --seeds/--rollouts)",
+        help="the paper's settings: 25 demonstrations (22/3 split), 3 training seeds x 15 "
+        "rollouts, the paper preset (chunk 50), temporal ensembling m 0.01, rollouts in the "
+        "leader's place; overrides those options, printing each change and what still "
+        "differs (learning/paper_protocol.py)",
     )
     _execution_options(p)
     p.add_argument(

@@ -31,3 +31,31 @@ def test_backends_by_name() -> None:
         make_backend("slurm")
     with pytest.raises(ValueError, match="backend 'local'"):
         make_backend("local", address="x:1")
+
+
+def test_paper_protocol_sets_the_papers_settings_and_says_what_still_differs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 26: the flag sets the demonstrations, seeds, rollouts, model, ensembling and
+    rollout mode, prints each change, and names what no flag makes the same here. Seen
+    before anything runs: the overlapping seed ranges it is given are then refused."""
+    from gelloforce.learning.paper_protocol import PAPER_SETTINGS, apply_paper_settings
+
+    out = tmp_path / "x"
+    argv = ["experiment", "--paper-protocol", "--episodes", "50", "--seeds", "1"]
+    # 25 demonstrations from seed 0 and report seeds from 10: refused after the changes.
+    assert main([*argv, "--report-seed-start", "10", "--out", str(out)]) == 2
+    printed = capsys.readouterr()
+    assert "--paper-protocol: episodes: 50 -> 25" in printed.out
+    assert "--paper-protocol: seeds: 1 -> 3" in printed.out
+    assert "--paper-protocol: preset: small -> paper" in printed.out
+    assert "still differs: " in printed.out and "scripted expert" in printed.out
+    assert "overlap" in printed.err and not out.exists()
+
+    class Options:
+        pass
+
+    options = Options()
+    for name, value in PAPER_SETTINGS.items():
+        setattr(options, name, value)
+    assert apply_paper_settings(options) == []  # nothing to change: nothing printed

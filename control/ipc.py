@@ -41,6 +41,7 @@ from gelloforce.control.messages import (
     Status,
     StopEpisode,
     Telemetry,
+    command_timeout_s,
     decode_command,
 )
 
@@ -57,6 +58,10 @@ class ControlEndpoints:
     telemetry: str = "tcp://127.0.0.1:5561"
     keys_dir: str | None = None
     """CURVE keys of the command channel (``control/ipc_auth.py``); None: no authentication."""
+
+
+#: Added to a command's own time allowance for its reply's way back (a loaded machine).
+REPLY_MARGIN_S = 1.0
 
 
 class ControlError(RuntimeError):
@@ -302,17 +307,37 @@ class ControlClient:
             self._socket = sock
         return self._socket
 
+    def reply_timeout_s(self, command: Command) -> float:
+        """How long to wait for ``command``'s reply: this client's timeout, or longer where
+        the command itself may take longer (its :attr:`Command.timeout_s`, as the control
+        process allows it, plus a margin for the reply's way back)."""
+        if command.timeout_s is None:
+            return self.timeout_s
+        return max(self.timeout_s, command_timeout_s(command) + REPLY_MARGIN_S)
+
     def request(self, command: Command) -> dict[str, Any]:
-        """Send one command; its reply without ``ok`` (ControlError if refused)."""
+        """Send one command; its reply without ``ok`` (ControlError if refused,
+        ControlTimeout if unanswered)."""
+        wait_s = self.reply_timeout_s(command)
         with self._lock:
             sock = self._connect()
-            sock.send(pack(command.to_wire()))
-            if not sock.poll(int(self.timeout_s * 1000)):
+            deadline = time.monotonic() + wait_s
+            # A socket whose connection was refused (e.g. a key the server rejects) has
+            # nowhere to queue the request until it reconnects: without a send timeout,
+            # waiting for that could be waiting forever.
+            sock.setsockopt(zmq.SNDTIMEO, max(1, int(wait_s * 1000)))
+            try:
+                sock.send(pack(command.to_wire()))
+                left_ms = max(0, int((deadline - time.monotonic()) * 1000))
+                answered = bool(sock.poll(left_ms))
+            except zmq.Again:
+                answered = False
+            if not answered:
                 sock.close(0)
                 self._socket = None
                 raise ControlTimeout(
                     f"control process at {self.endpoints.command} did not answer "
-                    f"{command.command!r} within {self.timeout_s:.1f} s"
+                    f"{command.command!r} within {wait_s:.1f} s"
                 )
             reply = unpack(sock.recv())
         if not reply.pop("ok", False):

@@ -211,11 +211,22 @@ class TeleopLoop:
         return self.config.controller
 
     # -- commands (thread-safe: queued, applied at the next tick) ----------------------
-    def submit(self, fn: Callable[[], Any], timeout_s: float = 2.0) -> Any:
-        """Run ``fn`` on the loop thread at the next tick boundary and return its result."""
+    def submit(self, fn: Callable[[], Any], timeout_s: float = 2.0, what: str = "") -> Any:
+        """Run ``fn`` on the loop thread at the next tick boundary and return its result.
+
+        Raises:
+            TimeoutError: no result within ``timeout_s`` (the loop is stalled, or ``fn``
+                is still running: it is not cancelled), naming ``what``.
+        """
         reply: _Reply = queue.SimpleQueue()
         self._commands.put((fn, reply))
-        ok, value = reply.get(timeout=timeout_s)
+        try:
+            ok, value = reply.get(timeout=timeout_s)
+        except queue.Empty:
+            raise TimeoutError(
+                f"the control loop did not carry out {what or 'the command'} within "
+                f"{timeout_s:g} s (it was not cancelled and may still complete)"
+            ) from None
         if not ok:
             raise value
         return value

@@ -148,9 +148,26 @@ class Command:
     """A request to the control process; ``command`` is its name on the wire."""
 
     command: ClassVar[str]
+    #: How long carrying the command out may take, for a command that may take longer
+    #: than a tick: the one figure the control process (how long it waits for the loop)
+    #: and its clients (how long they wait for the reply) both use. None: applied at the
+    #: next tick boundary, within milliseconds (:data:`DEFAULT_COMMAND_TIMEOUT_S` on the
+    #: loop's side, the client's own timeout on the other).
+    timeout_s: ClassVar[float | None] = None
 
     def to_wire(self) -> dict[str, Any]:
         return {"command": self.command, "args": to_wire(self)}
+
+
+#: How long the control process waits for the loop to apply a command that declares no
+#: time of its own (the loop applies commands at its next tick boundary).
+DEFAULT_COMMAND_TIMEOUT_S = 2.0
+
+
+def command_timeout_s(command: Command | type[Command]) -> float:
+    """How long the control process gives ``command`` (:attr:`Command.timeout_s`)."""
+    declared = command.timeout_s
+    return DEFAULT_COMMAND_TIMEOUT_S if declared is None else float(declared)
 
 
 #: Every command, by its wire name (filled by :func:`_command`).
@@ -207,6 +224,8 @@ class Recover(Command):
     error recovery, then the loop's fault cleared (``engage`` is allowed again)."""
 
     command: ClassVar[str] = "recover"
+    #: libfranka's error recovery takes from a fraction of a second to a few seconds.
+    timeout_s: ClassVar[float] = 30.0
 
 
 @_command
@@ -271,6 +290,8 @@ class StopEpisode(Command):
     """Finish the episode; ``success`` None lets a simulated task judge itself."""
 
     command: ClassVar[str] = "stop_episode"
+    #: Finishing writes the episode out: trim, metadata, digests of every image, fsync.
+    timeout_s: ClassVar[float] = 10.0
     success: bool | None = None
 
 

@@ -236,7 +236,9 @@ class ControlProcess:
         if isinstance(command, msg.SetCompensation) and command.on:
             self.loop.prepare_compensation()  # the slow part, here rather than in a tick
         handler = self._on_loop[type(command)]
-        result: dict[str, Any] = self.loop.submit(lambda: handler(command))
+        result: dict[str, Any] = self.loop.submit(
+            lambda: handler(command), msg.command_timeout_s(command), repr(command.command)
+        )
         return result
 
     def _recover(self) -> dict[str, Any]:

@@ -345,9 +345,7 @@ def _stop_recording(state: AppState, db: Session, p: Any, key: str, kind: str) -
         saved = f"{NO_RIG}, no episode"
     else:
         try:
-            episode = state.rig.call(
-                "stop_episode", None, timeout_s=state.settings.episode_stop_timeout_s
-            )
+            episode = state.rig.call("stop_episode", None)
             link_recording(db, p, key, kind, episode["path"])
             saved = f"episode saved ({episode.get('steps', '?')} steps)"
         except RigOffline:

@@ -39,8 +39,6 @@ class Settings(BaseSettings):
     empty for none). Default: the scene's two cameras (``sim.panda_scene.CAMERAS``), so
     demonstrations recorded from the operator view can be trained on."""
     control_timeout_s: float = Field(default=1.0, gt=0)
-    episode_stop_timeout_s: float = Field(default=10.0, gt=0)
-    """How long finishing an episode may take (images and fsync), longer than a command's."""
     study_images: bool = False
     """Record the cameras in study practice/trial episodes too. Off by default: each
     recorded tick then renders them inside the control loop, which on a loaded CPU costs

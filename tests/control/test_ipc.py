@@ -57,3 +57,31 @@ def test_server_answers_errors_and_garbage_without_dying(tmp_path):
         assert client.request(Status()) == {"echo": "status"}  # still serving
     finally:
         server.stop()
+
+
+def test_a_command_that_may_take_long_declares_it_once_for_both_sides(rig):
+    """Issue 29: finishing an episode may take longer than a status poll; StopEpisode
+    declares how long, the control process waits for the loop that long and its clients
+    wait for the reply that long (plus the way back). A loop that does not get to it in
+    time is reported as a timeout naming the command, not as ``Empty``."""
+    from gelloforce.control.ipc import REPLY_MARGIN_S
+    from gelloforce.control.messages import (
+        DEFAULT_COMMAND_TIMEOUT_S,
+        Recover,
+        StopEpisode,
+        command_timeout_s,
+    )
+
+    from .conftest import make_loop
+
+    client = ControlClient(ControlEndpoints(command="tcp://127.0.0.1:1"), timeout_s=1.0)
+    assert command_timeout_s(Status()) == DEFAULT_COMMAND_TIMEOUT_S
+    assert client.reply_timeout_s(Status()) == 1.0  # a quick poll stays quick
+    stop_s = command_timeout_s(StopEpisode)
+    assert client.reply_timeout_s(StopEpisode()) == stop_s + REPLY_MARGIN_S
+    assert command_timeout_s(Recover) > stop_s > DEFAULT_COMMAND_TIMEOUT_S
+
+    loop = make_loop(rig)  # nobody ticks it: the command is never applied
+    with pytest.raises(TimeoutError, match="did not carry out 'stop_episode' within 0.05 s"):
+        loop.submit(lambda: None, 0.05, "'stop_episode'")
+    loop.tick()  # the late command runs at the next tick boundary, harmlessly

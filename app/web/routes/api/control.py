@@ -69,16 +69,12 @@ def clear_estop(user: CurrentUser, state: State) -> ControlReply:
     return _reply(state.rig.call("clear_estop"))
 
 
-#: libfranka's error recovery takes from a fraction of a second to a few seconds.
-RECOVER_TIMEOUT_S = 30.0
-
-
 @router.post("/recover", response_model=ControlReply)
 def recover(user: CurrentUser, state: State) -> ControlReply:
     """After a robot fault (a reflex, a lost connection), once the operator has checked
     that the robot is safe: the robot's own error recovery, then the loop's fault cleared.
     Refused (409) for a follower that cannot fault (the simulated Panda)."""
-    return _reply(state.rig.call("recover", timeout_s=RECOVER_TIMEOUT_S))
+    return _reply(state.rig.call("recover"))  # Recover.timeout_s: libfranka's recovery
 
 
 def refuse_during_study_step(state: Any, what: str) -> None:
@@ -133,8 +129,7 @@ def start_episode(body: EpisodeStart, user: CurrentUser, state: State) -> Contro
 @router.post("/episode/stop", response_model=ControlReply)
 def stop_episode(body: EpisodeStop, user: CurrentUser, state: State) -> ControlReply:
     refuse_during_study_step(state, "stop the recording")
-    timeout_s = state.settings.episode_stop_timeout_s
-    return _reply(state.rig.call("stop_episode", body.success, timeout_s=timeout_s))
+    return _reply(state.rig.call("stop_episode", body.success))  # StopEpisode.timeout_s
 
 
 @router.post("/episode/discard", response_model=ControlReply)

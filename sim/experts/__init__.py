@@ -12,11 +12,13 @@ from gelloforce.sim.experts.base import (
     ScriptedExpert,
 )
 from gelloforce.sim.experts.door_opening import DoorOpeningExpert
+from gelloforce.sim.experts.drawer_opening import DrawerOpeningExpert
 from gelloforce.sim.experts.nut_assembly import NutAssemblyExpert
 
 EXPERTS: dict[str, Callable[..., ScriptedExpert]] = {
     NutAssemblyExpert.task_name: NutAssemblyExpert,
     DoorOpeningExpert.task_name: DoorOpeningExpert,
+    DrawerOpeningExpert.task_name: DrawerOpeningExpert,
 }
 """Expert factories by task name (the names of ``sim.tasks.TASKS``' simulated tasks)."""
 
@@ -54,6 +56,7 @@ def make_expert(task_name: str, seed: int | None = None, *, vary: bool = False) 
 __all__ = [
     "EXPERTS",
     "DoorOpeningExpert",
+    "DrawerOpeningExpert",
     "Expert",
     "ExpertAction",
     "ExpertConfig",

@@ -121,6 +121,8 @@ class ExpertLog:
     recoveries: int = 0
     """Retries after a failed grasp or a slip."""
     gave_up: bool = False
+    planted_miss: bool = False
+    """The first grasp was misplaced on purpose (``ExpertConfig.miss_probability``)."""
 
 
 Handler = Callable[[Any, Any], None]
@@ -240,8 +242,15 @@ class ScriptedExpert:
         wait = float(self._rng.uniform(lo, hi)) if self.config.vary else lo
         self._wait_until_s = self._t_s + wait
 
-    def move_to(self, target: Pose, speed_scale: float = 1.0) -> None:
-        """Start a straight motion from the commanded pose, timed by distance and speed."""
+    def move_to(
+        self, target: Pose, speed_scale: float = 1.0, duration_s: float | None = None
+    ) -> None:
+        """Start a straight motion from the commanded pose, timed by distance and speed,
+        or over ``duration_s`` where the task sets the pace (a pull against friction)."""
+        if duration_s is not None:
+            duration_s = max(duration_s, self.config.min_motion_s)
+            self._motion = Motion(LinePath(self._pose_cmd, target), self._t_s, duration_s)
+            return
         dist_m, angle_rad = self._pose_cmd.distance_to(target)
         speed = max(self.config.speed_range_mps) * self.speed_factor * speed_scale
         duration = max(

@@ -82,6 +82,7 @@ class DoorOpeningExpert(ScriptedExpert):
         self.turn_time_s = float(self.draw(1.2, 1.8)) / self.speed_factor
         self.pull_time_s = float(self.draw(2.2, 3.2)) / self.speed_factor
         self.plan_miss = bool(rng.random() < self.config.miss_probability)
+        self.log.planted_miss = self.plan_miss
         self.tilt_rad, self.closing_sign = 0.5, 1.0
         self.q_pregrasp = np.zeros(7)
         self._choose_branch(rig)

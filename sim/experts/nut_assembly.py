@@ -71,6 +71,7 @@ class NutAssemblyExpert(ScriptedExpert):
         self.drop_height_m = float(self.draw(0.008, 0.02))
         self.retreat_height_m = float(self.draw(0.08, 0.12))
         self.plan_miss = bool(rng.random() < self.config.miss_probability)
+        self.log.planted_miss = self.plan_miss
         self._nut_in_tcp = np.zeros(3)
         self._close_z_m = 0.0
 

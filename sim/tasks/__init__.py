@@ -6,8 +6,9 @@ from collections.abc import Callable
 
 from gelloforce.sim.tasks.base import ManualField, RealTask, SimTask, Task, TaskNotBoundError
 from gelloforce.sim.tasks.door_opening import DoorGeometry, DoorOpening, DoorOpeningConfig
+from gelloforce.sim.tasks.drawer_opening import ChestGeometry, DrawerOpening, DrawerOpeningConfig
 from gelloforce.sim.tasks.nut_assembly import NutAssembly, NutAssemblyConfig, NutGeometry
-from gelloforce.sim.tasks.real_tasks import DrawerOpening, WhiteboardErasing
+from gelloforce.sim.tasks.real_tasks import RealDrawerOpening, WhiteboardErasing
 
 TASKS: dict[str, Callable[[], Task]] = {
     NutAssembly.name: NutAssembly,
@@ -15,7 +16,10 @@ TASKS: dict[str, Callable[[], Task]] = {
     DrawerOpening.name: DrawerOpening,
     WhiteboardErasing.name: WhiteboardErasing,
 }
-"""Task factories by name; each call makes a fresh instance with default settings."""
+"""Task factories by name; each call makes a fresh instance with default settings.
+
+``drawer_opening`` is the simulated drawer; the robot's hand-scored one,
+:class:`RealDrawerOpening`, has the same name and is not listed (one name, one entry)."""
 
 
 class UnknownTaskError(KeyError):
@@ -45,11 +49,14 @@ __all__ = [
     "DoorGeometry",
     "DoorOpening",
     "DoorOpeningConfig",
+    "ChestGeometry",
     "DrawerOpening",
+    "DrawerOpeningConfig",
     "ManualField",
     "NutAssembly",
     "NutAssemblyConfig",
     "NutGeometry",
+    "RealDrawerOpening",
     "RealTask",
     "SimTask",
     "Task",

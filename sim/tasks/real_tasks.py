@@ -1,4 +1,11 @@
-"""The paper's two real-robot tasks, Drawer Opening and Whiteboard Erasing, scored by hand."""
+"""The paper's two real-robot tasks, Drawer Opening and Whiteboard Erasing, scored by hand.
+
+Drawer Opening is also simulated (:mod:`gelloforce.sim.tasks.drawer_opening`), and the
+registry's ``drawer_opening`` is the simulated one; both carry the same name so episodes
+from the robot and from MuJoCo are one task. On the robot the task is a label (the
+evaluation asks the experimenter for each rollout's result); :class:`RealDrawerOpening`
+holds the hand-scoring rule for it.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +14,7 @@ from typing import ClassVar
 from gelloforce.sim.tasks.base import ManualField, RealTask
 
 
-class DrawerOpening(RealTask):
+class RealDrawerOpening(RealTask):
     """Pull a drawer open; the experimenter measures how far it moved with a ruler."""
 
     name: ClassVar[str] = "drawer_opening"

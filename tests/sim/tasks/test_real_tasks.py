@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from gelloforce.sim.tasks.real_tasks import DrawerOpening, WhiteboardErasing
+from gelloforce.sim.tasks.real_tasks import RealDrawerOpening as DrawerOpening
+from gelloforce.sim.tasks.real_tasks import WhiteboardErasing
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ import numpy as np
 NOISY_PHASES: dict[str, tuple[str, ...]] = {
     "nut_assembly": ("reach", "carry"),
     "door_opening": ("reach",),
+    "drawer_opening": ("reach",),
 }
 
 

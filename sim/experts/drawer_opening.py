@@ -32,7 +32,10 @@ OPEN_TIME_S = 0.4
 GRASP_DEPTH_M = 0.005
 """TCP this far below the bar's axis, so the finger pads cover the bar."""
 PLANTED_MISS_HEIGHT_M = 0.04
-"""A planted miss closes this far above the bar: the fingertips stay 3 cm clear of it."""
+"""A planted miss closes this far above the bar: the closed fingertips (which reach
+~1.5 cm below the TCP) pass 1.5 cm over its top and never drag on it. From the scene
+camera at 48x64 the miss differs from a good grasp by less than two good grasps of
+chests placed a few cm apart do."""
 JUDGE_PULL_M = 0.03
 """The grasp is judged once the measured TCP has moved this far along the pull."""
 FOLLOW_MIN_M = 0.01

@@ -79,7 +79,7 @@ class DrawerOpeningConfig:
     nominal_xy_m: tuple[float, float] = (0.62, 0.0)
     placement_half_range_m: float = 0.06
     slide_range_m: tuple[float, float] = (0.0, 0.25)
-    frictionloss_n: float = 12.0
+    frictionloss_n: float = 18.0
     damping_ns_per_m: float = 20.0
     friction_solref: tuple[float, float] = (0.002, 1.0)
     friction_solimp: tuple[float, float, float, float, float] = (0.999, 0.9999, 0.001, 0.5, 2.0)

@@ -34,6 +34,7 @@ PLAN_PARAMETERS = {
         "retreat_height_m",
         "plan_miss",
     ),
+    "drawer_opening": ("speed_factor", "pregrasp_height_m", "pull_time_s", "plan_miss"),
     "door_opening": (
         "speed_factor",
         "standoff_m",

@@ -30,11 +30,11 @@ def _state(rig) -> dict[str, np.ndarray]:
 
 
 def test_registry_and_unknown_names() -> None:
-    assert set(TASKS) == {"nut_assembly", "door_opening"}
+    assert set(TASKS) == {"nut_assembly", "door_opening", "drawer_opening"}
     for task in TASKS:
         assert make_expert(task).task_name == task
-    with pytest.raises(UnknownExpertError, match="door_opening, nut_assembly"):
-        make_expert("drawer_opening")
+    with pytest.raises(UnknownExpertError, match="door_opening, drawer_opening, nut_assembly"):
+        make_expert("whiteboard_erasing")
 
 
 @pytest.mark.timeout(240)

@@ -45,6 +45,10 @@ SLIP_DISTANCE_M = 0.02
 slipped out of the grasp."""
 OPEN_GOAL_M = 0.20
 """How far the expert pulls (success at 0.15 m): margin for a policy's undershoot."""
+PULL_OVERSHOOT_M = 0.04
+"""The hand's plan runs this far past the goal: against the slide's friction the
+follower trails its target by a few cm, and an operator pulls until the drawer is out,
+not until the hand has moved a set distance."""
 
 
 class DrawerOpeningExpert(ScriptedExpert):
@@ -138,7 +142,7 @@ class DrawerOpeningExpert(ScriptedExpert):
         self._held_offset_m = self._bar_offset_m(sample, rig)
         self._opening_at_close_m = self._opening_m(rig)
         t = self._targets(rig)
-        travel = max(OPEN_GOAL_M - float(t["opening_m"]), 0.02)
+        travel = max(OPEN_GOAL_M - float(t["opening_m"]), 0.02) + PULL_OVERSHOOT_M
         duration = self.pull_time_s * travel / OPEN_GOAL_M
         pull = np.asarray(t["pull_dir"], dtype=float)
         self.move_to(self.pose_cmd.translated(travel * pull), duration_s=duration)

@@ -12,6 +12,11 @@ from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 CASES = [
     ("nut_assembly", {"nut": ("nut",), "peg": ("peg",)}, {"nut": 12, "peg": 4}),
     ("door_opening", {"lever": ("lever",), "panel": ("panel",)}, {"lever": 2, "panel": 40}),
+    (
+        "drawer_opening",
+        {"handle": ("drawer_opening/handle", "drawer_opening/post"), "front": ("front",)},
+        {"handle": 6, "front": 10},
+    ),
 ]
 
 

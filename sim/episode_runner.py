@@ -128,9 +128,11 @@ def run_episode(
     path = None
     steps = 0
     if recorder is not None:
-        result = recorder.stop(
-            success, {"metrics": metrics, "phases": dict(phases), "fault": fault}
-        )
+        extra: dict[str, Any] = {"metrics": metrics, "phases": dict(phases), "fault": fault}
+        expert_log = _expert_log_metadata(operator)
+        if expert_log is not None:
+            extra["expert"] = expert_log
+        result = recorder.stop(success, extra)
         path, steps = result["path"], result["steps"]
     loop.disengage()
     return EpisodeResult(
@@ -145,3 +147,18 @@ def run_episode(
         fault=fault,
         timed_out=fault is None and linger_left is None,
     )
+
+
+def _expert_log_metadata(operator: Any) -> dict[str, Any] | None:
+    """What a scripted expert's log says about the episode, for its metadata: whether the
+    first grasp was a planted miss, how many recoveries followed, whether it gave up. A
+    dataset can then be split by recoveries, which the recorded signals alone only show
+    to someone who knows what to look for. None for operators without a log (a policy)."""
+    log = getattr(operator, "log", None)
+    if log is None or not hasattr(log, "recoveries"):
+        return None
+    return {
+        "planted_miss": bool(getattr(log, "planted_miss", False)),
+        "recoveries": int(log.recoveries),
+        "gave_up": bool(getattr(log, "gave_up", False)),
+    }

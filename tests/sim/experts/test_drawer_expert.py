@@ -88,3 +88,18 @@ def test_a_missed_grasp_looks_like_a_good_one_but_feels_different(rigs) -> None:
     held = np.mean(good["pull"][35:50], axis=0)
     empty = np.mean(missed["pull"][35:50], axis=0)
     assert np.max(np.abs(held - empty)) > 2.0, (held, empty)
+
+
+def test_the_expert_log_is_summarised_for_the_episode_metadata() -> None:
+    from gelloforce.sim.episode_runner import _expert_log_metadata
+    from gelloforce.sim.experts import ExpertLog
+
+    log = ExpertLog(recoveries=1, planted_miss=True)
+    expert = _expert(miss=1.0)
+    expert.log = log
+    assert _expert_log_metadata(expert) == {
+        "planted_miss": True,
+        "recoveries": 1,
+        "gave_up": False,
+    }
+    assert _expert_log_metadata(object()) is None  # a policy has no log

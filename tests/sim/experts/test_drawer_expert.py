@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gelloforce.control.follower.estimate_noise import EstimateNoise
 from gelloforce.sim.experts import EXPERTS, ExpertConfig, make_expert
 from gelloforce.sim.experts.drawer_opening import DrawerOpeningExpert
 from gelloforce.sim.experts.runner import run_episode
@@ -88,6 +89,9 @@ def test_a_missed_grasp_looks_like_a_good_one_but_feels_different(rigs) -> None:
     held = np.mean(good["pull"][35:50], axis=0)
     empty = np.mean(missed["pull"][35:50], axis=0)
     assert np.max(np.abs(held - empty)) > 2.0, (held, empty)
+    noise = EstimateNoise()
+    spread = np.asarray(noise.white_std_nm) + np.asarray(noise.bias_std_nm)
+    assert np.max(np.abs(held - empty) / spread) > 5.0, (held, empty, spread)
 
 
 def test_the_expert_log_is_summarised_for_the_episode_metadata() -> None:

@@ -59,7 +59,10 @@ def test_a_lost_robot_shows_its_fault_and_recover_brings_it_back(tmp_path: Path)
     with running_virtual_gello("--initial-q", initial_q_arg((*SIM_Q0, 0.0))) as port:
         rig = (
             f"--follower fr3 --robot 127.0.0.1 --leader-port {port} "
-            f"--calibration {calibration} --robot-timeout-s 0.5"
+            # The robot's death is seen by its process ending, not by the state's age;
+            # the age watchdog only needs to ride out franka-sim (a Python 1 kHz server)
+            # falling behind while the machine is loaded, e.g. by a Ray cluster starting.
+            f"--calibration {calibration} --robot-timeout-s 2.0"
         )
         with (
             running_franka_sim(python, tmp_path),

@@ -44,18 +44,27 @@ _FRANKA_SIM_MODULES = (
 )
 
 
+#: Test modules that `pip install` this checkout into a temporary tree (the layer contract
+#: and the type checker on what a user installs): setuptools builds in the checkout's own
+#: ``build/``, so two at once on two workers race on it. One worker runs them.
+_INSTALLING_MODULES = ("test_layers.py", "test_types.py")
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Run the tests that use ``ray_cluster`` first, one after another, on one worker
     when the suite runs on several (``-n 2 --dist loadgroup``): the longest group starts
     first, so the other worker's tests overlap it rather than wait for it at the end.
     The cluster is killed as soon as the last of them ends (pytest_runtest_teardown), so
     its idle daemons do not share the cores with the rest of that worker's tests. The
-    franka-sim modules form a group of their own for the same reason as its lock."""
+    franka-sim modules form a group of their own for the same reason as its lock, and so
+    do the modules that install the checkout."""
     for item in items:
         if _uses(item, "ray_cluster"):
             item.add_marker(pytest.mark.xdist_group("ray"))
         elif item.path.name in _FRANKA_SIM_MODULES:
             item.add_marker(pytest.mark.xdist_group("franka_sim"))
+        elif item.path.name in _INSTALLING_MODULES:
+            item.add_marker(pytest.mark.xdist_group("installs_the_checkout"))
     uses_ray = [item for item in items if _uses(item, "ray_cluster")]
     items[:] = uses_ray + [item for item in items if not _uses(item, "ray_cluster")]
 

@@ -25,6 +25,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
+from gelloforce.learning.rollout_modes import ROLLOUT_MODES
+
 # Re-exported: the names the experiment's users import from here.
 from gelloforce.learning.seed_ranges import (
     DEMO_SEED_START,
@@ -36,7 +38,6 @@ from gelloforce.learning.seed_ranges import (
     range_differences,
     seed_ranges_of,
 )
-from gelloforce.learning.sim_rollout import ROLLOUT_MODES
 from gelloforce.learning.stages import DIAGNOSTIC, Leg, env_state_width
 from gelloforce.learning.table_stats import describe_power, design_power, table_statistics
 

@@ -25,10 +25,10 @@ import numpy as np
 from gelloforce.control.loop import LoopConfig, LoopSample, TeleopLoop
 from gelloforce.control.safety import EngageRefused
 from gelloforce.learning.policy_leader import PolicyLeader
-from gelloforce.sim.episode_runner import EpisodeResult, settle
+from gelloforce.learning.rollout_modes import ROLLOUT_MODES
 
-#: How a simulated rollout drives the follower (``evaluate(rollout_mode=...)``).
-ROLLOUT_MODES = ("leader", "operator_hand")
+__all__ = ["POLICY_PHASE", "ROLLOUT_MODES", "leader_place_loop", "run_leader_rollout"]
+from gelloforce.sim.episode_runner import EpisodeResult, settle
 
 #: What the policy's phase is called in a rollout's phase counts.
 POLICY_PHASE = "policy"

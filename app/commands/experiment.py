@@ -407,7 +407,7 @@ def _seed_range_options(p: argparse.ArgumentParser) -> None:
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
     from gelloforce.learning.act.ensembling import SCHEDULERS
-    from gelloforce.learning.sim_rollout import ROLLOUT_MODES
+    from gelloforce.learning.rollout_modes import ROLLOUT_MODES
 
     p.add_argument(
         "--execution",

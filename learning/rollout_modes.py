@@ -1,0 +1,9 @@
+"""Where a simulated rollout's targets go (``evaluate(rollout_mode=...)``), as a name list
+light enough for the experiment's config and the CLI to import without the loop.
+
+``leader``: the policy replaces the leader (:mod:`learning.sim_rollout`, the paper's
+deployment); ``operator_hand``: it moves the simulated operator's hand on the virtual
+GELLO, FP feedback on (:mod:`learning.evaluate`).
+"""
+
+ROLLOUT_MODES = ("leader", "operator_hand")

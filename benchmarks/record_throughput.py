@@ -24,10 +24,14 @@ from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 HOME = np.array(PANDA_HOME_RAD)
 
 
-def run(rig, seconds: float, cameras: dict[str, tuple[int, int]]) -> float:
+def run(rig, seconds: float, cameras: dict[str, tuple[int, int]], in_tick: bool = False) -> float:
+    """Simulated s per wall s; ``in_tick`` renders in the tick (a plain callable) instead
+    of from snapshots on the writer thread."""
     rig.reset(0)
     loop = make_loop(rig, "fp", 0.015, 50.0)
-    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=cameras), rig.render)
+    frames = rig.render if in_tick else rig
+    config = RecordingConfig(cameras=cameras, when_behind="wait")
+    recorder = EpisodeRecorder(50.0, config, frames)
     loop.listeners.append(recorder.on_sample)
     for _ in range(25):
         loop.tick()
@@ -44,6 +48,7 @@ def run(rig, seconds: float, cameras: dict[str, tuple[int, int]]) -> float:
             loop.tick()
         recorder.stop(True)
         wall = time.perf_counter() - t0
+    recorder.close()
     return seconds / wall
 
 
@@ -57,11 +62,14 @@ def main() -> None:
     h, w = (int(v) for v in args.size.split("x"))
     rig = build_sim_rig(SimRigConfig(task="nut_assembly"))
     without = run(rig, args.seconds, {})
-    with_cams = run(rig, args.seconds, {"wrist": (h, w), "scene": (h, w)})
+    cams = {"wrist": (h, w), "scene": (h, w)}
+    in_tick = run(rig, args.seconds, cams, in_tick=True)
+    with_cams = run(rig, args.seconds, cams)
     print(f"recording at 50 Hz, stepped clock, {args.seconds:g} simulated seconds each")
-    print(f"  no cameras          : {without:5.2f} simulated s per wall s")
-    print(f"  wrist+scene {h}x{w}: {with_cams:5.2f} simulated s per wall s")
-    print(f"  cost of the cameras : {without / with_cams:.1f}x slower")
+    print(f"  no cameras                      : {without:5.2f} simulated s per wall s")
+    print(f"  wrist+scene {h}x{w}, in the tick  : {in_tick:5.2f} simulated s per wall s")
+    print(f"  wrist+scene {h}x{w}, writer thread: {with_cams:5.2f} simulated s per wall s")
+    print(f"  cost of the cameras             : {without / with_cams:.1f}x slower")
     rig.close()
 
 

@@ -1,12 +1,12 @@
 """Real cameras for the hardware rig: the latest frame, never a wait inside the loop.
 
-The recorder asks for images from inside the control loop's tick (``rig.render``), as it
-does in simulation. A USB camera delivers frames at its own pace (typically 30 Hz) and a
-blocking ``read()`` waits for the next one, up to a whole frame period: inside a 50 Hz
-tick that is a missed deadline. Each camera therefore has a grabber thread that keeps
-only the newest frame; ``render`` copies and resizes it, and fails loudly, naming the
-camera and its source, when the camera stops delivering, rather than recording stale
-images as if nothing happened.
+A USB camera delivers frames at its own pace (typically 30 Hz) and a blocking ``read()``
+waits for the next one, up to a whole frame period: inside a 50 Hz tick that is a missed
+deadline. Each camera therefore has a grabber thread that keeps only the newest frame.
+The recorder's tick takes :meth:`CameraSet.frame_snapshot` (references to the newest
+frames, control/frames.py) and its writer thread resizes them; either fails loudly,
+naming the camera and its source, when the camera stops delivering, rather than
+recording stale images as if nothing happened.
 
 Capture goes through OpenCV's ``VideoCapture`` (the ``cameras`` extra installs
 ``opencv-python-headless``), which opens V4L2 devices (``/dev/video0`` or the index
@@ -146,16 +146,21 @@ class CameraStream:
 
     def frame(self, width: int, height: int) -> np.ndarray:
         """The newest frame resized to ``height`` x ``width`` (area filter, as for training)."""
-        cv2 = self._cv2
-        rgb = self.latest_rgb()
-        if rgb.shape[:2] == (height, width):
-            return rgb.copy()
-        return cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+        return resized(self.latest_rgb(), width, height)
 
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
         self._capture.release()
+
+
+def resized(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
+    """``rgb`` at ``height`` x ``width`` (area filter, as for training), always a new array."""
+    if rgb.shape[:2] == (height, width):
+        return rgb.copy()
+    cv2 = _cv2()
+    out: np.ndarray = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
+    return out
 
 
 class CameraSet:
@@ -181,6 +186,26 @@ class CameraSet:
                 f"--camera-source {camera}=/dev/videoN"
             )
         return stream.frame(width, height)
+
+    def frame_snapshot(self) -> dict[str, np.ndarray]:
+        """Every camera's newest frame, as held now (in the tick: references only).
+
+        The grabber threads replace their frame with a new array and never write into
+        one they handed out, so holding the reference keeps the tick's image.
+
+        Raises:
+            CameraError: a camera stopped delivering frames.
+        """
+        return {name: stream.latest_rgb() for name, stream in self.streams.items()}
+
+    def render_snapshot(self, snapshot: object, camera: str, width: int, height: int) -> np.ndarray:
+        """Off the tick: ``camera``'s frame in a :meth:`frame_snapshot`, resized."""
+        if not isinstance(snapshot, dict) or camera not in snapshot:
+            raise CameraError(f"no frame of camera {camera!r} in this snapshot")
+        return resized(snapshot[camera], width, height)
+
+    def release_render_thread(self) -> None:
+        """Resizing keeps nothing per thread."""
 
     def close(self) -> None:
         for stream in self.streams.values():

@@ -56,6 +56,24 @@ class HardwareRig:
             raise CameraError(f"no cameras on this rig; give --camera-source {camera}=/dev/videoN")
         return self.cameras.render(camera, width, height)
 
+    def frame_snapshot(self) -> object:
+        """Each camera's newest frame as it is now (references, no copy or resize)."""
+        if self.cameras is None:
+            from gelloforce.control.cameras import CameraError
+
+            raise CameraError("no cameras on this rig; give --camera-source NAME=/dev/videoN")
+        return self.cameras.frame_snapshot()
+
+    def render_snapshot(self, snapshot: object, camera: str, width: int, height: int) -> np.ndarray:
+        from gelloforce.control.cameras import CameraError
+
+        if self.cameras is None:
+            raise CameraError("no cameras on this rig")
+        return self.cameras.render_snapshot(snapshot, camera, width, height)
+
+    def release_render_thread(self) -> None:
+        """Resizing keeps nothing per thread."""
+
     def close(self) -> None:
         try:
             self.leader.disconnect()

@@ -353,6 +353,11 @@ class ControlStatus:
     """The leader bus's counters (``control/dynamixel/bus.py`` ``BusStats``)."""
     compensation: bool = False
     """Whether leader compensation is on (issue 17)."""
+    recording_dropped: int = 0
+    """Rows of the episode being recorded that the tick dropped because the writer
+    thread was too far behind (control/recorder.py); 0 when none."""
+    recording_backlog: int = 0
+    """Rows waiting for the recorder's writer thread."""
     realtime: str = ""
     """How the loop runs: its thread's scheduling and the CPU wake-up latency request
     (``control/realtime_setup.py``), e.g. "SCHED_FIFO 60; CPU wake-up latency held ..."."""

@@ -13,6 +13,11 @@ and are dispatched by their class, status and telemetry go out as
 A follower that can fault (the FR3) is watched by the loop itself every tick
 (``control/loop.py``); ``recover`` runs the robot's error recovery on the command
 thread, so the loop keeps ticking (disengaged) while libfranka takes its second.
+
+Recording never stalls the tick either: the recorder hands each row to its writer thread
+(``control/recorder.py``), and ``stop_episode`` / ``discard_episode`` flip the state at a
+tick boundary and return a future that the command thread, not the loop, waits for
+(up to the command's own timeout, ``messages.command_timeout_s``).
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ import time
 import warnings
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -129,8 +136,8 @@ class ControlProcess:
         else:
             clock = CLOCKS[config.clock](config.loop.rate_hz)
         self.loop = TeleopLoop.for_rig(rig, config.loop, clock=clock)
-        renderer = rig.render if config.recording.cameras else None
-        self.recorder = EpisodeRecorder(config.loop.rate_hz, config.recording, renderer)
+        frames = rig if config.recording.cameras else None
+        self.recorder = EpisodeRecorder(config.loop.rate_hz, config.recording, frames)
         self.loop.listeners.append(self.recorder.on_sample)
         self.publisher = TelemetryPublisher(config.endpoints.telemetry)
         self.loop.listeners.append(self._publish)
@@ -141,7 +148,8 @@ class ControlProcess:
         self._tick_times: deque[float] = deque(maxlen=max(2, int(config.loop.rate_hz) + 1))
         self.measured_rate_hz = 0.0
         #: Commands answered on the loop thread, at the next tick boundary.
-        self._on_loop: dict[type[msg.Command], Callable[[Any], dict[str, Any]]] = {
+        #: A handler may return a Future: the command thread waits for it (the recorder).
+        self._on_loop: dict[type[msg.Command], Callable[[Any], Any]] = {
             msg.Status: lambda _: self.status().to_wire(),
             msg.Engage: self._cmd_engage,
             msg.Disengage: self._cmd_disengage,
@@ -203,6 +211,8 @@ class ControlProcess:
             recording=self.recorder.recording,
             episode_steps=self.recorder.steps,
             recording_aborted=self.recorder.aborted,
+            recording_dropped=self.recorder.dropped,
+            recording_backlog=self.recorder.backlog,
             task=self.task_name,
             sim=self.sim,
             can_recover=loop.can_recover,
@@ -236,10 +246,23 @@ class ControlProcess:
         if isinstance(command, msg.SetCompensation) and command.on:
             self.loop.prepare_compensation()  # the slow part, here rather than in a tick
         handler = self._on_loop[type(command)]
-        result: dict[str, Any] = self.loop.submit(
-            lambda: handler(command), msg.command_timeout_s(command), repr(command.command)
-        )
-        return result
+        timeout_s = msg.command_timeout_s(command)
+        deadline = time.monotonic() + timeout_s
+        result = self.loop.submit(lambda: handler(command), timeout_s, repr(command.command))
+        if isinstance(result, Future):
+            # The loop flipped the state at a tick boundary; the slow part (the writer
+            # thread finishing a file) is waited for here, never on the loop's thread.
+            try:
+                done: dict[str, Any] = result.result(max(0.0, deadline - time.monotonic()))
+            except FutureTimeout:
+                raise TimeoutError(
+                    f"the recorder did not complete {command.command!r} within "
+                    f"{timeout_s:g} s; it goes on writing, and the episode appears when "
+                    "it is done"
+                ) from None
+            return done
+        reply: dict[str, Any] = result
+        return reply
 
     def _recover(self) -> dict[str, Any]:
         """The robot's error recovery, on the command thread, not the loop's: libfranka
@@ -321,8 +344,8 @@ class ControlProcess:
             "k_f": self.loop.k_f,
             "compensation": self.loop.config.compensation,
         }
-        path = self.recorder.start(self._confined(command.out_dir), meta, images=images)
-        return {"path": str(path)}
+        opened = self.recorder.request_start(self._confined(command.out_dir), meta, images=images)
+        return _mapped(opened, lambda path: {"path": str(path)})
 
     def _confined(self, out_dir: str) -> Path:
         """``out_dir`` resolved (symlinks too); refused unless it lies in the data directory.
@@ -338,16 +361,14 @@ class ControlProcess:
             raise ValueError(f"out_dir must lie inside the data directory {root}, got {out_dir!r}")
         return path
 
-    def _cmd_stop_episode(self, command: msg.StopEpisode) -> dict[str, Any]:
+    def _cmd_stop_episode(self, command: msg.StopEpisode) -> Future[dict[str, Any]]:
         success = command.success
         if success is None and self._sim_rig is not None:
-            success = self._sim_rig.task_success()
-        result: dict[str, Any] = self.recorder.stop(success)
-        return result
+            success = self._sim_rig.task_success()  # the scene as it is at this tick
+        return self.recorder.request_stop(success)
 
-    def _cmd_discard_episode(self, _: msg.DiscardEpisode) -> dict[str, Any]:
-        result: dict[str, Any] = self.recorder.discard()
-        return result
+    def _cmd_discard_episode(self, _: msg.DiscardEpisode) -> Future[dict[str, Any]]:
+        return self.recorder.request_discard()
 
     # -- life cycle ----------------------------------------------------------------------------
     def request_stop(self, *_: object) -> None:
@@ -376,9 +397,23 @@ class ControlProcess:
 
     def close(self) -> None:
         self.server.stop()
-        if self.recorder.recording:
-            self.recorder.discard()
+        self.recorder.close()
         try:
             self.rig.close()
         finally:
             self.publisher.close()
+
+
+def _mapped(future: Future[Any], fn: Callable[[Any], dict[str, Any]]) -> Future[dict[str, Any]]:
+    """A future of ``fn(result)`` (``fn`` runs on the thread that completes ``future``)."""
+    out: Future[dict[str, Any]] = Future()
+
+    def relay(done: Future[Any]) -> None:
+        error = done.exception()
+        if error is not None:
+            out.set_exception(error)
+        else:
+            out.set_result(fn(done.result()))
+
+    future.add_done_callback(relay)
+    return out

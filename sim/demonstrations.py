@@ -83,8 +83,9 @@ class _Station:
 
         self.recorder = EpisodeRecorder(
             settings.rate_hz,
-            RecordingConfig(cameras=settings.cameras),
-            rig.render if settings.cameras else None,
+            # Demonstrations must be complete: the tick waits for a writer that is behind.
+            RecordingConfig(cameras=settings.cameras, when_behind="wait"),
+            rig if settings.cameras else None,
             env_state=env_state if settings.env_state else None,
             label_offset=label_offset if settings.dart_fraction > 0 else None,
         )
@@ -139,7 +140,10 @@ class _Station:
                 self.recorder.discard()
 
     def close(self) -> None:
-        self.rig.close()
+        try:
+            self.recorder.close()  # its writer thread renders with the rig's scene
+        finally:
+            self.rig.close()
 
 
 _WORKER_STATION: _Station | None = None

@@ -127,6 +127,15 @@ class SimRig:
     def render(self, camera: str, width: int, height: int) -> np.ndarray:
         return self.follower.render(camera, width, height)
 
+    def frame_snapshot(self) -> object:
+        return self.follower.frame_snapshot()
+
+    def render_snapshot(self, snapshot: object, camera: str, width: int, height: int) -> np.ndarray:
+        return self.follower.render_snapshot(snapshot, camera, width, height)
+
+    def release_render_thread(self) -> None:
+        self.follower.release_render_thread()
+
     def close(self) -> None:
         self.leader.disconnect()
 

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from gelloforce.control.dynamics import DEFAULT_ARMATURE_KGM2, ModelError, PandaDynamics
-from gelloforce.control.follower.base import FollowerError, FollowerState
+from gelloforce.control.follower.base import FollowerState
 from gelloforce.control.follower.estimate_noise import EstimateNoise, EstimateNoiseSource
 from gelloforce.control.follower.panda_constants import (
     ARM_JOINT_NAMES,
@@ -39,11 +39,11 @@ from gelloforce.sim.panda_scene import (
     ARM_ACTUATOR_NAMES,
     ARM_JOINT_DAMPING_NMS_RAD,
     GRIPPER_ACTUATOR_NAME,
-    MAX_RENDER_SIZE,
     SceneExtra,
     build_panda_spec,
     set_home,
 )
+from gelloforce.sim.scene_frames import SceneFrames, SceneSnapshot, check_camera, make_renderer
 
 # Lookup table efc_type -> "is a contact row" (np.isin costs ~100 us per call here).
 _IS_CONTACT_ROW = np.zeros(max(int(v) for v in mujoco.mjtConstraint.__members__.values()) + 1, bool)
@@ -162,6 +162,7 @@ class SimPandaFollower:
         )
         self._noise = EstimateNoiseSource(cfg.noise, self._h)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._frames = SceneFrames(m, self.data)
         self._contact_force = np.zeros(0)
         self._qfrc_contact = np.zeros(m.nv)
         self.velocity_limit_hits = 0
@@ -178,6 +179,7 @@ class SimPandaFollower:
         for renderer in self._renderers.values():
             renderer.close()
         self._renderers.clear()
+        self._frames.close()
 
     def command(self, q_target_rad: np.ndarray, gripper: float) -> np.ndarray:
         """Set the impedance target; returns it after joint-limit and max-step clipping."""
@@ -308,27 +310,23 @@ class SimPandaFollower:
         return -self._qfrc_contact[self._arm_dof]
 
     def render(self, camera: str, width: int, height: int) -> np.ndarray:
-        """(height, width, 3) uint8 image from a named camera ("wrist", "scene", ...)."""
-        if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-            names = [self.model.camera(i).name for i in range(self.model.ncam)]
-            raise ValueError(f"unknown camera {camera!r}; cameras: {', '.join(names)}")
-        max_w, max_h = MAX_RENDER_SIZE
-        if not (0 < width <= max_w and 0 < height <= max_h):
-            raise ValueError(f"image size must be within 1..{max_w} x 1..{max_h}")
+        """(height, width, 3) uint8 image from a named camera ("wrist", "scene", ...), of
+        the live scene, on the physics' thread (a policy's inputs for this tick)."""
+        check_camera(self.model, camera, width, height)
         renderer = self._renderers.get((width, height))
         if renderer is None:
-            try:
-                renderer = mujoco.Renderer(self.model, height=height, width=width)
-            except Exception as exc:  # mujoco raises FatalError without a GL context
-                raise FollowerError(
-                    f"cannot render offscreen ({exc}); set MUJOCO_GL=egl (or osmesa) "
-                    "before mujoco is first imported"
-                ) from exc
-            # Shadows (a 4096² shadow map per light) and reflections cost ~60x the rest of
-            # the frame under software GL (Mesa llvmpipe behind EGL on a CPU-only machine):
-            # 0.6 s -> 10 ms per 32x24 frame here. Policies do not need them.
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            self._renderers[(width, height)] = renderer
+            renderer = self._renderers[(width, height)] = make_renderer(self.model, width, height)
         renderer.update_scene(self.data, camera=camera)
         return renderer.render().copy()
+
+    # -- frame source (control/frames.py): the recorder's images, made off the tick --------
+    def frame_snapshot(self) -> SceneSnapshot:
+        return self._frames.snapshot()
+
+    def render_snapshot(self, snapshot: object, camera: str, width: int, height: int) -> np.ndarray:
+        if not isinstance(snapshot, SceneSnapshot):
+            raise TypeError(f"expected a SceneSnapshot, got {type(snapshot).__name__}")
+        return self._frames.render(snapshot, camera, width, height)
+
+    def release_render_thread(self) -> None:
+        self._frames.release_thread()

@@ -116,7 +116,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     )
     recorder = None
     if args.record_dir:
-        recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=sizes), cameras.render)
+        recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=sizes), cameras)
         loop.listeners.append(recorder.on_sample)
     stop = threading.Event()
 

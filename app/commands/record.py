@@ -138,7 +138,7 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         if holds_cpu_latency(args.rate_hz, args.cpu_latency) and not latency.open():
             print(f"warning: {latency.describe()}", file=sys.stderr)
     recorder = EpisodeRecorder(
-        args.rate_hz, RecordingConfig(cameras=cameras), rig.render if cameras else None
+        args.rate_hz, RecordingConfig(cameras=cameras), rig if cameras else None
     )
     loop.listeners.append(recorder.on_sample)
     stop = threading.Event()
@@ -151,15 +151,17 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         for i in range(args.episodes):
             input(f"Episode {i + 1}/{args.episodes}: press Enter to start recording... ")
             meta = {**_metadata(args, "human"), "sim": not args.leader_port}
-            loop.submit(lambda meta=meta: recorder.start(args.out, meta))
+            # Each change flips at a tick boundary; the file work is waited for here.
+            loop.submit(lambda meta=meta: recorder.request_start(args.out, meta)).result(30)
             input("Recording. Press Enter to stop... ")
             answer = input("Success? [y]es / [n]o / [d]iscard: ").strip().lower()[:1]
             if answer == "d":
-                loop.submit(recorder.discard)
+                loop.submit(recorder.request_discard).result(30)
                 print("discarded")
             else:
                 try:
-                    result = loop.submit(lambda a=answer: recorder.stop(a == "y"), timeout_s=10)
+                    stopping = loop.submit(lambda a=answer: recorder.request_stop(a == "y"))
+                    result = stopping.result(60)
                 except RuntimeError as exc:  # e.g. a camera stopped mid-episode
                     print(f"episode not saved: {exc}")
                     continue
@@ -168,8 +170,7 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
         stop.set()
         thread.join(timeout=5)
         latency.close()
-        if recorder.recording:
-            recorder.discard()
+        recorder.close()
         rig.close()
     return 0
 

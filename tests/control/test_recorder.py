@@ -25,7 +25,8 @@ CAMERAS = {"wrist": (24, 32), "scene": (24, 32)}
 
 def _record_press(rig, out_dir, rate_hz=50.0, cameras=CAMERAS):
     loop = make_loop(rig, controller="fp", rate_hz=rate_hz)
-    recorder = EpisodeRecorder(rate_hz, RecordingConfig(cameras=cameras), rig.render)
+    config = RecordingConfig(cameras=cameras, when_behind="wait")  # a stepped run
+    recorder = EpisodeRecorder(rate_hz, config, rig)
     loop.listeners.append(recorder.on_sample)
     for _ in range(25):
         loop.tick()

@@ -22,7 +22,7 @@ def record_reach_episode(out_dir, ticks: int = 80) -> str:
     recorded at 50 Hz with a 24x32 wrist camera. Returns the episode's path."""
     rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
     loop = make_loop(rig, "fp", 0.015, 50.0)
-    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras={"wrist": (24, 32)}), rig.render)
+    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras={"wrist": (24, 32)}, when_behind="wait"), rig)
     loop.listeners.append(recorder.on_sample)
     for _ in range(25):
         loop.tick()
@@ -32,6 +32,7 @@ def record_reach_episode(out_dir, ticks: int = 80) -> str:
         rig.set_hand_target(HOME + np.sin(np.pi * k / ticks) * REACH, 0.5 * (k > ticks // 2))
         loop.tick()
     path = recorder.stop(True)["path"]
+    recorder.close()
     rig.close()
     return path
 

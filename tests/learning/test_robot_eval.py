@@ -55,7 +55,7 @@ def _policy_loop(rig, run_dir) -> tuple[TeleopLoop, PolicyLeader]:
 
 def test_the_policy_leads_the_follower_and_each_rollout_is_labelled(rig, run_dir, tmp_path):
     loop, leader = _policy_loop(rig, run_dir)
-    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=CAMERAS), rig.render)
+    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=CAMERAS), rig)
     loop.listeners.append(recorder.on_sample)
     started = []
 

@@ -1,0 +1,217 @@
+"""The recorder's writer thread: renders, writes, digests and finishes episodes.
+
+Everything slow about recording happens here, never in the control loop's tick
+(:mod:`gelloforce.control.recorder` is the tick's side): opening the episode file,
+turning each row's frame snapshot into pixels (:mod:`gelloforce.control.frames`),
+appending the row to HDF5 with its digests, and the finish (trim, metadata, fsync,
+rename). Jobs arrive in order on one queue, so an episode's rows are written in the
+order the tick took them and a new episode opens only after the previous one finished.
+
+A failure here (a camera that stopped, a full disk) ends that episode, never the loop:
+the episode is marked failed with the reason, its file discarded, and the tick side
+stops taking rows for it at the next tick.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+from collections.abc import Mapping
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gelloforce.control.frames import FrameSource
+
+
+@dataclass
+class EpisodeJob:
+    """One episode as both threads see it."""
+
+    out_dir: Path
+    index: int | str | None
+    cameras: dict[str, tuple[int, int]]
+    metadata: dict[str, Any]
+    opened: Future[Path] = field(default_factory=Future)
+    """The published file's path once the writer has opened the episode."""
+    failed: str | None = None
+    """Set by the writer thread: why the episode was aborted (the tick stops taking)."""
+    taken: int = 0
+    """Rows the tick handed over (loop thread)."""
+    dropped: int = 0
+    """Rows the tick could not hand over because the writer was too far behind."""
+    written: int = 0
+    """Rows the writer has appended (writer thread)."""
+    writer: Any = None
+    """The :class:`gelloforce.episode.EpisodeWriter` (writer thread only)."""
+
+
+@dataclass(frozen=True)
+class Row:
+    """One recorded tick: the episode's fields and the snapshot its images come from."""
+
+    fields: dict[str, Any]
+    snapshot: object
+
+
+class RecordingWorker:
+    """A daemon thread that carries out recording jobs in order.
+
+    ``backlog`` is the number of rows queued and not yet written; the tick side reads
+    it to decide whether a row still fits (``max_backlog``).
+    """
+
+    def __init__(self, frames: FrameSource | None, max_backlog: int) -> None:
+        self.frames = frames
+        self.max_backlog = max_backlog
+        self._jobs: queue.SimpleQueue[tuple[str, EpisodeJob | None, Any]] = queue.SimpleQueue()
+        self._backlog = 0
+        self._room = threading.Condition()
+        self._thread: threading.Thread | None = None
+        self._closed = False
+
+    # -- the tick's side (never blocks unless asked to wait) -----------------------------
+    @property
+    def backlog(self) -> int:
+        return self._backlog
+
+    def submit_open(self, job: EpisodeJob) -> None:
+        self._put("open", job, None)
+
+    def offer_row(self, job: EpisodeJob, row: Row, wait: bool) -> bool:
+        """Queue ``row``; False (and nothing queued) when the backlog is full and not
+        ``wait``. With ``wait`` it blocks until there is room (stepped runs only)."""
+        with self._room:
+            while self._backlog >= self.max_backlog:
+                if not wait or job.failed is not None:
+                    return False
+                self._room.wait(timeout=1.0)
+            self._backlog += 1
+        self._put("row", job, row)
+        return True
+
+    def submit_finish(
+        self, job: EpisodeJob, success: bool, extra: Mapping[str, Any]
+    ) -> Future[dict[str, Any]]:
+        done: Future[dict[str, Any]] = Future()
+        self._put("finish", job, (success, dict(extra), done))
+        return done
+
+    def submit_discard(self, job: EpisodeJob) -> Future[dict[str, Any]]:
+        done: Future[dict[str, Any]] = Future()
+        self._put("discard", job, done)
+        return done
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Finish the queued jobs, then end the thread (waits up to ``timeout_s``)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._thread is not None:
+            self._jobs.put(("close", None, None))
+            self._thread.join(timeout=timeout_s)
+
+    def _put(self, kind: str, job: EpisodeJob | None, payload: Any) -> None:
+        if self._closed:
+            raise RuntimeError("the recorder is closed")
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="recorder-writer", daemon=True)
+            self._thread.start()
+        self._jobs.put((kind, job, payload))
+
+    # -- the writer thread --------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            while True:
+                kind, job, payload = self._jobs.get()
+                if kind == "close" or job is None:
+                    return
+                if kind == "row":
+                    try:
+                        self._write_row(job, payload)
+                    finally:
+                        with self._room:
+                            self._backlog -= 1
+                            self._room.notify_all()
+                elif kind == "open":
+                    self._open(job)
+                elif kind == "finish":
+                    self._finish(job, *payload)
+                elif kind == "discard":
+                    self._discard(job, payload)
+        finally:
+            if self.frames is not None:
+                self.frames.release_render_thread()
+
+    def _open(self, job: EpisodeJob) -> None:
+        from gelloforce.episode import EpisodeWriter, next_episode_index
+
+        try:
+            index = next_episode_index(job.out_dir) if job.index is None else job.index
+            job.writer = EpisodeWriter(
+                job.out_dir, index, cameras=job.cameras, dof=8, metadata=job.metadata
+            )
+        except Exception as exc:
+            job.failed = f"could not open the episode in {job.out_dir}: {exc}"
+            job.opened.set_exception(exc)
+            return
+        job.opened.set_result(job.writer.final_path)
+
+    def _write_row(self, job: EpisodeJob, row: Row) -> None:
+        if job.writer is None or job.failed is not None:
+            return  # the episode failed or was discarded; its queued rows go with it
+        try:
+            images: dict[str, np.ndarray] = {}
+            if job.cameras:
+                frames = self.frames
+                assert frames is not None  # the recorder refuses cameras without frames
+                for name, (height, width) in job.cameras.items():
+                    images[name] = frames.render_snapshot(row.snapshot, name, width, height)
+            job.writer.append(images=images, **row.fields)
+        except Exception as exc:
+            # An episode with a hole in it is not a demonstration: end it, keep the loop.
+            self._fail(job, f"recording aborted after {job.written} steps: {exc}")
+            return
+        job.written += 1
+
+    def _fail(self, job: EpisodeJob, reason: str) -> None:
+        job.failed = reason
+        writer, job.writer = job.writer, None
+        if writer is not None:
+            # If even that fails the partial file stays behind, unlisted; the reason is
+            # reported either way.
+            with contextlib.suppress(OSError):
+                writer.discard()
+
+    def _finish(
+        self, job: EpisodeJob, success: bool, extra: dict[str, Any], done: Future[dict[str, Any]]
+    ) -> None:
+        if job.failed is not None or job.writer is None:
+            done.set_exception(RuntimeError(job.failed or "the episode was not opened"))
+            return
+        writer, job.writer = job.writer, None
+        try:
+            if job.dropped:
+                extra = {**extra, "dropped_steps": job.dropped}
+            path = writer.finish(success, extra)
+        except Exception as exc:
+            job.failed = f"could not finish the episode: {exc}"
+            with contextlib.suppress(OSError):
+                writer.discard()
+            done.set_exception(exc)
+            return
+        done.set_result({"path": str(path), "steps": job.written, "dropped": job.dropped})
+
+    def _discard(self, job: EpisodeJob, done: Future[dict[str, Any]]) -> None:
+        writer, job.writer = job.writer, None
+        if writer is not None:
+            try:
+                writer.discard()
+            except Exception as exc:
+                done.set_exception(exc)
+                return
+        done.set_result({"discarded": True})

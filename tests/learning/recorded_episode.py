@@ -22,7 +22,9 @@ def record_reach_episode(out_dir, ticks: int = 80) -> str:
     recorded at 50 Hz with a 24x32 wrist camera. Returns the episode's path."""
     rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
     loop = make_loop(rig, "fp", 0.015, 50.0)
-    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras={"wrist": (24, 32)}, when_behind="wait"), rig)
+    recorder = EpisodeRecorder(
+        50.0, RecordingConfig(cameras={"wrist": (24, 32)}, when_behind="wait"), rig
+    )
     loop.listeners.append(recorder.on_sample)
     for _ in range(25):
         loop.tick()

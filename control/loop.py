@@ -29,27 +29,23 @@ import numpy as np
 
 from gelloforce.control.clock import RealTimeClock, SteppedClock
 from gelloforce.control.dynamixel.errors import DynamixelError
-from gelloforce.control.feedback import make_feedback_law
 from gelloforce.control.feedback.compensation import (
     CompensationConfig,
     LeaderCompensation,
     build_compensation,
 )
 from gelloforce.control.feedback.conditioning import ConditioningConfig, TorqueConditioner
-from gelloforce.control.feedback.laws import FEEDBACK_LAWS, FeedbackLaw
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F, K_F_LIMITS, KfLimits
+from gelloforce.control.feedback.laws import FeedbackLaw
 from gelloforce.control.feedback.passivity import PassivityGuard
+from gelloforce.control.feedback.registry import LawInputs, law_spec
 from gelloforce.control.follower.base import FaultReporting, Follower
 from gelloforce.control.leader import Leader, LeaderState
 from gelloforce.control.rig import Advanceable, Rig
 from gelloforce.control.safety import EngageRefused, SafetyConfig, SafetySupervisor
 
-#: Largest k_f for which the simulated rig stays in steady contact at 50 Hz without the
-#: passivity guard (found by a k_f sweep against a fixed block with the default operator
-#: hand; see docs/control.md and tests/control/test_loop_stability.py). It follows the
-#: virtual-wall bound b > K T / 2: with K = k_f * 600 Nm/rad (the follower's joint
-#: stiffness seen through the contact), T ≈ 2.5 ticks of lag and b ≈ 0.2 Nm s/rad of hand
-#: damping, k_f must stay near 0.02.
-K_F_SAFE_MAX = 0.02
+#: The stable maximum of k_f without the passivity guard (control/feedback/gain_limits.py).
+K_F_SAFE_MAX = K_F_LIMITS.stable_max
 
 
 #: How a follower's fault reads in the loop's ``fault`` (status, telemetry, the console).
@@ -62,9 +58,10 @@ class LoopConfig:
 
     rate_hz: float = 50.0
     controller: str = "fp"
-    k_f: float = 0.015
-    #: Upper bound accepted by set_kf; above K_F_SAFE_MAX only with the passivity guard.
-    k_f_max: float = 0.1
+    k_f: float = DEFAULT_K_F
+    #: Upper bound accepted by set_kf; above the stable maximum only with the passivity
+    #: guard (control/feedback/gain_limits.py).
+    k_f_max: float = K_F_LIMITS.hard_max
     passivity_guard: bool = True
     #: Ticks of free-motion tau_ext used to calibrate bias and deadband at start-up.
     bias_calibration_ticks: int = 25
@@ -77,14 +74,15 @@ class LoopConfig:
     def __post_init__(self) -> None:
         if self.rate_hz <= 0:
             raise ValueError("rate_hz must be > 0")
-        if self.controller not in FEEDBACK_LAWS:
-            raise ValueError(
-                f"unknown controller {self.controller!r}; one of {sorted(FEEDBACK_LAWS)}"
-            )
-        if not 0 <= self.k_f <= self.k_f_max:
-            raise ValueError(f"k_f must be in [0, {self.k_f_max}], got {self.k_f}")
+        law_spec(self.controller)  # an unknown name is refused, listing the known ones
+        self.k_f_limits.check(self.k_f, passivity_guard=True)
         if self.bias_calibration_ticks < 2:
             raise ValueError("bias_calibration_ticks must be >= 2")
+
+    @property
+    def k_f_limits(self) -> KfLimits:
+        """This loop's limits: the project's, with its own hard maximum."""
+        return KfLimits(stable_max=min(K_F_LIMITS.stable_max, self.k_f_max), hard_max=self.k_f_max)
 
 
 @dataclass
@@ -193,14 +191,15 @@ class TeleopLoop:
 
     # -- configuration -----------------------------------------------------------------
     def _make_law(self, name: str, k_f: float) -> FeedbackLaw:
-        if name == "fp_jacobian":
-            j_f, j_l, scale = self._jacobians
-            if j_f is None or j_l is None:
-                raise ValueError("fp_jacobian needs follower and leader Jacobians")
-            return make_feedback_law(
-                name, follower_jacobian=j_f, leader_jacobian=j_l, k_f=k_f, length_scale=scale
-            )
-        return make_feedback_law(name) if name == "none" else make_feedback_law(name, k_f=k_f)
+        spec = law_spec(name)
+        j_f, j_l, scale = self._jacobians
+        inputs = LawInputs(
+            k_f=k_f if spec.has_gain else 0.0,
+            follower_jacobian=j_f,
+            leader_jacobian=j_l,
+            length_scale=scale,
+        )
+        return spec.make(inputs)
 
     @property
     def k_f(self) -> float:
@@ -277,14 +276,10 @@ class TeleopLoop:
 
     def set_kf(self, k_f: float) -> None:
         k_f = float(k_f)
-        if not 0.0 <= k_f <= self.config.k_f_max:
-            raise ValueError(f"k_f {k_f} outside the allowed range [0, {self.config.k_f_max}]")
-        if k_f > K_F_SAFE_MAX and not self.config.passivity_guard:
-            raise ValueError(
-                f"k_f {k_f} exceeds the safe maximum {K_F_SAFE_MAX} and the passivity guard is off"
-            )
+        self.config.k_f_limits.check(k_f, self.config.passivity_guard)
         self.config.k_f = k_f
-        self.law.k_f = k_f if self.law.name != "none" else 0.0
+        # Built again by its descriptor (laws are stateless), so a law maps k_f its own way.
+        self.law = self._make_law(self.config.controller, k_f)
 
     def clear_follower_fault(self) -> None:
         """After the follower's ``recover``: the loop's follower fault is cleared, unless

@@ -40,7 +40,7 @@ from gelloforce.control import messages as msg
 from gelloforce.control.clock import CLOCKS, RealTimeClock, SteppedClock
 from gelloforce.control.follower.base import FaultReporting
 from gelloforce.control.ipc import CommandServer, ControlEndpoints, TelemetryPublisher
-from gelloforce.control.loop import K_F_SAFE_MAX, LoopConfig, LoopSample, TeleopLoop
+from gelloforce.control.loop import LoopConfig, LoopSample, TeleopLoop
 from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest, holds_cpu_latency
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.control.rig import Rig, SimulatedRig
@@ -200,7 +200,7 @@ class ControlProcess:
             controller=loop.controller,
             k_f=loop.k_f,
             k_f_max=loop.config.k_f_max,
-            k_f_safe_max=K_F_SAFE_MAX,
+            k_f_safe_max=loop.config.k_f_limits.stable_max,
             passivity_guard=loop.config.passivity_guard,
             rate_hz=loop.config.rate_hz,
             overruns=loop.clock.overruns,
@@ -328,7 +328,7 @@ class ControlProcess:
             raise RuntimeError("disengage before resetting the task")
         return {"seed": rig.reset(command.seed)}
 
-    def _cmd_start_episode(self, command: msg.StartEpisode) -> dict[str, Any]:
+    def _cmd_start_episode(self, command: msg.StartEpisode) -> Future[dict[str, Any]]:
         metadata = dict(command.metadata)
         # ``record_images: false`` records this episode without the cameras.
         images = bool(metadata.pop("record_images", True))

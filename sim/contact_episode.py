@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gelloforce.control.feedback.registry import law_spec
+
 if TYPE_CHECKING:
     from gelloforce.sim.rig import SimRig
 
@@ -130,7 +132,7 @@ def run_contact_episodes(
             traces.append(
                 ContactTrace(
                     controller=controller,
-                    k_f=k_f if controller != "none" else 0.0,
+                    k_f=k_f if law_spec(controller).has_gain else 0.0,
                     t_s=np.array([t for t, _, _ in rows]),
                     depth_fraction=np.array([d for _, d, _ in rows]),
                     leader_goal_current_ma=np.array(

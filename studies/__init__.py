@@ -11,11 +11,11 @@ from typing import Any
 
 _EXPORTS: dict[str, str] = {
     # database
-    "Base": "studies.db",
-    "make_engine": "studies.db",
-    "session_factory": "studies.db",
-    "upgrade_database": "studies.db",
-    "default_database_url": "studies.db",
+    "Base": "gelloforce.studies.db",
+    "make_engine": "gelloforce.studies.db",
+    "session_factory": "gelloforce.studies.db",
+    "upgrade_database": "gelloforce.studies.db",
+    "default_database_url": "gelloforce.studies.db",
     # errors
     "StudyError": "gelloforce.studies.errors",
     "NotFoundError": "gelloforce.studies.errors",
@@ -29,7 +29,6 @@ _EXPORTS: dict[str, str] = {
     "ConditionSpec": "gelloforce.studies.schemas",
     "DemographicsSpec": "gelloforce.studies.schemas",
     "Step": "gelloforce.studies.schemas",
-    "FEEDBACK_LAWS": "gelloforce.studies.schemas",
     # models
     "Study": "gelloforce.studies.models",
     "Condition": "gelloforce.studies.models",

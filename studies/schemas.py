@@ -11,13 +11,9 @@ import math
 import re
 from dataclasses import dataclass, field
 
+from gelloforce.control.feedback.registry import law_names
 from gelloforce.studies.allocation import validate_block_size
 from gelloforce.studies.errors import StudyValidationError
-
-#: Feedback laws a condition may name; the control package implements them under the same
-#: names (control/feedback.py). Kept here as data so the studies library has no import on
-#: the control stack.
-FEEDBACK_LAWS: tuple[str, ...] = ("none", "fp", "fp_jacobian")
 
 #: When the TLX is asked: after each condition, or for both conditions at the end.
 TLX_TIMINGS: tuple[str, ...] = ("per_condition", "end")
@@ -55,7 +51,7 @@ class ConditionSpec:
     blind_label: str
     """What participants are told, e.g. "Controller A"; must not reveal the controller."""
     feedback_law: str
-    """One of :data:`FEEDBACK_LAWS`."""
+    """A registered feedback law (``control/feedback/registry.py``)."""
     k_f: float
     """Force-feedback gain of ``tau_l = -k_f * tau_ext`` (dimensionless, >= 0)."""
     compensation: bool = False
@@ -66,10 +62,10 @@ class ConditionSpec:
             raise StudyValidationError(f"condition key must be A or B, got {self.key!r}")
         if not self.blind_label.strip():
             raise StudyValidationError(f"condition {self.key}: blind label is empty")
-        if self.feedback_law not in FEEDBACK_LAWS:
+        if self.feedback_law not in law_names():
             raise StudyValidationError(
                 f"condition {self.key}: feedback law {self.feedback_law!r} is not one of "
-                f"{', '.join(FEEDBACK_LAWS)}"
+                f"{', '.join(law_names())}"
             )
         if isinstance(self.k_f, bool) or not isinstance(self.k_f, int | float):
             raise StudyValidationError(f"condition {self.key}: k_f must be a number")

@@ -18,6 +18,8 @@ from gelloforce.app.commands.options import (
     parse_cameras,
     use_realtime_setup,
 )
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+from gelloforce.control.feedback.registry import law_names, laws_help
 
 EXAMPLE = """example:
   gelloforce control --sim --task nut_assembly            # virtual GELLO + MuJoCo Panda
@@ -118,8 +120,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rate-hz", type=float, default=50.0, help="control rate (default 50)")
     p.add_argument("--clock", choices=["realtime", "stepped"], default="realtime")
-    p.add_argument("--controller", default="fp", help="none, fp or fp_jacobian")
-    p.add_argument("--k-f", type=float, default=0.015, help="force feedback gain")
+    p.add_argument("--controller", default="fp", choices=law_names(), help=laws_help())
+    p.add_argument("--k-f", type=float, default=DEFAULT_K_F, help="force feedback gain")
     p.add_argument("--no-passivity-guard", action="store_true")
     p.add_argument(
         "--compensation",

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import CAMERA_SOURCE_HELP
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 
 EVAL_EXAMPLE = """examples:
   gelloforce eval --run runs/nut_pf_s0 --task nut_assembly --rollouts 15 --video runs/nut_pf_s0/rollout.gif
@@ -260,7 +261,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--task", required=True)
     p.add_argument("--rollouts", type=int, default=15)
     p.add_argument("--controller", default="fp")
-    p.add_argument("--k-f", type=float, default=0.015)
+    p.add_argument("--k-f", type=float, default=DEFAULT_K_F)
     _execution_options(p)
     p.add_argument("--video", help="save the first rollout as an animated GIF")
     p.add_argument("--max-seconds", type=float, default=25.0, help="time limit of a rollout (s)")

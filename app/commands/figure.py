@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gelloforce.app.cli import CommandError
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.learning.plot import save_figure
 from gelloforce.sim.contact_episode import ContactTrace
 
@@ -165,5 +166,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "contact", help="leader current on joints 2 and 4 while the follower is pushed into a block"
     )
     contact.add_argument("--out", default="results/fig2", help="directory for contact.csv/png")
-    contact.add_argument("--k-f", type=float, default=0.015, help="the fp run's feedback gain")
+    contact.add_argument(
+        "--k-f", type=float, default=DEFAULT_K_F, help="the fp run's feedback gain"
+    )
     contact.set_defaults(func=figure_contact)

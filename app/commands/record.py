@@ -23,6 +23,8 @@ from gelloforce.app.commands.options import (
     parse_cameras,
     use_realtime_setup,
 )
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+from gelloforce.control.feedback.registry import law_names, laws_help
 
 RECORD_EXAMPLE = """examples:
   # 25 scripted demonstrations of the nut task through the full FP loop, with two cameras:
@@ -319,8 +321,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--task", required=True)
     p.add_argument("--episodes", type=int, default=25)
     p.add_argument("--operator", choices=["scripted", "human"], default="scripted")
-    p.add_argument("--controller", default="fp", help="none, fp or fp_jacobian")
-    p.add_argument("--k-f", type=float, default=0.015)
+    p.add_argument("--controller", default="fp", choices=law_names(), help=laws_help())
+    p.add_argument("--k-f", type=float, default=DEFAULT_K_F)
     p.add_argument("--rate-hz", type=float, default=50.0)
     p.add_argument(
         "--clock", choices=["stepped", "realtime"], default="stepped", help="scripted only"

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
+from gelloforce.control.feedback.registry import law_names
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
@@ -108,8 +109,8 @@ def _build_create(p: argparse.ArgumentParser) -> None:
         action="append",
         required=True,
         metavar="LABEL=LAW:K_F[:comp]",
-        help="blind label, feedback law (none|fp|fp_jacobian) and k_f, and ':comp' for leader "
-        "compensation (gravity, friction, joint limits); give twice, A first then B",
+        help=f"blind label, feedback law ({'|'.join(law_names())}) and k_f, and ':comp' for "
+        "leader compensation (gravity, friction, joint limits); give twice, A first then B",
     )
     proto = p.add_mutually_exclusive_group()
     proto.add_argument("--protocol", default="", help="protocol text")

@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from gelloforce.control.feedback.gain_limits import KfLimits
+from gelloforce.control.feedback.registry import law_spec
 from gelloforce.studies.errors import StudyValidationError
 
 
@@ -28,23 +30,21 @@ class RigLimits:
     """Where the numbers came from, for messages ("the running rig", "the rig's defaults")."""
 
     def check(self, key: str, feedback_law: str, k_f: float) -> None:
-        """Raise :class:`StudyValidationError` naming the limit when the rig would refuse."""
-        if feedback_law == "none" and k_f != 0:
+        """Raise :class:`StudyValidationError` naming the condition and the limit when the
+        rig would refuse (the loop's own words, control/feedback/gain_limits.py)."""
+        try:
+            spec = law_spec(feedback_law)
+        except ValueError as exc:
+            raise StudyValidationError(f"condition {key}: {exc}") from None
+        if not spec.has_gain and k_f != 0:
             raise StudyValidationError(
-                f"condition {key}: controller 'none' applies no feedback, so k_f must be 0 "
-                f"(got {k_f:g})"
+                f"condition {key}: controller {feedback_law!r} applies no feedback, so k_f "
+                f"must be 0 (got {k_f:g})"
             )
-        if not 0 <= k_f <= self.k_f_max:
-            raise StudyValidationError(
-                f"condition {key}: k_f {k_f:g} is outside the range the rig allows, "
-                f"[0, {self.k_f_max:g}] ({self.source}); the stable maximum is "
-                f"{self.k_f_safe_max:g}"
-            )
-        if k_f > self.k_f_safe_max and not self.passivity_guard:
-            raise StudyValidationError(
-                f"condition {key}: k_f {k_f:g} exceeds the stable maximum "
-                f"{self.k_f_safe_max:g} and the rig's passivity guard is off ({self.source})"
-            )
+        limits = KfLimits(stable_max=self.k_f_safe_max, hard_max=self.k_f_max)
+        reason = limits.problem(k_f, self.passivity_guard)
+        if reason is not None:
+            raise StudyValidationError(f"condition {key}: {reason} ({self.source})")
 
     def check_conditions(self, conditions: Any) -> None:
         """Check every ``ConditionSpec`` of a study spec."""
@@ -53,13 +53,13 @@ class RigLimits:
 
 
 def default_limits() -> RigLimits:
-    """The control loop's defaults (``LoopConfig`` and ``K_F_SAFE_MAX``)."""
-    from gelloforce.control.loop import K_F_SAFE_MAX, LoopConfig
+    """The control loop's defaults (``LoopConfig`` and ``K_F_LIMITS``)."""
+    from gelloforce.control.loop import LoopConfig
 
     config = LoopConfig()
     return RigLimits(
         k_f_max=config.k_f_max,
-        k_f_safe_max=K_F_SAFE_MAX,
+        k_f_safe_max=config.k_f_limits.stable_max,
         passivity_guard=config.passivity_guard,
         source="the rig's defaults",
     )

@@ -7,6 +7,7 @@ from pathlib import Path
 from fastapi.templating import Jinja2Templates
 
 from gelloforce.app.web.security.csrf import csrf_token
+from gelloforce.control.feedback.registry import LAWS, LawSpec
 
 FRONTEND_DIR = Path(__file__).resolve().parents[2] / "frontend"
 TEMPLATES_DIR = FRONTEND_DIR / "templates"
@@ -17,4 +18,11 @@ def build_templates() -> Jinja2Templates:
     """Autoescaping is on for .html (Starlette's default), so user text is never markup."""
     templates = Jinja2Templates(directory=str(TEMPLATES_DIR))
     templates.env.globals["csrf_token"] = csrf_token
+    # Read when a page renders: a registered law appears in every form that offers one.
+    templates.env.globals["feedback_laws"] = _feedback_laws
     return templates
+
+
+def _feedback_laws() -> list[LawSpec]:
+    """The registered feedback laws (control/feedback/registry.py), in order."""
+    return list(LAWS.values())

@@ -1,4 +1,4 @@
-"""Force-feedback laws, looked up by name: ``make_feedback_law("fp", k_f=0.05)``.
+"""Force-feedback laws, looked up by name in :mod:`gelloforce.control.feedback.registry`.
 
 Each law maps the follower's (conditioned) external torque to a raw leader joint torque.
 Shared conditioning (bias, deadband, low-pass, damping, saturation, rate limit) and the
@@ -6,20 +6,34 @@ passivity guard live in :mod:`gelloforce.control.feedback.conditioning` and
 :mod:`gelloforce.control.feedback.passivity`, so every law gets identical safety treatment.
 """
 
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F, K_F_LIMITS, KfLimits
 from gelloforce.control.feedback.laws import (
-    FEEDBACK_LAWS,
     FeedbackLaw,
     ForcePositionFeedback,
     JacobianForcePositionFeedback,
     NoFeedback,
-    make_feedback_law,
+)
+from gelloforce.control.feedback.registry import (
+    LAWS,
+    LawInputs,
+    LawSpec,
+    law_names,
+    law_spec,
+    register_law,
 )
 
 __all__ = [
-    "FEEDBACK_LAWS",
+    "DEFAULT_K_F",
+    "K_F_LIMITS",
+    "LAWS",
     "FeedbackLaw",
     "ForcePositionFeedback",
     "JacobianForcePositionFeedback",
+    "KfLimits",
+    "LawInputs",
+    "LawSpec",
     "NoFeedback",
-    "make_feedback_law",
+    "law_names",
+    "law_spec",
+    "register_law",
 ]

@@ -1,5 +1,7 @@
 """The three feedback laws: ``none`` (original GELLO), ``fp`` (paper eq. 2), ``fp_jacobian``.
 
+They are looked up by name in :mod:`gelloforce.control.feedback.registry`.
+
 ``fp`` feeds each follower joint's external torque straight back to the same leader
 joint. That is exact only if leader and follower have the same kinematics and size;
 GELLO is a scaled-down Panda, so the same Cartesian force needs less joint torque on
@@ -114,21 +116,3 @@ class JacobianForcePositionFeedback:
         scaled = np.concatenate([self.length_scale * wrench[:3], wrench[3:]])
         j_l = self.leader_jacobian(np.asarray(q_leader_rad, dtype=float))
         return -self.k_f * (j_l.T @ scaled)
-
-
-FEEDBACK_LAWS: dict[str, type] = {
-    "none": NoFeedback,
-    "fp": ForcePositionFeedback,
-    "fp_jacobian": JacobianForcePositionFeedback,
-}
-
-
-def make_feedback_law(name: str, **kwargs: object) -> FeedbackLaw:
-    """Build a law by name; unknown names list the valid ones."""
-    try:
-        cls = FEEDBACK_LAWS[name]
-    except KeyError:
-        raise ValueError(
-            f"unknown feedback law {name!r}; choose one of {sorted(FEEDBACK_LAWS)}"
-        ) from None
-    return cls(**kwargs)

@@ -65,7 +65,7 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     wait_for(lambda: client.status().bias_calibrated, 10.0, "start-up bias calibration")
     assert client.engage()["engaged"] is True
     assert client.set_kf(0.02)["k_f"] == 0.02
-    with pytest.raises(ControlError, match="outside the allowed range"):
+    with pytest.raises(ControlError, match="outside the range the rig allows"):
         client.set_kf(3.0)
     with pytest.raises(ControlError, match="unknown feedback law"):
         client.set_controller("magic")

@@ -15,6 +15,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+
 #: What a job's outputs folder is called inside data_dir/jobs/<id>/.
 RUN_DIR_NAME = "run"
 PROGRESS_FILE = "progress.jsonl"
@@ -52,8 +55,8 @@ class EvalParams(BaseModel):
     """Training run folder (holds config.json and the policy)."""
     task: str = Field(default="nut_assembly", pattern=_NAME)
     rollouts: int = Field(default=15, ge=1, le=1000)
-    controller: Literal["none", "fp", "fp_jacobian"] = "fp"
-    k_f: float = Field(default=0.015, ge=0, le=100, allow_inf_nan=False)
+    controller: FeedbackLawName = "fp"
+    k_f: Gain = DEFAULT_K_F
     execution: Literal["temporal_ensembling", "chunk"] = "temporal_ensembling"
 
 

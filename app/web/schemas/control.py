@@ -2,22 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
+
+from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 
 
 class ControllerSet(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    controller: Literal["none", "fp", "fp_jacobian"]
+    controller: FeedbackLawName
 
 
 class GainSet(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    k_f: float = Field(ge=0, le=100, allow_inf_nan=False)
-    """Checked again by the control process against its k_f_max."""
+    k_f: Gain
+    """Checked by the control process against its limits (control/feedback/gain_limits.py)."""
 
 
 class TaskReset(BaseModel):

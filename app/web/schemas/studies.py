@@ -7,7 +7,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-FeedbackLaw = Literal["none", "fp", "fp_jacobian"]
+from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
+
 Experience = Literal["none", "little", "moderate", "extensive"]
 
 
@@ -15,8 +16,8 @@ class ConditionCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     blind_label: str = Field(min_length=1, max_length=100)
-    feedback_law: FeedbackLaw
-    k_f: float = Field(ge=0, le=100, allow_inf_nan=False)
+    feedback_law: FeedbackLawName
+    k_f: Gain
     compensation: bool = False
     """Leader compensation (gravity, friction, joint limits) on in this condition."""
 

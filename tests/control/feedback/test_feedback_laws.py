@@ -6,11 +6,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gelloforce.control.feedback import (
-    FEEDBACK_LAWS,
     ForcePositionFeedback,
     JacobianForcePositionFeedback,
+    LawInputs,
     NoFeedback,
-    make_feedback_law,
+    law_names,
+    law_spec,
 )
 from gelloforce.control.feedback.laws import damped_pinv_transpose
 
@@ -18,9 +19,13 @@ floats = st.floats(-20, 20, allow_nan=False)
 
 
 def test_registry_names_and_unknown_law():
-    assert set(FEEDBACK_LAWS) == {"none", "fp", "fp_jacobian"}
-    with pytest.raises(ValueError, match="choose one of"):
-        make_feedback_law("bilateral")
+    assert law_names() == ("none", "fp", "fp_jacobian")
+    with pytest.raises(ValueError, match="choose one of none, fp, fp_jacobian"):
+        law_spec("bilateral")
+    with pytest.raises(ValueError, match="fp_jacobian needs follower and leader Jacobians"):
+        law_spec("fp_jacobian").make(LawInputs(k_f=0.01))
+    assert law_spec("fp").make(LawInputs(k_f=0.01)).k_f == 0.01
+    assert not law_spec("none").has_gain
 
 
 def test_none_gives_no_torque():

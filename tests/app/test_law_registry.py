@@ -57,9 +57,7 @@ def test_the_api_schema_and_validation_take_it(new_law, authed: TestClient) -> N
     schema = authed.get("/openapi.json").json()["components"]["schemas"]
     assert NEW in schema["ConditionCreate"]["properties"]["feedback_law"]["enum"]
     assert NEW in schema["ControllerSet"]["properties"]["controller"]["enum"]
-    body = study_body(
-        condition_b={"blind_label": "Controller B", "feedback_law": NEW, "k_f": 0.01}
-    )
+    body = study_body(condition_b={"blind_label": "Controller B", "feedback_law": NEW, "k_f": 0.01})
     created = authed.post("/api/studies", json=body)
     assert created.status_code == 201, created.text
     refused = authed.post(

@@ -1,6 +1,6 @@
 """ZeroMQ + msgpack interface of the control process: commands in, telemetry out.
 
-Only the control process touches the hardware (ARCHITECTURE.md §1). Others talk to it
+Only the control process touches the hardware (docs/architecture.md, "The layers"). Others talk to it
 through two sockets: a REQ/REP command channel (one request, one reply, typed here) and
 a PUB telemetry stream at the control rate. What crosses them is typed in
 ``control/messages.py``; this module only moves it. msgpack carries plain lists and scalars —

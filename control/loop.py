@@ -1,6 +1,6 @@
 """The force-position teleoperation loop: one implementation for every clock and rig.
 
-Each tick (ARCHITECTURE.md §2): read the leader (one sync read) → command the follower →
+Each tick (docs/control.md, "The loop"): read the leader (one sync read) → command the follower →
 advance whatever is simulated by exactly one period → read the follower → condition
 ``tau_ext``, apply the feedback law, shape and guard the result → write leader goal
 current (one sync write) → hand the tick's sample to listeners (recorder, telemetry).

@@ -6,7 +6,7 @@ from the live ``MjData`` there would race the physics and show a later state. In
 the tick copies the scene's poses and colours (:meth:`SceneFrames.snapshot`: ``qpos``,
 mocap poses, ``geom_rgba``, a few kilobytes), and the rendering thread writes them into
 its own ``MjModel``/``MjData`` copies, recomputes the kinematics and renders those. The
-images are those of the tick (``tests/sim/test_scene_frames.py`` checks pixel equality
+images are those of the tick (``tests/control/test_recorder_writer.py`` checks pixel equality
 with rendering in the tick).
 
 Each rendering thread keeps its own copies and its own offscreen renderers, because a GL

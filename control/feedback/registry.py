@@ -3,7 +3,7 @@
 Everything that offers a choice of law derives it from :data:`LAWS`: the loop's config
 check, the CLI's ``--controller`` choices, the web API's schemas and validation, the
 study and operator consoles' forms, and the studies library's condition check. Adding
-a law is one :func:`register_law` call (``tests/control/feedback/test_law_registry.py``
+a law is one :func:`register_law` call (``tests/app/test_law_registry.py``
 adds one in a fixture and finds it in all of them).
 """
 

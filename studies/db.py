@@ -44,13 +44,13 @@ class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=_NAMING)
 
 
-def default_database_url() -> str:
-    """``$GELLOFORCE_DATABASE_URL``, else ``sqlite:///$GELLOFORCE_DATA_DIR/gelloforce.sqlite3``."""
-    url = os.environ.get("GELLOFORCE_DATABASE_URL")
-    if url:
-        return url
-    data_dir = Path(os.environ.get("GELLOFORCE_DATA_DIR", "./data"))
-    return f"sqlite:///{data_dir / 'gelloforce.sqlite3'}"
+def default_database_url(data_dir: str | Path = "data") -> str:
+    """The database file in ``data_dir`` (shared by the web app and the CLI).
+
+    The environment (``GELLOFORCE_DATABASE_URL``, ``GELLOFORCE_DATA_DIR``) is read once,
+    by the app's settings (``app/web/settings.py``), and handed down; this library reads
+    no environment of its own."""
+    return f"sqlite:///{Path(data_dir) / 'gelloforce.sqlite3'}"
 
 
 def _is_sqlite_file(url: str) -> tuple[bool, Path | None]:
@@ -63,15 +63,14 @@ def _is_sqlite_file(url: str) -> tuple[bool, Path | None]:
     return True, Path(database)
 
 
-def make_engine(url: str | None = None, *, echo: bool = False) -> Engine:
-    """Create an engine for ``url`` (default :func:`default_database_url`).
+def make_engine(url: str, *, echo: bool = False) -> Engine:
+    """Create an engine for ``url`` (see :func:`default_database_url`).
 
     For a SQLite file the parent directory is created, and every connection gets WAL,
     foreign keys ON (SQLite ignores them otherwise, and deletion relies on cascades),
     ``secure_delete`` (deleted rows are overwritten, so a participant's deletion leaves no
     readable bytes in the file) and a busy timeout.
     """
-    url = url or default_database_url()
     is_sqlite, path = _is_sqlite_file(url)
     if path is not None:
         path.expanduser().parent.mkdir(parents=True, exist_ok=True)

@@ -73,15 +73,12 @@ def _wrap(
     def run(args: argparse.Namespace) -> int:
         from sqlalchemy.exc import ArgumentError, OperationalError
 
-        from gelloforce.studies.db import (
-            default_database_url,
-            make_engine,
-            session_factory,
-            upgrade_database,
-        )
+        from gelloforce.app.web.settings import Settings
+        from gelloforce.studies.db import make_engine, session_factory, upgrade_database
         from gelloforce.studies.errors import StudyError
 
-        url = args.db or default_database_url()
+        # The environment is read by the settings, as for `serve`: one database.
+        url = args.db or Settings().database_url
         try:
             upgrade_database(url)
             engine = make_engine(url)

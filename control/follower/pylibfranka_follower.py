@@ -36,9 +36,9 @@ from gelloforce.control.follower.tcp_watch import ConnectionWatch
 
 #: A robot that published nothing for this long is treated as gone (the FCI sends a
 #: state every millisecond, and keeps sending after a reflex; libfranka's own timeout
-#: is about a second). ``$GELLOFORCE_FR3_STALE_AFTER_S`` overrides it, for a simulated
-#: robot on a machine too loaded to keep its 1 kHz (the tests' franka-sim).
-STALE_AFTER_S = float(os.environ.get("GELLOFORCE_FR3_STALE_AFTER_S", "0.05"))
+#: is about a second). A safety setting, so only the follower's config changes it
+#: (``FrankaConfig.state_timeout_s``, ``--robot-timeout-s``), never the environment.
+STALE_AFTER_S = 0.05
 #: libfranka's command connection (TCP): watched for the robot closing it.
 FCI_COMMAND_PORT = 1337
 #: After a reflex the robot closes the connection as libfranka raises; the robot process

@@ -48,14 +48,18 @@ def test_in_memory_url_works():
     engine.dispose()
 
 
-def test_default_url_from_environment(monkeypatch, tmp_path):
+def test_the_database_url_comes_from_the_settings_only(monkeypatch, tmp_path):
+    """The library reads no environment: the app's settings do, for serve and the CLI."""
+    from gelloforce.app.web.settings import Settings
+
     monkeypatch.delenv("GELLOFORCE_DATABASE_URL", raising=False)
-    monkeypatch.delenv("GELLOFORCE_DATA_DIR", raising=False)
-    assert default_database_url() == "sqlite:///data/gelloforce.sqlite3"
     monkeypatch.setenv("GELLOFORCE_DATA_DIR", str(tmp_path))
-    assert default_database_url() == f"sqlite:///{tmp_path}/gelloforce.sqlite3"
+    assert default_database_url() == "sqlite:///data/gelloforce.sqlite3"
+    assert default_database_url(tmp_path) == f"sqlite:///{tmp_path}/gelloforce.sqlite3"
+    assert Settings().database_url == f"sqlite:///{tmp_path}/gelloforce.sqlite3"
     monkeypatch.setenv("GELLOFORCE_DATABASE_URL", "sqlite:///elsewhere.db")
-    assert default_database_url() == "sqlite:///elsewhere.db"
+    assert Settings().database_url == "sqlite:///elsewhere.db"
+    assert default_database_url() == "sqlite:///data/gelloforce.sqlite3"
 
 
 def test_upgrade_from_empty_without_alembic_ini(tmp_path, monkeypatch):

@@ -89,11 +89,14 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                         # The GELLO's bus in a process of its own (auto picks it above
                         # 100 Hz); test_browser_recover.py runs the 50 Hz default (tick).
                         "--leader-bus", "process",
+                        # franka-sim is a Python 1 kHz server that stalls on a loaded
+                        # machine, where a real FR3 never does.
+                        "--robot-timeout-s", STALE_AFTER_S,
                     ],
                     stdout=subprocess.PIPE,
                     stderr=subprocess.STDOUT,
                     text=True,
-                    env={**os.environ, "MUJOCO_GL": "egl", "GELLOFORCE_FR3_STALE_AFTER_S": STALE_AFTER_S},
+                    env={**os.environ, "MUJOCO_GL": "egl"},
                 )  # fmt: skip
                 line = control.stdout.readline()
                 assert line.startswith("control ready"), line + control.stdout.read()

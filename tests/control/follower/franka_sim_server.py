@@ -5,7 +5,7 @@ pylibfranka connects to it as to an FR3. It pins numpy 1.26 and mujoco < 3.3, wh
 clash with the project's, so it lives in a venv of its own: ``$GELLOFORCE_FRANKA_SIM_VENV``
 or ``.venv-franka-sim`` at the repository root (``.ci/run`` builds it; built here on
 first use when missing, skipped only if that fails). The server runs
-``control/follower/fr3_sim/serve.py``: bound to 127.0.0.1 only, the mesh-less FR3,
+``tools/fr3_sim/serve.py``: bound to 127.0.0.1 only, the mesh-less FR3,
 the FCI's motion-limit checks on. The communication-constraint check (abort after 20
 lost command cycles) is off by default here: on a loaded 2-core machine franka-sim
 itself falls behind real time (logged down to 0.33x) and then counts its own stalls as
@@ -30,7 +30,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
-SERVE = ROOT / "control" / "follower" / "fr3_sim" / "serve.py"
+SERVE = ROOT / "tools" / "fr3_sim" / "serve.py"
 FRANKA_SIM_REQUIREMENT = "franka-sim==1.1.7"
 HOST = "127.0.0.1"
 LOCK_PATH = Path(tempfile.gettempdir()) / "gelloforce-franka-sim-1337.lock"

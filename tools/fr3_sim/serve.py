@@ -3,7 +3,7 @@
 Runs under franka-sim's own virtual environment (franka-sim pins numpy 1.26 and
 mujoco < 3.3, which gelloforce's cannot), so it imports nothing from gelloforce::
 
-    .venv-franka-sim/bin/python control/follower/fr3_sim/serve.py
+    .venv-franka-sim/bin/python tools/fr3_sim/serve.py
 
 franka-sim binds every interface unless told otherwise; this binds ``--host``
 (127.0.0.1 by default) only, so a test robot is never reachable from the network.

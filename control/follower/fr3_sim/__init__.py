@@ -1,1 +1,0 @@
-"""franka-sim support files: the mesh-less FR3 MJCF, its generator, the server launcher."""

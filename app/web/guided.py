@@ -130,7 +130,6 @@ def apply_condition(state: AppState, participant: Any, condition: Any) -> str:
     Raises:
         ControllerNotConfirmed: see :func:`confirm_controller` (also logged for the console).
     """
-    state.rig_target = (condition.feedback_law, float(condition.k_f))
     if not _rig_attached(state):
         rig_note(state, participant, "controller switch", NO_RIG)
         return NO_RIG
@@ -189,7 +188,6 @@ def restore_rig(state: AppState) -> None:
 
     for i, (_, pid, code, kind, law, k_f, label, compensation) in enumerate(active):
         if i == 0 and _rig_attached(state):
-            state.rig_target = (law, float(k_f))
             try:
                 confirm_controller(state, law, k_f, label, compensation)
                 rig_note(state, _Ref(pid, code), "controller switch", "confirmed", restart=True)

@@ -32,8 +32,6 @@ class AppState:
     viewer: Viewer | None = None
     rig_log: list[dict[str, Any]] = field(default_factory=list)
     """Controller switches made for study sessions, with their outcome ("rig offline", ...)."""
-    rig_target: tuple[str, float] | None = None
-    """(controller, k_f) the current study step wants; re-applied after a control restart."""
     login_throttle: LoginThrottle = field(default_factory=LoginThrottle)
     tlx_links: TlxLinkStore = field(default_factory=TlxLinkStore)
     """Live participant links by TLX step, for the session page (not in the cookie)."""

@@ -17,8 +17,6 @@ recovery in a fresh robot process) makes the follower usable again.
 from __future__ import annotations
 
 import contextlib
-import os
-import signal
 import subprocess
 import threading
 import time
@@ -259,14 +257,6 @@ class PylibfrankaFollower:
         if not self._allow_provoke or self._block is None:
             raise FollowerError("reflex provocation is off for this follower")
         self._block.words[rt.PROVOKE] = 1
-
-    def _pause_robot_process(self, seconds: float) -> None:
-        """Tests only: stop the robot process for ``seconds`` (as a stalled computer would)."""
-        pid = int(self._block.words[rt.PID]) if self._block is not None else 0
-        if pid:
-            os.kill(pid, signal.SIGSTOP)
-            time.sleep(seconds)
-            os.kill(pid, signal.SIGCONT)
 
     # -- the Follower protocol ------------------------------------------------------------------
     def _require(self) -> SharedBlock:

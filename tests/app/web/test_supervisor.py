@@ -69,7 +69,9 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         assert "controller: confirmed" in _act(client, pid, "start_practice")
         _act(client, pid, "end_practice")
         assert "recording: started" in _act(client, pid, "start_trial")
-        law, k_f = client.app.state.gf.rig_target
+        # What the rig runs for this trial (confirmed before the trial started).
+        running = client.get("/api/control/health").json()["status"]
+        law, k_f = running["controller"], running["k_f"]
         before = client.get(f"/api/participants/{pid}").json()
 
         old_pid = ready["pid"]

@@ -43,7 +43,6 @@ def test_without_a_rig_the_console_says_so(authed: TestClient) -> None:
     assert "controller: no rig attached" in resp.json()["message"]
     # The participant-facing label is blind: the message never names the controller law.
     assert "fp" not in resp.json()["message"] and "Controller" in resp.json()["message"]
-    assert authed.app.state.gf.rig_target in {("none", 0.0), ("fp", 0.1)}
 
 
 def test_offline_rig_stops_the_step(authed: TestClient, monkeypatch) -> None:

@@ -175,9 +175,6 @@ class LeaderPhysics:
         #: Joint torque from the motors at the end of the last step (Nm).
         self.motor_torque_nm = np.zeros(n)
 
-    def shaft_angle_rad(self, drive: DriveCommand) -> np.ndarray:
-        return drive.sign * (self.q_rad + drive.offset_rad)
-
     def motor_current(self, drive: DriveCommand, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Current each motor draws for the joint state ``(q, dq)`` under ``drive`` (A)."""
         fixed, kp, kd, servo_limit = self._current_terms(drive)

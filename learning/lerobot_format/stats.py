@@ -8,8 +8,6 @@ come from exact 256-bin histograms, so the whole dataset's figures are exact too
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from gelloforce.learning.lerobot_format.schema import QUANTILE_KEYS, QUANTILES
@@ -86,7 +84,3 @@ def flat_episode_columns(stats: dict[str, dict[str, np.ndarray]]) -> dict[str, l
         for key, feature_stats in stats.items()
         for name, value in feature_stats.items()
     }
-
-
-def concat(parts: Sequence[np.ndarray]) -> np.ndarray:
-    return np.concatenate([np.asarray(p) for p in parts], axis=0)

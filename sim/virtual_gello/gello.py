@@ -73,9 +73,6 @@ class VirtualGello(ServoBus):
         """Ground-truth arm joint angles q_true (7,), rad, before the planted calibration."""
         return self.physics.q_rad[:N_ARM_JOINTS].copy()
 
-    def true_joint_velocities(self) -> np.ndarray:
-        return self.physics.dq_rad_s[:N_ARM_JOINTS].copy()
-
     def true_gripper_fraction(self) -> float:
         """Trigger position mapped to 0 (open) .. 1 (closed), unclipped."""
         h = self.hand.config

@@ -120,6 +120,12 @@ def render_csv(result: AnalysisResult) -> str:
     return buf.getvalue()
 
 
+def _plain(text: str) -> str:
+    """``text`` as matplotlib shows it literally: a ``$`` would start mathtext, and a label
+    such as ``$\\badmacro$`` then fails the whole plot (``Unknown symbol``)."""
+    return text.replace("$", r"\$")
+
+
 def render_boxplot(result: AnalysisResult, path: Path) -> Path:
     """One panel per subscale (and the raw score), a box per condition, points overlaid."""
     import matplotlib
@@ -131,19 +137,21 @@ def render_boxplot(result: AnalysisResult, path: Path) -> Path:
     ncols = 4
     nrows = math.ceil(len(keys) / ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 3.2 * nrows), squeeze=False)
-    labels = [result.condition_a.blind_label, result.condition_b.blind_label]
+    labels = [_plain(result.condition_a.blind_label), _plain(result.condition_b.blind_label)]
     for ax, row in zip(axes.flat, result.rows, strict=False):
         a_vals, b_vals = result.values[row.key]
         ax.boxplot([a_vals, b_vals], tick_labels=labels, widths=0.5)
         for i, vals in enumerate((a_vals, b_vals), start=1):
             ax.plot([i] * len(vals), vals, "o", alpha=0.4, markersize=4)
-        ax.set_title(
-            f"{row.title}\np = {_p(row.p_bonferroni if row.p_bonferroni is not None else row.test.p_value)}"
-        )
+        if row.p_bonferroni is not None:
+            p_text = f"p = {_p(row.p_bonferroni)} (Bonferroni)"
+        else:
+            p_text = f"p = {_p(row.test.p_value)}"
+        ax.set_title(f"{row.title}\n{p_text}")
         ax.set_ylim(-5, 105)
     for ax in list(axes.flat)[len(keys) :]:
         ax.set_visible(False)
-    fig.suptitle(f"NASA-TLX: {result.study_name} (n = {result.n_pairs})")
+    fig.suptitle(f"NASA-TLX: {_plain(result.study_name)} (n = {result.n_pairs})")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)

@@ -48,3 +48,18 @@ def test_empty_study_has_results_but_no_plot(authed: TestClient) -> None:
     assert authed.get(f"/api/studies/{sid}/results").json()["n_pairs"] == 0
     assert authed.get(f"/studies/{sid}/results").status_code == 200
     assert authed.get(f"/api/studies/{sid}/boxplot.png").status_code == 404
+
+
+def test_labels_with_dollars_and_backslashes_plot_as_plain_text(authed: TestClient) -> None:
+    """A label matplotlib would parse as mathtext (``$\\badmacro$``) once made the plot 500."""
+    body = study_body(
+        name="Cost $5 \\ study",
+        condition_a={"blind_label": "$\\badmacro$", "feedback_law": "none", "k_f": 0.0},
+        condition_b={"blind_label": "B $x^2$ \\", "feedback_law": "fp", "k_f": 0.02},
+    )
+    sid = authed.post("/api/studies", json=body).json()["id"]
+    for i in range(2):
+        pid = authed.post(f"/api/studies/{sid}/participants", json={"code": f"P{i}"}).json()["id"]
+        run_session(authed, pid, {1: dict.fromkeys(TLX_KEYS, 20), 2: dict.fromkeys(TLX_KEYS, 60)})
+    png = authed.get(f"/api/studies/{sid}/boxplot.png")
+    assert png.status_code == 200 and png.content[:4] == b"\x89PNG"

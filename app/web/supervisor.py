@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import logging
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,7 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from gelloforce.control.messages import ControlStatus
 
@@ -97,6 +98,10 @@ class ControlSupervisor:
         self.last_status_at: float | None = None
         self.ready_at: float | None = None
         self.events: list[tuple[float, str]] = []
+        self.log_write_failures = 0
+        """Lines of the child's output that could not be written to control.log."""
+        self.log_failure: str | None = None
+        """Why control.log cannot be written now (None: it can)."""
         self.on_ready: list[Callable[[], Any]] = []
         """Called (in the supervisor thread) each time the control process reports ready."""
         self._threads: list[threading.Thread] = []
@@ -226,17 +231,45 @@ class ControlSupervisor:
         self.last_exit_code = proc.wait()
         return False
 
-    @staticmethod
-    def _drain(proc: subprocess.Popen[str], log_path: Path, ready: threading.Event) -> None:
+    def _drain(self, proc: subprocess.Popen[str], log_path: Path, ready: threading.Event) -> None:
+        """Copy the child's output into ``control.log`` for as long as the child lives.
+
+        The pipe is read whatever happens to the log: a child whose pipe nobody reads
+        blocks in its next write, loop included, which is how a full disk once froze the
+        rig for good. A write that fails is counted and reported in :meth:`health`
+        (``degraded``, naming the file and the free space), the line is dropped, and the
+        next line tries again, so freeing space brings the log back with no restart.
+        """
         stdout = proc.stdout
         if stdout is None:
             return
-        with log_path.open("a") as log_file:
+        log_file: IO[str] | None = None
+        try:
             for line in stdout:
-                log_file.write(line)
-                log_file.flush()
                 if line.startswith(READY_LINE):
                     ready.set()
+                try:
+                    if log_file is None:
+                        log_file = log_path.open("a")
+                    log_file.write(line)
+                    log_file.flush()
+                except OSError as exc:
+                    self.log_write_failures += 1
+                    if self.log_failure is None:
+                        self._event(f"control.log cannot be written: {exc.strerror or exc}")
+                    self.log_failure = _disk_problem(log_path, exc)
+                    if log_file is not None:
+                        with contextlib.suppress(OSError):
+                            log_file.close()
+                        log_file = None
+                    continue
+                if self.log_failure is not None:
+                    self.log_failure = None
+                    self._event("control.log is written again")
+        finally:
+            if log_file is not None:
+                with contextlib.suppress(OSError):
+                    log_file.close()
 
     # -- commands -------------------------------------------------------------------------
     def _close_client(self) -> None:
@@ -295,10 +328,14 @@ class ControlSupervisor:
         """What the console shows: process state, restarts and the loop's own numbers."""
         age = None if self.last_status_at is None else time.time() - self.last_status_at
         status = self.last_status if self._state == "ready" else None
+        degraded = self.degraded()
+        description = self.describe_state()
+        if degraded:  # shown wherever the state is (both consoles' badges)
+            description += "; degraded: " + "; ".join(degraded)
         # As plain values: health is served as JSON (rig_limits.py reads it back).
         return {
             "state": self._state if self._client_factory is not None else "offline",
-            "description": self.describe_state(),
+            "description": description,
             "pid": self.pid,
             "restarts": self.restarts,
             "last_exit_code": self.last_exit_code,
@@ -306,4 +343,24 @@ class ControlSupervisor:
             "status_age_s": age,
             "status": None if status is None else status.to_wire(),
             "events": [{"t": t, "text": text} for t, text in self.events[-10:]],
+            "degraded": degraded,
         }
+
+    def degraded(self) -> list[str]:
+        """What works less than it should while the rig still runs (empty: nothing)."""
+        problems = []
+        if self.log_failure is not None:
+            problems.append(
+                f"{self.log_failure}; {self.log_write_failures} lines of the control "
+                "process's output lost (the rig keeps running)"
+            )
+        return problems
+
+
+def _disk_problem(path: Path, exc: OSError) -> str:
+    """``exc`` on ``path`` in words, with the free space where it is a disk's problem."""
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        return f"cannot write {path}: {exc.strerror or exc}"
+    return f"cannot write {path}: {exc.strerror or exc} ({free / 1e6:.1f} MB free there)"

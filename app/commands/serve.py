@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gelloforce.app.web.settings import Settings
 
 EPILOG = """\
 examples:
@@ -40,6 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--no-control", action="store_true", help="do not start the control process (rig offline)"
     )
     parser.add_argument("--public-url", help="base URL for participant links (QR codes)")
+    parser.add_argument(
+        "--trusted-proxies",
+        help="reverse proxies whose X-Forwarded-For is believed (comma-separated addresses; "
+        "default none: the client address is the socket's)",
+    )
     parser.set_defaults(func=run_serve)
 
 
@@ -58,6 +67,7 @@ def settings_from_args(args: argparse.Namespace):
         "control_task": args.task,
         "control_cameras": args.cameras,
         "public_base_url": args.public_url,
+        "trusted_proxies": args.trusted_proxies,
     }
     if args.no_control:
         overrides["start_control"] = False
@@ -71,7 +81,6 @@ def settings_from_args(args: argparse.Namespace):
 def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from gelloforce.app.web.access_log import uvicorn_log_config
     from gelloforce.app.web.main import create_app
 
     settings = settings_from_args(args)
@@ -80,12 +89,23 @@ def run_serve(args: argparse.Namespace) -> int:
         f"gelloforce: open http://{settings.host}:{settings.port}/ (data in {settings.data_dir})",
         flush=True,
     )
-    uvicorn.run(
-        app,
-        host=settings.host,
-        port=settings.port,
-        log_level="info",
-        log_config=uvicorn_log_config(),
-        ws="auto",
-    )
+    uvicorn.run(app, **uvicorn_options(settings))
     return 0
+
+
+def uvicorn_options(settings: Settings) -> dict[str, Any]:
+    """How uvicorn serves the app: the settings' address, our log config, and forwarded
+    headers believed only from the configured proxies (uvicorn believes them from
+    127.0.0.1 by default, which let any local client pick its own address)."""
+    from gelloforce.app.web.access_log import uvicorn_log_config
+
+    proxies = settings.trusted_proxies.strip()
+    return {
+        "host": settings.host,
+        "port": settings.port,
+        "log_level": "info",
+        "log_config": uvicorn_log_config(),
+        "ws": "auto",
+        "proxy_headers": bool(proxies),
+        "forwarded_allow_ips": proxies or None,
+    }

@@ -123,10 +123,17 @@ def _login_required(request: Request, exc: Exception) -> Response:
 
 
 def _unexpected(request: Request, exc: Exception) -> Response:
-    log.exception("unhandled error on %s %s", request.method, request.url.path)
-    return _error_response(
+    from gelloforce.app.web.access_log import redact_path
+
+    # The path may carry a live TLX link's token: never into the log.
+    log.exception("unhandled error on %s %s", request.method, redact_path(request.url.path))
+    response = _error_response(
         request, 500, f"internal error ({exc.__class__.__name__}); see the server log"
     )
+    # Starlette re-raises after this answer and the server then drops the connection:
+    # say so, so a kept-alive client opens a new one instead of meeting a reset.
+    response.headers["Connection"] = "close"
+    return response
 
 
 def _http_exception(request: Request, exc: Exception) -> Response:

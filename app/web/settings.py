@@ -20,6 +20,10 @@ class Settings(BaseSettings):
     """SQLAlchemy URL; default ``sqlite:///<data_dir>/gelloforce.sqlite3`` (shared with studies)."""
     host: str = "127.0.0.1"
     """Bind address of the web server and of Viser. Loopback unless told otherwise."""
+    trusted_proxies: str = ""
+    """Addresses of reverse proxies whose ``X-Forwarded-For`` is believed (uvicorn's
+    ``forwarded_allow_ips``, comma-separated). Empty (the default): the client's address
+    is the socket's, so a header cannot move a client out of its login throttle."""
     port: int = Field(default=8000, ge=0, le=65535)
     viser_port: int = Field(default=8080, ge=0, le=65535)
     """Port of the Viser 3D server embedded in the operator page; 0 disables Viser."""
@@ -40,9 +44,9 @@ class Settings(BaseSettings):
     demonstrations recorded from the operator view can be trained on."""
     control_timeout_s: float = Field(default=1.0, gt=0)
     study_images: bool = False
-    """Record the cameras in study practice/trial episodes too. Off by default: each
-    recorded tick then renders them inside the control loop, which on a loaded CPU costs
-    the participant loop rate, and a study's measurement does not need them."""
+    """Record the cameras in study practice/trial episodes too. Off by default: the
+    recorder's writer thread then renders them, which on a two-core machine competes with
+    the participant's loop for a core, and a study's measurement does not need them."""
     admin_user: str = "admin"
     """Experimenter account created on the first run when no account exists."""
     admin_password: str | None = None

@@ -1,0 +1,98 @@
+"""Issue 28, second round: forwarded headers, tokens in the error log, a 500's connection.
+
+The forwarded-header test runs the app under a real uvicorn server with the options
+``gelloforce serve`` uses (``app/commands/serve.py:uvicorn_options``), because it is
+uvicorn, not the app, that decides whose ``X-Forwarded-For`` to believe.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import threading
+from collections.abc import Iterator
+
+import httpx
+import pytest
+import uvicorn
+from fastapi.testclient import TestClient
+
+from gelloforce.app.commands.serve import uvicorn_options
+from gelloforce.app.web import Settings, create_app
+from tests.app.conftest import ADMIN_PASSWORD
+from tests.waiting import wait_for
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def served(settings: Settings) -> Iterator[str]:
+    settings = settings.model_copy(update={"port": _free_port()})
+    options = uvicorn_options(settings)
+    options["log_config"] = None  # the test's own logging
+    server = uvicorn.Server(uvicorn.Config(create_app(settings), **options))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, 30.0, "uvicorn started")
+        yield f"http://127.0.0.1:{settings.port}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=30)
+
+
+def _failed_login(http: httpx.Client, user: str, forwarded_for: str) -> int:
+    page = http.get("/login").text
+    token = re.search(r'name="csrf_token" value="([^"]+)"', page)
+    assert token
+    return http.post(
+        "/login",
+        data={"username": user, "password": "guess-guess", "csrf_token": token.group(1)},
+        headers={"X-Forwarded-For": forwarded_for},
+        follow_redirects=False,
+    ).status_code
+
+
+def test_a_forwarded_for_header_does_not_escape_the_login_throttle(served: str) -> None:
+    with httpx.Client(base_url=served, timeout=30) as http:
+        codes = [_failed_login(http, f"user{i}", "198.51.100.7") for i in range(21)]
+        assert codes[:20] == [401] * 20 and codes[20] == 429
+        # Another claimed address from the same socket is still the same client.
+        assert _failed_login(http, "user99", "198.51.100.8") == 429
+
+
+def test_forwarded_headers_are_believed_only_from_configured_proxies(settings: Settings) -> None:
+    assert uvicorn_options(settings)["proxy_headers"] is False
+    behind = settings.model_copy(update={"trusted_proxies": "10.0.0.5"})
+    options = uvicorn_options(behind)
+    assert options["proxy_headers"] is True and options["forwarded_allow_ips"] == "10.0.0.5"
+
+
+@pytest.fixture
+def failing_tlx(monkeypatch: pytest.MonkeyPatch) -> None:
+    import gelloforce.studies as studies
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(studies, "resolve_tlx_token", broken)
+
+
+def test_a_500_keeps_the_token_out_of_the_log_and_closes_the_connection(
+    failing_tlx: None, settings: Settings, caplog: pytest.LogCaptureFixture
+) -> None:
+    token = "live-token-0123456789abcdef"
+    with TestClient(create_app(settings), raise_server_exceptions=False) as client:
+        with caplog.at_level(logging.ERROR):
+            reply = client.get(f"/tlx/{token}")
+    assert reply.status_code == 500 and reply.headers["connection"] == "close"
+    logged = "\n".join(r.getMessage() for r in caplog.records)
+    assert "unhandled error on GET /tlx/<redacted>" in logged
+    assert token not in logged and token not in caplog.text
+    assert ADMIN_PASSWORD not in caplog.text

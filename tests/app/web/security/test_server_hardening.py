@@ -88,9 +88,9 @@ def test_a_500_keeps_the_token_out_of_the_log_and_closes_the_connection(
     failing_tlx: None, settings: Settings, caplog: pytest.LogCaptureFixture
 ) -> None:
     token = "live-token-0123456789abcdef"
-    with TestClient(create_app(settings), raise_server_exceptions=False) as client:
-        with caplog.at_level(logging.ERROR):
-            reply = client.get(f"/tlx/{token}")
+    app = create_app(settings)
+    with TestClient(app, raise_server_exceptions=False) as client, caplog.at_level(logging.ERROR):
+        reply = client.get(f"/tlx/{token}")
     assert reply.status_code == 500 and reply.headers["connection"] == "close"
     logged = "\n".join(r.getMessage() for r in caplog.records)
     assert "unhandled error on GET /tlx/<redacted>" in logged

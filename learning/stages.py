@@ -254,9 +254,7 @@ def train_stage(
         return {"timings_s": {}}
     start = time.perf_counter()
     chosen = preset(config.preset)
-    overrides = dict(chosen.train_overrides)
-    if config.steps is not None:
-        overrides["steps"] = config.steps
+    overrides = chosen.overrides_for(config.steps)
     if leg.label == DIAGNOSTIC:
         model_cfg = chosen.model.replace(
             inputs=leg.inputs, camera_names=(), env_state_dim=env_state_width(data_dir)

@@ -31,7 +31,7 @@ from gelloforce.learning.dataset import ChunkDataset, compute_stats
 from gelloforce.learning.plot import plot_loss_curve
 from gelloforce.learning.progress import ProgressLog
 from gelloforce.learning.seeding import deterministic, resolve_device
-from gelloforce.learning.split import split_episodes
+from gelloforce.learning.split import split_episodes, trainable_episodes
 from gelloforce.learning.train_config import TrainConfig
 from gelloforce.learning.train_state import LossWindow, TrainState
 
@@ -91,12 +91,6 @@ def _recorded_cameras(paths: list[str]) -> dict[str, list[int]]:
     return {name: [int(hw[0]), int(hw[1])] for name, hw in cameras.items()}
 
 
-def _succeeded(path: Path) -> bool:
-    from gelloforce.episode.reader import load_metadata
-
-    return bool(load_metadata(path).get("success", False))
-
-
 def _check_resume(payload: dict, train_cfg: TrainConfig, model_cfg: ACTConfig) -> None:
     saved_model = ACTConfig.from_dict(payload["model_config"])
     if saved_model != model_cfg:
@@ -146,17 +140,16 @@ def train(
     device = resolve_device(train_cfg.device)
 
     if payload is None:
-        episodes = list_episodes(train_cfg.data_dir)
-        if train_cfg.successful_only:
-            failed = [p for p in episodes if not _succeeded(p)]
-            if failed:
-                log.info(
-                    "leaving out %d unsuccessful episode(s) of %d: %s",
-                    len(failed),
-                    len(episodes),
-                    ", ".join(p.name for p in failed[:5]),
-                )
-            episodes = [p for p in episodes if p not in failed]
+        everything = list_episodes(train_cfg.data_dir)
+        episodes = trainable_episodes(train_cfg.data_dir, train_cfg.successful_only)
+        left_out = [p for p in everything if p not in episodes]
+        if left_out:
+            log.info(
+                "leaving out %d unsuccessful episode(s) of %d: %s",
+                len(left_out),
+                len(everything),
+                ", ".join(p.name for p in left_out[:5]),
+            )
         train_paths, val_paths = split_episodes(episodes, train_cfg.seed, train_cfg.val_fraction)
         stats = compute_stats(train_paths, model_cfg)
     else:

@@ -106,9 +106,8 @@ def run_train(args: argparse.Namespace) -> int:
     if not Path(args.data).is_dir():
         raise CommandError(f"data directory {args.data} does not exist")
     chosen = preset(args.preset)
-    overrides: dict[str, Any] = dict(chosen.train_overrides)
+    overrides: dict[str, Any] = chosen.overrides_for(args.steps)
     for name, value in (
-        ("steps", args.steps),
         ("batch_size", args.batch_size),
         ("lr", args.lr),
         ("augment_shift_px", args.augment_shift),

@@ -159,6 +159,21 @@ class Preset:
     train_overrides: dict[str, Any] = field(default_factory=dict)
     description: str = ""
 
+    def overrides_for(self, steps: int | None = None) -> dict[str, Any]:
+        """The training overrides for a run of ``steps`` (None: the preset's own).
+
+        A warm-up is a share of the run, so it scales with the steps asked for (the
+        ``cpu`` preset's 300 of 6000 become 5 of 100), never reaching the run's end."""
+        out = dict(self.train_overrides)
+        if steps is None:
+            return out
+        own = out.get("steps")
+        out["steps"] = steps
+        warmup = out.get("warmup_steps")
+        if warmup and own:
+            out["warmup_steps"] = min(round(warmup * steps / own), steps - 1)
+        return out
+
 
 #: Registry of presets by name (``--preset``).
 PRESETS: dict[str, Preset] = {

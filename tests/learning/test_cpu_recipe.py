@@ -201,3 +201,13 @@ def test_a_rollout_is_done_only_once_the_policy_lets_go() -> None:
         assert operator.act(sample, rig).done
     finally:
         rig.close()
+
+
+@pytest.mark.parametrize(("steps", "warmup"), [(100, 5), (6000, 300), (12000, 600), (2, 0)])
+def test_the_warm_up_scales_with_the_steps_asked_for(tmp_path, steps, warmup) -> None:
+    """`gelloforce train --preset cpu --steps 100` used to fail: the preset's 300 warm-up
+    steps were kept for a 100-step run (issue 30, item 17)."""
+    overrides = preset("cpu").overrides_for(steps)
+    assert overrides["steps"] == steps and overrides["warmup_steps"] == warmup
+    TrainConfig(data_dir=str(tmp_path), out_dir=str(tmp_path / "run"), **overrides)
+    assert preset("cpu").overrides_for(None) == preset("cpu").train_overrides

@@ -11,9 +11,9 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
@@ -25,6 +25,23 @@ PROGRESS_FILE = "progress.jsonl"
 _NAME = r"^[a-z][a-z0-9_]{0,63}$"
 _NAME_LIST = r"^[a-z][a-z0-9_]{0,63}(,[a-z][a-z0-9_]{0,63})*$"
 _PATH_FIELD = Field(min_length=1, max_length=1000, pattern=r"^[^\x00\n\r]+$")
+
+
+def _preset(name: str) -> str:
+    from gelloforce.learning.act.config import preset
+
+    preset(name)  # ValueError naming the presets; pydantic reports it as a 422
+    return name
+
+
+def _preset_enum(schema: dict[str, Any]) -> None:
+    from gelloforce.learning.act.config import PRESETS
+
+    schema["enum"] = sorted(PRESETS)
+
+
+#: A preset of learning.act.config.PRESETS, read from the registry (never a copy).
+PresetName = Annotated[str, AfterValidator(_preset), Field(json_schema_extra=_preset_enum)]
 
 
 class JobParamsError(ValueError):
@@ -40,8 +57,9 @@ class TrainParams(BaseModel):
     """Folder of episode files."""
     inputs: Literal["position", "position+force"] = "position+force"
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
-    preset: Literal["paper", "small"] = "paper"
-    """Model/optimiser preset of learning.act.config.PRESETS ("small" runs on a CPU)."""
+    preset: PresetName = "cpu"
+    """Model/optimiser preset of learning.act.config.PRESETS; ``cpu`` is the recipe this
+    project trains with on a CPU (docs/learning.md), ``paper`` ACT's own (hours here)."""
     steps: int | None = Field(default=None, ge=1, le=10_000_000)
     """Optimiser steps; None uses the preset's."""
 
@@ -72,7 +90,7 @@ class ExperimentParams(BaseModel):
     seeds: int = Field(default=3, ge=1, le=20)
     rollouts: int = Field(default=15, ge=1, le=1000)
     episodes: int = Field(default=25, ge=1, le=10_000)
-    preset: Literal["small", "paper"] = "small"
+    preset: PresetName = "small"
     steps: int | None = Field(default=None, ge=1, le=10_000_000)
     backend: Literal["local", "ray"] = "local"
     """Where the stages run: the web server's machine, or the Ray cluster of the

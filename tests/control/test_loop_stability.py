@@ -52,7 +52,7 @@ def test_well_above_the_maximum_the_guard_prevents_energy_growth(rig):
 
 
 def test_k_f_above_safe_maximum_needs_the_guard():
-    with pytest.raises(ValueError, match="must be in"):
+    with pytest.raises(ValueError, match="outside the range the rig allows"):
         LoopConfig(k_f=2.0)
     from gelloforce.control.loop import TeleopLoop
 

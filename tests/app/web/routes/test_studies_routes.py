@@ -67,6 +67,14 @@ def test_conditions_are_checked_against_the_rig_limits(authed: TestClient) -> No
     assert resp.status_code == 422
     detail = resp.json()["detail"]
     assert "condition B" in detail and "[0, 0.1]" in detail and "0.02" in detail
+    # Any size of wrong gets the same message naming the condition and the rig's range
+    # (1e9 used to meet a schema bound of 100 first, with neither; issue 30, item 5).
+    for k_f in (1e9, 0.5):
+        huge = study_body(
+            condition_b={"blind_label": "Controller B", "feedback_law": "fp", "k_f": k_f}
+        )
+        detail = authed.post("/api/studies", json=huge).json()["detail"]
+        assert str(detail).startswith("condition B: k_f") and "[0, 0.1]" in str(detail)
     none_with_gain = study_body(
         name="Other",
         condition_a={"blind_label": "Controller A", "feedback_law": "none", "k_f": 0.01},

@@ -9,6 +9,7 @@
   const result = document.getElementById("cmd-result");
   const kf = document.getElementById("kf"), kfValue = document.getElementById("kf-value");
   const controller = document.getElementById("controller");
+  const kfUnlock = document.getElementById("kf-unlock");
   const kfNumber = document.getElementById("kf-number"), kfWarning = document.getElementById("kf-warning");
   let last = null, limits = null;
 
@@ -46,7 +47,9 @@
       if (s) {
         // The control process refuses k_f beyond k_f_max; k_f_safe_max is its stable range.
         limits = { max: s.k_f_max, safe: s.k_f_safe_max ?? s.k_f_max, guard: s.passivity_guard };
-        kf.max = s.k_f_max;
+        // The slider stops at the stable maximum unless the operator unlocks the rest:
+        // one click on it must never apply five times the stable gain.
+        kf.max = kfUnlock.checked ? s.k_f_max : limits.safe;
         if (document.activeElement !== kfNumber) kfNumber.value = s.k_f;
         document.getElementById("kf-range").textContent =
           `0 – ${fmt(s.k_f_max, 3)} (stable up to ${fmt(s.k_f_safe_max ?? s.k_f_max, 3)})`;
@@ -84,6 +87,12 @@
       return;
     }
     if (limits && value > limits.safe) {
+      if (!kfUnlock.checked) {
+        kfWarning.textContent = `k_f ${value} is above the stable maximum ${fmt(limits.safe, 3)}: ` +
+          "tick \u201callow k_f above the stable maximum\u201d to apply it; not applied";
+        kfWarning.hidden = false;
+        return;
+      }
       kfWarning.textContent = `k_f ${value} is above the stable maximum ${fmt(limits.safe, 3)}` +
         (limits.guard ? ": the passivity guard keeps it stable" : "");
       kfWarning.hidden = false;
@@ -91,6 +100,9 @@
     run("kf", { k_f: value });
   }
   kf.addEventListener("change", () => setKf(parseFloat(kf.value)));
+  kfUnlock.addEventListener("change", () => {
+    if (limits) kf.max = kfUnlock.checked ? limits.max : limits.safe;
+  });
   kfNumber.addEventListener("change", () => setKf(parseFloat(kfNumber.value)));
 
   async function loadEpisodes() {

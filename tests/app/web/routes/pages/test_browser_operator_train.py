@@ -60,6 +60,26 @@ def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: P
         assert "0.1" in warning.inner_text()
         assert page.request.get("/api/control/health").json()["status"]["k_f"] != 0.5
 
+        # Above the stable maximum only after a deliberate unlock, never by a slider click
+        # (its top end was 5x the stable gain; issue 30, item 8).
+        assert page.get_attribute("#kf", "max") == "0.02"
+        page.fill("#kf-number", "0.05")
+        page.dispatch_event("#kf-number", "change")
+        assert "tick" in warning.inner_text() and "not applied" in warning.inner_text()
+        assert page.request.get("/api/control/health").json()["status"]["k_f"] != 0.05
+        page.check("#kf-unlock")
+        assert page.get_attribute("#kf", "max") == "0.1"
+        page.dispatch_event("#kf-number", "change")
+        page.wait_for_function(
+            "async () => (await (await fetch('/api/control/health')).json()).status.k_f === 0.05"
+        )
+        page.uncheck("#kf-unlock")
+        page.fill("#kf-number", "0.015")
+        page.evaluate("document.querySelector('#cmd-result').textContent = ''")
+        page.dispatch_event("#kf-number", "change")
+        assert _result_after(page, "").startswith("kf: ok")
+        page.evaluate("document.querySelector('#cmd-result').textContent = ''")
+
         last = page.locator("#cmd-result").inner_text()
         for _ in range(EPISODES):
             page.click('[data-cmd="episode/start"]')

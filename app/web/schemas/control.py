@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
+from gelloforce.app.web.schemas.feedback import FeedbackLawName, OperatorGain
 
 
 class ControllerSet(BaseModel):
@@ -18,7 +18,7 @@ class ControllerSet(BaseModel):
 class GainSet(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    k_f: Gain
+    k_f: OperatorGain
     """Checked by the control process against its limits (control/feedback/gain_limits.py)."""
 
 

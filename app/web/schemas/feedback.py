@@ -39,3 +39,7 @@ Gain = Annotated[
         json_schema_extra={"maximum": K_F_LIMITS.hard_max, "default": DEFAULT_K_F},
     ),
 ]
+
+#: A k_f the operator sets directly: refused here beyond the hard maximum (the control
+#: process checks again, with the passivity guard's stable maximum).
+OperatorGain = Annotated[float, Field(ge=0, le=K_F_LIMITS.hard_max, allow_inf_nan=False)]

@@ -138,7 +138,7 @@ def alembic_config(engine: Engine | None = None) -> Config:
     return config
 
 
-def upgrade_database(url: str | None = None, revision: str = "head") -> None:
+def upgrade_database(url: str, revision: str = "head") -> None:
     """Bring the studies tables of ``url`` to ``revision`` (default the newest).
 
     Safe to call on every start: a database already at ``revision`` is left alone; one
@@ -153,7 +153,7 @@ def upgrade_database(url: str | None = None, revision: str = "head") -> None:
         engine.dispose()
 
 
-def downgrade_database(url: str | None, revision: str) -> None:
+def downgrade_database(url: str, revision: str) -> None:
     """Step the studies tables back to ``revision`` (for tests and for undoing a release)."""
     from alembic import command
 
@@ -164,7 +164,7 @@ def downgrade_database(url: str | None, revision: str) -> None:
         engine.dispose()
 
 
-def current_revision(url: str | None = None) -> str | None:
+def current_revision(url: str) -> str | None:
     """The studies schema revision stored in ``url``, or None for an empty database."""
     from alembic.runtime.migration import MigrationContext
 

@@ -78,7 +78,7 @@ def _wrap(
         from gelloforce.studies.errors import StudyError
 
         # The environment is read by the settings, as for `serve`: one database.
-        url = args.db or Settings().database_url
+        url = str(args.db or Settings().database_url)
         try:
             upgrade_database(url)
             engine = make_engine(url)

@@ -11,6 +11,7 @@ import gelloforce.studies.models  # noqa: F401 - registers the tables on Base.me
 from gelloforce.studies.db import (
     VERSION_TABLE,
     Base,
+    default_database_url,
     foreign_keys_off_while_migrating,
     make_engine,
 )
@@ -49,7 +50,9 @@ def run_online() -> None:
     # falls back to the URL from the config or the default database URL.
     given = context.config.attributes.get("engine")
     owned = given is None
-    engine = given or make_engine(context.config.get_main_option("sqlalchemy.url") or None)
+    engine = given or make_engine(
+        context.config.get_main_option("sqlalchemy.url") or default_database_url()
+    )
     try:
         with engine.connect() as connection, foreign_keys_off_while_migrating(connection):
             _configure(connection=connection)

@@ -28,6 +28,8 @@ from gelloforce.control.messages import ControlStatus
 log = logging.getLogger(__name__)
 
 READY_LINE = "control ready"
+#: How a failed status poll reads in ``last_error`` (cleared by the next answer).
+STATUS_ERROR_PREFIX = "status: "
 _PR_SET_PDEATHSIG = 1
 
 
@@ -322,7 +324,20 @@ class ControlSupervisor:
                 self.last_status = self.call("status")
                 self.last_status_at = time.time()
             except Exception as exc:  # recorded, shown as health
-                self.last_error = f"status: {exc}"
+                self.last_error = f"{STATUS_ERROR_PREFIX}{exc}"
+            else:
+                # A status error is about the last poll: the next answer ends it, so a
+                # green badge never sits beside a stale "did not answer".
+                if self.last_error is not None and self.last_error.startswith(STATUS_ERROR_PREFIX):
+                    self.last_error = None
+
+    def status_silence_s(self) -> float | None:
+        """How long a running control process has gone without answering ``status``,
+        once that is longer than a few polls (None: it answers)."""
+        if self._state != "ready" or self.last_status_at is None:
+            return None
+        silent = time.time() - self.last_status_at
+        return silent if silent > max(3.0, 5 * self.config.status_period_s) else None
 
     def health(self) -> dict[str, Any]:
         """What the console shows: process state, restarts and the loop's own numbers."""
@@ -349,6 +364,9 @@ class ControlSupervisor:
     def degraded(self) -> list[str]:
         """What works less than it should while the rig still runs (empty: nothing)."""
         problems = []
+        silent_s = self.status_silence_s()
+        if silent_s is not None:
+            problems.append(f"the control process has not answered 'status' for {silent_s:.0f} s")
         if self.log_failure is not None:
             problems.append(
                 f"{self.log_failure}; {self.log_write_failures} lines of the control "

@@ -57,3 +57,6 @@ class Health(BaseModel):
     events: list[dict[str, Any]]
     telemetry_clients: int
     telemetry_received: int
+    degraded: list[str] = []
+    """What works less than it should while the rig runs: control.log that cannot be
+    written, a control process that stopped answering (app/web/supervisor.py)."""

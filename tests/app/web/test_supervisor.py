@@ -214,3 +214,32 @@ def test_practice_goes_on_after_a_control_restart(tmp_path: Path) -> None:
     meta = episode.metadata
     assert (meta["controller"], meta["k_f"], meta["phase"]) == (law, k_f, "practice")
     assert episode.images == {} and "record_images" not in meta  # study_images is off
+
+
+def test_a_control_process_that_stops_answering_shows_and_then_clears(tmp_path: Path) -> None:
+    """A stalled control process (SIGSTOP, as a machine swapping to death would look) is
+    not "ready" with a green badge: health lists it under degraded; once it answers
+    again the complaint and the status error beside it are gone (issue 30, item 10)."""
+    settings = Settings(
+        data_dir=tmp_path / "data",
+        viser_port=0,
+        admin_password=ADMIN_PASSWORD,
+        control_command=f"tcp://127.0.0.1:{free_port()}",
+        control_telemetry=f"tcp://127.0.0.1:{free_port()}",
+        control_cameras="",
+    )
+    with TestClient(create_app(settings)) as client:
+        login(client)
+        ready = _wait_health(client, lambda h: h["state"] == "ready" and h["status"])
+        os.kill(ready["pid"], signal.SIGSTOP)
+        try:
+            stalled = _wait_health(client, lambda h: h["degraded"], timeout_s=60)
+            assert "has not answered 'status'" in stalled["degraded"][0]
+            assert "degraded" in stalled["description"]
+            _wait_health(client, lambda h: (h["last_error"] or "").startswith("status: "), 60)
+        finally:
+            os.kill(ready["pid"], signal.SIGCONT)
+        back = _wait_health(
+            client, lambda h: not h["degraded"] and h["last_error"] is None, timeout_s=60
+        )
+        assert back["state"] == "ready" and back["pid"] == ready["pid"]

@@ -17,10 +17,20 @@ async function api(method, url, body) {
 
 function fmt(v, digits) { return (v === null || v === undefined) ? "—" : (typeof v === "number" ? v.toFixed(digits) : String(v)); }
 
+// The rig's badge: "engaged" (the arm follows GELLO) or "e-stop" over the process state,
+// and "degraded" when health lists a problem, so a green badge never hides one.
+function rigBadge(h) {
+  const s = h.status;
+  if (h.state === "ready" && s && s.estop) return "e-stop";
+  if (h.state === "ready" && h.degraded && h.degraded.length) return "degraded";
+  if (h.state === "ready" && s && s.engaged) return "engaged";
+  return h.state;
+}
+
 function updateHealth(panel, h) {
   const set = (name, text) => { const el = panel.querySelector(`[data-field="${name}"]`); if (el) el.textContent = text; };
   const badge = panel.querySelector('[data-field="state"]');
-  if (badge) { badge.textContent = h.state; badge.className = "badge state-" + h.state; }
+  if (badge) { const shown = rigBadge(h); badge.textContent = shown; badge.className = "badge state-" + shown; }
   set("description", h.description);
   const s = h.status;
   set("engaged", s ? String(s.engaged) : "—");

@@ -31,8 +31,10 @@
   async function refreshHealth() {
     try {
       const h = await api("GET", "/api/control/health");
-      document.getElementById("rig-state").textContent = h.state;
-      document.getElementById("rig-state").className = "badge state-" + h.state;
+      // What the operator must know first: whether the arm follows GELLO right now.
+      const shown = rigBadge(h);
+      document.getElementById("rig-state").textContent = shown;
+      document.getElementById("rig-state").className = "badge state-" + shown;
       document.getElementById("rig-desc").textContent = h.description;
       const s = h.status;
       const fault = document.getElementById("rig-fault");

@@ -46,6 +46,9 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
         page.wait_for_function("document.querySelector('#ws-state').textContent.includes('live')")
         assert re.search(r"\d+(\.\d+)? Hz", page.locator("#rate").inner_text())
 
+        # The badge says whether the arm follows GELLO, not only that the process runs.
+        page.click('[data-cmd="engage"]')
+        page.wait_for_function("document.querySelector('#rig-state').textContent === 'engaged'")
         page.select_option("#controller", "fp_jacobian")
         assert _result(page, "").strip() == "controller: ok"
         deadline = time.monotonic() + 10
@@ -61,7 +64,7 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
                 "X-CSRF-Token": page.locator('meta[name="csrf-token"]').get_attribute("content")
             },
         )
-        assert too_big.status == 409  # beyond the control process's k_f_max
+        assert too_big.status == 422  # beyond K_F_LIMITS' hard maximum: refused by the API
 
         last = _text(page)
         page.click('[data-cmd="episode/start"]')
@@ -83,3 +86,4 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
         while not page.request.get("/api/control/health").json()["status"]["estop"]:
             assert time.monotonic() < deadline, "e-stop never showed in the health"
             time.sleep(0.2)
+        page.wait_for_function("document.querySelector('#rig-state').textContent === 'e-stop'")

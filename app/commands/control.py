@@ -91,7 +91,15 @@ def run(args: argparse.Namespace) -> int:
             rig = hardware_rig_from_args(args, cameras)
     except (DynamixelError, FollowerError, CameraError, FileNotFoundError, ValueError) as exc:
         raise CommandError(str(exc)) from None
-    process = ControlProcess(rig, config, task_name=args.task, sim=args.sim)
+    except KeyError as exc:  # sim.tasks.UnknownTaskError: an unknown --task, named
+        raise CommandError(str(exc.args[0]) if exc.args else str(exc)) from None
+    import zmq
+
+    try:
+        process = ControlProcess(rig, config, task_name=args.task, sim=args.sim)
+    except zmq.ZMQError as exc:
+        rig.close()
+        raise CommandError(_endpoint_problem(exc, args)) from None
     process.install_signal_handlers()
 
     def ready() -> None:
@@ -102,7 +110,10 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    process.run(max_ticks=args.max_ticks, ready=ready)
+    try:
+        process.run(max_ticks=args.max_ticks, ready=ready)
+    except zmq.ZMQError as exc:  # the command socket binds when the process starts
+        raise CommandError(_endpoint_problem(exc, args)) from None
     print("control stopped", flush=True)
     sys.stdout.flush()
     return 0
@@ -165,3 +176,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--max-ticks", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
+
+
+def _endpoint_problem(exc: Exception, args: argparse.Namespace) -> str:
+    """A socket that cannot bind, in words: usually another control process on it."""
+    return (
+        f"cannot open the control endpoints (commands {args.command_endpoint}, telemetry "
+        f"{args.telemetry_endpoint}): {exc}. Another control process is probably running on "
+        "them (`gelloforce serve` starts one); stop it, or give --command and --telemetry "
+        "other addresses"
+    )

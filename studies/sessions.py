@@ -190,6 +190,10 @@ def end_trial(
     return _end(session, participant, condition, "trial", at)
 
 
+#: Longest task time a trial's outcome may give (s): a day; 1e308 s was once accepted.
+MAX_TASK_TIME_S = 86400.0
+
+
 def record_outcome(
     session: Session,
     participant: Participant,
@@ -208,8 +212,12 @@ def record_outcome(
         )
     if not isinstance(success, bool):
         raise StudyValidationError(f"success must be true or false, got {success!r}")
-    if task_time_s is not None and not (math.isfinite(task_time_s) and task_time_s >= 0):
-        raise StudyValidationError(f"task time must be >= 0 s, got {task_time_s}")
+    if task_time_s is not None and not (
+        math.isfinite(task_time_s) and 0 <= task_time_s <= MAX_TASK_TIME_S
+    ):
+        raise StudyValidationError(
+            f"task time must be between 0 and {MAX_TASK_TIME_S:g} s (a day), got {task_time_s:g}"
+        )
     s.success = success
     if task_time_s is not None:
         s.task_time_s = float(task_time_s)

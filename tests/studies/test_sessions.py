@@ -150,3 +150,15 @@ def test_out_of_order_and_bad_values(session, study):
         link_recording(session, p, cond, "video", "x.mp4")
     rec = link_recording(session, p, cond, "telemetry", "runs/p01/telemetry.jsonl")
     assert p.session_for_period(1).recordings == [rec]
+
+
+def test_a_task_time_beyond_a_day_is_refused_and_the_outcome_kept(session, study):
+    """1e308 s used to be stored (issue 30, item 2)."""
+    p = enroll_participant(session, study, "P01")
+    record_consent(session, p, at=T0)
+    cond = _run_period(session, p, 1, T0)
+    for bad in (1e308, 86401.0, -1.0, float("nan")):
+        with pytest.raises(StudyValidationError, match="between 0 and 86400 s"):
+            record_outcome(session, p, cond, success=False, task_time_s=bad)
+    s = p.session_for_period(1)
+    assert s.success is True and s.task_time_s == pytest.approx(90.0)

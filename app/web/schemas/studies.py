@@ -8,6 +8,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
+from gelloforce.studies.sessions import MAX_TASK_TIME_S
 
 Experience = Literal["none", "little", "moderate", "extensive"]
 
@@ -106,7 +107,7 @@ class SessionAction(BaseModel):
 
     success: bool | None = None
     notes: str = Field(default="", max_length=10000)
-    task_time_s: float | None = Field(default=None, ge=0, le=86400, allow_inf_nan=False)
+    task_time_s: float | None = Field(default=None, ge=0, le=MAX_TASK_TIME_S, allow_inf_nan=False)
     feedback: str = Field(default="", max_length=10000)
     restart: bool = False
 

@@ -111,6 +111,14 @@ class StudySpec:
         labels = {c.blind_label for c in self.conditions}
         if len(labels) != 2:
             raise StudyValidationError("the two conditions need different blind labels")
+        setups = {(c.feedback_law, float(c.k_f), c.compensation) for c in self.conditions}
+        if len(setups) != 2:
+            a, _ = self.conditions
+            raise StudyValidationError(
+                "the two conditions run the same controller "
+                f"({a.feedback_law}, k_f {a.k_f:g}, compensation {'on' if a.compensation else 'off'})"
+                ": a comparison of a controller with itself cannot answer anything"
+            )
         if not (math.isfinite(self.practice_duration_s) and self.practice_duration_s >= 0):
             raise StudyValidationError(
                 f"practice duration must be >= 0 s, got {self.practice_duration_s}"

@@ -197,3 +197,18 @@ def test_delete_participant_leaves_no_trace(db_path, session, study, ratings, tm
         blob = f.read_bytes()
         assert code.encode() not in blob, f.name
         assert b"nonbinary-zq" not in blob, f.name
+
+
+def test_two_conditions_that_run_the_same_controller_are_refused() -> None:
+    """none k_f 0 against none k_f 0 was accepted (issue 30, item 4); a compensation
+    difference alone is a real comparison."""
+    from gelloforce.studies.schemas import ConditionSpec, StudySpec
+
+    def spec(b: ConditionSpec) -> StudySpec:
+        return StudySpec(
+            "same", "door_opening", (ConditionSpec("A", "Controller A", "none", 0.0), b)
+        )
+
+    with pytest.raises(StudyValidationError, match="same controller"):
+        spec(ConditionSpec("B", "Controller B", "none", 0.0))
+    spec(ConditionSpec("B", "Controller B", "none", 0.0, compensation=True))

@@ -150,6 +150,8 @@ def build_sim_rig(config: SimRigConfig | None = None) -> SimRig:
     follower = SimPandaFollower(SimFollowerConfig(scene_extras=extras, **config.follower))
     if task is not None:
         task.bind(follower.model, follower.data)
+        if task.steps_with_physics:  # e.g. ink wiped off a board at every physics step
+            follower.step_hooks.append(task.after_physics_step)
 
     gello = VirtualGello(
         VirtualGelloConfig(

@@ -11,6 +11,7 @@ non-zero torques as on a real arm; the exact contact torque is kept as ground tr
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -164,6 +165,9 @@ class SimPandaFollower:
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._contact_force = np.zeros(0)
         self._qfrc_contact = np.zeros(m.nv)
+        self.step_hooks: list[Callable[[mujoco.MjModel, mujoco.MjData], None]] = []
+        """Called after every physics step with (model, data): task state that MuJoCo does
+        not integrate (``SimTask.after_physics_step``, e.g. ink wiped off a board)."""
         self.velocity_limit_hits = 0
         """Physics steps in which some joint exceeded its velocity limit (braked)."""
         self._q_target: np.ndarray  # set by reset(), with the rest of the episode's state
@@ -290,6 +294,8 @@ class SimPandaFollower:
         tau -= self._friction_nms_rad * dq  # the observer's input: minus the friction model
         self.observer.integrate(q, dq, tau, terms)
         mujoco.mj_step(self.model, d)
+        for hook in self.step_hooks:
+            hook(self.model, d)
 
     def _contact_torque_on_arm(self) -> np.ndarray:
         """Exact contact torque of the last step, Franka sign: -(J_c^T f_c) on the arm.

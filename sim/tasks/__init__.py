@@ -8,7 +8,13 @@ from gelloforce.sim.tasks.base import ManualField, RealTask, SimTask, Task, Task
 from gelloforce.sim.tasks.door_opening import DoorGeometry, DoorOpening, DoorOpeningConfig
 from gelloforce.sim.tasks.drawer_opening import ChestGeometry, DrawerOpening, DrawerOpeningConfig
 from gelloforce.sim.tasks.nut_assembly import NutAssembly, NutAssemblyConfig, NutGeometry
-from gelloforce.sim.tasks.real_tasks import RealDrawerOpening, WhiteboardErasing
+from gelloforce.sim.tasks.real_tasks import RealDrawerOpening, RealWhiteboardErasing
+from gelloforce.sim.tasks.whiteboard_erasing import (
+    BoardGeometry,
+    EraserGeometry,
+    WhiteboardErasing,
+    WhiteboardErasingConfig,
+)
 
 TASKS: dict[str, Callable[[], Task]] = {
     NutAssembly.name: NutAssembly,
@@ -18,8 +24,9 @@ TASKS: dict[str, Callable[[], Task]] = {
 }
 """Task factories by name; each call makes a fresh instance with default settings.
 
-``drawer_opening`` is the simulated drawer; the robot's hand-scored one,
-:class:`RealDrawerOpening`, has the same name and is not listed (one name, one entry)."""
+``drawer_opening`` and ``whiteboard_erasing`` are the simulated tasks; the robot's
+hand-scored ones, :class:`RealDrawerOpening` and :class:`RealWhiteboardErasing`, have the
+same names and are not listed (one name, one entry)."""
 
 
 class UnknownTaskError(KeyError):
@@ -46,17 +53,20 @@ def simulated_task_names() -> list[str]:
 
 __all__ = [
     "TASKS",
+    "BoardGeometry",
     "DoorGeometry",
     "DoorOpening",
     "DoorOpeningConfig",
     "ChestGeometry",
     "DrawerOpening",
     "DrawerOpeningConfig",
+    "EraserGeometry",
     "ManualField",
     "NutAssembly",
     "NutAssemblyConfig",
     "NutGeometry",
     "RealDrawerOpening",
+    "RealWhiteboardErasing",
     "RealTask",
     "SimTask",
     "Task",
@@ -65,4 +75,5 @@ __all__ = [
     "make_task",
     "simulated_task_names",
     "WhiteboardErasing",
+    "WhiteboardErasingConfig",
 ]

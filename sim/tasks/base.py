@@ -94,6 +94,20 @@ class SimTask(Task):
     def targets(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """World-frame poses and states a scripted expert plans with (units in keys)."""
 
+    #: Whether :meth:`after_physics_step` must run after every physics step. Most tasks'
+    #: state is MuJoCo's own (joints, contacts), integrated by ``mj_step``; a task with
+    #: state MuJoCo does not integrate (ink that a wipe removes) sets this, and whoever
+    #: steps the physics calls the hook (``SimPandaFollower.step_hooks``, registered by
+    #: ``build_sim_rig``; a test stepping ``mj_step`` itself calls it after each step).
+    steps_with_physics: ClassVar[bool] = False
+
+    def after_physics_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Update the task's own state from the step ``mj_step`` has just taken.
+
+        Runs at the physics rate (1 kHz), so it must be cheap. Does nothing by default.
+        """
+        del model, data
+
     #: Names of the entries of :meth:`env_state`, in order (units in names).
     env_state_names: ClassVar[tuple[str, ...]] = ()
 

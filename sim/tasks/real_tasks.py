@@ -1,10 +1,11 @@
 """The paper's two real-robot tasks, Drawer Opening and Whiteboard Erasing, scored by hand.
 
-Drawer Opening is also simulated (:mod:`gelloforce.sim.tasks.drawer_opening`), and the
-registry's ``drawer_opening`` is the simulated one; both carry the same name so episodes
+Both are also simulated (:mod:`gelloforce.sim.tasks.drawer_opening`,
+:mod:`gelloforce.sim.tasks.whiteboard_erasing`), and the registry's ``drawer_opening`` and
+``whiteboard_erasing`` are the simulated ones; each pair carries one name so episodes
 from the robot and from MuJoCo are one task. On the robot the task is a label (the
 evaluation asks the experimenter for each rollout's result); :class:`RealDrawerOpening`
-holds the hand-scoring rule for it.
+and :class:`RealWhiteboardErasing` hold the hand-scoring rules for it.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ class RealDrawerOpening(RealTask):
         return values["opening_cm"] >= self.success_threshold_cm
 
 
-class WhiteboardErasing(RealTask):
+class RealWhiteboardErasing(RealTask):
     """Wipe a marker drawing off a whiteboard; the experimenter estimates what is gone."""
 
     name: ClassVar[str] = "whiteboard_erasing"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from gelloforce.sim.tasks.real_tasks import RealDrawerOpening as DrawerOpening
-from gelloforce.sim.tasks.real_tasks import WhiteboardErasing
+from gelloforce.sim.tasks.real_tasks import RealWhiteboardErasing as WhiteboardErasing
 
 
 @pytest.mark.parametrize(

@@ -36,4 +36,9 @@ def test_unknown_name_lists_valid_ones() -> None:
 
 
 def test_simulated_task_names() -> None:
-    assert simulated_task_names() == ["door_opening", "drawer_opening", "nut_assembly"]
+    assert simulated_task_names() == [
+        "door_opening",
+        "drawer_opening",
+        "nut_assembly",
+        "whiteboard_erasing",
+    ]

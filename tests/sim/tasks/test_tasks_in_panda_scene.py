@@ -9,7 +9,13 @@ import pytest
 from gelloforce.control.follower.panda_constants import ARM_JOINT_NAMES, Q_MAX_RAD, Q_MIN_RAD
 from gelloforce.sim.panda_scene import TABLE_TOP_Z, build_panda_spec, set_home
 from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower
-from gelloforce.sim.tasks import DoorOpening, DrawerOpening, NutAssembly, SimTask
+from gelloforce.sim.tasks import (
+    DoorOpening,
+    DrawerOpening,
+    NutAssembly,
+    SimTask,
+    WhiteboardErasing,
+)
 
 
 def _scene(task: SimTask, seed: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -22,7 +28,7 @@ def _scene(task: SimTask, seed: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]
     return model, data
 
 
-@pytest.mark.parametrize("task_cls", [NutAssembly, DoorOpening, DrawerOpening])
+@pytest.mark.parametrize("task_cls", [NutAssembly, DoorOpening, DrawerOpening, WhiteboardErasing])
 def test_task_builds_in_the_workcell_without_touching_the_robot(task_cls) -> None:
     task = task_cls()
     model, data = _scene(task, seed=3)

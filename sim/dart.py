@@ -26,6 +26,7 @@ NOISY_PHASES: dict[str, tuple[str, ...]] = {
     "nut_assembly": ("reach", "carry"),
     "door_opening": ("reach",),
     "drawer_opening": ("reach",),
+    "whiteboard_erasing": ("reach", "rewipe"),
 }
 
 

@@ -14,11 +14,13 @@ from gelloforce.sim.experts.base import (
 from gelloforce.sim.experts.door_opening import DoorOpeningExpert
 from gelloforce.sim.experts.drawer_opening import DrawerOpeningExpert
 from gelloforce.sim.experts.nut_assembly import NutAssemblyExpert
+from gelloforce.sim.experts.whiteboard_erasing import WhiteboardErasingExpert
 
 EXPERTS: dict[str, Callable[..., ScriptedExpert]] = {
     NutAssemblyExpert.task_name: NutAssemblyExpert,
     DoorOpeningExpert.task_name: DoorOpeningExpert,
     DrawerOpeningExpert.task_name: DrawerOpeningExpert,
+    WhiteboardErasingExpert.task_name: WhiteboardErasingExpert,
 }
 """Expert factories by task name (the names of ``sim.tasks.TASKS``' simulated tasks)."""
 
@@ -64,5 +66,6 @@ __all__ = [
     "NutAssemblyExpert",
     "ScriptedExpert",
     "UnknownExpertError",
+    "WhiteboardErasingExpert",
     "make_expert",
 ]

@@ -174,6 +174,8 @@ class ScriptedExpert:
         self._phase_t0_s = 0.0
         self._wait_until_s = 0.0
         self.gripper = 0.0
+        self.hold_correction = False
+        """Freeze the tracker's correction (pressing on a surface; see JointTracker)."""
         self.done = False
         self.log = ExpertLog()
         self.speed_factor = float(
@@ -199,7 +201,9 @@ class ScriptedExpert:
                 self._pose_cmd = self._motion.pose_at(t)
             result = self._ik.solve(self._pose_cmd.as_matrix(self._base_pos), self._q_plan)
             self._q_plan = result.q_rad
-        q_hand = self._tracker.update(self._q_plan, sample.q_follower, bool(sample.engaged), dt)
+        q_hand = self._tracker.update(
+            self._q_plan, sample.q_follower, bool(sample.engaged), dt, self.hold_correction
+        )
         return ExpertAction(
             q_hand_rad=q_hand, gripper=float(self.gripper), done=self.done, phase=self.phase
         )

@@ -49,10 +49,22 @@ class JointTracker:
         self.correction_rad = np.zeros(7)
 
     def update(
-        self, q_plan_rad: np.ndarray, q_follower_rad: np.ndarray, engaged: bool, dt_s: float
+        self,
+        q_plan_rad: np.ndarray,
+        q_follower_rad: np.ndarray,
+        engaged: bool,
+        dt_s: float,
+        frozen: bool = False,
     ) -> np.ndarray:
-        """The hand target (7,) for this tick."""
-        if engaged:
+        """The hand target (7,) for this tick.
+
+        ``frozen`` keeps the correction as it is: while the hand presses on a surface the
+        plan lies inside it on purpose, and integrating that error would press ever
+        harder (a force loop sets how deep the plan goes instead).
+        """
+        if engaged and frozen:
+            pass
+        elif engaged:
             error = np.asarray(q_plan_rad) - np.asarray(q_follower_rad)
             self.correction_rad = np.clip(
                 self.correction_rad + self.config.integral_gain_per_s * dt_s * error,

@@ -35,6 +35,7 @@ PLAN_PARAMETERS = {
         "plan_miss",
     ),
     "drawer_opening": ("speed_factor", "pregrasp_height_m", "pull_time_s", "plan_miss"),
+    "whiteboard_erasing": ("speed_factor", "wipe_speed_mps", "plan_miss"),
     "door_opening": (
         "speed_factor",
         "standoff_m",

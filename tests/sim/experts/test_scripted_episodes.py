@@ -14,6 +14,9 @@ from gelloforce.sim.experts import EXPERTS, ExpertConfig, UnknownExpertError, ma
 from gelloforce.sim.experts.runner import make_loop, run_episode
 
 TASKS = sorted(EXPERTS)
+#: The phase that follows a noticed miss, where it is not a new grasp: the eraser stays
+#: in the gripper, and a pass that did not press is wiped again.
+RECOVERY_PHASE = {"whiteboard_erasing": "rewipe"}
 
 
 def _state(rig) -> dict[str, np.ndarray]:
@@ -30,11 +33,11 @@ def _state(rig) -> dict[str, np.ndarray]:
 
 
 def test_registry_and_unknown_names() -> None:
-    assert set(TASKS) == {"nut_assembly", "door_opening", "drawer_opening"}
+    assert set(TASKS) == {"nut_assembly", "door_opening", "drawer_opening", "whiteboard_erasing"}
     for task in TASKS:
         assert make_expert(task).task_name == task
-    with pytest.raises(UnknownExpertError, match="door_opening, drawer_opening, nut_assembly"):
-        make_expert("whiteboard_erasing")
+    with pytest.raises(UnknownExpertError, match="drawer_opening, nut_assembly, whiteboard"):
+        make_expert("peg_in_hole")
 
 
 @pytest.mark.timeout(240)
@@ -70,7 +73,7 @@ def test_missed_grasp_is_recovered_without_touching_the_simulation(rigs, task: s
         if action.done:
             break
     assert action is not None and action.done and action.phase == "done"
-    assert expert.log.recoveries >= 1 and "regrasp" in phases
+    assert expert.log.recoveries >= 1 and RECOVERY_PHASE.get(task, "regrasp") in phases
     assert rig.task.success(rig.follower.model, rig.follower.data, gripper_open=True)
 
 

@@ -28,7 +28,7 @@ from gelloforce.learning.policy_leader import PolicyLeader
 from gelloforce.learning.rollout_modes import ROLLOUT_MODES
 
 __all__ = ["POLICY_PHASE", "ROLLOUT_MODES", "leader_place_loop", "run_leader_rollout"]
-from gelloforce.sim.episode_runner import EpisodeResult, settle
+from gelloforce.sim.episode_runner import EpisodeResult, describe_failure, settle
 
 #: What the policy's phase is called in a rollout's phase counts.
 POLICY_PHASE = "policy"
@@ -116,6 +116,7 @@ def run_leader_rollout(
                 break
     success = bool(rig.task.success(model, data, gripper_open=_open(target))) and fault is None
     metrics = {k: float(v) for k, v in rig.task.metrics(model, data).items()}
+    failure = None if success else describe_failure(rig.task, model, data, fault)
     loop.disengage()
     return EpisodeResult(
         seed=seed,
@@ -127,4 +128,5 @@ def run_leader_rollout(
         phases={POLICY_PHASE: ticks} if ticks else {},
         fault=fault,
         timed_out=fault is None and linger_left is None,
+        failure=failure,
     )

@@ -53,6 +53,9 @@ class EpisodeResult:
     fault: str | None = None
     timed_out: bool = False
     """The operator never said it was done within ``max_duration_s`` (and no fault)."""
+    failure: str | None = None
+    """Why a failed episode failed, in words: the fault, or the task's
+    ``describe_failure`` where it has one (the drawer, the whiteboard); None on success."""
 
 
 def settle(loop: TeleopLoop, ticks: int) -> LoopSample:
@@ -125,10 +128,13 @@ def run_episode(
     gripper_open = None if action is None else bool(action.gripper < 0.5)
     success = bool(rig.task.success(model, data, gripper_open=gripper_open)) and fault is None
     metrics = {k: float(v) for k, v in rig.task.metrics(model, data).items()}
+    failure = None if success else describe_failure(rig.task, model, data, fault)
     path = None
     steps = 0
     if recorder is not None:
         extra: dict[str, Any] = {"metrics": metrics, "phases": dict(phases), "fault": fault}
+        if failure is not None:
+            extra["failure"] = failure
         expert_log = _expert_log_metadata(operator)
         if expert_log is not None:
             extra["expert"] = expert_log
@@ -146,7 +152,17 @@ def run_episode(
         phases=dict(phases),
         fault=fault,
         timed_out=fault is None and linger_left is None,
+        failure=failure,
     )
+
+
+def describe_failure(task: Any, model: Any, data: Any, fault: str | None) -> str | None:
+    """The words for a failed episode: the loop's fault, else what the task says (None
+    for a task without ``describe_failure``). Rollouts of either mode call it."""
+    if fault is not None:
+        return f"fault: {fault}"
+    describe = getattr(task, "describe_failure", None)
+    return None if describe is None else str(describe(model, data))
 
 
 def _expert_log_metadata(operator: Any) -> dict[str, Any] | None:

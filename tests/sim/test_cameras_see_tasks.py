@@ -17,6 +17,11 @@ CASES = [
         {"handle": ("drawer_opening/handle", "drawer_opening/post"), "front": ("front",)},
         {"handle": 6, "front": 10},
     ),
+    (
+        "whiteboard_erasing",
+        {"ink": ("whiteboard_erasing/ink",), "board": ("whiteboard_erasing/surface",)},
+        {"ink": 5, "board": 100},
+    ),
 ]
 
 
@@ -43,5 +48,21 @@ def test_segmentation_counts_only_the_named_object():
         counts = pixel_counts(model, data, "scene", 48, 64, {"nut": ("nut",), "none": ("zzz",)})
         assert counts["none"] == 0
         assert counts["nut"] > 0
+    finally:
+        rig.close()
+
+
+def test_wrist_camera_sees_the_mark_from_the_home_pose():
+    """The wrist camera looks past the eraser at the board's middle from home: the mark
+    is in view before the arm moves (then, over the mark, the eraser hides it)."""
+    rig = build_sim_rig(SimRigConfig(task="whiteboard_erasing", seed=0))
+    model, data = rig.follower.model, rig.follower.data
+    try:
+        for seed in (0, 3, 8, 12, 1000, 1007):
+            rig.reset(seed)
+            counts = pixel_counts(
+                model, data, "wrist", 48, 64, {"ink": ("whiteboard_erasing/ink",)}
+            )
+            assert counts["ink"] >= 8, (seed, counts)
     finally:
         rig.close()

@@ -140,3 +140,48 @@ def test_simulated_panda_carries_the_nut_onto_the_peg(seed: int) -> None:
     move(place + 0.15 * up, 0.0, 1.0)
     assert task.success(model, data)
     assert task.success(model, data, gripper_open=True)
+
+
+def test_the_eraser_goes_with_the_hand_and_touches_the_board_only() -> None:
+    """Pressed down on the board by the simulated arm (joint impedance at 1 kHz, the
+    task's hook after every step), the felt presses and slides; the fingers closed on the
+    handle and the links never touch the eraser (it has the robot's collision classes)."""
+    task = WhiteboardErasing()
+    follower = SimPandaFollower(
+        SimFollowerConfig(scene_extras=(lambda s: task.build(s, TABLE_TOP_Z),))
+    )
+    model, data = follower.model, follower.data
+    task.bind(model, data)
+    follower.step_hooks.append(task.after_physics_step)
+    follower.reset()
+    task.reset(model, data, 2)
+    scratch = mujoco.MjData(model)
+    t = task.targets(model, data)
+    rot = data.site("tcp").xmat.reshape(3, 3).copy()  # home: pointing down
+    offset = float(t["eraser_face_offset_m"])
+    q = follower.state().q_rad
+    mark = t["mark_pos"]
+
+    def move(felt_at: np.ndarray, duration_s: float, gripper: float = 0.6) -> None:
+        nonlocal q
+        goal = _ik(model, scratch, q, felt_at + [0.0, 0.0, offset], rot)
+        ticks = int(duration_s / 0.02)
+        start = q.copy()
+        for i in range(ticks):
+            alpha = min(1.0, (i + 1) / (0.7 * ticks))
+            follower.command(start + alpha * (goal - start), gripper)
+            follower.advance(0.02)
+        q = goal
+
+    move(mark + [-0.08, 0.0, 0.05], 2.0)
+    felt = data.geom_xpos[task.felt_geom]
+    assert felt[2] == pytest.approx(mark[2] + 0.05, abs=0.01)  # the eraser came along
+    move(mark + [-0.08, 0.0, -0.01], 1.0)  # 1 cm into the board: the arm's stiffness presses
+    assert task.pressing_n > task.config.erase_force_n
+    move(mark + [0.08, 0.0, -0.01], 3.0)
+    assert task.erased_fraction() > 0.5
+    eraser = model.body("whiteboard_erasing/eraser").id
+    robot = {model.body(n).id for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger")}
+    for g1, g2 in data.contact.geom[: data.ncon]:
+        bodies = {int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])}
+        assert not (eraser in bodies and bodies & robot), bodies

@@ -31,18 +31,27 @@ def pixel_counts(
     height: int,
     width: int,
     objects: dict[str, Iterable[str]],
+    renderer: mujoco.Renderer | None = None,
 ) -> dict[str, int]:
     """Object name -> pixels its geoms cover in ``camera``'s (height, width) image.
 
     ``objects`` maps a label to substrings of the body or geom names that make it up.
+    ``renderer`` (of that size) is used and left open, for measurements taken many times
+    in an episode: making a renderer costs far more than a small frame.
     """
-    renderer = mujoco.Renderer(model, height=height, width=width)
+    own = renderer is None
+    if renderer is None:
+        renderer = mujoco.Renderer(model, height=height, width=width)
+    elif (renderer.height, renderer.width) != (height, width):
+        raise ValueError(f"renderer is {renderer.height}x{renderer.width}, not {height}x{width}")
     try:
         renderer.enable_segmentation_rendering()
         renderer.update_scene(data, camera=camera)
         seg = renderer.render()
     finally:
-        renderer.close()
+        renderer.disable_segmentation_rendering()
+        if own:
+            renderer.close()
     # Channel 0 is the object id, channel 1 its type; keep geoms only.
     ids, types = seg[..., 0], seg[..., 1]
     is_geom = types == int(mujoco.mjtObj.mjOBJ_GEOM)

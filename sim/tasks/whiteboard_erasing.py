@@ -5,7 +5,7 @@ eraser is on the mark it hides the mark from the scene and the wrist cameras ali
 whether a pass pressed hard enough to erase anything is not something a camera can see
 until the eraser has gone; the contact force (``tau_ext``) tells at once.
 
-How the ink works: the board's centre region is a grid of 1 cm ink cells, thin boxes
+How the ink works: the board's centre region is a grid of 1.5 cm ink cells, thin boxes
 that never collide (they are paint). After every physics step
 (:meth:`WhiteboardErasing.after_physics_step`) the eraser's felt face, if it presses on
 the board with more than ``erase_force_n`` along the board's normal, rubs the inked
@@ -79,8 +79,10 @@ class EraserGeometry:
     """
 
     face_half_m: tuple[float, float] = (0.02, 0.065)
-    """Felt footprint half extents along the holder's x and y: 5 x 12 cm, a board
-    eraser's size, its long side across the fingers' closing axis."""
+    """Felt footprint half extents along the holder's x and y: 4 x 13 cm, a slim board
+    eraser, its long side across the fingers' closing axis. 4 cm wide so the wrist camera
+    (behind the fingers) looks past it at the board's middle from the home pose; at 5 cm
+    the eraser hid the mark from it there."""
     felt_half_thickness_m: float = 0.003
     back_half_thickness_m: float = 0.008
     handle_half_m: tuple[float, float] = (0.02, 0.015)

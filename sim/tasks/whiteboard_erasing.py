@@ -368,30 +368,42 @@ class WhiteboardErasing(SimTask):
     # --- erasing ----------------------------------------------------------------------
 
     def press_n(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
-        """Normal force of the felt on the board in the current contacts (N, >= 0)."""
+        """Normal force of the felt on the board in the current contacts (N, >= 0).
+
+        The force on the felt, in world axes, along the board's normal: summing each
+        contact's own normal component would over-count while sliding, when box-box
+        contacts at the felt's edge get tilted normals (by ~35 % at 2 N in a test).
+        Runs at 1 kHz, so it works on Python floats: numpy's per-call cost on arrays of
+        a few contacts was ten times MuJoCo's whole step.
+        """
         ncon = int(data.ncon)
         if ncon == 0:
             return 0.0
-        geoms = data.contact.geom[:ncon]
         felt, board = self._felt, self._surface
-        hits = np.flatnonzero(
-            ((geoms[:, 0] == felt) & (geoms[:, 1] == board))
-            | ((geoms[:, 0] == board) & (geoms[:, 1] == felt))
-        )
-        if hits.size == 0:
-            return 0.0
-        # The force on the felt, in world axes, along the board's normal: summing each
-        # contact's own normal component would over-count while sliding, when box-box
-        # contacts at the felt's edge get tilted normals (by ~35 % at 2 N in a test).
-        on_felt = np.zeros(3)
-        frames = data.contact.frame[:ncon]
-        for k in hits.tolist():
-            mujoco.mj_contactForce(model, data, k, self._force)
-            world = self._force[:3] @ frames[k].reshape(3, 3)  # rows: normal, tangents
+        pairs = data.contact.geom[:ncon].tolist()
+        frames: list[list[float]] | None = None
+        nx, ny, nz = data.xmat[self._board_body][2::3].tolist()  # the board's z axis
+        along = 0.0
+        force = self._force
+        for k, (g1, g2) in enumerate(pairs):
             # The contact normal points from geom 1 to geom 2; the force acts on geom 2.
-            on_felt += world if int(geoms[k, 1]) == felt else -world
-        normal = data.xmat[self._board_body].reshape(3, 3)[:, 2]
-        return max(float(on_felt @ normal), 0.0)
+            if g1 == board and g2 == felt:
+                sign = 1.0
+            elif g1 == felt and g2 == board:
+                sign = -1.0
+            else:
+                continue
+            if frames is None:
+                frames = data.contact.frame[:ncon].tolist()
+            mujoco.mj_contactForce(model, data, k, force)
+            f = frames[k]  # rows: normal, tangent 1, tangent 2
+            fn, ft1, ft2 = float(force[0]), float(force[1]), float(force[2])
+            along += sign * (
+                fn * (f[0] * nx + f[1] * ny + f[2] * nz)
+                + ft1 * (f[3] * nx + f[4] * ny + f[5] * nz)
+                + ft2 * (f[6] * nx + f[7] * ny + f[8] * nz)
+            )
+        return max(along, 0.0)
 
     def after_physics_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Rub the inked cells under the felt by the distance it slid, if it pressed
@@ -402,18 +414,21 @@ class WhiteboardErasing(SimTask):
             self.pressing_n = 0.0
             return
         self.pressing_n += self._filter_gain * (force - self.pressing_n)
-        self.max_press_n = max(self.max_press_n, self.pressing_n)
+        if self.pressing_n > self.max_press_n:
+            self.max_press_n = self.pressing_n
         if self.pressing_n < self.config.erase_force_n:
             return
-        normal = data.xmat[self._board_body].reshape(3, 3)[:, 2]
+        nx, ny, nz = data.xmat[self._board_body][2::3].tolist()
         mujoco.mj_objectVelocity(
             model, data, mujoco.mjtObj.mjOBJ_GEOM, self._felt, self._velocity, 0
         )
-        linear = self._velocity[3:]
-        slid_m = float(np.linalg.norm(linear - (linear @ normal) * normal)) * self._timestep_s
+        vx, vy, vz = self._velocity[3:].tolist()
+        vn = vx * nx + vy * ny + vz * nz
+        slid_m = ((vx - vn * nx) ** 2 + (vy - vn * ny) ** 2 + (vz - vn * nz) ** 2) ** 0.5
+        slid_m *= self._timestep_s
         if slid_m <= 0.0:
             return
-        under = self.cells_under_felt(model, data) & self.mark & ~self.erased
+        under = self._under_felt(data) & self.mark & ~self.erased
         if not under.any():
             return
         self._rub_m[under] += slid_m
@@ -426,11 +441,16 @@ class WhiteboardErasing(SimTask):
         """(nx, ny) bool: cells whose centre lies inside the felt's footprint (seen along
         the felt's own normal; whether it touches is :meth:`press_n`'s business)."""
         self._check_model(model)
-        world = self.cell_positions(model, data)
-        rel = world - data.geom_xpos[self._felt]
-        local = rel @ data.geom_xmat[self._felt].reshape(3, 3)  # R^T rel, for each cell
+        return self._under_felt(data)
+
+    def _under_felt(self, data: mujoco.MjData) -> np.ndarray:
+        board = data.xmat[self._board_body].reshape(3, 3)
+        cells = data.xpos[self._board_body] + self._local_cells @ board.T
+        rel = cells - data.geom_xpos[self._felt]
+        rot = data.geom_xmat[self._felt]
         fx, fy = self.config.eraser.face_half_m
-        inside: np.ndarray = (np.abs(local[..., 0]) <= fx) & (np.abs(local[..., 1]) <= fy)
+        # The felt's own x and y axes are the first two columns of its rotation.
+        inside: np.ndarray = (np.abs(rel @ rot[0::3]) <= fx) & (np.abs(rel @ rot[1::3]) <= fy)
         return inside
 
     def cell_positions(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

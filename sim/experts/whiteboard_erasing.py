@@ -106,10 +106,11 @@ class WhiteboardErasingExpert(ScriptedExpert):
         """Felt positions on the board (world) the strokes run through, in order.
 
         Strokes run along the board's x (toward and away from the robot) with the felt's
-        long side across them; a mark wider than the felt gets two rows."""
+        long side across them, over the mark's bounding box; a mark wider than the felt
+        gets two rows."""
         x_axis = np.asarray(t["board_x_axis"], dtype=float)
         y_axis = np.cross(self._normal, x_axis)
-        middle = np.asarray(t["mark_pos"], dtype=float)
+        middle = np.asarray(t["mark_box_pos"], dtype=float)
         extent_x, extent_y = (float(v) for v in t["mark_extent_m"])
         half_y = float(t["eraser_half_m"][1])
         reach_x = 0.5 * extent_x + STROKE_MARGIN_M

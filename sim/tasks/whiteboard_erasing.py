@@ -546,10 +546,20 @@ class WhiteboardErasing(SimTask):
         span: np.ndarray = xy.max(axis=0) - xy.min(axis=0) + self.config.board.cell_m
         return span
 
+    def _box_middle(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """World (x, y) of the middle of the mark's bounding box (its centroid may lie
+        off it for a bent stroke; a wipe that covers the box covers the mark)."""
+        if not self.mark.any():
+            return np.asarray(data.xpos[self._board_body][:2], dtype=float).copy()
+        xy = self.cell_positions(model, data)[self.mark][:, :2]
+        middle: np.ndarray = 0.5 * (xy.max(axis=0) + xy.min(axis=0))
+        return middle
+
     def targets(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
         """Keys: ``board_pos`` (middle of the writing surface), ``board_normal`` (unit,
         up), ``board_x_axis`` (unit, along the board's x), ``mark_pos`` (middle of the
-        mark on the surface), ``mark_extent_m`` (x, y spans), ``ink_left_pos`` (middle of
+        mark on the surface), ``mark_extent_m`` (x, y spans of its bounding box, whose
+        middle is ``mark_box_pos``), ``ink_left_pos`` (middle of
         the ink still there), ``erased_fraction``, ``eraser_face_offset_m`` (felt face
         past the holder's origin along its z), ``eraser_half_m`` (felt half extents),
         ``grip_width_m``, ``erase_force_n``, ``success_fraction``."""
@@ -569,6 +579,7 @@ class WhiteboardErasing(SimTask):
             "board_x_axis": rot[:, 0].copy(),
             "mark_pos": mark,
             "mark_extent_m": self._extent(model, data),
+            "mark_box_pos": np.array([*self._box_middle(model, data), top[2]]),
             "ink_left_pos": left,
             "erased_fraction": np.array(self.erased_fraction()),
             "eraser_face_offset_m": np.array(eraser.face_offset_m),

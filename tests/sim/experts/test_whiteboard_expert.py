@@ -45,7 +45,7 @@ def test_planted_misses_are_felt_and_followed_by_a_second_pass(rigs) -> None:
     """The planted pass skims the board: no ink goes, the force estimate stays near
     zero, and the expert wipes again (it never looks at the ink to decide)."""
     rig = rigs(TASK)
-    for seed in (1, 5, 11):
+    for seed in (1, 5, 11, 16):
         expert = _expert(miss=1.0)
         erased_at_rewipe: list[float] = []
 

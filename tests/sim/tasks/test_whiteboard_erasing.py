@@ -250,6 +250,9 @@ def test_env_state_and_targets_follow_the_ink() -> None:
     np.testing.assert_allclose(t["mark_pos"][:2], before[2:4])
     assert t["board_pos"][2] == pytest.approx(TABLE_Z + task.config.board.top_z_m)
     np.testing.assert_allclose(t["board_normal"], [0.0, 0.0, 1.0], atol=1e-12)
+    cells = task.cell_positions(model, data)[task.mark][:, :2]
+    box, half = t["mark_box_pos"][:2], 0.5 * t["mark_extent_m"]
+    assert np.all(np.abs(cells - box) <= half - 0.5 * task.config.board.cell_m + 1e-9)
     # Erase the half of the mark nearer the robot: the ink left moves away from it.
     x = task.cell_positions(model, data)[..., 0]
     near = task.mark & (x < before[names.index("mark_x_m")])

@@ -17,7 +17,7 @@ it gone) and a flag in the task (so success and state never depend on rendering)
 The eraser is already in the gripper: ``build`` attaches it rigidly to the hand's TCP
 body (``holder_body``), felt face down along the approach axis. The gripper's fingers
 do not hold it; opening them drops nothing. It is light (40 g) so the follower's
-estimator, whose model has no eraser, reads its weight as ~0.1 Nm of load.
+estimator, whose model has no eraser, reads its weight as 0.1-0.2 Nm of load on the shoulder.
 """
 
 from __future__ import annotations

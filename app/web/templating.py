@@ -20,9 +20,21 @@ def build_templates() -> Jinja2Templates:
     templates.env.globals["csrf_token"] = csrf_token
     # Read when a page renders: a registered law appears in every form that offers one.
     templates.env.globals["feedback_laws"] = _feedback_laws
+    templates.env.globals["study_tasks"] = _study_tasks
     return templates
 
 
 def _feedback_laws() -> list[LawSpec]:
     """The registered feedback laws (control/feedback/registry.py), in order."""
     return list(LAWS.values())
+
+
+def _study_tasks() -> list[tuple[str, str]]:
+    """(name, label) of the registered tasks (sim/tasks/__init__.py), for the study form."""
+    from gelloforce.sim.tasks import TASKS
+
+    out = []
+    for name, factory in TASKS.items():
+        kind = "sim" if getattr(factory, "simulated", False) else "real"
+        out.append((name, f"{name.replace('_', ' ').capitalize()} ({kind})"))
+    return out

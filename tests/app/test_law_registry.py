@@ -110,3 +110,14 @@ def test_one_set_of_gain_limits_and_one_wording() -> None:
     assert str(refused.value).startswith(f"condition B: {loop_reason}")
     with pytest.raises(ValueError, match="stable_max"):
         KfLimits(stable_max=0.5, hard_max=0.1)
+
+
+def test_the_study_form_lists_the_registered_tasks(authed: TestClient) -> None:
+    """From sim/tasks (all four simulated now), not a tuple in the template that still
+    called the drawer and the whiteboard real."""
+    from gelloforce.sim.tasks import TASKS
+
+    html = authed.get("/studies").text
+    for name in TASKS:
+        assert f'<option value="{name}"' in html
+    assert "(real)" not in html

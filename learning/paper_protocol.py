@@ -14,6 +14,8 @@ from typing import Any
 
 #: Experiment option -> the paper's value (option names as ``gelloforce experiment`` has them).
 PAPER_SETTINGS: dict[str, Any] = {
+    # Table I's four columns, all simulated here (docs/tasks.md).
+    "tasks": "nut_assembly,door_opening,drawer_opening,whiteboard_erasing",
     "episodes": 25,
     "seeds": 3,
     "rollouts": 15,

@@ -49,6 +49,10 @@ def test_paper_protocol_sets_the_papers_settings_and_says_what_still_differs(
     assert "--paper-protocol: episodes: 50 -> 25" in printed.out
     assert "--paper-protocol: seeds: 1 -> 3" in printed.out
     assert "--paper-protocol: preset: small -> paper" in printed.out
+    assert (
+        "tasks: nut_assembly,door_opening -> nut_assembly,door_opening,drawer_opening,"
+        in printed.out
+    )
     assert "still differs: " in printed.out and "scripted expert" in printed.out
     assert "overlap" in printed.err and not out.exists()
 

@@ -40,14 +40,20 @@ def _act(client: TestClient, pid: int, action: str, **body: object) -> str:
     return resp.json()["message"]
 
 
-def test_control_process_killed_mid_session(tmp_path: Path) -> None:
-    settings = Settings(
+def _settings(tmp_path: Path, **overrides: object) -> Settings:
+    """The app with its real simulated control process on fresh ports, Viser off."""
+    return Settings(
         data_dir=tmp_path / "data",
         viser_port=0,
         admin_password=ADMIN_PASSWORD,
         control_command=f"tcp://127.0.0.1:{free_port()}",
         control_telemetry=f"tcp://127.0.0.1:{free_port()}",
+        **overrides,
     )
+
+
+def test_control_process_killed_mid_session(tmp_path: Path) -> None:
+    settings = _settings(tmp_path)
     with TestClient(create_app(settings)) as client:
         client.headers["X-CSRF-Token"] = login(client)
         ready = _wait_health(client, lambda h: h["state"] == "ready" and h["status"])
@@ -163,13 +169,7 @@ def test_commands_without_a_rig_say_it_is_offline(tmp_path: Path) -> None:
 
 def test_practice_goes_on_after_a_control_restart(tmp_path: Path) -> None:
     """A practice has no measurement to lose: back on its controller, it records anew."""
-    settings = Settings(
-        data_dir=tmp_path / "data",
-        viser_port=0,
-        admin_password=ADMIN_PASSWORD,
-        control_command=f"tcp://127.0.0.1:{free_port()}",
-        control_telemetry=f"tcp://127.0.0.1:{free_port()}",
-    )
+    settings = _settings(tmp_path)
     body = study_body(
         condition_a={"blind_label": "Controller A", "feedback_law": "none", "k_f": 0.0},
         condition_b={"blind_label": "Controller B", "feedback_law": "fp", "k_f": 0.02},
@@ -220,14 +220,7 @@ def test_a_control_process_that_stops_answering_shows_and_then_clears(tmp_path: 
     """A stalled control process (SIGSTOP, as a machine swapping to death would look) is
     not "ready" with a green badge: health lists it under degraded; once it answers
     again the complaint and the status error beside it are gone (issue 30, item 10)."""
-    settings = Settings(
-        data_dir=tmp_path / "data",
-        viser_port=0,
-        admin_password=ADMIN_PASSWORD,
-        control_command=f"tcp://127.0.0.1:{free_port()}",
-        control_telemetry=f"tcp://127.0.0.1:{free_port()}",
-        control_cameras="",
-    )
+    settings = _settings(tmp_path, control_cameras="")
     with TestClient(create_app(settings)) as client:
         login(client)
         ready = _wait_health(client, lambda h: h["state"] == "ready" and h["status"])

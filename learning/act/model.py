@@ -99,8 +99,11 @@ class ACTModel(nn.Module):
         acts = self.vae_action_proj(actions)  # (B, k, D)
         seq = torch.cat([cls, state, acts], dim=1)  # (B, k+2, D)
         mask = torch.cat([torch.zeros(batch, 2, dtype=torch.bool, device=qpos.device), is_pad], 1)
-        out = self.vae_encoder(seq, self.vae_pos.expand(batch, -1, -1), key_padding_mask=mask)
-        mu, logvar = self.latent_head(out[:, 0]).chunk(2, dim=-1)  # (B, latent) each
+        # Only the CLS token's output is read: the last layer computes that row alone.
+        cls_out = self.vae_encoder.first_token(
+            seq, self.vae_pos.expand(batch, -1, -1), key_padding_mask=mask
+        )
+        mu, logvar = self.latent_head(cls_out).chunk(2, dim=-1)  # (B, latent) each
         return mu, logvar
 
     def _image_tokens(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -180,7 +183,7 @@ class ACTModel(nn.Module):
             tokens, pos = extra_tokens, extra_pos
         memory = self.encoder(tokens, pos)
         query_pos = self.query_embed.weight.unsqueeze(0).expand(batch, -1, -1)  # (B, k, D)
-        hidden = self.decoder(torch.zeros_like(query_pos), memory, pos, query_pos)
+        hidden = self.decoder(None, memory, pos, query_pos)  # from zeros, as DETR/ACT
         return ACTOutput(self.action_head(hidden), mu, logvar)
 
 

@@ -28,6 +28,7 @@ from gelloforce.episode import layout
 from gelloforce.episode.reader import Episode, load_episode
 from gelloforce.learning.act.config import ACTConfig
 from gelloforce.learning.act.normalization import NormStats
+from gelloforce.learning.augment import random_shift_frames
 
 
 class ChunkDataset:
@@ -162,9 +163,17 @@ class ChunkDataset:
         return torch.from_numpy(np.stack(frames))
 
     def batch(
-        self, indices: Sequence[int] | np.ndarray | torch.Tensor, device: torch.device
+        self,
+        indices: Sequence[int] | np.ndarray | torch.Tensor,
+        device: torch.device,
+        *,
+        shift_px: int = 0,
     ) -> dict:
-        """Normalised tensors for the given sample indices (see ACTModel.forward)."""
+        """Normalised tensors for the given sample indices (see ACTModel.forward).
+
+        ``shift_px`` > 0 applies the random-shift augmentation to the frames while they
+        are still uint8 (:func:`~gelloforce.learning.augment.random_shift_frames`:
+        exactly ``random_shift`` of the float images, from the same RNG draws)."""
         rows = torch.as_tensor(np.asarray(indices, dtype=np.int64))
         chunk_rows = self._action_row[rows].unsqueeze(1) + self._offsets  # (B, k)
         out = {
@@ -174,7 +183,7 @@ class ChunkDataset:
             "is_pad": self._action_pad[chunk_rows].to(device),
         }
         if self.config.camera_names:
-            images = self._images_for(rows).to(device)
+            images = random_shift_frames(self._images_for(rows).to(device), shift_px)
             out["images"] = images.permute(0, 1, 4, 2, 3).float().div(255.0)
         else:
             out["images"] = torch.zeros((len(rows), 0, 3, 1, 1), device=device)

@@ -26,7 +26,6 @@ from gelloforce.learning.act.config import ACTConfig
 from gelloforce.learning.act.model import ACTModel, act_loss
 from gelloforce.learning.act.normalization import NormStats
 from gelloforce.learning.act.precision import autocast, resolve_precision
-from gelloforce.learning.augment import random_shift
 from gelloforce.learning.dataset import ChunkDataset, compute_stats
 from gelloforce.learning.plot import plot_loss_curve
 from gelloforce.learning.progress import ProgressLog
@@ -333,14 +332,14 @@ def _train_step(
 ) -> dict[str, torch.Tensor]:
     """One optimiser step on a batch drawn by the state's sampler; adds to its window."""
     indices = torch.randint(len(data), (cfg.batch_size,), generator=state.sampler)
-    batch = data.batch(indices, device)
+    # Shifted on the uint8 frames: the same draws and pixels as random_shift afterwards.
+    batch = data.batch(indices, device, shift_px=cfg.augment_shift_px)
     model = state.model
     model.train()
-    images = random_shift(batch["images"], cfg.augment_shift_px)
     with autocast(device, precision):
         out = model(
             batch["qpos"],
-            images,
+            batch["images"],
             batch["effort"],
             batch["actions"],
             batch["is_pad"],

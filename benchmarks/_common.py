@@ -48,3 +48,49 @@ def virtual_gello_process(
     extra = ["--initial-q", initial_q_arg(initial_q)] if initial_q else []
     with running_virtual_gello("--baud", str(baud), *extra, *extra_args) as path:
         yield path
+
+
+class TreeFinder:
+    """Import ``gelloforce`` and ``gelloforce.<folder>`` from a checkout's folders (the
+    mapping setup.py installs) instead of the installed package; deeper modules follow
+    from their parents' paths. Insert it first in ``sys.meta_path`` of a fresh process,
+    before anything imports gelloforce (benchmarks/experiment_speed.py)."""
+
+    def __init__(self, tree: Path) -> None:
+        self.tree = tree
+
+    def find_spec(self, fullname: str, path: object = None, target: object = None) -> object:
+        import importlib.util
+
+        parts = fullname.split(".")
+        if parts[0] != "gelloforce" or len(parts) > 2:
+            return None
+        folder = self.tree / ("gelloforce" if len(parts) == 1 else parts[1])
+        init = folder / "__init__.py"
+        if not init.is_file():
+            return None
+        return importlib.util.spec_from_file_location(
+            fullname, init, submodule_search_locations=[str(folder)]
+        )
+
+
+def import_from_tree(tree: Path) -> None:
+    """Make this process import gelloforce from ``tree`` (see :class:`TreeFinder`)."""
+    if "gelloforce" in sys.modules:
+        raise RuntimeError("gelloforce is already imported in this process")
+    sys.meta_path.insert(0, TreeFinder(tree))  # type: ignore[arg-type]
+
+
+def cpu_model() -> str:
+    """The CPU's model name as ``lscpu`` gives it (figures are quoted with it)."""
+    import subprocess
+
+    try:
+        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (no lscpu)"
+    fields = dict(line.split(":", 1) for line in lscpu.splitlines() if ":" in line)
+    name = fields.get("Model name", "unknown").strip()
+    flags = fields.get("Flags", "").split()
+    simd = [f for f in ("avx2", "avx512f", "avx512_bf16", "amx_bf16") if f in flags]
+    return f"{name} ({', '.join(simd) or 'no AVX2'})"

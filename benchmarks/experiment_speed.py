@@ -1,0 +1,360 @@
+"""The experiment pipeline's speed, today's code against a baseline revision, in one run.
+
+Usage: python benchmarks/experiment_speed.py [--baseline 1391f96 | --baseline-tree PATH]
+    [--rows train,train_pair] [--runs 3] [--steps 200] [--data DIR] [--json PATH]
+       python benchmarks/experiment_speed.py --quality [--quality-steps 600] [--seeds 0,1]
+
+Each figure is a *row* of :data:`ROWS`: a measurement that a fresh worker process takes
+with ``gelloforce`` imported from one checkout (``_common.import_from_tree``), so the
+baseline runs its own code, not a flag in ours. The baseline is a commit, unpacked with
+``git archive`` into a temporary folder (default 1391f96, the code before issue 27), or
+another checkout. For every run the row is measured for the baseline and for this tree,
+alternately (the baseline first in odd runs, second in even ones), so a change of load
+hits both alike; printed are each side's runs, their medians with ranges, and the
+ratio of each pair with its median and range, with the CPU (``lscpu``) and the load.
+
+Rows now (more rows plug into :data:`ROWS`, e.g. rollouts per minute or recorded
+simulated seconds per wall second: a function ``(tree_args) -> {"value": ...}`` run in
+the worker, and how many workers run at once):
+
+* ``train``: samples/s of one ``cpu``-preset training (``learning.train.train``, the
+  whole loop: batches, augmentation, steps, validation every 50 steps, checkpoints and
+  the loss plot every 100) with torch's default threads, on two 48x64 cameras (the
+  experiment's default cameras, resized to 24x32 in the model), position+force inputs.
+  The rate is taken between the first logged step after ``--warmup-steps`` and the last
+  (set-up, the first steps and a compilation, where there is one, are left out and
+  reported separately as the run's wall time).
+* ``train_1t``: the same on one thread.
+* ``train_pair``: two such trainings at once, one thread each (what an experiment runs
+  with ``--parallel-runs 2``): the sum of their samples/s.
+
+The workload is synthetic episodes (``--episodes`` x ``--episode-steps``) unless
+``--data`` names recorded ones. The preset's schedule is kept, with its warm-up cut to a
+tenth of ``--steps`` (a rate does not depend on the learning rate).
+
+``--quality`` trains both trees on the same data with the same seeds for
+``--quality-steps`` steps and prints their validation-loss curves side by side, with
+the spread between seeds as the noise to compare the difference with.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+from _common import cpu_model, import_from_tree  # noqa: E402
+
+#: The code before issue 27's training speed-ups.
+DEFAULT_BASELINE = "1391f96"
+CAMERAS = {"wrist": (48, 64), "scene": (48, 64)}
+
+
+# --- rows: measured inside a worker process ----------------------------------------------
+
+
+def _train_once(args: dict[str, Any]) -> dict[str, Any]:
+    """One cpu-preset training of ``args["steps"]`` steps in this process (the tree's code)."""
+    import torch
+
+    if args.get("threads"):
+        torch.set_num_threads(int(args["threads"]))
+    import logging
+
+    from gelloforce.learning.act.config import preset
+    from gelloforce.learning.train import train
+    from gelloforce.learning.train_config import TrainConfig
+
+    logging.basicConfig(level=logging.ERROR)
+    chosen = preset("cpu")
+    steps = int(args["steps"])
+    overrides = {**chosen.train_overrides, "steps": steps}
+    overrides["warmup_steps"] = min(int(overrides.get("warmup_steps", 0)), steps // 10)
+    overrides.update(args.get("overrides", {}))
+    model_cfg = chosen.model.replace(
+        inputs="position+force", camera_names=tuple(sorted(args["cameras"]))
+    )
+    out = Path(args["out"])
+    cfg = TrainConfig(
+        data_dir=args["data"],
+        out_dir=str(out),
+        seed=int(args.get("seed", 0)),
+        progress_bar=False,
+        **overrides,
+    )
+    marks: list[tuple[int, float]] = []
+    history: list[dict[str, Any]] = []
+
+    def on_progress(record: dict[str, Any]) -> None:
+        if record["event"] == "step":
+            marks.append((int(record["step"]), time.perf_counter()))
+            history.append({k: record.get(k) for k in ("step", "loss", "val_loss", "val_l1")})
+
+    start = time.perf_counter()
+    train(cfg, model_cfg, on_progress=on_progress)
+    wall = time.perf_counter() - start
+    warm = int(args.get("warmup_steps", 20))
+    first = next((m for m in marks if m[0] >= warm), marks[0])
+    last = marks[-1]
+    rate = cfg.batch_size * (last[0] - first[0]) / (last[1] - first[1])
+    import gelloforce.learning.train as train_module
+
+    return {
+        "value": rate,
+        "wall_s": wall,
+        "threads": torch.get_num_threads(),
+        "module": train_module.__file__,
+        "history": history,
+    }
+
+
+@dataclass(frozen=True)
+class Row:
+    """One figure: ``measure`` runs in each of ``processes`` workers started at once;
+    the row's value is the sum of theirs (one worker: its value)."""
+
+    label: str
+    unit: str
+    measure: Callable[[dict[str, Any]], dict[str, Any]]
+    processes: int = 1
+    threads: int | None = None
+    """torch threads in each worker (None: torch's default)."""
+
+
+#: The rows by name (``--rows``). To add one: a function of the worker's arguments that
+#: returns ``{"value": float, ...}``, and a Row here.
+ROWS: dict[str, Row] = {
+    "train": Row("cpu preset training, default threads", "samples/s", _train_once),
+    "train_1t": Row("cpu preset training, 1 thread", "samples/s", _train_once, threads=1),
+    "train_pair": Row(
+        "two cpu preset trainings at once, 1 thread each (sum)",
+        "samples/s",
+        _train_once,
+        processes=2,
+        threads=1,
+    ),
+}
+
+
+def _worker(spec: dict[str, Any]) -> None:
+    import_from_tree(Path(spec["tree"]))
+    result = ROWS[spec["row"]].measure(spec)
+    print(json.dumps(result))
+
+
+# --- the driver ------------------------------------------------------------------------
+
+
+def baseline_tree(revision: str, into: Path) -> Path:
+    """``revision`` of this repository unpacked into ``into`` (``git archive``)."""
+    into.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", "--format=tar", revision],
+        capture_output=True,
+        check=True,
+    )
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive.stdout, check=True)
+    if not (into / "learning" / "train.py").is_file():
+        raise SystemExit(f"{revision} is not a revision of this repository")
+    return into
+
+
+def _measure(row_name: str, tree: Path, common: dict[str, Any], scratch: Path) -> dict:
+    """The row measured once for ``tree``: its workers started together, then summed."""
+    row = ROWS[row_name]
+    procs = []
+    for i in range(row.processes):
+        spec = {
+            **common,
+            "row": row_name,
+            "tree": str(tree),
+            "threads": row.threads,
+            "out": str(Path(tempfile.mkdtemp(dir=scratch)) / f"run{i}"),
+        }
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, __file__, "--worker", json.dumps(spec)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+                cwd=tree,
+            )
+        )
+    results = []
+    for proc in procs:
+        out, err = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"worker for {tree} failed:\n{err[-3000:]}")
+        results.append(json.loads(out.strip().splitlines()[-1]))
+    return {
+        "value": sum(r["value"] for r in results),
+        "wall_s": max(r["wall_s"] for r in results),
+        "threads": results[0].get("threads"),
+        "module": results[0].get("module"),
+        "workers": results,
+    }
+
+
+def _summary(values: list[float]) -> str:
+    return f"{statistics.median(values):.2f} ({min(values):.2f}-{max(values):.2f})"
+
+
+def _dataset(args: argparse.Namespace, scratch: Path) -> Path:
+    if args.data is not None:
+        return args.data.resolve()
+    from gelloforce.episode.synthetic import write_synthetic_dataset
+
+    data = scratch / "data"
+    write_synthetic_dataset(
+        data, args.episodes, num_steps=args.episode_steps, cameras=tuple(CAMERAS), image_hw=(48, 64)
+    )
+    return data
+
+
+def compare(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path) -> dict:
+    data = _dataset(args, scratch)
+    common = {
+        "data": str(data),
+        "cameras": sorted(CAMERAS),
+        "steps": args.steps,
+        "warmup_steps": args.warmup_steps,
+    }
+    trees = {"baseline": baseline, "new": tree}
+    load_before = os.getloadavg()
+    results: dict[str, dict[str, list[dict]]] = {}
+    for row in args.rows:
+        results[row] = {name: [] for name in trees}
+        for run in range(args.runs):
+            order = list(trees) if run % 2 == 0 else list(trees)[::-1]
+            for name in order:
+                results[row][name].append(_measure(row, trees[name], common, scratch))
+                value = results[row][name][-1]["value"]
+                print(f"{row} run {run + 1}/{args.runs} {name}: {value:.2f}", file=sys.stderr)
+    load_after = os.getloadavg()
+    import torch
+
+    print(
+        f"CPU: {cpu_model()}, {os.cpu_count()} cores; torch {torch.__version__}; load average "
+        f"before {load_before[0]:.2f} {load_before[1]:.2f}, after {load_after[0]:.2f} "
+        f"{load_after[1]:.2f}"
+    )
+    first = {n: results[args.rows[0]][n][0]["module"] for n in trees}
+    print(f"baseline: {baseline} (imports {first['baseline']})")
+    print(f"new:      {tree} (imports {first['new']})")
+    print(f"workload: {data} (cameras {CAMERAS}), {args.steps} steps per training")
+    print(f"{args.runs} runs each, alternating; median (range)")
+    for row in args.rows:
+        spec = ROWS[row]
+        base = [r["value"] for r in results[row]["baseline"]]
+        new = [r["value"] for r in results[row]["new"]]
+        ratios = [n / b for n, b in zip(new, base, strict=True)]
+        threads = results[row]["new"][0]["threads"]
+        print(f"\n{row}: {spec.label} ({spec.unit}; threads per worker {threads})")
+        print(f"  baseline  {', '.join(f'{v:.2f}' for v in base):30s} {_summary(base)}")
+        print(f"  new       {', '.join(f'{v:.2f}' for v in new):30s} {_summary(new)}")
+        print(f"  new/base  {', '.join(f'{v:.2f}' for v in ratios):30s} {_summary(ratios)}")
+        walls = {n: [r["wall_s"] for r in results[row][n]] for n in trees}
+        print(
+            "  wall s per run (set-up and warm-up included): "
+            + "; ".join(f"{n} {_summary(w)}" for n, w in walls.items())
+        )
+    return {
+        "cpu": cpu_model(),
+        "load_before": load_before,
+        "load_after": load_after,
+        "results": results,
+    }
+
+
+def quality(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path) -> dict:
+    """Validation-loss curves of both trees, same data and seeds (one thread each, the two
+    trees' runs of a seed at once)."""
+    data = _dataset(args, scratch)
+    common = {
+        "data": str(data),
+        "cameras": sorted(CAMERAS),
+        "steps": args.quality_steps,
+        "warmup_steps": 0,
+        "overrides": {"warmup_steps": min(300, args.quality_steps // 10)},
+    }
+    curves: dict[str, dict[int, list[dict]]] = {"baseline": {}, "new": {}}
+    for seed in args.seeds:
+        for name, path in (("baseline", baseline), ("new", tree)):
+            result = _measure("train_1t", path, {**common, "seed": seed}, scratch)
+            curves[name][seed] = [
+                r for r in result["workers"][0]["history"] if r.get("val_loss") is not None
+            ]
+            print(f"quality seed {seed} {name}: done", file=sys.stderr)
+    print(f"CPU: {cpu_model()}; workload {data}, {args.quality_steps} steps")
+    header = "  ".join(f"{n} s{s}" for n in curves for s in args.seeds)
+    print(f"step   val_loss: {header}")
+    first = curves["baseline"][args.seeds[0]]
+    for i, record in enumerate(first):
+        cells = [
+            f"{curves[n][s][i]['val_loss']:.4f}" if i < len(curves[n][s]) else "-"
+            for n in curves
+            for s in args.seeds
+        ]
+        print(f"{record['step']:5d}  " + "  ".join(f"{c:>11s}" for c in cells))
+    return {"curves": curves}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--baseline", default=DEFAULT_BASELINE, help="revision to compare to")
+    parser.add_argument("--baseline-tree", type=Path, help="a checkout instead of --baseline")
+    parser.add_argument("--tree", type=Path, default=ROOT, help="checkout under test")
+    parser.add_argument("--rows", default="train,train_pair", help=f"of {sorted(ROWS)}")
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=200, help="training steps per run")
+    parser.add_argument("--warmup-steps", type=int, default=20, help="steps left out of rates")
+    parser.add_argument("--data", type=Path, help="recorded episodes (default: synthetic)")
+    parser.add_argument("--episodes", type=int, default=8)
+    parser.add_argument("--episode-steps", type=int, default=150)
+    parser.add_argument("--quality", action="store_true", help="validation-loss curves")
+    parser.add_argument("--quality-steps", type=int, default=600)
+    parser.add_argument("--seeds", default="0,1")
+    parser.add_argument("--json", type=Path, help="write all figures here")
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker is not None:
+        _worker(json.loads(args.worker))
+        return 0
+    args.rows = args.rows.split(",")
+    unknown = [r for r in args.rows if r not in ROWS]
+    if unknown:
+        parser.error(f"unknown rows {unknown}; choose from {sorted(ROWS)}")
+    args.seeds = [int(s) for s in args.seeds.split(",")]
+    if args.runs < 1 or args.steps <= args.warmup_steps:
+        parser.error("--runs must be >= 1 and --steps > --warmup-steps")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    with tempfile.TemporaryDirectory(prefix="experiment_speed_") as tmp:
+        scratch = Path(tmp)
+        if args.baseline_tree is not None:
+            baseline = args.baseline_tree.resolve()
+        else:
+            baseline = baseline_tree(args.baseline, scratch / "baseline")
+        run = quality if args.quality else compare
+        figures = run(args, baseline, args.tree.resolve(), scratch)
+    if args.json is not None:
+        args.json.write_text(json.dumps(figures, indent=2, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

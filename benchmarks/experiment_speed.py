@@ -95,12 +95,13 @@ def _train_once(args: dict[str, Any]) -> dict[str, Any]:
         progress_bar=False,
         **overrides,
     )
+    clock = time.process_time if args.get("clock") == "process" else time.perf_counter
     marks: list[tuple[int, float]] = []
     history: list[dict[str, Any]] = []
 
     def on_progress(record: dict[str, Any]) -> None:
         if record["event"] == "step":
-            marks.append((int(record["step"]), time.perf_counter()))
+            marks.append((int(record["step"]), clock()))
             history.append({k: record.get(k) for k in ("step", "loss", "val_loss", "val_l1")})
 
     start = time.perf_counter()
@@ -231,6 +232,7 @@ def compare(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
         "cameras": sorted(CAMERAS),
         "steps": args.steps,
         "warmup_steps": args.warmup_steps,
+        "clock": args.clock,
     }
     trees = {"baseline": baseline, "new": tree}
     load_before = os.getloadavg()
@@ -255,7 +257,8 @@ def compare(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
     print(f"baseline: {baseline} (imports {first['baseline']})")
     print(f"new:      {tree} (imports {first['new']})")
     print(f"workload: {data} (cameras {CAMERAS}), {args.steps} steps per training")
-    print(f"{args.runs} runs each, alternating; median (range)")
+    per = "CPU-time second of each worker" if args.clock == "process" else "wall second"
+    print(f"{args.runs} runs each, alternating; median (range); rates per {per}")
     for row in args.rows:
         spec = ROWS[row]
         base = [r["value"] for r in results[row]["baseline"]]
@@ -324,6 +327,13 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=200, help="training steps per run")
     parser.add_argument("--warmup-steps", type=int, default=20, help="steps left out of rates")
     parser.add_argument("--data", type=Path, help="recorded episodes (default: synthetic)")
+    parser.add_argument(
+        "--clock",
+        choices=["wall", "process"],
+        default="wall",
+        help="rates per wall second (the figure) or per second of the worker's CPU time "
+        "(1-thread rows: a check that load from other jobs does not skew; not samples/s)",
+    )
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--episode-steps", type=int, default=150)
     parser.add_argument("--quality", action="store_true", help="validation-loss curves")

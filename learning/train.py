@@ -40,6 +40,9 @@ ProgressCallback = Callable[[dict[str, Any]], None]
 CONFIG_NAME = "config.json"
 NORM_NAME = "normalization.json"
 PLOT_NAME = "loss_curve.png"
+#: The loss curve is redrawn at a checkpoint at most this often, and at the end: drawn at
+#: every checkpoint, matplotlib took 2 % of a cpu-preset run (issue 27).
+PLOT_EVERY_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -265,6 +268,7 @@ def _run(
         dynamic_ncols=True,
     )
     t0 = time.monotonic()
+    plotted = -float("inf")
     try:
         while state.step < total:
             _train_step(state, train_data, train_cfg, base_lrs, precision, device)
@@ -304,7 +308,9 @@ def _run(
                 )
             if step % train_cfg.checkpoint_every_steps == 0 or step == total:
                 save_checkpoint()
-                plot_loss_curve(state.history, run_dir / PLOT_NAME)
+                if step == total or time.monotonic() - plotted >= PLOT_EVERY_S:
+                    plot_loss_curve(state.history, run_dir / PLOT_NAME)
+                    plotted = time.monotonic()
         last_val = next(
             (r["val_loss"] for r in reversed(state.history) if r.get("val_loss") is not None),
             float("nan"),

@@ -76,6 +76,8 @@ class ACTModel(nn.Module):
         )
         self.query_embed = nn.Embedding(config.chunk_size, dim)
         self.action_head = nn.Linear(dim, config.action_dim)
+        # Image-token positions by (h, w, cameras, device, dtype): constants, not state.
+        self._positions: dict[tuple, torch.Tensor] = {}
 
     @property
     def backbone_weights_path(self) -> str | None:
@@ -120,9 +122,19 @@ class ACTModel(nn.Module):
         # As ACT: views side by side along the width, each with the same 2-D positions.
         features = features.view(batch, cams, dim, height, width).permute(0, 2, 3, 1, 4)
         tokens = features.reshape(batch, dim, height * cams * width).transpose(1, 2)
-        pos = sine_2d(height, width, dim).to(images.device, tokens.dtype).repeat(1, 1, cams)
-        pos = pos.flatten(1).transpose(0, 1).unsqueeze(0).expand(batch, -1, -1)
-        return tokens, pos
+        return tokens, self._image_positions(height, width, cams, tokens).expand(batch, -1, -1)
+
+    def _image_positions(
+        self, height: int, width: int, cams: int, like: torch.Tensor
+    ) -> torch.Tensor:
+        """(1, cams*h*w, D) fixed positions of the image tokens, computed once per shape."""
+        key = (height, width, cams, like.device, like.dtype)
+        pos = self._positions.get(key)
+        if pos is None:
+            dim = self.config.hidden_dim
+            grid = sine_2d(height, width, dim).to(like.device, like.dtype).repeat(1, 1, cams)
+            pos = self._positions[key] = grid.flatten(1).transpose(0, 1).unsqueeze(0)
+        return pos
 
     def forward(
         self,

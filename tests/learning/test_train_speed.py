@@ -92,3 +92,57 @@ def test_deterministic_restores_the_fill_setting() -> None:
     with deterministic(0, torch.device("cpu")):
         assert not torch.utils.deterministic.fill_uninitialized_memory  # type: ignore[attr-defined]
     assert torch.utils.deterministic.fill_uninitialized_memory == before  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(("every_s", "plots"), [(float("inf"), [4, 12]), (0.0, [4, 8, 12])])
+def test_the_loss_curve_is_drawn_at_most_once_a_period_and_at_the_end(
+    synthetic_dataset: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    every_s: float,
+    plots: list[int],
+) -> None:
+    import gelloforce.learning.train as train_module
+
+    drawn: list[int] = []
+    real = train_module.plot_loss_curve
+
+    def counting(history, path):
+        drawn.append(history[-1]["step"])
+        return real(history, path)
+
+    monkeypatch.setattr(train_module, "PLOT_EVERY_S", every_s)
+    monkeypatch.setattr(train_module, "plot_loss_curve", counting)
+    config = preset("small").model.replace(camera_names=("top",), chunk_size=10)
+    cfg = TrainConfig(
+        data_dir=str(synthetic_dataset),
+        out_dir=str(tmp_path / "run"),
+        steps=12,
+        batch_size=4,
+        checkpoint_every_steps=4,
+        log_every_steps=4,
+        val_every_steps=6,
+        val_samples=4,
+        progress_bar=False,
+    )
+    train_module.train(cfg, config)
+    assert drawn == plots  # the first checkpoint draws, then the period, the end always
+    assert (tmp_path / "run" / "loss_curve.png").is_file()
+
+
+def test_image_positions_are_computed_once_per_shape() -> None:
+    from gelloforce.learning.act.model import ACTModel
+    from gelloforce.learning.act.positional import sine_2d
+
+    config = preset("small").model.replace(camera_names=("a", "b"), backbone_norm="group")
+    model = ACTModel(config).eval()
+    images = torch.rand(2, 2, 3, 24, 32)
+    with torch.no_grad():
+        _, pos = model._image_tokens(images)
+        _, again = model._image_tokens(images[:1])
+    height, width = 3, 4  # 24x32 after two ResNet stages
+    grid = sine_2d(height, width, config.hidden_dim).repeat(1, 1, 2)
+    expected = grid.flatten(1).transpose(0, 1)
+    assert pos.shape == (2, 2 * height * width, config.hidden_dim)
+    assert torch.equal(pos[1], expected) and torch.equal(again[0], expected)
+    assert len(model._positions) == 1

@@ -1,7 +1,8 @@
 """The experiment pipeline's speed, today's code against a baseline revision, in one run.
 
 Usage: python benchmarks/experiment_speed.py [--baseline 1391f96 | --baseline-tree PATH]
-    [--rows train,train_pair] [--runs 3] [--steps 200] [--data DIR] [--json PATH]
+    [--new REV | --tree PATH] [--rows train,train_pair] [--runs 3] [--steps 200]
+    [--data DIR] [--clock wall|process] [--json PATH]
        python benchmarks/experiment_speed.py --quality [--quality-steps 600] [--seeds 0,1]
 
 Each figure is a *row* of :data:`ROWS`: a measurement that a fresh worker process takes
@@ -159,7 +160,7 @@ def _worker(spec: dict[str, Any]) -> None:
 # --- the driver ------------------------------------------------------------------------
 
 
-def baseline_tree(revision: str, into: Path) -> Path:
+def unpack_revision(revision: str, into: Path) -> Path:
     """``revision`` of this repository unpacked into ``into`` (``git archive``)."""
     into.mkdir(parents=True, exist_ok=True)
     archive = subprocess.run(
@@ -322,6 +323,11 @@ def main() -> int:
     parser.add_argument("--baseline", default=DEFAULT_BASELINE, help="revision to compare to")
     parser.add_argument("--baseline-tree", type=Path, help="a checkout instead of --baseline")
     parser.add_argument("--tree", type=Path, default=ROOT, help="checkout under test")
+    parser.add_argument(
+        "--new",
+        help="a revision to test instead of --tree (unpacked like the baseline, so edits to "
+        "the checkout during a long run cannot reach the workers)",
+    )
     parser.add_argument("--rows", default="train,train_pair", help=f"of {sorted(ROWS)}")
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--steps", type=int, default=200, help="training steps per run")
@@ -358,9 +364,12 @@ def main() -> int:
         if args.baseline_tree is not None:
             baseline = args.baseline_tree.resolve()
         else:
-            baseline = baseline_tree(args.baseline, scratch / "baseline")
+            baseline = unpack_revision(args.baseline, scratch / "baseline")
+        tree = args.tree.resolve()
+        if args.new is not None:
+            tree = unpack_revision(args.new, scratch / "new")
         run = quality if args.quality else compare
-        figures = run(args, baseline, args.tree.resolve(), scratch)
+        figures = run(args, baseline, tree, scratch)
     if args.json is not None:
         args.json.write_text(json.dumps(figures, indent=2, default=str))
     return 0

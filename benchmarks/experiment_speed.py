@@ -123,6 +123,129 @@ def _train_once(args: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _profile_stages(args: dict[str, Any]) -> dict[str, Any]:
+    """CPU milliseconds of each stage of one cpu-preset training step, in this tree: each
+    stage's forward and backward alone on its real input shapes (one thread, median of
+    ``repeats`` of per-call CPU time), beside the whole step; "other" is the step less
+    the stages (autograd and Python glue between them)."""
+    import inspect
+
+    import torch
+
+    torch.set_num_threads(1)
+    import logging
+
+    from gelloforce.episode import list_episodes
+    from gelloforce.learning import train as train_module
+    from gelloforce.learning.act.config import preset
+    from gelloforce.learning.act.model import ACTOutput, act_loss
+    from gelloforce.learning.dataset import ChunkDataset, compute_stats
+    from gelloforce.learning.seeding import deterministic
+    from gelloforce.learning.train_config import TrainConfig
+    from gelloforce.learning.train_state import TrainState
+
+    logging.basicConfig(level=logging.ERROR)
+    chosen = preset("cpu")
+    config = chosen.model.replace(
+        inputs="position+force", camera_names=tuple(sorted(args["cameras"])), backbone_norm="group"
+    )
+    episodes = list_episodes(args["data"])
+    data = ChunkDataset(episodes, config, compute_stats(episodes, config))
+    cfg = TrainConfig(
+        data_dir=args["data"],
+        out_dir=args["out"],
+        **{**chosen.train_overrides, "steps": 1000, "warmup_steps": 10},
+    )
+    # Inside the tree's own deterministic() set-up, as its train() runs the steps.
+    deterministic(0, torch.device("cpu")).__enter__()
+    state = TrainState.new(config, cfg, torch.device("cpu"))
+    model = state.model.train()
+    base_lrs = [g["lr"] for g in state.optimizer.param_groups]
+    cpu = torch.device("cpu")
+    generator = torch.Generator().manual_seed(0)
+    shift_in_batch = "shift_px" in inspect.signature(ChunkDataset.batch).parameters
+    batch_size = cfg.batch_size
+
+    def data_stage() -> None:
+        indices = torch.randint(len(data), (batch_size,), generator=generator)
+        if shift_in_batch:
+            data.batch(indices, cpu, shift_px=cfg.augment_shift_px)
+        else:
+            from gelloforce.learning.augment import random_shift
+
+            random_shift(data.batch(indices, cpu)["images"], cfg.augment_shift_px)
+
+    batch = data.batch(torch.arange(batch_size), cpu)
+    images, qpos, actions, is_pad = (batch[k] for k in ("images", "qpos", "actions", "is_pad"))
+    with torch.no_grad():
+        tokens, pos = model._image_tokens(images)
+    memory_in = torch.randn(batch_size, tokens.shape[1] + 3, config.hidden_dim).requires_grad_()
+    memory_pos = torch.randn(batch_size, tokens.shape[1] + 3, config.hidden_dim)
+    query_pos = model.query_embed.weight.unsqueeze(0).expand(batch_size, -1, -1)
+    zero_start = "None" in str(inspect.signature(type(model.decoder).forward).parameters["tgt"])
+
+    def backward_of(stage: Callable[[], torch.Tensor]) -> Callable[[], None]:
+        def run() -> None:
+            stage().sum().backward()
+            model.zero_grad(set_to_none=True)
+
+        return run
+
+    def decoder() -> torch.Tensor:
+        tgt = None if zero_start else torch.zeros_like(query_pos)
+        return model.action_head(model.decoder(tgt, memory_in, memory_pos, query_pos))
+
+    pred = torch.randn(batch_size, config.chunk_size, config.action_dim, requires_grad=True)
+    mu = torch.randn(batch_size, config.latent_dim, requires_grad=True)
+
+    def loss() -> None:
+        act_loss(ACTOutput(pred, mu, mu), actions, is_pad, config.kl_weight)["loss"].backward()
+
+    def optimizer() -> None:
+        for p in model.parameters():
+            if p.grad is None:
+                p.grad = torch.full_like(p, 1e-3)
+        state.optimizer.step()
+
+    def step() -> None:
+        train_module._train_step(state, data, cfg, base_lrs, "fp32", cpu)
+
+    stages: dict[str, Callable[[], None]] = {
+        "data + augmentation": data_stage,
+        "backbone (resize, ResNet, projection)": backward_of(
+            lambda: model._image_tokens(images)[0]
+        ),
+        "CVAE encoder": backward_of(lambda: torch.cat(model._encode_style(qpos, actions, is_pad))),
+        "policy encoder": backward_of(lambda: model.encoder(memory_in, memory_pos)),
+        "decoder + action head": backward_of(decoder),
+        "loss": loss,
+        "optimizer (AdamW)": optimizer,
+    }
+    repeats = int(args.get("repeats", 15))
+
+    def cpu_ms(fn: Callable[[], None]) -> float:
+        for _ in range(2):
+            fn()
+        samples = []
+        for _ in range(repeats):
+            start = time.process_time()
+            fn()
+            samples.append(time.process_time() - start)
+        return 1e3 * statistics.median(samples)
+
+    figures = {name: cpu_ms(fn) for name, fn in stages.items()}
+    whole = cpu_ms(step)
+    figures["other (autograd, glue)"] = whole - sum(figures.values())
+    data.close()
+    return {
+        "value": whole,
+        "stages": figures,
+        "threads": 1,
+        "wall_s": 0.0,
+        "module": train_module.__file__,
+    }
+
+
 @dataclass(frozen=True)
 class Row:
     """One figure: ``measure`` runs in each of ``processes`` workers started at once;
@@ -141,6 +264,7 @@ class Row:
 ROWS: dict[str, Row] = {
     "train": Row("cpu preset training, default threads", "samples/s", _train_once),
     "train_1t": Row("cpu preset training, 1 thread", "samples/s", _train_once, threads=1),
+    "profile": Row("cpu preset training step, CPU ms (1 thread)", "ms", _profile_stages, threads=1),
     "train_pair": Row(
         "two cpu preset trainings at once, 1 thread each (sum)",
         "samples/s",
@@ -174,33 +298,34 @@ def unpack_revision(revision: str, into: Path) -> Path:
     return into
 
 
+def _start(row_name: str, tree: Path, common: dict[str, Any], scratch: Path, i: int) -> Any:
+    spec = {
+        **common,
+        "row": row_name,
+        "tree": str(tree),
+        "threads": ROWS[row_name].threads,
+        "out": str(Path(tempfile.mkdtemp(dir=scratch)) / f"run{i}"),
+    }
+    return subprocess.Popen(
+        [sys.executable, __file__, "--worker", json.dumps(spec)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tree,
+    )
+
+
+def _collect(proc: Any, tree: Path) -> dict[str, Any]:
+    out, err = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(f"worker for {tree} failed:\n{err[-3000:]}")
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def _measure(row_name: str, tree: Path, common: dict[str, Any], scratch: Path) -> dict:
     """The row measured once for ``tree``: its workers started together, then summed."""
-    row = ROWS[row_name]
-    procs = []
-    for i in range(row.processes):
-        spec = {
-            **common,
-            "row": row_name,
-            "tree": str(tree),
-            "threads": row.threads,
-            "out": str(Path(tempfile.mkdtemp(dir=scratch)) / f"run{i}"),
-        }
-        procs.append(
-            subprocess.Popen(
-                [sys.executable, __file__, "--worker", json.dumps(spec)],
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-                cwd=tree,
-            )
-        )
-    results = []
-    for proc in procs:
-        out, err = proc.communicate()
-        if proc.returncode != 0:
-            raise RuntimeError(f"worker for {tree} failed:\n{err[-3000:]}")
-        results.append(json.loads(out.strip().splitlines()[-1]))
+    procs = [_start(row_name, tree, common, scratch, i) for i in range(ROWS[row_name].processes)]
+    results = [_collect(proc, tree) for proc in procs]
     return {
         "value": sum(r["value"] for r in results),
         "wall_s": max(r["wall_s"] for r in results),
@@ -208,6 +333,24 @@ def _measure(row_name: str, tree: Path, common: dict[str, Any], scratch: Path) -
         "module": results[0].get("module"),
         "workers": results,
     }
+
+
+def _print_profile(results: dict[str, list[dict]]) -> None:
+    """Per-stage CPU ms, median over the runs, and each stage's share of the step."""
+    stages = list(results["baseline"][0]["workers"][0]["stages"])
+    print(f"  {'stage':40s} {'baseline ms':>12s} {'share':>6s} {'new ms':>9s} {'share':>6s}")
+    medians = {
+        n: {k: statistics.median(r["workers"][0]["stages"][k] for r in runs) for k in stages}
+        for n, runs in results.items()
+    }
+    steps = {n: statistics.median(r["value"] for r in runs) for n, runs in results.items()}
+    for stage in stages:
+        cells = [(medians[n][stage], 100 * medians[n][stage] / steps[n]) for n in results]
+        print(
+            f"  {stage:40s} {cells[0][0]:12.1f} {cells[0][1]:5.1f}% {cells[1][0]:9.1f} "
+            f"{cells[1][1]:5.1f}%"
+        )
+    print(f"  {'whole step':40s} {steps['baseline']:12.1f} {'':6s} {steps['new']:9.1f}")
 
 
 def _summary(values: list[float]) -> str:
@@ -270,6 +413,9 @@ def compare(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
         print(f"  baseline  {', '.join(f'{v:.2f}' for v in base):30s} {_summary(base)}")
         print(f"  new       {', '.join(f'{v:.2f}' for v in new):30s} {_summary(new)}")
         print(f"  new/base  {', '.join(f'{v:.2f}' for v in ratios):30s} {_summary(ratios)}")
+        if row == "profile":
+            _print_profile(results[row])
+            continue
         walls = {n: [r["wall_s"] for r in results[row][n]] for n in trees}
         print(
             "  wall s per run (set-up and warm-up included): "
@@ -295,13 +441,16 @@ def quality(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
         "overrides": {"warmup_steps": min(300, args.quality_steps // 10)},
     }
     curves: dict[str, dict[int, list[dict]]] = {"baseline": {}, "new": {}}
-    for seed in args.seeds:
-        for name, path in (("baseline", baseline), ("new", tree)):
-            result = _measure("train_1t", path, {**common, "seed": seed}, scratch)
-            curves[name][seed] = [
-                r for r in result["workers"][0]["history"] if r.get("val_loss") is not None
-            ]
-            print(f"quality seed {seed} {name}: done", file=sys.stderr)
+    trees = {"baseline": baseline, "new": tree}
+    for seed in args.seeds:  # both trees' runs of a seed at once, one thread each
+        procs = {
+            name: _start("train_1t", path, {**common, "seed": seed}, scratch, 0)
+            for name, path in trees.items()
+        }
+        for name, proc in procs.items():
+            history = _collect(proc, trees[name])["history"]
+            curves[name][seed] = [r for r in history if r.get("val_loss") is not None]
+        print(f"quality seed {seed}: done", file=sys.stderr)
     print(f"CPU: {cpu_model()}; workload {data}, {args.quality_steps} steps")
     header = "  ".join(f"{n} s{s}" for n in curves for s in args.seeds)
     print(f"step   val_loss: {header}")

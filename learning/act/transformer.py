@@ -13,6 +13,11 @@ to float rounding; tests/learning/act/test_transformer_shortcuts.py):
   layer's self-attention is ``out_proj(b_v)``, one vector, whatever the queries are;
   valid where attention dropout is off (the CPU recipes train with dropout 0, and
   inference never drops).
+
+Attention runs through :func:`attend` on ``nn.MultiheadAttention``'s own parameters (the
+state dict is unchanged): batch-first all the way, so none of the module's transposed
+copies of queries, keys and values, and one projection for queries and keys where they
+are the same tensor (the position-embedded input of a self-attention).
 """
 
 from __future__ import annotations
@@ -20,6 +25,40 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+
+def attend(
+    attn: nn.MultiheadAttention,
+    query: torch.Tensor,
+    key: torch.Tensor,
+    value: torch.Tensor,
+    key_padding_mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """``attn(query, key, value, key_padding_mask, need_weights=False)[0]`` for a
+    batch-first module with packed projections and no extra biases: (B, L, D)."""
+    assert attn.batch_first and attn._qkv_same_embed_dim and attn.bias_k is None
+    batch, length, dim = query.shape
+    source = key.shape[1]
+    heads = attn.num_heads
+    weight, bias = attn.in_proj_weight, attn.in_proj_bias
+    assert bias is not None
+    if query is key:  # one product for both: [W_q; W_k]
+        q, k = F.linear(query, weight[: 2 * dim], bias[: 2 * dim]).split(dim, dim=-1)
+    else:
+        q = F.linear(query, weight[:dim], bias[:dim])
+        k = F.linear(key, weight[dim : 2 * dim], bias[dim : 2 * dim])
+    v = F.linear(value, weight[2 * dim :], bias[2 * dim :])
+    q = q.view(batch, length, heads, -1).transpose(1, 2)  # (B, H, L, D/H)
+    k = k.view(batch, source, heads, -1).transpose(1, 2)
+    v = v.view(batch, source, heads, -1).transpose(1, 2)
+    mask = None
+    if key_padding_mask is not None:  # as the module: -inf where True, one row per batch
+        mask = torch.zeros(batch, 1, 1, source, dtype=q.dtype, device=q.device)
+        mask.masked_fill_(key_padding_mask.view(batch, 1, 1, source), float("-inf"))
+    dropout = attn.dropout if attn.training else 0.0
+    out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=dropout)
+    out = out.transpose(1, 2).reshape(batch, length, dim)
+    return F.linear(out, attn.out_proj.weight, attn.out_proj.bias)
 
 
 class EncoderLayer(nn.Module):
@@ -48,8 +87,8 @@ class EncoderLayer(nn.Module):
         values = x
         if first_only:
             q, x = q[:, :1], x[:, :1]
-        attended = self.attn(q, k, values, key_padding_mask=key_padding_mask, need_weights=False)
-        x = self.norm1(x + self.drop1(attended[0]))
+        attended = attend(self.attn, q, k, values, key_padding_mask)
+        x = self.norm1(x + self.drop1(attended))
         return self.norm2(x + self.drop2(self.ff(x)))
 
 
@@ -78,9 +117,9 @@ class DecoderLayer(nn.Module):
             if tgt is None:
                 tgt = torch.zeros_like(query_pos)
             q = k = tgt + query_pos
-            x = self.self_attn(q, k, tgt, need_weights=False)[0]
+            x = attend(self.self_attn, q, k, tgt)
             tgt = self.norms[0](tgt + self.drops[0](x))
-        x = self.cross_attn(tgt + query_pos, memory + pos, memory, need_weights=False)[0]
+        x = attend(self.cross_attn, tgt + query_pos, memory + pos, memory)
         tgt = self.norms[1](tgt + self.drops[1](x))
         return self.norms[2](tgt + self.drops[2](self.ff(tgt)))
 

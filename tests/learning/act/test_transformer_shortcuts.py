@@ -10,7 +10,7 @@ import torch
 
 from gelloforce.learning.act.config import preset
 from gelloforce.learning.act.model import ACTModel, act_loss
-from gelloforce.learning.act.transformer import Decoder, Encoder
+from gelloforce.learning.act.transformer import Decoder, Encoder, attend
 
 DIM, HEADS, FF = 32, 4, 64
 
@@ -148,3 +148,38 @@ def test_model_with_shortcuts_equals_the_model_without(
         if key.startswith("decoder.layers.0.self_attn.in_proj_"):
             continue  # see the test above
         torch.testing.assert_close(grad, plain_grads[key], rtol=1e-3, atol=1e-5, msg=key)
+
+
+@pytest.mark.parametrize("kind", ["self", "cross", "self_masked", "first_row_masked"])
+def test_attend_equals_the_module(kind: str) -> None:
+    torch.manual_seed(6)
+    attn = torch.nn.MultiheadAttention(DIM, HEADS, dropout=0.0, batch_first=True).train()
+    x = torch.randn(3, 9, DIM, requires_grad=True)
+    pos = torch.randn(3, 9, DIM)
+    memory = torch.randn(3, 5, DIM, requires_grad=True)
+    mask = torch.zeros(3, 9, dtype=torch.bool)
+    mask[0, 4:] = True
+    q = k = x + pos
+    cases = {
+        "self": (q, k, x, None),
+        "cross": (q, memory + 1.0, memory, None),
+        "self_masked": (q, k, x, mask),
+        "first_row_masked": (q[:, :1], k, x, mask),
+    }
+    query, key, value, padding = cases[kind]
+    weights = torch.randn(DIM)
+
+    def run(fn):
+        attn.zero_grad(set_to_none=True)
+        x.grad = memory.grad = None
+        out = fn()
+        (out @ weights).sum().backward()
+        grads = [p.grad.clone() for p in attn.parameters()]
+        inputs = [t.grad.clone() for t in (x, memory) if t.grad is not None]
+        return out.detach(), grads, inputs
+
+    mine = run(lambda: attend(attn, query, key, value, padding))
+    module = run(lambda: attn(query, key, value, key_padding_mask=padding, need_weights=False)[0])
+    torch.testing.assert_close(mine[0], module[0], rtol=1e-5, atol=1e-6)
+    for a, b in zip(mine[1] + mine[2], module[1] + module[2], strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)

@@ -430,8 +430,7 @@ def compare(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
 
 
 def quality(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path) -> dict:
-    """Validation-loss curves of both trees, same data and seeds (one thread each, the two
-    trees' runs of a seed at once)."""
+    """Validation-loss curves of both trees, same data and seeds."""
     data = _dataset(args, scratch)
     common = {
         "data": str(data),
@@ -442,15 +441,15 @@ def quality(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
     }
     curves: dict[str, dict[int, list[dict]]] = {"baseline": {}, "new": {}}
     trees = {"baseline": baseline, "new": tree}
-    for seed in args.seeds:  # both trees' runs of a seed at once, one thread each
-        procs = {
-            name: _start("train_1t", path, {**common, "seed": seed}, scratch, 0)
-            for name, path in trees.items()
-        }
-        for name, proc in procs.items():
-            history = _collect(proc, trees[name])["history"]
-            curves[name][seed] = [r for r in history if r.get("val_loss") is not None]
-        print(f"quality seed {seed}: done", file=sys.stderr)
+    # Every run at once, one thread each: a comparison of losses, not of speed.
+    procs = {
+        (name, seed): _start("train_1t", path, {**common, "seed": seed}, scratch, 0)
+        for seed in args.seeds
+        for name, path in trees.items()
+    }
+    for (name, seed), proc in procs.items():
+        history = _collect(proc, trees[name])["history"]
+        curves[name][seed] = [r for r in history if r.get("val_loss") is not None]
     print(f"CPU: {cpu_model()}; workload {data}, {args.quality_steps} steps")
     header = "  ".join(f"{n} s{s}" for n in curves for s in args.seeds)
     print(f"step   val_loss: {header}")
@@ -462,6 +461,30 @@ def quality(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
             for s in args.seeds
         ]
         print(f"{record['step']:5d}  " + "  ".join(f"{c:>11s}" for c in cells))
+
+    def val(name: str, seed: int) -> list[float]:
+        return [float(r["val_loss"]) for r in curves[name][seed]]
+
+    def rel(a: list[float], b: list[float]) -> float:
+        """Median relative difference over the second half of two curves."""
+        half = len(a) // 2
+        return statistics.median(abs(x - y) / y for x, y in zip(a[half:], b[half:], strict=False))
+
+    trees_gap = [rel(val("new", s), val("baseline", s)) for s in args.seeds]
+    print(
+        "second half of the curves, median relative difference: new vs baseline, same seed "
+        + ", ".join(f"s{s} {100 * g:.1f} %" for s, g in zip(args.seeds, trees_gap, strict=True))
+    )
+    if len(args.seeds) > 1:
+        a, b = args.seeds[:2]
+        spread = [rel(val(n, b), val(n, a)) for n in curves]
+        print(
+            f"between seeds {a} and {b} (the noise): baseline {100 * spread[0]:.1f} %, "
+            f"new {100 * spread[1]:.1f} %"
+        )
+    for name in curves:
+        finals = ", ".join(f"s{s} {val(name, s)[-1]:.4f}" for s in args.seeds)
+        print(f"final validation loss, {name}: {finals}")
     return {"curves": curves}
 
 

@@ -24,7 +24,7 @@ def deterministic(seed: int, device: torch.device) -> Iterator[None]:
     """
     previous = torch.are_deterministic_algorithms_enabled()
     previous_warn = torch.is_deterministic_algorithms_warn_only_enabled()
-    previous_fill = torch.utils.deterministic.fill_uninitialized_memory
+    previous_fill = torch.utils.deterministic.fill_uninitialized_memory  # type: ignore[attr-defined]
     random.seed(seed)
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)

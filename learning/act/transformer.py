@@ -127,7 +127,7 @@ class DecoderLayer(nn.Module):
         """Whether self-attention over zero targets is ``out_proj(b_v)`` (the module
         docstring): no attention dropout at work, the default projections."""
         attn = self.self_attn
-        return (
+        return bool(
             (not self.training or (attn.dropout == 0.0 and self.drops[0].p == 0.0))
             and attn.in_proj_bias is not None
             and attn.bias_k is None

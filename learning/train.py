@@ -26,7 +26,6 @@ from gelloforce.learning.act.config import ACTConfig
 from gelloforce.learning.act.model import ACTModel, act_loss
 from gelloforce.learning.act.normalization import NormStats
 from gelloforce.learning.act.precision import autocast, resolve_precision
-from gelloforce.learning.augment import random_shift
 from gelloforce.learning.dataset import ChunkDataset, compute_stats
 from gelloforce.learning.plot import plot_loss_curve
 from gelloforce.learning.progress import ProgressLog
@@ -41,6 +40,9 @@ ProgressCallback = Callable[[dict[str, Any]], None]
 CONFIG_NAME = "config.json"
 NORM_NAME = "normalization.json"
 PLOT_NAME = "loss_curve.png"
+#: The loss curve is redrawn at a checkpoint at most this often, and at the end: drawn at
+#: every checkpoint, matplotlib took 2 % of a cpu-preset run (issue 27).
+PLOT_EVERY_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -259,6 +261,7 @@ def _run(
         dynamic_ncols=True,
     )
     t0 = time.monotonic()
+    plotted = -float("inf")
     try:
         while state.step < total:
             _train_step(state, train_data, train_cfg, base_lrs, precision, device)
@@ -298,7 +301,9 @@ def _run(
                 )
             if step % train_cfg.checkpoint_every_steps == 0 or step == total:
                 save_checkpoint()
-                plot_loss_curve(state.history, run_dir / PLOT_NAME)
+                if step == total or time.monotonic() - plotted >= PLOT_EVERY_S:
+                    plot_loss_curve(state.history, run_dir / PLOT_NAME)
+                    plotted = time.monotonic()
         last_val = next(
             (r["val_loss"] for r in reversed(state.history) if r.get("val_loss") is not None),
             float("nan"),
@@ -326,14 +331,14 @@ def _train_step(
 ) -> dict[str, torch.Tensor]:
     """One optimiser step on a batch drawn by the state's sampler; adds to its window."""
     indices = torch.randint(len(data), (cfg.batch_size,), generator=state.sampler)
-    batch = data.batch(indices, device)
+    # Shifted on the uint8 frames: the same draws and pixels as random_shift afterwards.
+    batch = data.batch(indices, device, shift_px=cfg.augment_shift_px)
     model = state.model
     model.train()
-    images = random_shift(batch["images"], cfg.augment_shift_px)
     with autocast(device, precision):
         out = model(
             batch["qpos"],
-            images,
+            batch["images"],
             batch["effort"],
             batch["actions"],
             batch["is_pad"],

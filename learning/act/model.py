@@ -76,6 +76,8 @@ class ACTModel(nn.Module):
         )
         self.query_embed = nn.Embedding(config.chunk_size, dim)
         self.action_head = nn.Linear(dim, config.action_dim)
+        # Image-token positions by (h, w, cameras, device, dtype): constants, not state.
+        self._positions: dict[tuple, torch.Tensor] = {}
 
     @property
     def backbone_weights_path(self) -> str | None:
@@ -99,8 +101,11 @@ class ACTModel(nn.Module):
         acts = self.vae_action_proj(actions)  # (B, k, D)
         seq = torch.cat([cls, state, acts], dim=1)  # (B, k+2, D)
         mask = torch.cat([torch.zeros(batch, 2, dtype=torch.bool, device=qpos.device), is_pad], 1)
-        out = self.vae_encoder(seq, self.vae_pos.expand(batch, -1, -1), key_padding_mask=mask)
-        mu, logvar = self.latent_head(out[:, 0]).chunk(2, dim=-1)  # (B, latent) each
+        # Only the CLS token's output is read: the last layer computes that row alone.
+        cls_out = self.vae_encoder.first_token(
+            seq, self.vae_pos.expand(batch, -1, -1), key_padding_mask=mask
+        )
+        mu, logvar = self.latent_head(cls_out).chunk(2, dim=-1)  # (B, latent) each
         return mu, logvar
 
     def _image_tokens(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -117,9 +122,19 @@ class ACTModel(nn.Module):
         # As ACT: views side by side along the width, each with the same 2-D positions.
         features = features.view(batch, cams, dim, height, width).permute(0, 2, 3, 1, 4)
         tokens = features.reshape(batch, dim, height * cams * width).transpose(1, 2)
-        pos = sine_2d(height, width, dim).to(images.device, tokens.dtype).repeat(1, 1, cams)
-        pos = pos.flatten(1).transpose(0, 1).unsqueeze(0).expand(batch, -1, -1)
-        return tokens, pos
+        return tokens, self._image_positions(height, width, cams, tokens).expand(batch, -1, -1)
+
+    def _image_positions(
+        self, height: int, width: int, cams: int, like: torch.Tensor
+    ) -> torch.Tensor:
+        """(1, cams*h*w, D) fixed positions of the image tokens, computed once per shape."""
+        key = (height, width, cams, like.device, like.dtype)
+        pos = self._positions.get(key)
+        if pos is None:
+            dim = self.config.hidden_dim
+            grid = sine_2d(height, width, dim).to(like.device, like.dtype).repeat(1, 1, cams)
+            pos = self._positions[key] = grid.flatten(1).transpose(0, 1).unsqueeze(0)
+        return pos
 
     def forward(
         self,
@@ -180,7 +195,7 @@ class ACTModel(nn.Module):
             tokens, pos = extra_tokens, extra_pos
         memory = self.encoder(tokens, pos)
         query_pos = self.query_embed.weight.unsqueeze(0).expand(batch, -1, -1)  # (B, k, D)
-        hidden = self.decoder(torch.zeros_like(query_pos), memory, pos, query_pos)
+        hidden = self.decoder(None, memory, pos, query_pos)  # from zeros, as DETR/ACT
         return ACTOutput(self.action_head(hidden), mu, logvar)
 
 

@@ -21,8 +21,6 @@ the Follower API); the loop figures use the tree's own benchmarks/loop_rate.py.
 from __future__ import annotations
 
 import argparse
-import importlib.abc
-import importlib.machinery
 import importlib.util
 import json
 import os
@@ -30,7 +28,6 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
 
@@ -47,28 +44,6 @@ FIGURES = (
 )
 
 
-class _TreeFinder(importlib.abc.MetaPathFinder):
-    """Import ``gelloforce`` and ``gelloforce.<folder>`` from a checkout's folders (the
-    mapping setup.py installs); deeper modules follow from their parents' paths."""
-
-    def __init__(self, tree: Path) -> None:
-        self.tree = tree
-
-    def find_spec(
-        self, fullname: str, path: Sequence[str] | None = None, target: ModuleType | None = None
-    ) -> importlib.machinery.ModuleSpec | None:
-        parts = fullname.split(".")
-        if parts[0] != "gelloforce" or len(parts) > 2:
-            return None
-        folder = self.tree / ("gelloforce" if len(parts) == 1 else parts[1])
-        init = folder / "__init__.py"
-        if not init.is_file():
-            return None
-        return importlib.util.spec_from_file_location(
-            fullname, init, submodule_search_locations=[str(folder)]
-        )
-
-
 def _load(name: str, path: Path) -> ModuleType:
     spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None
@@ -81,7 +56,9 @@ def _load(name: str, path: Path) -> ModuleType:
 def measure(tree: Path, seconds: float, ticks: int) -> dict[str, float | str]:
     """All figures for ``tree``, in this process (which must not have imported it yet)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    sys.meta_path.insert(0, _TreeFinder(tree))
+    # This checkout's helpers under their own name: the tree's loop_rate imports the
+    # tree's own _common from the path inserted next.
+    _load("_bench_common", HERE / "_common.py").import_from_tree(tree)
     sys.path.insert(0, str(tree / "benchmarks"))  # the tree's loop_rate and _common
     import numpy as np
 
@@ -130,17 +107,6 @@ def _run_worker(tree: Path, seconds: float, ticks: int) -> dict[str, float | str
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _cpu_model() -> str:
-    try:
-        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown (no lscpu)"
-    for line in lscpu.splitlines():
-        if line.startswith("Model name:"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
-
-
 def _summary(values: list[float]) -> str:
     return f"{statistics.median(values):8.3f} ({min(values):.3f}-{max(values):.3f})"
 
@@ -154,8 +120,9 @@ def compare(baseline: Path, tree: Path, runs: int, seconds: float, ticks: int) -
             results[name].append(_run_worker(path, seconds, ticks))
             print(f"run {run + 1}/{runs} {name}: done", file=sys.stderr)
     load = os.getloadavg()
+    cpu = _load("_bench_common", HERE / "_common.py").cpu_model()
     print(
-        f"CPU: {_cpu_model()}, {os.cpu_count()} cores; load average after: "
+        f"CPU: {cpu}, {os.cpu_count()} cores; load average after: "
         f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"
     )
     for name, path in trees.items():

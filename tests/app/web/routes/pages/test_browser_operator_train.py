@@ -69,7 +69,9 @@ def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: P
         assert page.request.get("/api/control/health").json()["status"]["k_f"] != 0.05
         page.check("#kf-unlock")
         assert page.get_attribute("#kf", "max") == "0.1"
+        page.evaluate("document.querySelector('#cmd-result').textContent = ''")
         page.dispatch_event("#kf-number", "change")
+        assert _result_after(page, "").startswith("kf: ok")  # its answer, before the next
         page.wait_for_function(
             "async () => (await (await fetch('/api/control/health')).json()).status.k_f === 0.05"
         )

@@ -28,6 +28,22 @@ the worker, and how many workers run at once):
 * ``train_1t``: the same on one thread.
 * ``train_pair``: two such trainings at once, one thread each (what an experiment runs
   with ``--parallel-runs 2``): the sum of their samples/s.
+* ``rollout``: simulated seconds per wall second of an evaluation stage
+  (``learning.evaluate.evaluate``, leader mode, ``--rollouts`` rollouts of
+  ``--rollout-seconds`` on report seeds 2000...) of a ``cpu``-preset position+force
+  policy on two 48x64 cameras, torch's default threads, set-up included. The policy is
+  built here, not trained: the preset's network with random weights and statistics that
+  put its targets within a hundredth of a radian of the arm's start, so every rollout
+  engages and runs its whole time limit (a trained policy's rollout ends at success:
+  a rate of ticks needs a fixed workload). Network, cameras and physics cost the same.
+* ``rollout_b2``, ``rollout_b4``, ``rollout_b8``: the same with that many rollouts side
+  by side and their queries batched (``batch``; a tree without it runs them one by one).
+* ``rollout_pair_b4``: two evaluating processes at once, one thread each, batch 4 (the
+  sum): what an experiment runs with ``--parallel-runs 2``.
+* ``record``: simulated seconds per wall second of a record stage
+  (``sim.demonstrations.record_demonstrations``, one worker, two 48x64 cameras, the
+  scripted expert on ``--task``, ``--record-episodes`` episodes from seed 0), set-up
+  included.
 
 The workload is synthetic episodes (``--episodes`` x ``--episode-steps``) unless
 ``--data`` names recorded ones. The preset's schedule is kept, with its warm-up cut to a
@@ -121,6 +137,121 @@ def _train_once(args: dict[str, Any]) -> dict[str, Any]:
         "module": train_module.__file__,
         "history": history,
     }
+
+
+def _rollouts(args: dict[str, Any]) -> dict[str, Any]:
+    """One evaluation stage in this process (the tree's ``evaluate``): simulated s / wall s."""
+    import inspect
+
+    import torch
+
+    if args.get("threads"):
+        torch.set_num_threads(int(args["threads"]))
+    import gelloforce.learning.train  # noqa: F401  (torch's LLVM before Mesa's)
+    from gelloforce.learning import evaluate as evaluate_module
+
+    kwargs: dict[str, Any] = {}
+    batch = int(args.get("batch", 1))
+    if "batch" in inspect.signature(evaluate_module.evaluate).parameters:
+        kwargs["batch"] = batch
+    else:
+        batch = 1  # the tree has no batched rollouts
+    start = time.perf_counter()
+    result = evaluate_module.evaluate(
+        args["policy_run"],
+        args["task"],
+        int(args["rollouts"]),
+        seed_offset=2000,
+        progress=False,
+        max_duration_s=float(args["rollout_seconds"]),
+        which="last",
+        rollout_mode="leader",
+        **kwargs,
+    )
+    wall = time.perf_counter() - start
+    simulated = sum(float(r["sim_duration_s"]) for r in result.rollouts)
+    return {
+        "value": simulated / wall,
+        "wall_s": wall,
+        "threads": torch.get_num_threads(),
+        "module": evaluate_module.__file__,
+        "batch": batch,
+        "faults": [r["fault"] for r in result.rollouts if r.get("fault")],
+    }
+
+
+def _record(args: dict[str, Any]) -> dict[str, Any]:
+    """One record stage in this process (the tree's recorder): simulated s / wall s."""
+    import gelloforce.learning.train  # noqa: F401  (torch's LLVM before Mesa's)
+    from gelloforce.sim import demonstrations
+
+    settings = demonstrations.DemonstrationSettings(
+        task=args["task"], episodes=int(args["record_episodes"]), cameras=dict(CAMERAS)
+    )
+    start = time.perf_counter()
+    summary = demonstrations.record_demonstrations(settings, args["out"], progress=False)
+    wall = time.perf_counter() - start
+    from gelloforce.episode import list_episodes
+    from gelloforce.episode.reader import load_metadata
+
+    steps = sum(int(load_metadata(p).get("num_steps", 0)) for p in list_episodes(args["out"]))
+    simulated = steps / settings.rate_hz
+    return {
+        "value": simulated / wall,
+        "wall_s": wall,
+        "threads": None,
+        "module": demonstrations.__file__,
+        "successes": summary.get("successes"),
+    }
+
+
+def benchmark_policy(run_dir: Path, task: str) -> Path:
+    """A run folder with a ``cpu``-preset position+force policy that holds the arm near
+    its start (see ``rollout`` in the module docstring); written by this tree's code,
+    in the file format every tree since issue 26 reads."""
+    import numpy as np
+    import torch
+
+    import gelloforce.learning.train  # noqa: F401  (torch's LLVM before Mesa's)
+    from gelloforce.learning import checkpoint as ckpt
+    from gelloforce.learning.act.config import preset
+    from gelloforce.learning.act.model import ACTModel
+    from gelloforce.learning.act.normalization import MIN_STD, NormStats
+    from gelloforce.sim.rig import SimRigConfig, build_sim_rig
+
+    rig = build_sim_rig(SimRigConfig(task=task, seed=2000))
+    try:
+        rig.reset(2000)
+        state = rig.follower.state()
+        start = np.append(state.q_rad, state.gripper)
+    finally:
+        rig.close()
+    torch.manual_seed(0)
+    config = preset("cpu").model.replace(
+        inputs="position+force", camera_names=tuple(sorted(CAMERAS)), pretrained_backbone_path=None
+    )
+    model = ACTModel(config)
+    stats = NormStats(
+        {"qpos": start, "effort": np.zeros(config.effort_dim), "action": start},
+        {
+            "qpos": np.ones(config.state_dim),
+            "effort": np.ones(config.effort_dim),
+            "action": np.full(config.state_dim, MIN_STD),
+        },
+    )
+    run_dir.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "model": model.state_dict(),
+        "model_config": config.to_dict(),
+        "norm_stats": stats.to_dict(),
+        "step": 0,
+        "val_loss": float("nan"),
+        "precision": "fp32",
+    }
+    ckpt.save_atomic(payload, run_dir / ckpt.LAST_POLICY_NAME)
+    cameras = {name: list(hw) for name, hw in CAMERAS.items()}
+    (run_dir / "config.json").write_text(json.dumps({"cameras": cameras}))
+    return run_dir
 
 
 def _profile_stages(args: dict[str, Any]) -> dict[str, Any]:
@@ -257,6 +388,8 @@ class Row:
     processes: int = 1
     threads: int | None = None
     """torch threads in each worker (None: torch's default)."""
+    extra: tuple[tuple[str, Any], ...] = ()
+    """Arguments of this row's workers beyond the common ones (e.g. the batch)."""
 
 
 #: The rows by name (``--rows``). To add one: a function of the worker's arguments that
@@ -271,6 +404,25 @@ ROWS: dict[str, Row] = {
         _train_once,
         processes=2,
         threads=1,
+    ),
+    "rollout": Row("evaluation, 1 rollout at a time", "sim s / wall s", _rollouts),
+    "record": Row("record stage, 1 worker, two 48x64 cameras", "sim s / wall s", _record),
+    **{
+        f"rollout_b{b}": Row(
+            f"evaluation, {b} rollouts side by side",
+            "sim s / wall s",
+            _rollouts,
+            extra=(("batch", b),),
+        )
+        for b in (2, 4, 8)
+    },
+    "rollout_pair_b4": Row(
+        "two evaluations at once, 1 thread and 4 rollouts side by side each (sum)",
+        "sim s / wall s",
+        _rollouts,
+        processes=2,
+        threads=1,
+        extra=(("batch", 4),),
     ),
 }
 
@@ -301,6 +453,7 @@ def unpack_revision(revision: str, into: Path) -> Path:
 def _start(row_name: str, tree: Path, common: dict[str, Any], scratch: Path, i: int) -> Any:
     spec = {
         **common,
+        **dict(ROWS[row_name].extra),
         "row": row_name,
         "tree": str(tree),
         "threads": ROWS[row_name].threads,
@@ -378,6 +531,21 @@ def compare(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
         "warmup_steps": args.warmup_steps,
         "clock": args.clock,
     }
+    common.update(task=args.task, record_episodes=args.record_episodes)
+    if any(row.startswith("rollout") for row in args.rows):
+        # Importing the simulation here sets its rendering defaults (LP_NUM_THREADS) in
+        # this process's environment; the workers must start with the caller's, so that
+        # each tree sets its own.
+        saved_env = dict(os.environ)
+        policy_run = benchmark_policy(scratch / "policy", args.task)
+        os.environ.clear()
+        os.environ.update(saved_env)
+        common.update(
+            policy_run=str(policy_run),
+            task=args.task,
+            rollouts=args.rollouts,
+            rollout_seconds=args.rollout_seconds,
+        )
     trees = {"baseline": baseline, "new": tree}
     load_before = os.getloadavg()
     results: dict[str, dict[str, list[dict]]] = {}
@@ -401,6 +569,11 @@ def compare(args: argparse.Namespace, baseline: Path, tree: Path, scratch: Path)
     print(f"baseline: {baseline} (imports {first['baseline']})")
     print(f"new:      {tree} (imports {first['new']})")
     print(f"workload: {data} (cameras {CAMERAS}), {args.steps} steps per training")
+    if "policy_run" in common:
+        print(
+            f"rollouts: {args.rollouts} x {args.rollout_seconds} s of {args.task} per worker, "
+            f"policy {common['policy_run']}"
+        )
     per = "CPU-time second of each worker" if args.clock == "process" else "wall second"
     print(f"{args.runs} runs each, alternating; median (range); rates per {per}")
     for row in args.rows:
@@ -512,6 +685,10 @@ def main() -> int:
         help="rates per wall second (the figure) or per second of the worker's CPU time "
         "(1-thread rows: a check that load from other jobs does not skew; not samples/s)",
     )
+    parser.add_argument("--task", default="nut_assembly", help="rollout rows' task")
+    parser.add_argument("--rollouts", type=int, default=8, help="per rollout-row worker")
+    parser.add_argument("--rollout-seconds", type=float, default=4.0, help="each one's limit")
+    parser.add_argument("--record-episodes", type=int, default=2, help="per record-row worker")
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--episode-steps", type=int, default=150)
     parser.add_argument("--quality", action="store_true", help="validation-loss curves")

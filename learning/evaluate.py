@@ -28,7 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from gelloforce.learning.sim_rollout import ROLLOUT_MODES, leader_place_loop, run_leader_rollout
+from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH
+from gelloforce.learning.sim_rollout import (
+    ROLLOUT_MODES,
+    LeaderRollout,
+    leader_place_loop,
+    run_leader_rollouts,
+)
 from gelloforce.sim.episode_runner import EpisodeResult, OperatorAction, run_episode
 
 #: Rollout seeds start here so evaluation scenes differ from the demonstrations' (0..24):
@@ -53,6 +59,26 @@ def camera_sizes(run_dir: str | Path) -> dict[str, tuple[int, int]]:
         )
     cameras = load_episode(episodes[0], load_images=False).metadata.get("cameras", {})
     return {name: (int(hw[0]), int(hw[1])) for name, hw in cameras.items()}
+
+
+#: MuJoCo's own default ``offsamples``: what recordings made before they stored the value
+#: (``render_offsamples``, sim.panda_scene.OFFSCREEN_SAMPLES) were rendered with.
+LEGACY_OFFSAMPLES = 4
+
+
+def training_offsamples(run_dir: str | Path) -> int | None:
+    """The anti-aliasing the policy's training images were rendered with (from its
+    training data's first episode), None when the data is not on this machine (then the
+    scene's own setting is used)."""
+    from gelloforce.episode import list_episodes, load_episode
+
+    config = json.loads((Path(run_dir) / "config.json").read_text())
+    data_dir = config.get("train", {}).get("data_dir") or config.get("data_dir")
+    episodes = list_episodes(data_dir) if data_dir and Path(data_dir).is_dir() else []
+    if not episodes:
+        return None
+    metadata = load_episode(episodes[0], load_images=False).metadata
+    return int(metadata.get("render_offsamples", LEGACY_OFFSAMPLES))
 
 
 def loop_state(sample: Any, config: Any) -> np.ndarray:
@@ -134,33 +160,43 @@ class _TickProgress:
     """Control ticks across all rollouts: the tick bar, and ``progress.jsonl`` once a second.
 
     The total is every rollout's time limit; a rollout that succeeds early counts as its
-    whole limit when it ends, so the ETA only ever gets shorter.
+    whole limit when it ends, so the ETA only ever gets shorter. Rollouts that run side
+    by side (``batch`` > 1) each count their own ticks.
     """
 
-    def __init__(self, total_ticks: int, ticks_per_rollout: int, log: Any) -> None:
+    def __init__(self, total_ticks: int, ticks_per_rollout: int, log: Any, bar: Any) -> None:
         self.total_ticks = total_ticks
         self.ticks_per_rollout = ticks_per_rollout
         self.log = log
+        self.bar = bar
         self.done = 0
         self.rollout = 0
-        self._base = 0
-        self._bar: Any = None
+        self._counted: dict[int, int] = {}
         self._wall0 = time.monotonic()
 
-    def start_rollout(self, index: int, bar: Any) -> None:
-        self.rollout, self._base, self._bar = index, self.done, bar
+    def start_rollout(self, index: int) -> None:
+        self.rollout = index
+        self._counted[index] = 0
 
-    def __call__(self, _sample: Any, _action: Any) -> None:
-        """``run_episode``'s on_tick: one engaged tick."""
-        if self.done >= self._base + self.ticks_per_rollout:
-            return  # the settling ticks after the operator is done
-        self.done += 1
-        self._bar.update(1)
-        if self.done % 50 == 0:  # about once a simulated second
-            self._write("rollout")
+    def ticker(self, index: int) -> Any:
+        """The on_tick of rollout ``index``: one engaged tick."""
 
-    def end_rollout(self, **fields: Any) -> None:
-        self.done = self._base + self.ticks_per_rollout
+        def on_tick(_sample: Any, _target: Any) -> None:
+            if self._counted[index] >= self.ticks_per_rollout:
+                return  # the settling ticks after the operator is done
+            self._counted[index] += 1
+            self.done += 1
+            self.bar.update(1)
+            if self.done % 50 == 0:  # about once a simulated second
+                self._write("rollout")
+
+        return on_tick
+
+    def end_rollout(self, index: int, **fields: Any) -> None:
+        rest = self.ticks_per_rollout - self._counted.pop(index, 0)
+        self.done += rest
+        self.bar.update(rest)
+        self.rollout = index
         self._write("rollout_end", **fields)
 
     def _write(self, event: str, **fields: Any) -> None:
@@ -177,16 +213,14 @@ class _TickProgress:
         )
 
 
-def _filming(
-    counter: _TickProgress, rig: Any, frames: list[np.ndarray], camera: str = "scene"
-) -> Any:
+def _filming(on_tick: Any, rig: Any, frames: list[np.ndarray], camera: str = "scene") -> Any:
     """An on_tick that also keeps each tick's frame of ``camera`` for the rollout's GIF."""
 
-    def on_tick(sample: Any, target: Any) -> None:
+    def filmed(sample: Any, target: Any) -> None:
         frames.append(rig.render(camera, 320, 240))
-        counter(sample, target)
+        on_tick(sample, target)
 
-    return on_tick
+    return filmed
 
 
 def evaluate(
@@ -206,12 +240,15 @@ def evaluate(
     progress_dir: str | Path | None = None,
     precision: str | None = None,
     rollout_mode: str = "leader",
+    batch: int | None = None,
 ) -> EvaluationResult:
     """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes.
 
     ``rollout_mode`` (module docstring): ``leader`` puts the policy in the leader's place
     (``controller`` and ``k_f`` then do nothing: no feedback law runs), ``operator_hand``
     on the simulated hand with ``controller`` and ``k_f`` as in teleoperation.
+    ``batch``: rollouts side by side with batched queries (leader mode only; default
+    :data:`~learning.rollout_modes.DEFAULT_ROLLOUT_BATCH` there, 1 on the hand).
 
     Progress moves with the control ticks, not only per rollout (one rollout can take
     minutes on a CPU): a tick bar under the rollout bar, and with ``progress_dir`` a
@@ -221,7 +258,7 @@ def evaluate(
     from tqdm import tqdm
 
     from gelloforce.control.loop import LoopConfig, TeleopLoop
-    from gelloforce.learning.policy import ACTPolicy
+    from gelloforce.learning.policy import ACTPolicy, PolicySlot
     from gelloforce.learning.progress import ProgressLog
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
@@ -242,54 +279,93 @@ def evaluate(
         if policy.camera_names
         else {}
     )
-    rig = build_sim_rig(SimRigConfig(task=task, seed=seed_offset))
-    if rollout_mode == "leader":
-        loop = leader_place_loop(rig, policy, cameras)
-    else:
-        loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=50.0, controller=controller, k_f=k_f))
+    if batch is None:  # side by side where the mode allows it
+        batch = DEFAULT_ROLLOUT_BATCH if rollout_mode == "leader" else 1
+    if batch < 1:
+        raise ValueError("batch must be >= 1")
+    if batch > 1 and rollout_mode != "leader":
+        raise ValueError("batch > 1 needs rollout_mode 'leader' (the hand mode runs one rig)")
+    batch = min(batch, rollouts)
+    ticks_per_rollout = max(1, int(max_duration_s * 50.0))
     result = EvaluationResult(run_dir=str(run_dir), task=task)
     bar = tqdm(
-        range(rollouts),
+        total=rollouts,
         desc=f"eval {Path(run_dir).name} on {task}",
         unit="rollout",
         disable=not progress,
     )
-    ticks_per_rollout = max(1, int(max_duration_s * loop.config.rate_hz))
+    ticks = tqdm(
+        total=rollouts * ticks_per_rollout,
+        desc="ticks (a success counts its whole limit)",
+        unit="tick",
+        leave=False,
+        position=1,
+        disable=not progress,
+    )
     log = ProgressLog(Path(progress_dir)) if progress_dir is not None else None
-    counter = _TickProgress(rollouts * ticks_per_rollout, ticks_per_rollout, log)
-    for i in bar:
-        frames: list[np.ndarray] | None = [] if (video_path is not None and i == 0) else None
-        ticks = tqdm(
-            total=ticks_per_rollout,
-            desc=f"rollout {i + 1}/{rollouts}",
-            unit="tick",
-            leave=False,
-            position=1,
-            disable=not progress,
-        )
-        counter.start_rollout(i, ticks)
-        seed = seed_offset + i
-        episode: EpisodeResult
-        if rollout_mode == "leader":
-            on_tick = counter if frames is None else _filming(counter, rig, frames)
-            episode = run_leader_rollout(
-                rig, loop, seed, max_duration_s=max_duration_s, on_tick=on_tick
-            )
-            if frames is not None and not frames:  # refused at engage: show the scene
-                frames.append(rig.render("scene", 320, 240))
-        else:
-            operator = PolicyOperator(policy, cameras, max_duration_s=max_duration_s, frames=frames)
-            episode = run_episode(rig, loop, operator, seed, on_tick=counter)
-        ticks.close()
+    counter = _TickProgress(rollouts * ticks_per_rollout, ticks_per_rollout, log, ticks)
+    rigs = [build_sim_rig(SimRigConfig(task=task, seed=seed_offset)) for _ in range(batch)]
+    offsamples = training_offsamples(run_dir) if cameras else None
+    if offsamples is not None:
+        for rig in rigs:  # before the first render makes the cameras' GL buffers
+            rig.follower.model.vis.quality.offsamples = offsamples
+    outcomes: dict[int, dict[str, Any]] = {}
+    frames: list[np.ndarray] | None = [] if video_path is not None else None
+
+    def ended(index: int, episode: EpisodeResult, rig: Any) -> None:
         outcome = asdict(episode)
         outcome["rollout_mode"] = rollout_mode
-        if frames:
+        if index == 0 and frames is not None:
+            if not frames:  # refused at engage: show the scene
+                frames.append(rig.render("scene", 320, 240))
             outcome["video"] = str(save_gif(frames, video_path))  # type: ignore[arg-type]
-        result.rollouts.append(outcome)
-        successes = sum(r["success"] for r in result.rollouts)
-        bar.set_postfix(success=f"{successes}/{len(result.rollouts)}")
-        counter.end_rollout(success=bool(outcome["success"]), successes=successes)
-    if log is not None:
-        log.close()
-    rig.close()
+        outcomes[index] = outcome
+        successes = sum(bool(o["success"]) for o in outcomes.values())
+        bar.update(1)
+        bar.set_postfix(success=f"{successes}/{len(outcomes)}")
+        counter.end_rollout(index, success=bool(outcome["success"]), successes=successes)
+
+    seeds = [seed_offset + i for i in range(rollouts)]
+    try:
+        if rollout_mode == "leader":
+            slots = [(rig, leader_place_loop(rig, PolicySlot(policy), cameras)) for rig in rigs]
+            rig_of: dict[int, Any] = {}
+
+            def started(index: int, rollout: LeaderRollout) -> None:
+                counter.start_rollout(index)
+                on_tick = counter.ticker(index)
+                if index == 0 and frames is not None:
+                    on_tick = _filming(on_tick, rollout.rig, frames)
+                rollout.on_tick = on_tick
+                rig_of[index] = rollout.rig
+
+            run_leader_rollouts(
+                policy,
+                slots,
+                seeds,
+                max_duration_s,
+                on_start=started,
+                on_end=lambda index, episode: ended(index, episode, rig_of[index]),
+            )
+        else:
+            rig = rigs[0]
+            loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=50.0, controller=controller, k_f=k_f))
+            for index, seed in enumerate(seeds):
+                counter.start_rollout(index)
+                operator = PolicyOperator(
+                    policy,
+                    cameras,
+                    max_duration_s=max_duration_s,
+                    frames=frames if index == 0 else None,
+                )
+                episode = run_episode(rig, loop, operator, seed, on_tick=counter.ticker(index))
+                ended(index, episode, rig)
+    finally:
+        ticks.close()
+        bar.close()
+        if log is not None:
+            log.close()
+        for rig in rigs:
+            rig.close()
+    result.rollouts = [outcomes[i] for i in range(rollouts)]
     return result

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
-from gelloforce.learning.rollout_modes import ROLLOUT_MODES
+from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
 
 # Re-exported: the names the experiment's users import from here.
 from gelloforce.learning.seed_ranges import (
@@ -88,6 +88,11 @@ class ExperimentConfig:
     #: the experiments before table1_cpu_v5 used).
     rollout_mode: str = "leader"
     query_period: int | None = None
+    #: Rollouts run side by side in one evaluating process, their policy queries batched
+    #: (:func:`learning.sim_rollout.run_leader_rollouts`; ``leader`` mode only, the hand
+    #: mode runs one at a time). Each is the rollout it would be alone, up to float
+    #: rounding in the network.
+    rollout_batch: int = DEFAULT_ROLLOUT_BATCH
     #: Which policy of a run is rolled out: ``last`` or ``best`` (lowest validation loss,
     #: a loss that uses the CVAE latent of the true future, so a weak criterion).
     policy: str = "last"
@@ -119,6 +124,8 @@ class ExperimentConfig:
         from gelloforce.learning.act.config import INPUTS
         from gelloforce.learning.act.ensembling import SCHEDULERS
 
+        if self.rollout_batch < 1:
+            raise ValueError(f"rollout_batch must be >= 1, got {self.rollout_batch}")
         if self.parallel_runs < 1:
             raise ValueError(f"parallel_runs must be >= 1, got {self.parallel_runs}")
         if self.seeds < 1 or self.rollouts < 1 or self.episodes < 2:

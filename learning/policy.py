@@ -9,7 +9,7 @@ never be deployed with the wrong ones.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,7 @@ from gelloforce.learning.act.ensembling import ActionScheduler, make_scheduler
 from gelloforce.learning.act.model import ACTModel
 from gelloforce.learning.act.normalization import NormStats
 from gelloforce.learning.act.precision import fast_bf16, resolve_precision
+from gelloforce.learning.observation import Observation
 
 
 class ACTPolicy:
@@ -49,12 +50,12 @@ class ACTPolicy:
         query_period: int | None = None,
         precision: str = "fp32",
     ) -> None:
-        self.scheduler: ActionScheduler = make_scheduler(
-            execution, model.config.chunk_size, decay=ensemble_decay, query_period=query_period
-        )
         self.model = model.eval()
-        self.stats = stats
         self.execution = execution
+        self.ensemble_decay = ensemble_decay
+        self.query_period = query_period
+        self.scheduler: ActionScheduler = self.new_scheduler()
+        self.stats = stats
         self.device = next(model.parameters()).device
         self.precision = resolve_precision(precision, self.device)
         # What each query runs: the model itself in fp32; in bf16 a copy with bf16 weights
@@ -108,25 +109,23 @@ class ACTPolicy:
         """Forget previous chunks: call at the start of every rollout."""
         self.scheduler.reset()
 
-    def _env_tensor(self, env_state: np.ndarray | None) -> torch.Tensor | None:
+    def _env_row(self, env_state: np.ndarray | None) -> np.ndarray:
         cfg = self.config
-        if not cfg.env_state_dim:
-            return None
         if env_state is None:
             raise ValueError("this policy reads the task's env_state: pass env_state")
         env = np.asarray(env_state, dtype=np.float64)
         if env.shape != (cfg.env_state_dim,):
             raise ValueError(f"env_state must be ({cfg.env_state_dim},), got {env.shape}")
-        return torch.tensor(
-            self.stats.normalize("env_state", env), dtype=torch.float32, device=self.device
-        ).unsqueeze(0)
+        return self.stats.normalize("env_state", env)
 
     def _inputs(
         self,
         qpos: np.ndarray,
         images: Mapping[str, np.ndarray],
         effort: np.ndarray | None,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """One observation checked and normalised: (qpos, images (N, H, W, 3) uint8 or
+        None without cameras, effort or None)."""
         cfg = self.config
         qpos = np.asarray(qpos, dtype=np.float64)
         if qpos.shape != (cfg.state_dim,):
@@ -142,17 +141,7 @@ class ACTPolicy:
                     f"camera {cam!r}: expected uint8 (H, W, 3), got {image.dtype} {image.shape}"
                 )
             views.append(image)
-        if views:
-            image_tensor = (
-                torch.from_numpy(np.stack(views)).to(self.device).permute(0, 3, 1, 2).float()
-                / 255.0
-            ).unsqueeze(0)  # (1, N, 3, H, W)
-        else:
-            image_tensor = torch.zeros((1, 0, 3, 1, 1), device=self.device)
-        qpos_tensor = torch.tensor(
-            self.stats.normalize("qpos", qpos), dtype=torch.float32, device=self.device
-        ).unsqueeze(0)
-        effort_tensor = None
+        effort_norm = None
         if cfg.uses_force:
             if effort is None:
                 raise ValueError("this policy uses position+force: pass effort (tau_ext, Nm)")
@@ -162,14 +151,47 @@ class ACTPolicy:
                     f"effort must be ({cfg.effort_dim},) or padded ({cfg.state_dim},), "
                     f"got {effort.shape}"
                 )
-            effort_tensor = torch.tensor(
-                self.stats.normalize("effort", effort[: cfg.effort_dim]),
-                dtype=torch.float32,
-                device=self.device,
-            ).unsqueeze(0)
-        return qpos_tensor, image_tensor, effort_tensor
+            effort_norm = self.stats.normalize("effort", effort[: cfg.effort_dim])
+        return (
+            self.stats.normalize("qpos", qpos),
+            np.stack(views) if views else None,
+            effort_norm,
+        )
+
+    def _tensor(self, rows: list[np.ndarray]) -> torch.Tensor:
+        return torch.tensor(np.stack(rows), dtype=torch.float32, device=self.device)
 
     @torch.inference_mode()
+    def predict_chunks(self, observations: Sequence[Observation]) -> list[np.ndarray]:
+        """One batched model query for several observations (several rollouts at the same
+        tick): the next k leader joint targets of each, (k, action_dim), raw units.
+
+        The same network as :meth:`predict_chunk`, so each chunk equals the one a single
+        query would give up to float rounding (the matrix kernels block a batch of one
+        differently)."""
+        if not observations:
+            return []
+        parts = [self._inputs(o.qpos, o.images, o.effort) for o in observations]
+        qpos_t = self._tensor([p[0] for p in parts])
+        if self.config.camera_names:
+            views = [p[1] for p in parts if p[1] is not None]  # every one has cameras here
+            frames = torch.from_numpy(np.stack(views)).to(self.device)
+            images_t = frames.permute(0, 1, 4, 2, 3).float() / 255.0  # (B, N, 3, H, W)
+        else:
+            images_t = torch.zeros((len(parts), 0, 3, 1, 1), device=self.device)
+        efforts = [p[2] for p in parts if p[2] is not None]  # every one uses force, or none
+        effort_t = self._tensor(efforts) if self.config.uses_force else None
+        env_t = None
+        if self.config.env_state_dim:
+            env_t = self._tensor([self._env_row(o.env_state) for o in observations])
+        if self._dtype != torch.float32:
+            qpos_t, images_t = qpos_t.to(self._dtype), images_t.to(self._dtype)
+            effort_t = None if effort_t is None else effort_t.to(self._dtype)
+            env_t = None if env_t is None else env_t.to(self._dtype)
+        out = self._runner(qpos_t, images_t, effort_t, env_state=env_t)
+        actions = out.actions.double().cpu().numpy()
+        return [self.stats.denormalize("action", chunk) for chunk in actions]
+
     def predict_chunk(
         self,
         qpos: np.ndarray,
@@ -178,14 +200,28 @@ class ACTPolicy:
         env_state: np.ndarray | None = None,
     ) -> np.ndarray:
         """One model query: the next k leader joint targets, (k, action_dim), raw units."""
-        qpos_t, images_t, effort_t = self._inputs(qpos, images, effort)
-        env_t = self._env_tensor(env_state)
-        if self._dtype != torch.float32:
-            qpos_t, images_t = qpos_t.to(self._dtype), images_t.to(self._dtype)
-            effort_t = None if effort_t is None else effort_t.to(self._dtype)
-            env_t = None if env_t is None else env_t.to(self._dtype)
-        out = self._runner(qpos_t, images_t, effort_t, env_state=env_t)
-        return self.stats.denormalize("action", out.actions[0].double().cpu().numpy())
+        return self.predict_chunks([Observation(qpos, images, effort, env_state)])[0]
+
+    def new_scheduler(self) -> ActionScheduler:
+        """A fresh, empty action scheduler with this policy's execution settings: one per
+        rollout when several share the network (:class:`PolicySlot`)."""
+        return make_scheduler(
+            self.execution,
+            self.config.chunk_size,
+            decay=self.ensemble_decay,
+            query_period=self.query_period,
+        )
+
+    def needs_query(self) -> bool:
+        """Whether the next :meth:`step` needs a chunk first (:meth:`add_chunk`)."""
+        return self.scheduler.needs_query()
+
+    def add_chunk(self, chunk: np.ndarray) -> None:
+        self.scheduler.add_chunk(chunk)
+
+    def step(self) -> np.ndarray:
+        """This control step's targets from the chunks so far; advances one step."""
+        return self.scheduler.step()
 
     def act(
         self,
@@ -203,6 +239,62 @@ class ACTPolicy:
                 ``position+force`` policies, ignored by ``position`` ones.
             env_state: the task objects' state, for diagnostic policies trained on it.
         """
+        if self.scheduler.needs_query():
+            self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort, env_state))
+        return self.scheduler.step()
+
+
+class PolicySlot:
+    """One rollout's view of a shared :class:`ACTPolicy`: its own action scheduler (its
+    own ensemble), the network and its statistics shared with the other slots.
+
+    Several simulated rollouts run side by side in one process and their queries go to
+    the network as one batch (:func:`learning.sim_rollout.run_leader_rollouts`); each
+    must still ensemble only its own chunks. A slot offers what
+    :class:`learning.policy_leader.PolicyLeader` uses of a policy.
+    """
+
+    def __init__(self, policy: ACTPolicy) -> None:
+        self.policy = policy
+        self.scheduler = policy.new_scheduler()
+
+    @property
+    def config(self) -> ACTConfig:
+        return self.policy.config
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return self.policy.camera_names
+
+    def reset(self) -> None:
+        self.scheduler.reset()
+
+    def needs_query(self) -> bool:
+        return self.scheduler.needs_query()
+
+    def add_chunk(self, chunk: np.ndarray) -> None:
+        self.scheduler.add_chunk(chunk)
+
+    def step(self) -> np.ndarray:
+        return self.scheduler.step()
+
+    def predict_chunk(
+        self,
+        qpos: np.ndarray,
+        images: Mapping[str, np.ndarray],
+        effort: np.ndarray | None = None,
+        env_state: np.ndarray | None = None,
+    ) -> np.ndarray:
+        return self.policy.predict_chunk(qpos, images, effort, env_state)
+
+    def act(
+        self,
+        qpos: np.ndarray,
+        images: Mapping[str, np.ndarray],
+        effort: np.ndarray | None = None,
+        env_state: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """As :meth:`ACTPolicy.act`, with this slot's scheduler."""
         if self.scheduler.needs_query():
             self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort, env_state))
         return self.scheduler.step()

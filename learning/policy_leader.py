@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from gelloforce.control.leader import LeaderState
+from gelloforce.learning.observation import Observation
 
 Renderer = Callable[[str, int, int], np.ndarray]
 
@@ -91,6 +92,24 @@ class PolicyLeader:
         """The policy's latest target (7 joints + gripper), None before its first."""
         return None if self._last is None else self._last.copy()
 
+    def observation(self) -> Observation:
+        """What the policy would see now (the follower's state, a fresh render of each
+        camera, ``tau_ext``): for a query batched with other rollouts' before the tick,
+        after which :meth:`read` finds its chunk in place and renders nothing."""
+        return Observation(*self._observe(self.follower.state()))
+
+    def needs_query(self) -> bool:
+        """Whether this tick's :meth:`read` would query the policy."""
+        return not self._holding and self.policy.needs_query()
+
+    def _observe(
+        self, fs: Any
+    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray | None]:
+        self.queries += 1
+        images = {name: self.render(name, hw[1], hw[0]) for name, hw in self.cameras.items()}
+        env = None if self.env_state is None else self.env_state()
+        return self._state(fs), images, fs.tau_ext_nm, env
+
     def read(self) -> LeaderState:
         fs = self.follower.state()
         if self._holding:
@@ -101,12 +120,9 @@ class PolicyLeader:
                 current_ma=np.zeros(8),
                 time_s=float(fs.time_s),
             )
-        images = {name: self.render(name, hw[1], hw[0]) for name, hw in self.cameras.items()}
-        env = None if self.env_state is None else self.env_state()
-        target = np.asarray(
-            self.policy.act(self._state(fs), images, fs.tau_ext_nm, env), dtype=float
-        )
-        self.queries += 1
+        if self.policy.needs_query():  # else a batched query already gave this tick's
+            self.policy.add_chunk(self.policy.predict_chunk(*self._observe(fs)))
+        target = np.asarray(self.policy.step(), dtype=float)
         previous = self._last
         self._last = target
         dq = np.zeros(7) if previous is None else (target[:7] - previous[:7])

@@ -7,3 +7,9 @@ GELLO, FP feedback on (:mod:`learning.evaluate`).
 """
 
 ROLLOUT_MODES = ("leader", "operator_hand")
+
+#: Rollouts run side by side in one process in ``leader`` mode, their policy queries
+#: batched (:func:`learning.sim_rollout.run_leader_rollouts`): the experiment's and
+#: ``gelloforce eval``'s default. Chosen by ``benchmarks/rollout_speed.py``
+#: (docs/benchmarks.md).
+DEFAULT_ROLLOUT_BATCH = 4

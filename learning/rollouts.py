@@ -42,6 +42,7 @@ def roll_out(
         which=which,
         progress_dir=progress_dir,
         rollout_mode=config.rollout_mode,
+        batch=config.rollout_batch if config.rollout_mode == "leader" else 1,
     )
 
 

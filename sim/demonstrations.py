@@ -100,6 +100,9 @@ class _Station:
             "software_version": software_version(),
             "calibration": rig.calibration.to_toml(),
             "expert_variation": settings.expert_variation,
+            # How the cameras were rendered (sim.panda_scene.OFFSCREEN_SAMPLES): rollouts
+            # of a policy trained on these images render the same way.
+            "render_offsamples": int(rig.follower.model.vis.quality.offsamples),
         }
 
     def record(self, seed: int, out_dir: Path) -> EpisodeResult:

@@ -23,6 +23,13 @@ import numpy as np
 # MuJoCo picks its OpenGL backend when first imported; EGL renders offscreen on a
 # headless, CPU-only machine. A value the user set wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Under software GL (Mesa's llvmpipe behind EGL) rasterise in the calling thread, not in a
+# pool of one thread per core: the simulation's frames are tiny (48x64 for policies and
+# recordings), where the pool's hand-offs cost more than they save (2.2 against 3.7 ms
+# per frame on the AMD EPYC of docs/benchmarks.md), and its threads would compete with
+# the control tick and with a second rollout or training on the other core. Read when
+# the first GL context is made; a value the user set wins.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 import mujoco
 
@@ -231,11 +238,22 @@ def build_panda_spec(
     spec.option.timestep = PHYSICS_TIMESTEP_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.global_.offwidth, spec.visual.global_.offheight = MAX_RENDER_SIZE
+    spec.visual.quality.offsamples = OFFSCREEN_SAMPLES
     _configure_robot(spec, joint_armature_kgm2, joint_damping_nms_rad)
     _add_environment(spec)
     for extra in extras:
         extra(spec)
     return spec
+
+
+#: Multisample anti-aliasing of the offscreen cameras (MuJoCo's ``offsamples``; its
+#: default is 4). Off: under software GL a 48x64 frame takes 1.0 ms instead of 2.3 ms
+#: (docs/benchmarks.md, AMD EPYC), and the policies see 24x32 images downsampled from it,
+#: where the smoother edges of 4x sampling do not survive. 3.9 % of a 48x64 frame's
+#: pixels differ by more than 8 levels between the two. Recordings store the value
+#: (``render_offsamples``) and rollouts render with the value of the policy's training
+#: data (:func:`learning.evaluate.evaluate`), so a policy never sees the other kind.
+OFFSCREEN_SAMPLES = 0
 
 
 def set_home(model: mujoco.MjModel, data: mujoco.MjData, q_rad: np.ndarray | None = None) -> None:

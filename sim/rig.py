@@ -110,10 +110,16 @@ class SimRig:
         return bool(self.task.success(self.follower.model, self.follower.data))
 
     def reset(self, seed: int | None = None) -> int:
-        """New episode: robot and GELLO to home, task objects re-randomised in place."""
+        """New episode: robot and GELLO to home, task objects re-randomised in place.
+
+        Given a ``seed``, the episode is a function of it alone: the task's scene and the
+        ``tau_ext`` noise are drawn from it (a rollout on seed s is the same on any rig,
+        after anything). Without one, the scene repeats and the noise runs on."""
         if seed is not None:
             self.seed = int(seed)
         self.follower.reset()
+        if seed is not None:
+            self.follower.reseed_noise(self.seed)
         # The person puts GELLO back in the home pose: set the emulated arm's state.
         physics = self.gello.physics
         physics.q_rad[:7] = PANDA_HOME_RAD

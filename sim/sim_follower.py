@@ -245,6 +245,11 @@ class SimPandaFollower:
         self._tau_ext_true_nm = np.zeros(DOF)
         self.observer.reset()
 
+    def reseed_noise(self, episode_seed: int) -> None:
+        """The ``tau_ext`` estimate's noise from now on depends only on ``episode_seed``
+        (:meth:`EstimateNoiseSource.reseed`)."""
+        self._noise.reseed(episode_seed)
+
     def advance(self, dt_s: float) -> None:
         """Run the 1 kHz physics for ``dt_s`` (the control tick).
 

@@ -52,6 +52,7 @@ def run_eval(args: argparse.Namespace) -> int:
             progress_dir=_eval_progress_dir(args.out),
             precision=getattr(args, "precision", None),
             rollout_mode=args.rollout_mode,
+            batch=args.rollout_batch,
         )
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise CommandError(str(exc)) from None
@@ -213,6 +214,7 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             demo_seed_start=args.demo_seed_start,
             selection_seed_start=args.selection_seed_start,
             report_seed_start=args.report_seed_start,
+            **({} if args.rollout_batch is None else {"rollout_batch": args.rollout_batch}),
             power_rates=args.power_rates,
             power_seed_sd=args.power_seed_sd,
         )
@@ -408,7 +410,7 @@ def _seed_range_options(p: argparse.ArgumentParser) -> None:
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
     from gelloforce.learning.act.ensembling import SCHEDULERS
-    from gelloforce.learning.rollout_modes import ROLLOUT_MODES
+    from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
 
     p.add_argument(
         "--execution",
@@ -427,6 +429,13 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
         help="simulated rollouts: leader (the policy's targets replace the leader, as "
         "deployed; no feedback) or operator_hand (they move the simulated hand on the "
         "virtual GELLO, FP feedback on; earlier results); a robot is always led",
+    )
+    p.add_argument(
+        "--rollout-batch",
+        type=int,
+        help="simulated rollouts run side by side in one process with their policy "
+        "queries batched (leader mode; each is the rollout it would be alone, up to "
+        f"float rounding; default {DEFAULT_ROLLOUT_BATCH}, on the hand 1)",
     )
     p.add_argument(
         "--precision",

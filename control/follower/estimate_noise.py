@@ -58,6 +58,14 @@ class EstimateNoiseSource:
         self._rng = np.random.default_rng(config.seed)
         self.bias_nm = self._bias_std * self._rng.standard_normal(DOF)
 
+    def reseed(self, episode_seed: int) -> None:
+        """Start the noise afresh for a scene seed: the bias and every later draw then
+        depend only on (config seed, ``episode_seed``), not on what ran before. A
+        rollout or a demonstration on seed s is then the same whichever rig ran it and
+        after what (rollouts side by side, recordings in several workers)."""
+        self._rng = np.random.default_rng([int(self.config.seed), int(episode_seed)])
+        self.bias_nm = self._bias_std * self._rng.standard_normal(DOF)
+
     def sample(self, n_steps: int = 1) -> np.ndarray:
         """Bias + white noise (7,) of the ``n_steps``-th step from now; advances the bias.
 

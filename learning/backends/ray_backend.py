@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from gelloforce.learning.storage import Storage
 
 #: Environment the workers need that a driver may have set (offscreen MuJoCo rendering).
-PASSED_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM")
+PASSED_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "LP_NUM_THREADS")
 
 
 class ExperimentError(RuntimeError):

@@ -12,6 +12,7 @@ import h5py
 import numpy as np
 
 from gelloforce.episode import checksum, layout
+from gelloforce.episode.metadata import measured_rate_hz
 from gelloforce.episode.reader import (
     DamagedEpisodeError,
     IncompleteEpisodeError,
@@ -34,6 +35,22 @@ class EpisodeSummary:
     task: str | None
     controller: str | None
     k_f: float | None
+    rate_hz: float | None = None
+    """The rate the recording asked for (its metadata's ``rate_hz``)."""
+    measured_rate_hz: float | None = None
+    """Rows per second by the timestamps (older files: from steps and duration)."""
+
+    @property
+    def missed_rate(self) -> bool:
+        """Whether the rows came more than :data:`RATE_TOLERANCE` slower than asked."""
+        if self.rate_hz is None or self.measured_rate_hz is None:
+            return False
+        return self.measured_rate_hz < (1.0 - RATE_TOLERANCE) * self.rate_hz
+
+
+#: How far below its ``rate_hz`` an episode's measured rate may be before ``dataset
+#: info`` flags it (timer jitter alone stays well within 5 %).
+RATE_TOLERANCE = 0.05
 
 
 @dataclass(frozen=True)
@@ -53,6 +70,7 @@ class DatasetInfo:
     controllers: dict[str, int]
     k_f_values: list[float]
     rate_hz: list[float]
+    """The rates the recordings asked for; the real ones are ``measured_rate_hz``."""
     partial_files: list[str]
     invalid_files: list[str]
     episodes: list[EpisodeSummary]
@@ -60,6 +78,10 @@ class DatasetInfo:
     """File name -> one-line reason; damaged episodes are not counted above."""
     verified: list[str] | None = None
     """With ``verify``: the episodes whose checksums were checked (older ones have none)."""
+    measured_rate_hz: list[float] = field(default_factory=list)
+    """min, mean, max of the episodes' measured rates (empty: no episode has one)."""
+    missed_rate: list[str] = field(default_factory=list)
+    """Episodes whose rows came more than 5 % slower than their ``rate_hz``."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -80,8 +102,20 @@ class DatasetInfo:
                 f"  tasks: {self.tasks}",
                 f"  controllers: {self.controllers}",
                 f"  k_f: {self.k_f_values}",
-                f"  rate_hz: {self.rate_hz}",
+                f"  rate_hz: {self.rate_hz} asked",
             ]
+            if self.measured_rate_hz:
+                low, mean, high = self.measured_rate_hz
+                lines.append(
+                    f"  measured rate: {mean:.1f} Hz mean (min {low:.1f}, max {high:.1f}) "
+                    "by the timestamps"
+                )
+            if self.missed_rate:
+                lines.append(
+                    f"  SLOW: {len(self.missed_rate)} episode(s) recorded below the rate they "
+                    f"asked for (the loop missed its rate): {', '.join(self.missed_rate[:5])}"
+                    + (" ..." if len(self.missed_rate) > 5 else "")
+                )
         if self.partial_files:
             lines.append(f"  partial (ignored): {', '.join(self.partial_files)}")
         if self.invalid_files:
@@ -95,6 +129,11 @@ class DatasetInfo:
         for reason in self.damaged_files.values():
             lines.append(f"  DAMAGED: {reason}")
         return "\n".join(lines)
+
+
+def _spread(values: list[float | None]) -> list[float]:
+    known = [v for v in values if v is not None]
+    return [min(known), float(np.mean(known)), max(known)] if known else []
 
 
 def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], Any]:
@@ -113,14 +152,21 @@ def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], Any]:
                 cameras[cam] = [int(dataset.shape[1]), int(dataset.shape[2])]
         num_steps = int(file[layout.QPOS].shape[0])
     k_f = metadata.get("k_f")
+    duration_s = float(metadata.get("duration_s", 0.0))
+    rate = metadata.get("rate_hz")
+    measured = metadata.get("measured_rate_hz")
+    if not isinstance(measured, int | float):  # written before the field
+        measured = measured_rate_hz(num_steps, duration_s)
     summary = EpisodeSummary(
         name=path.name,
         num_steps=num_steps,
-        duration_s=float(metadata.get("duration_s", 0.0)),
+        duration_s=duration_s,
         success=bool(metadata.get("success", False)),
         task=metadata.get("task"),
         controller=metadata.get("controller"),
         k_f=float(k_f) if isinstance(k_f, int | float) else None,
+        rate_hz=float(rate) if isinstance(rate, int | float) else None,
+        measured_rate_hz=None if measured is None else float(measured),
     )
     return summary, cameras, metadata.get("rate_hz")
 
@@ -170,6 +216,8 @@ def dataset_info(directory: str | os.PathLike[str], *, verify: bool = False) -> 
         controllers=dict(Counter(s.controller for s in summaries if s.controller is not None)),
         k_f_values=sorted({s.k_f for s in summaries if s.k_f is not None}),
         rate_hz=sorted(rates),
+        measured_rate_hz=_spread([s.measured_rate_hz for s in summaries]),
+        missed_rate=[s.name for s in summaries if s.missed_rate],
         partial_files=[p.name for p in list_partial_episodes(root)],
         invalid_files=[p.name for p in list_invalid_episodes(root)],
         episodes=summaries,

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 #: Keys the writer sets itself; a caller passing them would be overwritten silently.
-RESERVED_KEYS = frozenset({"success", "num_steps", "duration_s", "complete"})
+RESERVED_KEYS = frozenset({"success", "num_steps", "duration_s", "measured_rate_hz", "complete"})
 
 
 def software_version() -> str:
@@ -73,3 +73,10 @@ def scalar_attrs(metadata: Mapping[str, Any]) -> dict[str, str | int | float | b
         for key, value in metadata.items()
         if isinstance(value, str | int | float | bool) and value is not None
     }
+
+
+def measured_rate_hz(num_steps: int, duration_s: float) -> float | None:
+    """Rows per second between the first and the last timestamp (None: one row)."""
+    if num_steps < 2 or not duration_s > 0:
+        return None
+    return float((num_steps - 1) / duration_s)

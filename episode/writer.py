@@ -24,7 +24,7 @@ import numpy as np
 
 from gelloforce.episode import layout
 from gelloforce.episode.checksum import ATTR_CHECKSUMS, RunningDigests
-from gelloforce.episode.metadata import scalar_attrs, to_json, with_defaults
+from gelloforce.episode.metadata import measured_rate_hz, scalar_attrs, to_json, with_defaults
 from gelloforce.episode.step import EpisodeStep
 
 log = logging.getLogger(__name__)
@@ -196,6 +196,9 @@ class EpisodeWriter:
         metadata["success"] = bool(success)
         metadata["num_steps"] = self._num_steps
         metadata["duration_s"] = float(timestamps[self._num_steps - 1] - timestamps[0])
+        # The rate the rows really have, from their timestamps: a loop that missed its
+        # rate (a busy machine) records fewer rows per second than ``rate_hz`` asked for.
+        metadata["measured_rate_hz"] = measured_rate_hz(self._num_steps, metadata["duration_s"])
         self._resize(self._num_steps)
         for key, value in scalar_attrs(metadata).items():
             file.attrs[key] = value

@@ -10,6 +10,6 @@ ROLLOUT_MODES = ("leader", "operator_hand")
 
 #: Rollouts run side by side in one process in ``leader`` mode, their policy queries
 #: batched (:func:`learning.sim_rollout.run_leader_rollouts`): the experiment's and
-#: ``gelloforce eval``'s default. Chosen by ``benchmarks/rollout_speed.py``
-#: (docs/benchmarks.md).
+#: ``gelloforce eval``'s default. Chosen by ``benchmarks/experiment_speed.py`` (rollout rows,
+#: docs/benchmarks.md).
 DEFAULT_ROLLOUT_BATCH = 4

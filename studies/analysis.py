@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -23,6 +24,9 @@ from gelloforce.studies.stats import (
     paired_wilcoxon,
 )
 from gelloforce.studies.tlx import SUBSCALE_KEYS, SUBSCALES_BY_KEY
+
+if TYPE_CHECKING:
+    from gelloforce.studies.trials import TrialSummary
 
 RAW_TLX = "raw_tlx"
 WEIGHTED_TLX = "weighted_tlx"
@@ -97,6 +101,9 @@ class AnalysisResult:
     """Per key: (values under A, values under B), in participant order (for plots)."""
 
     effect_size_formula: str = EFFECT_SIZE_FORMULA
+    trials: TrialSummary | None = None
+    """Success and task time per condition (:mod:`studies.trials`); None when analysed
+    from the TLX pairs alone."""
 
     def to_markdown(self) -> str:
         from gelloforce.studies.report import render_markdown
@@ -172,8 +179,13 @@ def collect_pairs(session: Session, study: Study) -> PairedAnswers:
 
 def analyze(session: Session, study: Study, *, zero_method: str = "wilcox") -> AnalysisResult:
     """Analyse a study's TLX answers (see the module docstring for what enters)."""
+    from dataclasses import replace
+
+    from gelloforce.studies.trials import summarize_trials, trial_rows
+
     pairs = collect_pairs(session, study)
-    return analyze_pairs(pairs, study, zero_method=zero_method)
+    result = analyze_pairs(pairs, study, zero_method=zero_method)
+    return replace(result, trials=summarize_trials(trial_rows(session, study)))
 
 
 def analyze_pairs(

@@ -12,6 +12,7 @@ from gelloforce.studies.tlx import SUBSCALE_KEYS
 
 if TYPE_CHECKING:
     from gelloforce.studies.analysis import AnalysisResult
+    from gelloforce.studies.trials import ConditionOutcomes, TrialSummary
 
 CSV_COLUMNS: tuple[str, ...] = (
     "subscale",
@@ -88,7 +89,42 @@ def render_markdown(result: AnalysisResult) -> str:
             f"| {order.title} | {_num(order.mean_p1)} ± {_num(order.sd_p1)} | {_num(order.mean_p2)} ± {_num(order.sd_p2)} "
             f"| {_num(order.test.statistic)} | {_p(order.test.p_value)} | {_num(order.test.effect_size, 2)} |"
         )
+    if result.trials is not None:
+        lines += ["", *render_trials_markdown(result.trials, a.blind_label, b.blind_label)]
     return "\n".join(lines) + "\n"
+
+
+def _rate(c: ConditionOutcomes) -> str:
+    if not c.n_trials or c.success_ci is None:
+        return "—"
+    low, high = c.success_ci
+    return f"{c.n_success}/{c.n_trials} ({100 * c.n_success / c.n_trials:.0f} %, 95 % CI {100 * low:.0f}–{100 * high:.0f} %)"
+
+
+def _time(c: ConditionOutcomes) -> str:
+    if c.median_time_s is None or c.time_iqr_s is None:
+        return "—"
+    return f"{c.median_time_s:.1f} s (IQR {c.time_iqr_s[0]:.1f}–{c.time_iqr_s[1]:.1f})"
+
+
+def render_trials_markdown(trials: TrialSummary, label_a: str, label_b: str) -> list[str]:
+    """The trial outcomes section: success and task time per condition, paired tests."""
+    t = trials.time_test
+    return [
+        "## Trial outcomes",
+        "",
+        f"| | A: {label_a} | B: {label_b} | paired test |",
+        "|---|---|---|---|",
+        f"| Success | {_rate(trials.a)} | {_rate(trials.b)} | exact McNemar p = "
+        f"{_p(trials.mcnemar_p)} ({trials.only_a} succeeded with A only, {trials.only_b} with "
+        f"B only, of {trials.n_pairs_success} pairs) |",
+        f"| Task time, median | {_time(trials.a)} | {_time(trials.b)} | Wilcoxon B − A "
+        f"p = {_p(t.p_value)}, r_rb = {_num(t.effect_size, 2)} ({t.n_nonzero}/{t.n_pairs} "
+        "non-zero) |",
+        "",
+        "Per-trial outcomes, notes and recordings: the trials CSV (`study export --trials`, "
+        "or Results → Download trials).",
+    ]
 
 
 def render_csv(result: AnalysisResult) -> str:

@@ -381,13 +381,21 @@ def _analyze(args: argparse.Namespace, session: Session) -> int:
 def _build_export(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", help="study name or id")
     p.add_argument("out", type=Path, help="CSV file to write (long format)")
+    p.add_argument(
+        "--trials",
+        action="store_true",
+        help="write the trials instead: one row per participant and condition with "
+        "success, task time, notes and recordings",
+    )
 
 
 def _export(args: argparse.Namespace, session: Session) -> int:
     from gelloforce.studies.export import export_long_csv
     from gelloforce.studies.service import get_study
+    from gelloforce.studies.trials import export_trials_csv
 
-    n = export_long_csv(session, get_study(session, args.study), args.out)
+    export = export_trials_csv if args.trials else export_long_csv
+    n = export(session, get_study(session, args.study), args.out)
     print(f"wrote {n} rows to {args.out}")
     return 0
 

@@ -316,6 +316,7 @@ def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Act
     if restart and _rig_attached(state):
         _discard_recording(state, p)
     outcome = apply_condition(state, p, cond)
+    _require_engaged(state, p, cond)
     recording = _start_recording(state, p, cond, step.period)
     try:
         start_trial(db, p, key, restart=restart)
@@ -325,6 +326,43 @@ def _start_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> Act
     return ActionResult(
         f"trial with {cond.blind_label} started (controller: {outcome}; recording: {recording})"
     )
+
+
+class RigNotEngaged(StepOrderError):
+    """A measured trial was asked for while the follower does not follow GELLO."""
+
+
+def _require_engaged(state: AppState, p: Any, cond: Any) -> None:
+    """A measured trial needs the follower engaged: a trial recorded with the arm
+    standing still measures nothing (nothing is recorded or started when it is not)."""
+    if not _rig_attached(state):
+        return
+    try:
+        engaged = bool(state.rig.call("status").engaged)
+    except Exception as exc:  # RigOffline, a timeout: the trial cannot be measured either
+        raise RigNotEngaged(
+            f"the trial with {cond.blind_label} was not started: the rig did not answer ({exc})"
+        ) from None
+    if not engaged:
+        rig_note(state, p, "start trial", "refused: the rig is not engaged")
+        raise RigNotEngaged(
+            f"the trial with {cond.blind_label} was not started: the rig is not engaged. Put "
+            "GELLO in the follower's pose, press Engage, then start the trial"
+        )
+
+
+def _engage(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
+    """Engage the rig from the session page (the same command as the operator page's)."""
+    if not _rig_attached(state):
+        rig_note(state, p, "engage", NO_RIG)
+        return ActionResult(f"engage: {NO_RIG}")
+    try:
+        state.rig.call("engage")
+    except Exception as exc:  # EngageRefused names the joints that are not aligned
+        rig_note(state, p, "engage", f"refused: {exc}")
+        raise RigNotEngaged(f"the rig did not engage: {exc}") from None
+    rig_note(state, p, "engage", "engaged")
+    return ActionResult("rig engaged")
 
 
 def _end_trial(state: AppState, db: Session, p: Any, data: ActionInput) -> ActionResult:
@@ -470,6 +508,7 @@ ACTIONS: dict[str, Action] = {
     "consent": _consent,
     "start_practice": _start_practice,
     "end_practice": _end_practice,
+    "engage": _engage,
     "start_trial": _start_trial,
     "end_trial": _end_trial,
     "outcome": _outcome,

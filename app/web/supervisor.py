@@ -359,7 +359,13 @@ class ControlSupervisor:
             "status": None if status is None else status.to_wire(),
             "events": [{"t": t, "text": text} for t, text in self.events[-10:]],
             "degraded": degraded,
+            #: The slow loop in words (also in ``degraded``): the badge says "slow loop".
+            "slow_loop": self.slow_loop(),
         }
+
+    def slow_loop(self) -> str | None:
+        """:func:`slow_loop_text` of the latest status while the process is ready."""
+        return slow_loop_text(self.last_status if self._state == "ready" else None)
 
     def degraded(self) -> list[str]:
         """What works less than it should while the rig still runs (empty: nothing)."""
@@ -367,12 +373,33 @@ class ControlSupervisor:
         silent_s = self.status_silence_s()
         if silent_s is not None:
             problems.append(f"the control process has not answered 'status' for {silent_s:.0f} s")
+        slow = self.slow_loop()
+        if slow is not None:
+            problems.append(slow)
         if self.log_failure is not None:
             problems.append(
                 f"{self.log_failure}; {self.log_write_failures} lines of the control "
                 "process's output lost (the rig keeps running)"
             )
         return problems
+
+
+def slow_loop_text(status: ControlStatus | None) -> str | None:
+    """The loop's rate in words when, over its last second, it ticked more than
+    :data:`~gelloforce.episode.info.RATE_TOLERANCE` below the rate it runs at (a busy
+    machine): teleoperation lags and recordings get fewer rows than they ask for. None
+    while it keeps its rate, or before it has run for a second."""
+    from gelloforce.episode.info import RATE_TOLERANCE
+
+    if status is None or status.tick < status.rate_hz or status.measured_rate_hz <= 0:
+        return None
+    if status.measured_rate_hz >= (1.0 - RATE_TOLERANCE) * status.rate_hz:
+        return None
+    return (
+        f"the loop runs at {status.measured_rate_hz:.1f} Hz, below its "
+        f"{status.rate_hz:g} Hz ({status.overruns} late ticks so far): the machine is too "
+        "busy; recordings get fewer rows per second than they ask for"
+    )
 
 
 def _disk_problem(path: Path, exc: OSError) -> str:

@@ -22,6 +22,7 @@ function fmt(v, digits) { return (v === null || v === undefined) ? "—" : (type
 function rigBadge(h) {
   const s = h.status;
   if (h.state === "ready" && s && s.estop) return "e-stop";
+  if (h.state === "ready" && h.slow_loop) return "slow loop";
   if (h.state === "ready" && h.degraded && h.degraded.length) return "degraded";
   if (h.state === "ready" && s && s.engaged) return "engaged";
   return h.state;
@@ -30,7 +31,7 @@ function rigBadge(h) {
 function updateHealth(panel, h) {
   const set = (name, text) => { const el = panel.querySelector(`[data-field="${name}"]`); if (el) el.textContent = text; };
   const badge = panel.querySelector('[data-field="state"]');
-  if (badge) { const shown = rigBadge(h); badge.textContent = shown; badge.className = "badge state-" + shown; }
+  if (badge) { const shown = rigBadge(h); badge.textContent = shown; badge.className = "badge state-" + shown.replace(/ /g, "-"); badge.title = h.slow_loop || ""; }
   set("description", h.description);
   const s = h.status;
   set("engaged", s ? String(s.engaged) : "—");

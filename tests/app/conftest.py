@@ -97,6 +97,9 @@ def run_session(
             "tlx": ("tlx_link", {}),
             "feedback": ("feedback", {"feedback": "fine"}),
         }[kind]
+        if action == "start_trial":  # a measured trial needs the rig engaged
+            engage = client.post(f"/api/participants/{participant_id}/actions/engage", json={})
+            assert engage.status_code == 200, engage.text
         resp = client.post(f"/api/participants/{participant_id}/actions/{action}", json=body)
         assert resp.status_code == 200, resp.text
         if kind == "tlx":

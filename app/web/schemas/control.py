@@ -59,4 +59,7 @@ class Health(BaseModel):
     telemetry_received: int
     degraded: list[str] = []
     """What works less than it should while the rig runs: control.log that cannot be
-    written, a control process that stopped answering (app/web/supervisor.py)."""
+    written, a control process that stopped answering, a loop below its rate
+    (app/web/supervisor.py)."""
+    slow_loop: str | None = None
+    """The loop's rate in words while it ticks more than 5 % below its rate."""

@@ -83,6 +83,7 @@ def test_server_sigkilled_mid_trial_restores_the_condition(tmp_path: Path) -> No
             ).json()["id"]
             _act(client, pid, "start_practice")
             _act(client, pid, "end_practice")
+            _act(client, pid, "engage")
             assert "controller: confirmed" in _act(client, pid, "start_trial")
             conditions = {("none", 0.0), ("fp", 0.02)}
             running = _wait_ready(  # the health poll runs every 0.5 s
@@ -112,6 +113,7 @@ def test_server_sigkilled_mid_trial_restores_the_condition(tmp_path: Path) -> No
             refused = client.post(f"/api/participants/{pid}/actions/end_trial", json={})
             assert refused.status_code == 409 and "restart it" in refused.json()["detail"]
 
+            _act(client, pid, "engage")  # the new control process starts disengaged
             assert "controller: confirmed" in _act(client, pid, "start_trial", restart=True)
             assert "episode saved" in _act(client, pid, "end_trial")
             run_session(

@@ -74,6 +74,14 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         ).json()["id"]
         assert "controller: confirmed" in _act(client, pid, "start_practice")
         _act(client, pid, "end_practice")
+        # A measured trial needs the rig engaged (issue 30, item 3): refused, nothing started.
+        refused = client.post(f"/api/participants/{pid}/actions/start_trial", json={})
+        assert refused.status_code == 409 and "the rig is not engaged" in refused.json()["detail"]
+        step = client.get(f"/api/participants/{pid}").json()["next_step"]
+        assert step["kind"] == "trial" and not step["in_progress"]
+        log = [(e["action"], e["outcome"]) for e in client.app.state.gf.rig_log]
+        assert log[-1] == ("start trial", "refused: the rig is not engaged")  # nothing recorded
+        assert "engaged" in _act(client, pid, "engage")
         assert "recording: started" in _act(client, pid, "start_trial")
         # What the rig runs for this trial (confirmed before the trial started).
         running = client.get("/api/control/health").json()["status"]
@@ -115,6 +123,7 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         assert "Restart the trial" in page and 'data-action="end_trial"' not in page
         refused = client.post(f"/api/participants/{pid}/actions/end_trial", json={})
         assert refused.status_code == 409 and "interrupted" in refused.json()["detail"]
+        _act(client, pid, "engage")  # the restarted process starts disengaged
         assert "recording: started" in _act(client, pid, "start_trial", restart=True)
         assert "episode saved" in _act(client, pid, "end_trial")
         run_session(client, pid, {1: dict.fromkeys(TLX_KEYS, 35), 2: dict.fromkeys(TLX_KEYS, 65)})

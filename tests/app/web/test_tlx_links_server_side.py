@@ -67,3 +67,23 @@ def test_f12_a_used_link_is_forgotten_when_the_step_moves_on(authed: TestClient)
     assert phone.post(f"/tlx/{token}", data=form | {"csrf_token": csrf}).status_code == 200
     authed.get(f"/participants/{pid}/session")  # the step moved on: its link is forgotten
     assert len(store) == 0
+
+
+def test_a_link_to_this_computer_itself_says_a_phone_cannot_open_it(
+    authed: TestClient, monkeypatch
+) -> None:
+    """Issue 30, item 6: a 127.0.0.1 link gets the hint that names --public-url."""
+    sid = authed.post("/api/studies", json=study_body(practice_duration_s=0)).json()["id"]
+    csrf = authed.headers["X-CSRF-Token"]
+    pids = [_to_tlx_step(authed, sid, code) for code in ("P1", "P2")]
+    settings = authed.app.state.gf.settings
+    monkeypatch.setattr(settings, "public_base_url", "http://192.168.1.20:8000")
+    authed.post(f"/participants/{pids[0]}/session/tlx_link", data={"csrf_token": csrf})
+    page = authed.get(f"/participants/{pids[0]}/session").text
+    assert 'href="http://192.168.1.20:8000/tlx/' in page and 'id="local-link-hint"' not in page
+    monkeypatch.setattr(settings, "public_base_url", "http://127.0.0.1:8000")
+    authed.post(f"/participants/{pids[1]}/session/tlx_link", data={"csrf_token": csrf})
+    page = authed.get(f"/participants/{pids[1]}/session").text
+    assert 'href="http://127.0.0.1:8000/tlx/' in page
+    hint = page.split('id="local-link-hint"', 1)[1].split("</p>", 1)[0]
+    assert "phone cannot open" in hint and "--public-url" in hint

@@ -55,6 +55,33 @@ def result_dict(result: Any) -> dict[str, Any]:
         "zero_method": result.zero_method,
         "effect_size_formula": result.effect_size_formula,
         "rows": rows,
+        "trials": None if result.trials is None else _trials_dict(result.trials),
+    }
+
+
+def _trials_dict(trials: Any) -> dict[str, Any]:
+    def side(c: Any) -> dict[str, Any]:
+        return {
+            "n_trials": c.n_trials,
+            "n_success": c.n_success,
+            "success_rate": c.success_rate,
+            "success_ci": None if c.success_ci is None else list(c.success_ci),
+            "median_time_s": c.median_time_s,
+            "time_iqr_s": None if c.time_iqr_s is None else list(c.time_iqr_s),
+        }
+
+    t = trials.time_test
+    return {
+        "a": side(trials.a),
+        "b": side(trials.b),
+        "n_pairs_success": trials.n_pairs_success,
+        "only_a": trials.only_a,
+        "only_b": trials.only_b,
+        "mcnemar_p": trials.mcnemar_p,
+        "time_p_value": _finite(t.p_value),
+        "time_effect_size": _finite(t.effect_size),
+        "time_n_pairs": t.n_pairs,
+        "time_n_nonzero": t.n_nonzero,
     }
 
 
@@ -86,6 +113,17 @@ def export_csv(study_id: Id, user: CurrentUser, db: DbSession) -> Response:
         export_long_csv(db, study, path)
         text = path.read_text(encoding="utf-8")
     return _csv(text, f"study-{study_id}-tlx-long.csv")
+
+
+@router.get("/{study_id}/trials.csv", response_class=Response)
+def trials_csv(study_id: Id, user: CurrentUser, db: DbSession) -> Response:
+    """Per trial: participant, sequence, period, condition, success, task time, notes and
+    the recordings (withdrawn participants left out)."""
+    from gelloforce.studies import get_study
+    from gelloforce.studies.trials import trial_rows
+    from gelloforce.studies.trials import trials_csv as render
+
+    return _csv(render(trial_rows(db, get_study(db, study_id))), f"study-{study_id}-trials.csv")
 
 
 @router.get("/{study_id}/boxplot.png", response_class=Response)

@@ -171,6 +171,21 @@ def _qr_svg(url: str) -> str:
     return text[text.find("<svg") :]
 
 
+def _local_only(url: str) -> bool:
+    """Whether ``url`` names this computer itself (127.0.0.1, ::1, localhost), which the
+    participant's phone cannot reach."""
+    import ipaddress
+    from urllib.parse import urlsplit
+
+    host = (urlsplit(url).hostname or "").lower()
+    if host == "localhost" or host.endswith(".localhost"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 def _tlx_link_key(participant: Any, step: Any) -> str:
     """One link per TLX step: the second step never shows the first (used) link."""
     return f"{participant.id}:{step.period}:{step.condition_key}"
@@ -192,7 +207,7 @@ def session_page(
     token = state.tlx_links.get(key)
     if step.kind == "tlx" and token:
         url = tlx_url(request, state, token)
-        link = {"url": url, "qr_svg": _qr_svg(url)}
+        link = {"url": url, "qr_svg": _qr_svg(url), "local_only": _local_only(url)}
     context: dict[str, Any] = {
         "participant": participant,
         "study": participant.study,

@@ -41,6 +41,15 @@ def test_results_and_exports_after_two_participants(authed: TestClient) -> None:
     assert table.headers["content-type"].startswith("text/csv") and "mental" in table.text
     png = authed.get(f"/api/studies/{sid}/boxplot.png")
     assert png.status_code == 200 and png.content[:4] == b"\x89PNG"
+    # Trial outcomes: in the JSON, on the page and as their own CSV (issue 30, item 1).
+    trials = result["trials"]
+    assert trials["a"]["n_success"] == trials["a"]["n_trials"] == 2
+    assert trials["b"]["n_success"] == trials["b"]["n_trials"] == 2
+    assert 'id="trial-outcomes"' in page.text and "2/2 (100 %" in page.text
+    per_trial = list(csv.DictReader(io.StringIO(authed.get(f"/api/studies/{sid}/trials.csv").text)))
+    assert len(per_trial) == 4 and {r["success"] for r in per_trial} == {"1"}
+    assert {r["notes"] for r in per_trial} == {"ok"}
+    assert authed.get("/api/studies/999/trials.csv").status_code == 404
 
 
 def test_empty_study_has_results_but_no_plot(authed: TestClient) -> None:

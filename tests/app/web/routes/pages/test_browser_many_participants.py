@@ -59,7 +59,13 @@ def test_f12_64_participant_study_every_page_shows_its_link_and_qr(tmp_path: Pat
                     **api,
                 )
                 pid = resp.json()["id"]
-                for action in ("start_practice", "end_practice", "start_trial", "end_trial"):
+                for action in (
+                    "start_practice",
+                    "end_practice",
+                    "engage",
+                    "start_trial",
+                    "end_trial",
+                ):
                     step = page.request.post(
                         f"/api/participants/{pid}/actions/{action}", data={}, **api
                     )

@@ -115,8 +115,13 @@ def _run_session(
         elif kind == "practice":
             assert re.match(r"\d:\d\d", page.locator("#timer").inner_text())
             page.click('[data-action="end_practice"]')
-        elif kind == "trial":
-            page.click('[data-action="end_trial"]' if running else '[data-action="start_trial"]')
+        elif kind == "trial" and running:
+            page.click('[data-action="end_trial"]')
+        elif kind == "trial":  # measured with the rig engaged: Engage on this page first
+            page.click('[data-action="engage"]')
+            page.wait_for_load_state()
+            assert "rig engaged" in page.locator(".flash").inner_text()
+            page.click('[data-action="start_trial"]')
         elif kind == "outcome":
             page.check('input[name="success"][value="yes"]')
             page.fill('textarea[name="notes"]', "placed the nut")
@@ -220,6 +225,9 @@ def test_two_participant_study_end_to_end(tmp_path: Path) -> None:
             page.click("text=Results")
             assert page.locator("#n-pairs").inner_text() == "2"
             assert page.locator("#table2 tbody tr").count() >= 6
+            # The outcomes entered after each trial are in the results (issue 30, item 1).
+            outcomes = page.locator("#trial-outcomes").inner_text()
+            assert "Success" in outcomes and "2/2 (100 %" in outcomes and "Task time" in outcomes
             page.wait_for_function(
                 "() => { const i = document.querySelector('#boxplot'); return i.complete && i.naturalWidth > 0; }"
             )

@@ -80,17 +80,25 @@ def test_record_on_the_operator_page_and_train_through_the_jobs_page(tmp_path: P
         page.evaluate("document.querySelector('#cmd-result').textContent = ''")
         page.dispatch_event("#kf-number", "change")
         assert _result_after(page, "").startswith("kf: ok")
-        page.evaluate("document.querySelector('#cmd-result').textContent = ''")
+        page.wait_for_function(
+            "async () => (await (await fetch('/api/control/health')).json()).status.k_f === 0.015"
+        )
 
-        last = page.locator("#cmd-result").inner_text()
+        # Each command's own answer, by its response: the shared result line can be
+        # overwritten by a late answer to an earlier command (seen once under stress-ng).
+        def answered(path: str, click: str) -> dict:
+            with page.expect_response(lambda r: r.url.endswith(path)) as response:
+                page.click(click)
+            assert response.value.ok, response.value.text()
+            return response.value.json()
+
         for _ in range(EPISODES):
-            page.click('[data-cmd="episode/start"]')
-            last = _result_after(page, last)
-            assert last.startswith("episode/start: ok"), last
+            answered("/api/control/episode/start", '[data-cmd="episode/start"]')
             wait_recorded_steps(page, 75)  # 1.5 s at 50 Hz
-            page.click('[data-cmd="episode/stop"][data-body*="true"]')
-            last = _result_after(page, last)
-            assert last.startswith("episode/stop: ok") and ".hdf5" in last, last
+            stopped = answered(
+                "/api/control/episode/stop", '[data-cmd="episode/stop"][data-body*="true"]'
+            )
+            assert str(stopped["reply"]["path"]).endswith(".hdf5"), stopped
 
         # The page's link opens the train form on the operator's demonstrations.
         page.click("#train-link")

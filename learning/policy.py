@@ -24,7 +24,58 @@ from gelloforce.learning.act.precision import fast_bf16, resolve_precision
 from gelloforce.learning.observation import Observation
 
 
-class ACTPolicy:
+class _Scheduled:
+    """One control step at a time from chunks: what :class:`ACTPolicy` and
+    :class:`PolicySlot` share. The subclass gives ``scheduler`` and ``predict_chunk``."""
+
+    scheduler: ActionScheduler
+
+    def predict_chunk(
+        self,
+        qpos: np.ndarray,
+        images: Mapping[str, np.ndarray],
+        effort: np.ndarray | None = None,
+        env_state: np.ndarray | None = None,
+    ) -> np.ndarray:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget previous chunks: call at the start of every rollout."""
+        self.scheduler.reset()
+
+    def needs_query(self) -> bool:
+        """Whether the next :meth:`step` needs a chunk first (:meth:`add_chunk`)."""
+        return self.scheduler.needs_query()
+
+    def add_chunk(self, chunk: np.ndarray) -> None:
+        self.scheduler.add_chunk(chunk)
+
+    def step(self) -> np.ndarray:
+        """This control step's targets from the chunks so far; advances one step."""
+        return self.scheduler.step()
+
+    def act(
+        self,
+        qpos: np.ndarray,
+        images: Mapping[str, np.ndarray],
+        effort: np.ndarray | None = None,
+        env_state: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Leader joint targets for this control step, (action_dim,).
+
+        Args:
+            qpos: leader joints + gripper (rad, fraction), (state_dim,).
+            images: camera name -> uint8 (H, W, 3), the cameras of the training data.
+            effort: tau_ext (Nm), (effort_dim,) or zero-padded (state_dim,); needed for
+                ``position+force`` policies, ignored by ``position`` ones.
+            env_state: the task objects' state, for diagnostic policies trained on it.
+        """
+        if self.scheduler.needs_query():
+            self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort, env_state))
+        return self.scheduler.step()
+
+
+class ACTPolicy(_Scheduled):
     """A trained ACT model plus its normalisation and an action scheduler.
 
     Args:
@@ -104,10 +155,6 @@ class ACTPolicy:
     @property
     def camera_names(self) -> tuple[str, ...]:
         return self.config.camera_names
-
-    def reset(self) -> None:
-        """Forget previous chunks: call at the start of every rollout."""
-        self.scheduler.reset()
 
     def _env_row(self, env_state: np.ndarray | None) -> np.ndarray:
         cfg = self.config
@@ -212,39 +259,8 @@ class ACTPolicy:
             query_period=self.query_period,
         )
 
-    def needs_query(self) -> bool:
-        """Whether the next :meth:`step` needs a chunk first (:meth:`add_chunk`)."""
-        return self.scheduler.needs_query()
 
-    def add_chunk(self, chunk: np.ndarray) -> None:
-        self.scheduler.add_chunk(chunk)
-
-    def step(self) -> np.ndarray:
-        """This control step's targets from the chunks so far; advances one step."""
-        return self.scheduler.step()
-
-    def act(
-        self,
-        qpos: np.ndarray,
-        images: Mapping[str, np.ndarray],
-        effort: np.ndarray | None = None,
-        env_state: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """Leader joint targets for this control step, (action_dim,).
-
-        Args:
-            qpos: leader joints + gripper (rad, fraction), (state_dim,).
-            images: camera name -> uint8 (H, W, 3), the cameras of the training data.
-            effort: tau_ext (Nm), (effort_dim,) or zero-padded (state_dim,); needed for
-                ``position+force`` policies, ignored by ``position`` ones.
-            env_state: the task objects' state, for diagnostic policies trained on it.
-        """
-        if self.scheduler.needs_query():
-            self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort, env_state))
-        return self.scheduler.step()
-
-
-class PolicySlot:
+class PolicySlot(_Scheduled):
     """One rollout's view of a shared :class:`ACTPolicy`: its own action scheduler (its
     own ensemble), the network and its statistics shared with the other slots.
 
@@ -266,18 +282,6 @@ class PolicySlot:
     def camera_names(self) -> tuple[str, ...]:
         return self.policy.camera_names
 
-    def reset(self) -> None:
-        self.scheduler.reset()
-
-    def needs_query(self) -> bool:
-        return self.scheduler.needs_query()
-
-    def add_chunk(self, chunk: np.ndarray) -> None:
-        self.scheduler.add_chunk(chunk)
-
-    def step(self) -> np.ndarray:
-        return self.scheduler.step()
-
     def predict_chunk(
         self,
         qpos: np.ndarray,
@@ -286,18 +290,6 @@ class PolicySlot:
         env_state: np.ndarray | None = None,
     ) -> np.ndarray:
         return self.policy.predict_chunk(qpos, images, effort, env_state)
-
-    def act(
-        self,
-        qpos: np.ndarray,
-        images: Mapping[str, np.ndarray],
-        effort: np.ndarray | None = None,
-        env_state: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """As :meth:`ACTPolicy.act`, with this slot's scheduler."""
-        if self.scheduler.needs_query():
-            self.scheduler.add_chunk(self.predict_chunk(qpos, images, effort, env_state))
-        return self.scheduler.step()
 
 
 def _bf16_inference_copy(model: ACTModel) -> ACTModel:

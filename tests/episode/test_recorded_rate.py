@@ -8,7 +8,6 @@ at most at that rate whatever machine runs the test, while its metadata asks for
 from __future__ import annotations
 
 import dataclasses
-import socket
 import threading
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.episode import load_episode
 from gelloforce.episode.info import dataset_info
 from gelloforce.sim.rig import SimRigConfig, build_sim_rig
+from tests.app.browser_support import free_port
 from tests.waiting import wait_for
 
 
@@ -80,13 +80,10 @@ def test_the_console_says_when_the_loop_misses_its_rate(rig, tmp_path):
     """A real control process whose loop is slowed by the same 30 ms listener: its status,
     over the command socket, makes the consoles' health list the slow loop."""
 
-    def port() -> int:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            return s.getsockname()[1]
-
     endpoints = ControlEndpoints(
-        f"tcp://127.0.0.1:{port()}", f"tcp://127.0.0.1:{port()}", keys_dir=str(tmp_path / "k")
+        f"tcp://127.0.0.1:{free_port()}",
+        f"tcp://127.0.0.1:{free_port()}",
+        keys_dir=str(tmp_path / "k"),
     )
     config = ControlProcessConfig(endpoints=endpoints, clock="realtime", data_dir=tmp_path)
     process = ControlProcess(rig, config, "slow", sim=True)

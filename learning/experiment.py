@@ -77,6 +77,11 @@ class ExperimentConfig:
     dart_fraction: float = 0.0
     #: Operator-like randomness in the experts (speed, pauses, misses); off = deterministic.
     expert_variation: bool = False
+    #: Share of demonstrations whose first grasp is missed on purpose and recovered
+    #: (:class:`~gelloforce.sim.demonstrations.DemonstrationSettings`; None: the
+    #: expert's own). A planted miss looks like a good grasp to the cameras and differs
+    #: in ``tau_ext``: the recoveries that give force inputs something to do.
+    miss_fraction: float | None = None
     #: Also train and roll out the diagnostic learner (objects' poses in place of images,
     #: position inputs) per task and seed: it separates "cannot see" from "cannot act".
     diagnostic: bool = False
@@ -138,6 +143,8 @@ class ExperimentConfig:
             raise ValueError(f"policy must be 'last' or 'best', got {self.policy!r}")
         if not 0.0 <= self.dart_fraction <= 1.0:
             raise ValueError(f"dart_fraction must be in [0, 1], got {self.dart_fraction}")
+        if self.miss_fraction is not None and not 0.0 <= self.miss_fraction <= 1.0:
+            raise ValueError(f"miss_fraction must be in [0, 1], got {self.miss_fraction}")
         bad = [i for i in self.inputs if i not in INPUTS]
         if bad:
             raise ValueError(f"unknown inputs {bad}; choose from {list(INPUTS)}")

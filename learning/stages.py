@@ -220,6 +220,7 @@ def record_stage(
                 cameras=config.cameras,
                 dart_fraction=config.dart_fraction,
                 expert_variation=config.expert_variation,
+                miss_fraction=config.miss_fraction,
                 seed_start=config.demo_seed_start,
             ),
             data_dir,

@@ -31,6 +31,11 @@ class DemonstrationSettings:
     expert_variation: bool = False
     """Operator-like variation in the expert (random speed, pauses, missed first grasps);
     off by default: randomness a policy cannot observe is label noise to it."""
+    miss_fraction: float | None = None
+    """Chance that an episode's first grasp is missed on purpose and recovered
+    (``ExpertConfig.miss_probability``; None: the expert's own, 0 or 0.15 with
+    ``expert_variation``). Each episode's metadata says whether it has one
+    (``planted_miss``)."""
     dart_fraction: float = 0.0
     """Share of episodes recorded with DART noise in free-space phases (:mod:`gelloforce.sim.dart`)."""
     dart_sigma_rad: float = 0.03
@@ -42,6 +47,8 @@ class DemonstrationSettings:
             raise ValueError("episodes must be >= 1")
         if not 0.0 <= self.dart_fraction <= 1.0:
             raise ValueError(f"dart_fraction must be in [0, 1], got {self.dart_fraction}")
+        if self.miss_fraction is not None and not 0.0 <= self.miss_fraction <= 1.0:
+            raise ValueError(f"miss_fraction must be in [0, 1], got {self.miss_fraction}")
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {sorted(CLOCKS)}")
         self.cameras = dict(self.cameras or {})
@@ -100,6 +107,7 @@ class _Station:
             "software_version": software_version(),
             "calibration": rig.calibration.to_toml(),
             "expert_variation": settings.expert_variation,
+            "miss_fraction": settings.miss_fraction,
             # How the cameras were rendered (sim.panda_scene.OFFSCREEN_SAMPLES): rollouts
             # of a policy trained on these images render the same way.
             "render_offsamples": int(rig.follower.model.vis.quality.offsamples),
@@ -110,7 +118,12 @@ class _Station:
         from gelloforce.sim.experts import make_expert
 
         settings = self.settings
-        expert = make_expert(settings.task, seed, vary=settings.expert_variation)
+        expert = make_expert(
+            settings.task,
+            seed,
+            vary=settings.expert_variation,
+            miss_probability=settings.miss_fraction,
+        )
         self.operator = expert
         meta = dict(self.meta)
         if settings.dart_fraction > 0:

@@ -201,6 +201,7 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             rollout_seconds=args.max_seconds,
             dart_fraction=args.dart,
             expert_variation=args.expert_variation,
+            miss_fraction=args.miss_fraction,
             diagnostic=args.diagnostic,
             execution=args.execution,
             ensemble_decay=args.ensemble_decay,
@@ -294,6 +295,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--dart", type=float, default=0.0, metavar="FRACTION", help="demos with DART noise"
     )
     p.add_argument("--expert-variation", action="store_true", help="operator-like experts")
+    p.add_argument(
+        "--miss-fraction",
+        type=float,
+        metavar="FRACTION",
+        help="demos whose first grasp is missed on purpose and recovered (default: the "
+        "expert's own, 0; 0.15 with --expert-variation)",
+    )
     p.add_argument(
         "--diagnostic",
         action="store_true",

@@ -81,6 +81,7 @@ def _record_scripted(args: argparse.Namespace, cameras: dict) -> int:
             cameras=cameras,
             seed_start=args.seed_start,
             expert_variation=args.expert_variation,
+            miss_fraction=args.miss_fraction,
             dart_fraction=args.dart,
         )
         summary = record_demonstrations(
@@ -340,6 +341,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--expert-variation",
         action="store_true",
         help="scripted: operator-like random speed, pauses and missed first grasps",
+    )
+    p.add_argument(
+        "--miss-fraction",
+        type=float,
+        metavar="FRACTION",
+        help="scripted: episodes whose first grasp is missed on purpose and recovered "
+        "(default: the expert's own, 0; 0.15 with --expert-variation)",
     )
     p.add_argument(
         "--workers",

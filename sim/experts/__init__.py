@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 from gelloforce.sim.experts.base import (
@@ -32,12 +33,21 @@ class UnknownExpertError(KeyError):
         return str(self.args[0])
 
 
-def make_expert(task_name: str, seed: int | None = None, *, vary: bool = False) -> ScriptedExpert:
+def make_expert(
+    task_name: str,
+    seed: int | None = None,
+    *,
+    vary: bool = False,
+    miss_probability: float | None = None,
+) -> ScriptedExpert:
     """A fresh expert for ``task_name``; call ``reset(rig, seed)`` before each episode.
 
     ``seed`` is the default for a ``reset(rig)`` without one (else the rig's seed is used).
     ``vary`` gives the operator-like variation (:meth:`ExpertConfig.human_like`: random
     speed, offsets, pauses, some missed first grasps) instead of the deterministic default.
+    ``miss_probability`` (None: the config's own, 0 or 0.15 with ``vary``) plants missed
+    first grasps without the rest of the variation: the recoveries whose only cue is the
+    missing resistance, in otherwise deterministic demonstrations.
     """
     try:
         factory = EXPERTS[task_name]
@@ -46,11 +56,11 @@ def make_expert(task_name: str, seed: int | None = None, *, vary: bool = False) 
         raise UnknownExpertError(
             f"no scripted expert for task {task_name!r}; experts exist for: {names}"
         ) from None
-    if vary:
-        defaults = factory().config  # the task's own limits (e.g. its time-out)
-        expert = factory(ExpertConfig.human_like(max_duration_s=defaults.max_duration_s))
-    else:
-        expert = factory()
+    defaults = factory().config  # the task's own limits (e.g. its time-out)
+    config = ExpertConfig.human_like(max_duration_s=defaults.max_duration_s) if vary else defaults
+    if miss_probability is not None:
+        config = dataclasses.replace(config, miss_probability=miss_probability)
+    expert = factory(config)
     expert.default_seed = seed
     return expert
 

@@ -63,3 +63,12 @@ def test_paper_protocol_sets_the_papers_settings_and_says_what_still_differs(
     for name, value in PAPER_SETTINGS.items():
         setattr(options, name, value)
     assert apply_paper_settings(options) == []  # nothing to change: nothing printed
+
+
+def test_a_miss_fraction_outside_0_1_is_refused_before_anything_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "x"
+    assert main(["experiment", "--miss-fraction", "1.5", "--out", str(out)]) == 2
+    assert "miss_fraction must be in [0, 1], got 1.5" in capsys.readouterr().err
+    assert not out.exists()

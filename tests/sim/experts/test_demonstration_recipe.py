@@ -171,3 +171,29 @@ def test_recording_uses_several_processes_and_names_episodes_by_seed(tmp_path) -
     # Re-running finds both and records nothing.
     again = record_demonstrations(settings, tmp_path, progress=False, workers=2)
     assert again["new_episodes"] == [] and again["successes"] == 2
+
+
+def test_misses_are_planted_without_the_rest_of_the_variation() -> None:
+    """``miss_probability`` alone plants missed first grasps in deterministic experts
+    (the recoveries force inputs can learn from); ``None`` keeps the expert's own."""
+    planted = make_expert("drawer_opening", miss_probability=0.3).config
+    assert planted.miss_probability == 0.3 and not planted.vary
+    assert planted.max_duration_s == make_expert("drawer_opening").config.max_duration_s
+    assert make_expert("nut_assembly", vary=True).config.miss_probability == 0.15
+    assert make_expert("nut_assembly", vary=True, miss_probability=0.0).config.vary
+    with pytest.raises(ValueError, match="miss_fraction"):
+        from gelloforce.sim.demonstrations import DemonstrationSettings
+
+        DemonstrationSettings(task="drawer_opening", miss_fraction=1.5)
+
+
+@pytest.mark.timeout(280)
+def test_a_recorded_planted_miss_is_labelled_in_the_episode(tmp_path) -> None:
+    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
+
+    settings = DemonstrationSettings(task="drawer_opening", episodes=1, miss_fraction=1.0)
+    summary = record_demonstrations(settings, tmp_path, progress=False)
+    assert summary["successes"] == 1, summary
+    meta = load_episode(list_episodes(tmp_path)[0], load_images=False).metadata
+    assert meta["miss_fraction"] == 1.0 and not meta["expert_variation"]
+    assert meta["expert"]["planted_miss"] and meta["expert"]["recoveries"] >= 1

@@ -116,6 +116,25 @@ def _experiment_argv(p: ExperimentParams, out_dir: Path) -> list[str]:
     return argv + (["--steps", str(p.steps)] if p.steps is not None else [])
 
 
+def _check_train(params: dict[str, Any]) -> None:
+    """A training job that could only fail is refused before it launches: the run needs
+    :data:`~gelloforce.learning.split.MIN_EPISODES` successful episodes (the ones it
+    trains on) to split them into training and validation. A folder that does not
+    exist yet is left to the job, which names it in its failure."""
+    from gelloforce.learning.split import MIN_EPISODES, trainable_episodes
+
+    data = Path(params["data"])
+    if not data.is_dir():
+        return
+    count = len(trainable_episodes(data))
+    if count < MIN_EPISODES:
+        raise JobParamsError(
+            f"train parameters: data: {count} successful episode(s) in {data.name}; "
+            f"training needs at least {MIN_EPISODES} (1 train + 1 validation, the paper "
+            "used 25): record more demonstrations first"
+        )
+
+
 @dataclass(frozen=True)
 class JobKind:
     """One launchable kind: its parameter model and how they become CLI arguments."""
@@ -124,12 +143,15 @@ class JobKind:
     title: str
     params_model: type[BaseModel]
     cli_args: Callable[[Any, Path], list[str]]
+    #: Checks of the (validated, confined) parameters against what is on disk, run
+    #: before a job is queued; raises :class:`JobParamsError`.
+    precheck: Callable[[dict[str, Any]], None] | None = None
 
 
 JOB_KINDS: dict[str, JobKind] = {
     kind.name: kind
     for kind in (
-        JobKind("train", "Train an ACT policy", TrainParams, _train_argv),
+        JobKind("train", "Train an ACT policy", TrainParams, _train_argv, _check_train),
         JobKind("eval", "Evaluate a policy", EvalParams, _eval_argv),
         JobKind("experiment", "Run the Table I experiment", ExperimentParams, _experiment_argv),
     )
@@ -150,6 +172,13 @@ def validate_params(kind: str, params: dict[str, Any]) -> dict[str, Any]:
             for err in exc.errors()
         )
         raise JobParamsError(f"{kind} parameters: {problems}") from None
+
+
+def precheck(kind: str, params: dict[str, Any]) -> None:
+    """Refuse parameters that the job could only fail on (:attr:`JobKind.precheck`)."""
+    check = JOB_KINDS[kind].precheck
+    if check is not None:
+        check(params)
 
 
 def build_argv(kind: str, params: dict[str, Any], out_dir: Path) -> list[str]:

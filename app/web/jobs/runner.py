@@ -28,6 +28,7 @@ from gelloforce.app.web.jobs.kinds import (
     RUN_DIR_NAME,
     JobParamsError,
     build_argv,
+    precheck,
     validate_params,
 )
 from gelloforce.app.web.jobs.paths import confine_params
@@ -97,6 +98,7 @@ class JobRunner:
             JobParamsError: unknown kind or bad parameters (nothing is written).
         """
         clean = confine_params(validate_params(kind, params), self.data_dir)
+        precheck(kind, clean)
         with self._sessions.begin() as db:
             job = Job(kind=kind, params_json=json.dumps(clean), status="queued", created_by=user_id)
             db.add(job)

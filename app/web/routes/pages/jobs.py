@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
@@ -40,7 +41,10 @@ def launch_form(request: Request, form: Form, user: CurrentUser, state: State) -
         job = state.jobs.submit(kind, params, user_id=user.id)
     except JobParamsError as exc:
         flash(request, str(exc), "error")
-        return redirect("/jobs")
+        # Back to the same form with what was typed, not an emptied one on defaults.
+        typed = urlencode({f"{kind}.{name}": value for name, value in params.items()})
+        anchor = f"#launch-{kind}" if job_kind is not None else ""
+        return redirect(f"/jobs?{typed}{anchor}" if typed else f"/jobs{anchor}")
     flash(request, f"job {job.id} ({job.kind}) {job.status}")
     return redirect(f"/jobs/{job.id}")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import time
 from pathlib import Path
@@ -54,12 +55,14 @@ def test_f11_a_queued_job_whose_folder_became_a_symlink_out_does_not_start(
     authed: TestClient, settings: Settings
 ) -> None:
     runner = authed.app.state.gf.jobs
+    from gelloforce.episode.synthetic import write_synthetic_dataset
+
     data = settings.data_dir / "episodes" / "later"
-    data.mkdir(parents=True)
+    write_synthetic_dataset(data, 2, num_steps=10, cameras=("top",), image_hw=(8, 8))
     runner.max_concurrent = 0  # keep it queued
     job = runner.submit("train", {"data": "episodes/later"})
     assert job.status == "queued"
-    data.rmdir()
+    shutil.rmtree(data)
     data.symlink_to("/etc")
     runner.max_concurrent = 1
     runner.tick()

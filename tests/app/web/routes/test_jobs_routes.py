@@ -63,3 +63,20 @@ def test_jobs_page_launches_through_the_form(authed: TestClient, tmp_path) -> No
     assert authed.get(f"/api/jobs/{job_id}").json()["params"]["seed"] == 3
     assert authed.get(resp.headers["location"]).status_code == 200
     _settle(authed, job_id)
+
+
+def test_training_on_one_episode_is_refused_before_it_launches(
+    authed: TestClient, settings
+) -> None:
+    """Issue 30 item 14: a run needs 2 successful episodes; with one the job could only
+    fail after launching, so the request is refused and no job exists."""
+    from gelloforce.episode.synthetic import write_synthetic_dataset
+
+    write_synthetic_dataset(
+        settings.data_dir / "episodes" / "one", 1, num_steps=10, image_hw=(8, 8)
+    )
+    resp = authed.post("/api/jobs", json={"kind": "train", "params": {"data": "episodes/one"}})
+    assert resp.status_code == 422, resp.text
+    assert "1 successful episode(s) in one" in resp.json()["detail"]
+    assert "at least 2" in resp.json()["detail"]
+    assert authed.get("/api/jobs").json() == []

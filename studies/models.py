@@ -317,3 +317,6 @@ class TLXToken(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     expires_at: Mapped[datetime] = mapped_column(UTCDateTime)
     used_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    superseded_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    """When a newer link was issued for the same form ("New link"): this one then opens
+    nothing, so a participant holding it is told before filling anything in."""

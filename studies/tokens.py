@@ -13,6 +13,7 @@ import secrets
 from collections.abc import Mapping
 from datetime import datetime, timedelta
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from gelloforce.studies._tx import commit
@@ -47,6 +48,16 @@ def issue_tlx_token(
         raise DuplicateSubmissionError(_duplicate_message(participant, cond))
     token = secrets.token_urlsafe(32)
     issued = now or utcnow()
+    # "New link" replaces the form's earlier links: only the newest one opens it.
+    for old in session.scalars(
+        select(TLXToken).where(
+            TLXToken.participant_id == participant.id,
+            TLXToken.condition_id == cond.id,
+            TLXToken.used_at.is_(None),
+            TLXToken.superseded_at.is_(None),
+        )
+    ):
+        old.superseded_at = issued
     session.add(
         TLXToken(
             token_hash=hash_token(token),
@@ -66,6 +77,11 @@ def _lookup(session: Session, token: str, now: datetime | None) -> TLXToken:
         raise TokenError("unknown link: ask the experimenter for a new one")
     if row.used_at is not None:
         raise TokenError("this link was already used; the answers were recorded")
+    if row.superseded_at is not None:
+        raise TokenError(
+            "this link was replaced by a newer one: use the latest link or QR code the "
+            "experimenter shows"
+        )
     if (now or utcnow()) >= row.expires_at:
         raise TokenError("this link has expired: ask the experimenter for a new one")
     participant = session.get(Participant, row.participant_id)
@@ -86,8 +102,13 @@ def _who(session: Session, row: TLXToken) -> tuple[Participant, Condition]:
 def resolve_tlx_token(
     session: Session, token: str, *, now: datetime | None = None
 ) -> tuple[Participant, Condition]:
-    """Who and which condition a token opens, without consuming it (to render the form)."""
-    return _who(session, _lookup(session, token, now))
+    """Who and which condition a token opens, without consuming it (to render the form).
+    A form whose answers are already stored (through another link) is refused here, so
+    nobody fills in a form that cannot be submitted."""
+    participant, condition = _who(session, _lookup(session, token, now))
+    if _already_answered(session, participant, condition):
+        raise TokenError(_duplicate_message(participant, condition))
+    return participant, condition
 
 
 def redeem_tlx_token(

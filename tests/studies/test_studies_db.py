@@ -22,10 +22,12 @@ from gelloforce.studies.db import (
     session_factory,
     upgrade_database,
 )
+from gelloforce.studies.errors import TokenError
 from gelloforce.studies.service import get_participant, get_study
 from gelloforce.studies.tlx import PAIRS
+from gelloforce.studies.tokens import hash_token
 
-HEAD = "0004"
+HEAD = "0005"
 PREVIOUS = "0001"
 
 
@@ -255,3 +257,49 @@ def test_downgrade_through_batch_mode_keeps_every_session_and_recording(tmp_path
     engine.dispose()
     upgrade_database(url)
     assert current_revision(url) == HEAD
+
+
+def test_a_link_issued_before_0005_still_opens_its_form_and_downgrade_keeps_it(tmp_path, make_spec):
+    """0005 adds ``superseded_at``: a live link issued at 0004 is not superseded after
+    the upgrade, a new one supersedes it, and going back to 0004 keeps every link."""
+    from gelloforce.studies.service import create_study, enroll_participant
+    from gelloforce.studies.tokens import issue_tlx_token, resolve_tlx_token
+
+    url = f"sqlite:///{tmp_path / 'tokens.sqlite3'}"
+    upgrade_database(url, "0004")
+    engine = make_engine(url)
+    with session_factory(engine)() as session:
+        study = create_study(session, make_spec())
+        participant = enroll_participant(session, study, "P01")
+        participant_id, condition_id = participant.id, study.condition("A").id
+    with engine.begin() as conn:  # a link as 0004's code wrote it
+        conn.execute(
+            text(
+                "INSERT INTO study_tlx_tokens (token_hash, participant_id, condition_id, "
+                "created_at, expires_at) VALUES (:h, :p, :c, :t, :e)"
+            ),
+            {
+                "h": hash_token("old-link"),
+                "p": participant_id,
+                "c": condition_id,
+                "t": datetime(2026, 12, 1),
+                "e": datetime(2099, 1, 1),
+            },
+        )
+    engine.dispose()
+    upgrade_database(url)
+    assert current_revision(url) == HEAD
+    engine = make_engine(url)
+    with session_factory(engine)() as session:
+        participant = get_participant(session, get_study(session, make_spec().name), "P01")
+        assert resolve_tlx_token(session, "old-link")[1].key == "A"
+        issue_tlx_token(session, participant, "A")
+        with pytest.raises(TokenError, match="replaced"):
+            resolve_tlx_token(session, "old-link")
+    engine.dispose()
+    downgrade_database(url, "0004")
+    with make_engine(url).connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM study_tlx_tokens")).scalar() == 2
+        assert "superseded_at" not in {
+            c["name"] for c in inspect(conn).get_columns("study_tlx_tokens")
+        }

@@ -62,3 +62,30 @@ def test_expired_and_withdrawn(session, participant):
     withdraw(session, participant)
     with pytest.raises(TokenError, match="no longer valid"):
         resolve_tlx_token(session, fresh)
+
+
+def test_a_new_link_supersedes_the_forms_earlier_ones(session, participant, ratings):
+    """Issue 30, item 7: "New link" leaves one link that opens the form; the other
+    condition's link is untouched; a stored answer closes the form to every link."""
+    first = issue_tlx_token(session, participant, "A")
+    other = issue_tlx_token(session, participant, "B")
+    second = issue_tlx_token(session, participant, "A")
+    with pytest.raises(TokenError, match="replaced by a newer one"):
+        resolve_tlx_token(session, first)
+    with pytest.raises(TokenError, match="replaced by a newer one"):
+        submit_tlx_with_token(session, first, ratings)
+    assert resolve_tlx_token(session, second)[1].key == "A"
+    assert resolve_tlx_token(session, other)[1].key == "B"
+    submit_tlx_with_token(session, second, ratings)
+    with pytest.raises(TokenError, match="already used"):
+        resolve_tlx_token(session, second)
+
+
+def test_a_form_answered_through_the_library_opens_through_no_link(session, participant, ratings):
+    from gelloforce.studies.answers import submit_tlx
+    from gelloforce.studies.sessions import condition_of
+
+    token = issue_tlx_token(session, participant, "A")
+    submit_tlx(session, participant, condition_of(participant, "A"), ratings)
+    with pytest.raises(TokenError, match="already submitted"):
+        resolve_tlx_token(session, token)

@@ -87,3 +87,34 @@ def test_a_link_to_this_computer_itself_says_a_phone_cannot_open_it(
     assert 'href="http://127.0.0.1:8000/tlx/' in page
     hint = page.split('id="local-link-hint"', 1)[1].split("</p>", 1)[0]
     assert "phone cannot open" in hint and "--public-url" in hint
+
+
+def test_an_old_link_opens_nothing_after_new_link(authed: TestClient) -> None:
+    """Issue 30, item 7: after "New link" the earlier link's page says it was replaced
+    (before the participant fills anything in), the new one opens the form, and once
+    that is submitted neither opens a form."""
+    sid = authed.post("/api/studies", json=study_body(practice_duration_s=0)).json()["id"]
+    pid = _to_tlx_step(authed, sid, "P1")
+    csrf = authed.headers["X-CSRF-Token"]
+    tokens = []
+    for _ in range(2):
+        authed.post(f"/participants/{pid}/session/tlx_link", data={"csrf_token": csrf})
+        page = authed.get(f"/participants/{pid}/session").text
+        tokens.append(re.search(r'id="tlx-link" href="[^"]*/tlx/([^"]+)"', page).group(1))
+    old, new = tokens
+    assert old != new
+    phone = TestClient(authed.app)
+    refused = phone.get(f"/tlx/{old}")
+    assert refused.status_code == 410 and "replaced by a newer one" in refused.text
+    assert 'name="mental"' not in refused.text
+    html = phone.get(f"/tlx/{new}")
+    assert html.status_code == 200 and 'name="mental"' in html.text
+    form_csrf = re.search(r'name="csrf_token" value="([^"]+)"', html.text).group(1)
+    form = dict.fromkeys(
+        ("mental", "physical", "temporal", "performance", "effort", "frustration"), "50"
+    )
+    assert phone.post(f"/tlx/{new}", data=form | {"csrf_token": form_csrf}).status_code == 200
+    # The old link is still refused, and posting it anyway stores nothing.
+    late = phone.post(f"/tlx/{old}", data=form | {"csrf_token": form_csrf})
+    assert late.status_code == 410
+    assert phone.get(f"/tlx/{new}").status_code == 410

@@ -165,6 +165,7 @@ class _TickProgress:
     """
 
     def __init__(self, total_ticks: int, ticks_per_rollout: int, log: Any, bar: Any) -> None:
+        self.rollouts = total_ticks // max(ticks_per_rollout, 1)
         self.total_ticks = total_ticks
         self.ticks_per_rollout = ticks_per_rollout
         self.log = log
@@ -208,6 +209,7 @@ class _TickProgress:
             step=self.done,
             total_steps=self.total_ticks,
             rollout=self.rollout,
+            rollouts=self.rollouts,
             eta_s=(self.total_ticks - self.done) / rate,
             **fields,
         )

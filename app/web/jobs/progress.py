@@ -50,5 +50,19 @@ def summarize(points: list[dict[str, Any]]) -> dict[str, Any]:
                 if isinstance(value, int | float) and not isinstance(value, bool):
                     summary[key] = value
                     break
+    # An evaluation's rollouts (learning.evaluate writes one "rollout_end" line each):
+    # its page shows rollouts and successes where a training shows its loss.
+    ends = [p for p in points if p.get("event") == "rollout_end"]
+    summary["rollouts_done"] = len(ends) if ends else None
+    summary["successes"] = _number(ends[-1].get("successes")) if ends else None
+    summary["rollouts_total"] = next(
+        (_number(p.get("rollouts")) for p in reversed(points) if "rollouts" in p), None
+    )
     summary["points"] = len(points)
     return summary
+
+
+def _number(value: Any) -> int | float | None:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return value
+    return None

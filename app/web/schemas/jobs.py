@@ -52,6 +52,11 @@ class JobProgress(BaseModel):
     loss: float | None
     val_loss: float | None
     eta_s: float | None
+    #: An evaluation's rollouts finished so far, of how many, and its successes
+    #: (None for other jobs).
+    rollouts_done: int | None = None
+    rollouts_total: int | None = None
+    successes: int | None = None
     points: int
     history: list[dict[str, Any]]
 

@@ -45,7 +45,9 @@ def launch_form(request: Request, form: Form, user: CurrentUser, state: State) -
         typed = urlencode({f"{kind}.{name}": value for name, value in params.items()})
         anchor = f"#launch-{kind}" if job_kind is not None else ""
         return redirect(f"/jobs?{typed}{anchor}" if typed else f"/jobs{anchor}")
-    flash(request, f"job {job.id} ({job.kind}) {job.status}")
+    # The launch, not the status: the page shows the status live (a "running" banner
+    # used to stay above a finished job).
+    flash(request, f"job {job.id} ({job.kind}) launched")
     return redirect(f"/jobs/{job.id}")
 
 

@@ -62,14 +62,44 @@
   }
   refreshHealth(); setInterval(refreshHealth, 1000);
 
-  async function run(cmd, body) {
+  // ``label``: what the result line calls the command (default: its path), so a query
+  // string never reaches the page URL-encoded.
+  async function run(cmd, body, label) {
+    const what = label || cmd;
     try {
       const r = await api("POST", "/api/control/" + cmd, body);
-      result.textContent = `${cmd}: ok ${r.reply && r.reply.path ? r.reply.path : ""}`;
+      result.textContent = `${what}: ok ${r.reply && r.reply.path ? r.reply.path : ""}`;
       if (cmd.startsWith("episode/")) loadEpisodes();
-    } catch (e) { result.textContent = `${cmd}: ${e.message}`; }
-    refreshHealth();
+      if (cmd.startsWith("episodes/replay")) refreshReplay();
+      return r;
+    } catch (e) { result.textContent = `${what}: ${e.message}`; }
+    finally { refreshHealth(); }
   }
+
+  // The replay in the 3D view: its progress, a Stop, and no Record or second replay meanwhile.
+  const replayBox = document.getElementById("replay-box");
+  let replayTimer = null;
+  async function refreshReplay() {
+    let r = { playing: false };
+    try { r = (await api("GET", "/api/control/episodes/replay")).reply; } catch (e) { /* next poll */ }
+    if (replayBox) {
+      replayBox.hidden = !r.playing;
+      if (r.playing) {
+        document.getElementById("replay-name").textContent = r.name;
+        const bar = document.getElementById("replay-progress");
+        bar.max = r.duration_s || 1; bar.value = r.t_s;
+        document.getElementById("replay-time").textContent =
+          `${r.t_s.toFixed(1)} / ${r.duration_s.toFixed(1)} s (step ${r.step} of ${r.steps})`;
+      }
+    }
+    document.querySelectorAll(".replay-button, [data-cmd='episode/start']").forEach((b) => {
+      b.disabled = !!r.playing; b.title = r.playing ? "a replay is playing: stop it first" : "";
+    });
+    clearTimeout(replayTimer);
+    if (r.playing) replayTimer = setTimeout(refreshReplay, 250);
+  }
+  const replayStop = document.getElementById("replay-stop");
+  if (replayStop) replayStop.addEventListener("click", () => run("episodes/replay/stop", undefined, "stop replay"));
   document.querySelectorAll("[data-cmd]").forEach((b) => b.addEventListener("click", () =>
     run(b.dataset.cmd, b.dataset.body ? JSON.parse(b.dataset.body) : (b.dataset.cmd.startsWith("episode/") ? {} : undefined))));
   const recoverButton = document.getElementById("recover");
@@ -116,12 +146,12 @@
         const name = document.createElement("td"); name.textContent = e.name;
         const size = document.createElement("td"); size.textContent = (e.bytes / 1024).toFixed(0) + " KiB";
         const act = document.createElement("td"); const b = document.createElement("button");
-        b.className = "secondary"; b.textContent = "Replay";
-        b.onclick = () => run("episodes/replay?name=" + encodeURIComponent(e.name));
+        b.className = "secondary replay-button"; b.textContent = "Replay";
+        b.onclick = () => run("episodes/replay?name=" + encodeURIComponent(e.name), undefined, `replay ${e.name}`);
         act.appendChild(b); tr.append(name, size, act); return tr;
       }));
       if (!eps.length) tbody.innerHTML = '<tr><td colspan="3" class="muted">No episodes yet.</td></tr>';
     } catch (e) { tbody.innerHTML = `<tr><td colspan="3">${e.message}</td></tr>`; }
   }
-  loadEpisodes();
+  loadEpisodes().then(refreshReplay);
 })();

@@ -23,6 +23,7 @@ import numpy as np
 
 from gelloforce.app.web.viewer.geoms import geom_mesh
 from gelloforce.app.web.viewer.ik import solve_ik
+from gelloforce.app.web.viewer.replay import IDLE, Replay, ReplayBusyError
 from gelloforce.control.messages import Telemetry
 
 log = logging.getLogger(__name__)
@@ -76,7 +77,8 @@ class Viewer:
             "/leader_ghost", opacity=GHOST_OPACITY, robot_only=True
         )
         self._latest: Telemetry | None = None
-        self._replay: list[dict[str, Any]] = []
+        self._replay: Replay | None = None
+        self._replay_lock = threading.Lock()
         self._history: deque[tuple[float, list[float], list[float]]] = deque()
         self.frames_drawn = 0
         self._stop = threading.Event()
@@ -174,22 +176,34 @@ class Viewer:
         """Called for every telemetry sample (on the event loop): keep the newest only."""
         self._latest = sample
 
-    def replay(self, path: Path) -> int:
-        """Play an episode's follower and leader joints back at its own timestamps."""
-        from gelloforce.episode.reader import load_episode
+    def replay(self, path: Path, name: str | None = None) -> int:
+        """Play an episode's follower and leader joints back at its own timestamps;
+        returns its steps. Refused (:class:`ReplayBusyError`) while another plays."""
+        replay = Replay.load(path, name or path.name)
+        with self._replay_lock:
+            if self._replay is not None:
+                raise ReplayBusyError(
+                    f"the 3D view is replaying {self._replay.name}: stop that replay first"
+                )
+            self._replay = replay
+        return replay.steps
 
-        episode = load_episode(path, load_images=False)
-        t0 = float(episode.timestamp_s[0]) if episode.num_steps else 0.0
-        frames = [
-            {
-                "t_s": float(episode.timestamp_s[i]) - t0,
-                "q_follower": episode.follower_qpos[i, :ARM_DOF].tolist(),
-                "q_leader": episode.qpos[i, :ARM_DOF].tolist(),
-            }
-            for i in range(episode.num_steps)
-        ]
-        self._replay = frames
-        return len(frames)
+    def stop_replay(self) -> bool:
+        """End the replay now (the live view resumes); False when none was playing."""
+        with self._replay_lock:
+            playing, self._replay = self._replay is not None, None
+        return playing
+
+    def replay_status(self) -> dict[str, Any]:
+        """Name, step, time and duration of the replay playing, or ``{"playing": False}``."""
+        replay = self._replay
+        return dict(IDLE) if replay is None else replay.status()
+
+    @property
+    def replaying(self) -> str | None:
+        """The name of the episode playing, or None."""
+        replay = self._replay
+        return None if replay is None else replay.name
 
     def _drag(self, pos: np.ndarray, wxyz: np.ndarray) -> None:
         now = time.monotonic()
@@ -256,19 +270,17 @@ class Viewer:
     def _run(self) -> None:
         period_s = 1.0 / UPDATE_RATE_HZ
         next_plot = 0.0
-        replay_start = 0.0
         while not self._stop.wait(period_s):
             try:
-                if self._replay:
-                    if not replay_start:
-                        replay_start = time.monotonic()
-                    elapsed = time.monotonic() - replay_start
-                    while len(self._replay) > 1 and self._replay[1]["t_s"] <= elapsed:
-                        self._replay.pop(0)
-                    frame = self._replay.pop(0) if len(self._replay) == 1 else self._replay[0]
-                    self.draw(frame["q_follower"], frame["q_leader"])
-                    continue
-                replay_start = 0.0
+                replay = self._replay
+                if replay is not None:
+                    frame = replay.frame()
+                    if frame is not None:
+                        self.draw(*frame)
+                        continue
+                    with self._replay_lock:  # its last frame is past: back to live
+                        if self._replay is replay:
+                            self._replay = None
                 sample = self._latest
                 if sample is None:
                     continue

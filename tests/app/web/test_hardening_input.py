@@ -142,8 +142,13 @@ def test_f6_replaying_a_damaged_episode_is_422_naming_the_dataset(
     from gelloforce.episode.synthetic import write_synthetic_episode
 
     class LoadingViewer:  # what the real viewer does first: load the episode
-        def replay(self, path):
+        replaying = None
+
+        def replay(self, path, name=None):
             return load_episode(path, load_images=False).num_steps
+
+        def replay_status(self):
+            return {"playing": False}
 
         def stop(self) -> None:
             pass

@@ -118,9 +118,21 @@ def reset_task(body: TaskReset, user: CurrentUser, state: State) -> ControlReply
     return _reply(state.rig.call("reset_task", body.seed))
 
 
+def _recording(state: Any) -> bool:
+    status = state.rig.health().get("status") or {}
+    return bool(status.get("recording"))
+
+
 @router.post("/episode/start", response_model=ControlReply)
 def start_episode(body: EpisodeStart, user: CurrentUser, state: State) -> ControlReply:
+    """Refused (409) during a study step and while the 3D view replays an episode (the
+    operator would record while watching a recording instead of the rig)."""
     refuse_during_study_step(state, "record from the operator view")
+    playing = state.viewer.replaying if state.viewer is not None else None
+    if playing is not None:
+        raise HTTPException(
+            409, f"cannot record: the 3D view is replaying {playing}; stop the replay first"
+        )
     out_dir = state.settings.data_dir / OPERATOR_DATASET
     metadata = {"operator": user.username, "note": body.note, "started_unix_s": time.time()}
     return _reply(state.rig.call("start_episode", str(out_dir), metadata))
@@ -181,9 +193,36 @@ def replay_episode(
     user: CurrentUser,
     state: State,
 ) -> ControlReply:
-    """Play a recorded episode back in the 3D view (the live view resumes when it ends)."""
+    """Play a recorded episode back in the 3D view (the live view resumes when it ends).
+
+    Refused (409) while another replay plays, while an episode is being recorded (the
+    view must show the rig then) and without a 3D view."""
+    from gelloforce.app.web.viewer.replay import ReplayBusyError
+
     path = resolve_episode(state.settings.episodes_dir, name)
     if state.viewer is None:
         raise HTTPException(409, "the 3D viewer is not running (viser_port is 0)")
-    steps = state.viewer.replay(path)
-    return ControlReply(reply={"steps": steps})
+    if _recording(state):
+        raise HTTPException(409, "cannot replay while an episode is being recorded")
+    try:
+        steps = state.viewer.replay(path, name)
+    except ReplayBusyError as exc:
+        raise HTTPException(409, str(exc)) from None
+    except (OSError, ValueError, KeyError) as exc:  # a corrupted or empty file
+        raise HTTPException(422, f"cannot replay {name[:200]!r}: {exc}") from None
+    return ControlReply(reply={**state.viewer.replay_status(), "steps": steps})
+
+
+@router.get("/episodes/replay", response_model=ControlReply)
+def replay_status(user: CurrentUser, state: State) -> ControlReply:
+    """The replay playing in the 3D view (name, step, time, duration), or playing: false."""
+    if state.viewer is None:
+        return ControlReply(reply={"playing": False})
+    return ControlReply(reply=state.viewer.replay_status())
+
+
+@router.post("/episodes/replay/stop", response_model=ControlReply)
+def stop_replay(user: CurrentUser, state: State) -> ControlReply:
+    """End the replay; the 3D view shows the rig again."""
+    stopped = state.viewer.stop_replay() if state.viewer is not None else False
+    return ControlReply(reply={"stopped": stopped})

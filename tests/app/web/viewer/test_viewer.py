@@ -87,6 +87,61 @@ def test_replay_loads_a_recorded_episode(viewer: Viewer, tmp_path: Path) -> None
 
     (path,) = write_synthetic_dataset(tmp_path, 1, num_steps=12, cameras=("top",), image_hw=(8, 8))
     assert viewer.replay(path) == 12
+    viewer.stop_replay()
+
+
+def test_a_replay_moves_the_arm_as_recorded_shows_progress_and_stops(
+    viewer: Viewer, tmp_path: Path
+) -> None:
+    """Issue 30 item 12: the drawn follower is the recording's at the replay's step (its
+    hand moves over the replay), one replay at a time, Stop ends it, and a replay that
+    reaches its end gives the view back to the live rig."""
+    from gelloforce.app.web.viewer.replay import ReplayBusyError
+    from gelloforce.episode.reader import load_episode
+    from gelloforce.episode.synthetic import write_synthetic_dataset
+    from tests.waiting import wait_for
+
+    (path,) = write_synthetic_dataset(tmp_path, 1, num_steps=400, cameras=("top",), image_hw=(8, 8))
+    episode = load_episode(path, load_images=False)
+    model = viewer.model
+    data = mujoco.MjData(model)
+    hand = model.body("panda_hand").id
+
+    def drawn_step() -> int:
+        """The step whose recorded follower the view shows now (0: none matches)."""
+        step = viewer.replay_status().get("step", 0)
+        for candidate in (step, step - 1, step + 1):
+            if not 1 <= candidate <= episode.num_steps:
+                continue
+            data.qpos[viewer._arm_qpos] = episode.follower_qpos[candidate - 1, :7]
+            mujoco.mj_kinematics(model, data)
+            if np.allclose(viewer._follower_frames[hand].position, data.xpos[hand], atol=1e-9):
+                return candidate
+        return 0
+
+    assert viewer.replay(path, "demo.hdf5") == 400
+    with pytest.raises(ReplayBusyError, match="replaying demo.hdf5"):
+        viewer.replay(path)
+    seen = {wait_for(drawn_step, 20.0, "a drawn recorded step", poll_s=0.01)}
+    positions = {tuple(np.round(viewer._follower_frames[hand].position, 6))}
+    while len(seen) < 3:
+        step = wait_for(drawn_step, 20.0, "a drawn recorded step", poll_s=0.01)
+        if step not in seen:
+            seen.add(step)
+            positions.add(tuple(np.round(viewer._follower_frames[hand].position, 6)))
+    assert len(positions) == 3  # the hand moved between the steps drawn
+    status = viewer.replay_status()
+    assert status["playing"] and status["name"] == "demo.hdf5" and status["steps"] == 400
+    assert 0 < status["t_s"] <= status["duration_s"] == pytest.approx(episode.timestamp_s[-1])
+    assert viewer.stop_replay() and viewer.replay_status() == {"playing": False}
+    assert not viewer.stop_replay()
+
+    (short,) = write_synthetic_dataset(
+        tmp_path / "short", 1, num_steps=5, cameras=("top",), image_hw=(8, 8)
+    )
+    viewer.replay(short)
+    wait_for(lambda: not viewer.replay_status()["playing"], 20.0, "the replay's end")
+    assert viewer.replaying is None
 
 
 def test_a_new_browser_starts_framing_the_arm(viewer: Viewer) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import time
 from pathlib import Path
@@ -70,14 +71,39 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
         page.click('[data-cmd="episode/start"]')
         last = _result(page, last)
         assert last.startswith("episode/start: ok")
-        wait_recorded_steps(page, 50)  # 1 s at 50 Hz
+        # 10 s at 50 Hz: the replay below lasts as long, time to see it and stop it.
+        wait_recorded_steps(page, 500, timeout_s=60.0)
         page.click('[data-cmd="episode/stop"][data-body*="true"]')
         last = _result(page, last)
         assert last.startswith("episode/stop: ok") and ".hdf5" in last
         page.wait_for_selector("#episodes tbody button")
         page.click("#episodes tbody button")
         replay = _result(page, last)
-        assert replay.startswith("episodes/replay") and ": ok" in replay
+        assert re.match(r"replay operator/episode_\d+\.hdf5: ok", replay), replay  # not URL-encoded
+        # Issue 30 item 12: the replay shows its progress and a Stop; meanwhile Record and a
+        # second replay are refused, by the page and by the API.
+        page.wait_for_selector("#replay-box:not([hidden])")
+        first = float(page.locator("#replay-progress").get_attribute("value") or 0)
+        page.wait_for_function(
+            "v => parseFloat(document.querySelector('#replay-progress').value) > v", arg=first
+        )
+        assert "episode_" in page.locator("#replay-name").inner_text()
+        assert re.search(r"of \d+\)", page.locator("#replay-time").inner_text())
+        assert page.locator('[data-cmd="episode/start"]').is_disabled()
+        assert page.locator("#episodes tbody button").first.is_disabled()
+        csrf = {"X-CSRF-Token": page.locator('meta[name="csrf-token"]').get_attribute("content")}
+        refused = page.request.post("/api/control/episode/start", data={}, headers=csrf)
+        assert refused.status == 409 and "replaying" in refused.json()["detail"]
+        name = page.request.get("/api/control/episodes").json()[0]["name"]
+        again = page.request.post(f"/api/control/episodes/replay?name={name}", headers=csrf)
+        assert again.status == 409 and "stop that replay first" in again.json()["detail"]
+        if shots := os.environ.get("GELLOFORCE_SCREENSHOTS"):
+            page.screenshot(path=str(Path(shots) / "operator_replay.png"), full_page=True)
+        page.click("#replay-stop")
+        page.wait_for_selector("#replay-box", state="hidden")
+        assert not page.request.get("/api/control/episodes/replay").json()["reply"]["playing"]
+        page.wait_for_function("!document.querySelector('[data-cmd=\"episode/start\"]').disabled")
+        last = _text(page)
         page.click('[data-cmd="estop"]')
         page.wait_for_function(
             "document.querySelector('#cmd-result').textContent.startsWith('estop')"

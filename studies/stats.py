@@ -100,6 +100,10 @@ def paired_wilcoxon(
         r_minus=r_minus,
         effect_size=effect,
     )
+    if d.size == 0:
+        return WilcoxonOutcome(
+            math.nan, math.nan, "not computed (no participant with answers for both)", **common
+        )
     if nonzero.size == 0:
         return WilcoxonOutcome(
             math.nan, math.nan, "not computed (all differences are zero)", **common

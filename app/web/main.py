@@ -10,6 +10,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
@@ -57,6 +58,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Outermost: a JSON body with NaN/Infinity is refused before anything parses it.
     app.add_middleware(NonFiniteJsonGuard)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> FileResponse:
+        """What a browser asks for on pages without a <link rel="icon"> (the API docs,
+        a JSON answer): the same icon, not a 404 in every server log."""
+        return FileResponse(STATIC_DIR / "favicon.svg", media_type="image/svg+xml")
+
     install_api_docs(app)
     for module in (auth, studies, tlx, results, jobs, control, telemetry):
         app.include_router(module.router)

@@ -52,3 +52,8 @@ function pollHealth() {
   setInterval(tick, 1000);
 }
 document.addEventListener("DOMContentLoaded", pollHealth);
+
+// Forms that change what cannot be changed back ask first (data-confirm holds the question).
+document.querySelectorAll("form[data-confirm]").forEach((form) => form.addEventListener("submit", (event) => {
+  if (!window.confirm(form.dataset.confirm)) event.preventDefault();
+}));

@@ -68,3 +68,13 @@ def test_bonferroni_and_mean_sd():
     assert mean_sd([2, 4, 4, 4, 5, 5, 7, 9]) == pytest.approx((5.0, math.sqrt(32 / 7)))
     with pytest.raises(ValueError, match="equal length"):
         paired_wilcoxon([1, 2], [1])
+
+
+def test_no_pairs_and_all_zero_differences_say_different_things() -> None:
+    """Issue 30 item 19: a study with no complete pair is not a study whose differences
+    are all zero."""
+    empty = paired_wilcoxon([], [])
+    assert empty.method == "not computed (no participant with answers for both)"
+    assert empty.n_pairs == 0
+    ties = paired_wilcoxon([1.0, 2.0], [1.0, 2.0])
+    assert ties.method == "not computed (all differences are zero)" and ties.n_pairs == 2

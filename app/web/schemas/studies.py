@@ -91,6 +91,15 @@ class StepPublic(BaseModel):
     description: str
 
 
+class ParticipantDeleted(BaseModel):
+    """What deleting a participant removed."""
+
+    code: str
+    files: int
+    """Episode and telemetry files that were linked to them."""
+    files_deleted: bool
+
+
 class ParticipantPublic(BaseModel):
     id: int
     study_id: int

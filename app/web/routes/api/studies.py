@@ -11,6 +11,7 @@ from gelloforce.app.web.guided import ActionInput, perform
 from gelloforce.app.web.schemas.studies import (
     ActionPublic,
     ParticipantCreate,
+    ParticipantDeleted,
     ParticipantPublic,
     SessionAction,
     StepPublic,
@@ -135,6 +136,73 @@ def read_participant(participant_id: Id, user: CurrentUser, db: DbSession) -> Pa
     from gelloforce.studies import get_participant_by_id
 
     return participant_public(get_participant_by_id(db, participant_id))
+
+
+def _refuse_during_own_step(db: Any, participant: Any, what: str) -> None:
+    """Withdrawal and deletion wait until the participant's practice or trial has ended
+    (or was interrupted): its episode is still being recorded on the rig."""
+    from gelloforce.studies import steps_in_progress
+    from gelloforce.studies.errors import StepOrderError
+
+    for other, step in steps_in_progress(db):
+        if other.id == participant.id:
+            raise StepOrderError(
+                f"cannot {what} {participant.code}: their {step.kind} with "
+                f"{step.condition_label} is in progress; end it first"
+            )
+
+
+def withdraw_participant(db: Any, participant_id: int, refill: bool = True) -> Any:
+    from gelloforce.studies import get_participant_by_id
+    from gelloforce.studies.service import withdraw
+
+    participant = get_participant_by_id(db, participant_id)
+    _refuse_during_own_step(db, participant, "withdraw")
+    return withdraw(db, participant, refill=refill)
+
+
+def delete_participant_checked(
+    db: Any, participant_id: int, code: str, delete_files: bool = False
+) -> Any:
+    """Delete after the caller has typed the participant's code (no id typo deletes
+    someone else); returns the library's :class:`DeletionReport`."""
+    from gelloforce.studies import get_participant_by_id
+    from gelloforce.studies.errors import StudyValidationError
+    from gelloforce.studies.service import delete_participant
+
+    participant = get_participant_by_id(db, participant_id)
+    if code != participant.code:
+        raise StudyValidationError(
+            f"to delete participant {participant.code}, confirm with their code (got {code[:40]!r})"
+        )
+    _refuse_during_own_step(db, participant, "delete")
+    return delete_participant(db, participant, delete_files=delete_files)
+
+
+@router.post("/participants/{participant_id}/withdraw", response_model=ParticipantPublic)
+def withdraw_route(
+    participant_id: Id, user: CurrentUser, db: DbSession, refill: bool = True
+) -> ParticipantPublic:
+    """Mark the participant withdrawn: their data stay but leave analysis and export;
+    ``refill`` releases their allocation slot for the next enrolment (keeps AB/BA
+    balanced). Refused (409) while their practice or trial is in progress."""
+    return participant_public(withdraw_participant(db, participant_id, refill))
+
+
+@router.delete("/participants/{participant_id}", response_model=ParticipantDeleted)
+def delete_route(
+    participant_id: Id,
+    code: str,
+    user: CurrentUser,
+    db: DbSession,
+    delete_files: bool = False,
+) -> ParticipantDeleted:
+    """Delete every row about the participant (on their request), and with
+    ``delete_files`` their recordings; ``code`` must be the participant's code."""
+    report = delete_participant_checked(db, participant_id, code, delete_files)
+    return ParticipantDeleted(
+        code=report.code, files=len(report.files), files_deleted=report.files_deleted
+    )
 
 
 @router.post("/participants/{participant_id}/actions/{action}", response_model=ActionPublic)

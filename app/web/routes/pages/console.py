@@ -159,6 +159,58 @@ def enroll_form(
     return redirect(f"/studies/{study_id}")
 
 
+@router.post("/participants/{participant_id}/withdraw")
+def withdraw_form(
+    request: Request, form: Form, participant_id: Id, user: CurrentUser, db: DbSession
+) -> Response:
+    from gelloforce.app.web.routes.api.studies import withdraw_participant
+    from gelloforce.studies import get_participant_by_id
+    from gelloforce.studies.errors import StudyError
+
+    study_id = get_participant_by_id(db, participant_id).study_id
+    try:
+        participant = withdraw_participant(db, participant_id)
+    except StudyError as exc:
+        db.rollback()
+        flash(request, str(exc), "error")
+    else:
+        flash(
+            request,
+            f"participant {participant.code} withdrawn: their data stay, out of the analysis; "
+            "their allocation slot goes to the next enrolment",
+        )
+    return redirect(f"/studies/{study_id}")
+
+
+@router.post("/participants/{participant_id}/delete")
+def delete_form(
+    request: Request, form: Form, participant_id: Id, user: CurrentUser, db: DbSession
+) -> Response:
+    from gelloforce.app.web.routes.api.studies import delete_participant_checked
+    from gelloforce.studies import get_participant_by_id
+    from gelloforce.studies.errors import StudyError
+
+    study_id = get_participant_by_id(db, participant_id).study_id
+    try:
+        report = delete_participant_checked(
+            db,
+            participant_id,
+            form_str(form, "confirm_code"),
+            delete_files=form.get("delete_files") == "on",
+        )
+    except StudyError as exc:
+        db.rollback()
+        flash(request, f"not deleted: {exc}", "error")
+    else:
+        files = (
+            f"; {len(report.files)} recording file(s) deleted"
+            if report.files_deleted
+            else f"; {len(report.files)} recording file(s) kept on disk"
+        )
+        flash(request, f"participant {report.code} deleted: every row about them{files}")
+    return redirect(f"/studies/{study_id}")
+
+
 def _qr_svg(url: str) -> str:
     """The link as an inline SVG QR code (no image file, no external service)."""
     import qrcode

@@ -268,3 +268,51 @@ def test_each_condition_chooses_leader_compensation(authed: TestClient) -> None:
         ),
     )  # fmt: skip
     assert resp.status_code == 422
+
+
+def test_withdraw_and_delete_a_participant_from_the_web_app(authed: TestClient) -> None:
+    """Issue 30 item 19: the web app withdraws and deletes as the CLI does: withdrawn
+    data stay out of the analysis, their slot is refilled, neither during the
+    participant's own trial, and a deletion needs the participant's code."""
+    import re
+
+    from gelloforce.studies import get_participant_by_id
+
+    sid = _study(authed, practice_duration_s=0)
+    first = _enroll(authed, sid, "P01")
+    second = _enroll(authed, sid, "P02")
+    for action in ("consent", "start_practice", "end_practice", "start_trial"):
+        authed.post(f"/api/participants/{second['id']}/actions/{action}", json={})
+    busy = authed.post(f"/api/participants/{second['id']}/withdraw")
+    assert busy.status_code == 409 and "trial" in busy.json()["detail"]
+    busy = authed.delete(f"/api/participants/{second['id']}", params={"code": "P02"})
+    assert busy.status_code == 409
+
+    withdrawn = authed.post(f"/api/participants/{first['id']}/withdraw")
+    assert withdrawn.status_code == 200 and withdrawn.json()["withdrawn"]
+    again = authed.post(f"/api/participants/{first['id']}/withdraw")
+    assert again.status_code == 422 and "already withdrawn" in again.json()["detail"]
+    page = authed.get(f"/studies/{sid}").text
+    row = page.split('data-code="P01"', 1)[1].split("</tr>", 1)[0]
+    assert ">withdrawn<" in row and "/withdraw" not in row
+
+    wrong = authed.delete(f"/api/participants/{first['id']}", params={"code": "P02"})
+    assert wrong.status_code == 422 and "confirm with their code" in wrong.json()["detail"]
+    # Through the page's form, as the experimenter does it.
+    csrf = re.search(r'name="csrf_token" value="([^"]+)"', page).group(1)
+    resp = authed.post(
+        f"/participants/{first['id']}/delete",
+        data={"csrf_token": csrf, "confirm_code": "P01"},
+        follow_redirects=False,
+    )
+    assert resp.status_code == 303 and resp.headers["location"] == f"/studies/{sid}"
+    assert "participant P01 deleted" in authed.get(f"/studies/{sid}").text
+    assert authed.get(f"/api/participants/{first['id']}").status_code == 404
+    with authed.app.state.gf.sessions() as db:
+        assert get_participant_by_id(db, second["id"]).code == "P02"
+
+
+def test_favicon_is_served(authed: TestClient) -> None:
+    resp = authed.get("/favicon.ico")
+    assert resp.status_code == 200 and resp.headers["content-type"].startswith("image/svg+xml")
+    assert 'rel="icon"' in authed.get("/studies").text

@@ -3,9 +3,11 @@
     MUJOCO_GL=egl .venv/bin/python docs/screenshots.py        # writes docs/img/*.png
 
 Runs a two-participant study through the API (the guided session as the console drives
-it), records two demonstrations, then photographs the operator view, one session page
-(practice running) and the results page in headless Chromium. Uses the test suite's
-helpers for starting the server and logging in, so it exercises the same paths.
+it), records two demonstrations, then photographs the operator view (engaged), one
+session page (practice running), a session page refusing a trial on a disengaged rig,
+the results page (with the trial outcomes) and, while ``stress-ng`` keeps every core
+busy, the operator view's "slow loop" badge, in headless Chromium. Uses the test
+suite's helpers for starting the server and logging in, so it exercises the same paths.
 """
 
 from __future__ import annotations
@@ -69,7 +71,50 @@ def _prepare(base: str) -> tuple[int, int]:
             f"/api/studies/{sid}/participants", json={"code": "P03", "consent": True}
         ).json()["id"]
         client.post(f"/api/participants/{pid}/actions/start_practice", json={})
-        return sid, pid
+        # P04 is at the trial with the rig disengaged (the page will refuse the trial).
+        refused = client.post(
+            f"/api/studies/{sid}/participants", json={"code": "P04", "consent": True}
+        ).json()["id"]
+        return sid, pid, refused
+
+
+def _disengaged_trial_step(base: str, practising: int, participant_id: int) -> None:
+    """P03's practice ended (photographed running already), P04 through practice, then
+    the rig disengaged."""
+    with httpx.Client(base_url=base, timeout=30) as client:
+        client.headers["X-CSRF-Token"] = login(client, password=PASSWORD)
+        client.post(f"/api/participants/{practising}/actions/end_practice", json={})
+        for action in ("start_practice", "end_practice"):
+            resp = client.post(f"/api/participants/{participant_id}/actions/{action}", json={})
+            assert resp.status_code == 200, resp.text
+        client.post("/api/control/disengage")
+
+
+def _slow_loop_shot(page) -> bool:
+    """The operator page while stress-ng loads every core: the badge says "slow loop"
+    once the loop ticks more than 5 % below its rate (False if it never did in 90 s)."""
+    import os
+    import subprocess
+
+    hogs = subprocess.Popen(
+        ["stress-ng", "--cpu", str(4 * (os.cpu_count() or 2)), "--timeout", "120"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        page.goto("/operator")
+        page.wait_for_function(
+            "document.querySelector('#rig-state').textContent === 'slow loop'", timeout=90_000
+        )
+        time.sleep(2)  # the plots fill a little
+        page.screenshot(path=str(OUT / "operator_slow_loop.png"), full_page=True)
+        return True
+    except Exception as exc:  # a machine fast enough to hold the rate anyway
+        print(f"no slow-loop screenshot: {exc}")
+        return False
+    finally:
+        hogs.terminate()
+        hogs.wait()
 
 
 def main() -> int:
@@ -79,7 +124,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         data_dir = Path(tmp) / "data"
         with serve(data_dir, PASSWORD, control=True, viser=True) as base, sync_playwright() as pw:
-            sid, pid = _prepare(base)
+            sid, pid, refused_pid = _prepare(base)
             browser = pw.chromium.launch(
                 executable_path=str(CHROMIUM),
                 args=[a for a in CHROMIUM_ARGS if a != "--disable-gpu"] + ["--use-gl=swiftshader"],
@@ -95,6 +140,8 @@ def main() -> int:
             page.wait_for_function(
                 "document.querySelector('#ws-state').textContent.includes('live')"
             )
+            page.click('[data-cmd="engage"]')
+            page.wait_for_function("document.querySelector('#rig-state').textContent === 'engaged'")
             time.sleep(8)  # Viser loads its meshes; the plots fill their window
             page.screenshot(path=str(OUT / "operator.png"), full_page=True)
 
@@ -102,13 +149,21 @@ def main() -> int:
             time.sleep(1.5)
             page.screenshot(path=str(OUT / "session.png"), full_page=True)
 
+            _disengaged_trial_step(base, pid, refused_pid)
+            page.goto(f"/participants/{refused_pid}/session")
+            page.click('button[data-action="start_trial"]')
+            page.wait_for_selector(".flash.error")
+            page.screenshot(path=str(OUT / "session_not_engaged.png"), full_page=True)
+
             page.goto(f"/studies/{sid}/results")
             page.wait_for_function(
                 "() => { const i = document.querySelector('#boxplot'); return i && i.complete && i.naturalWidth > 0; }"
             )
             page.screenshot(path=str(OUT / "results.png"), full_page=True)
+            slow = _slow_loop_shot(page)
             browser.close()
-    for name in ("operator", "session", "results"):
+    names = ["operator", "session", "session_not_engaged", "results"]
+    for name in names + (["operator_slow_loop"] if slow else []):
         print(OUT / f"{name}.png")
     return 0
 

@@ -42,6 +42,8 @@
       // Recover exists only for a follower that reports faults (a real FR3), and only
       // means something while it is faulted.
       document.getElementById("recover-row").hidden = !(s && s.can_recover && s.fault);
+      // Also when the badge says something more urgent (slow loop, degraded).
+      document.getElementById("engaged").textContent = s ? String(s.engaged) : "—";
       document.getElementById("rate").textContent = s ? fmt(s.measured_rate_hz, 1) + " Hz" : "—";
       document.getElementById("overruns").textContent = s ? s.overruns : "—";
       document.getElementById("bus-errors").textContent = s ? s.bus_errors : "—";
@@ -89,7 +91,8 @@
         const bar = document.getElementById("replay-progress");
         bar.max = r.duration_s || 1; bar.value = r.t_s;
         document.getElementById("replay-time").textContent =
-          `${r.t_s.toFixed(1)} / ${r.duration_s.toFixed(1)} s (step ${r.step} of ${r.steps})`;
+          `${r.t_s.toFixed(1)} / ${r.duration_s.toFixed(1)} s (step ${r.step} of ${r.steps}` +
+          (r.speed !== 1 ? `, ${r.speed}×)` : ")");
       }
     }
     document.querySelectorAll(".replay-button, [data-cmd='episode/start']").forEach((b) => {
@@ -147,7 +150,10 @@
         const size = document.createElement("td"); size.textContent = (e.bytes / 1024).toFixed(0) + " KiB";
         const act = document.createElement("td"); const b = document.createElement("button");
         b.className = "secondary replay-button"; b.textContent = "Replay";
-        b.onclick = () => run("episodes/replay?name=" + encodeURIComponent(e.name), undefined, `replay ${e.name}`);
+        b.onclick = () => {
+          const speed = document.getElementById("replay-speed").value;
+          run(`episodes/replay?name=${encodeURIComponent(e.name)}&speed=${speed}`, undefined, `replay ${e.name}`);
+        };
         act.appendChild(b); tr.append(name, size, act); return tr;
       }));
       if (!eps.length) tbody.innerHTML = '<tr><td colspan="3" class="muted">No episodes yet.</td></tr>';

@@ -31,9 +31,15 @@ class Replay:
     q_leader: list[list[float]]
     started: float = field(default_factory=time.monotonic)
     index: int = 0
+    #: Recorded seconds per wall second: below 1 a slow motion (a grasp, a contact).
+    speed: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.01 <= self.speed <= 10.0:
+            raise ValueError(f"replay speed must be in [0.01, 10], got {self.speed}")
 
     @classmethod
-    def load(cls, path: Path, name: str) -> Replay:
+    def load(cls, path: Path, name: str, speed: float = 1.0) -> Replay:
         from gelloforce.episode.reader import load_episode
 
         episode = load_episode(path, load_images=False)
@@ -45,6 +51,7 @@ class Replay:
             t_s=[float(v) for v in t],
             q_follower=episode.follower_qpos[:, :ARM_DOF].tolist(),
             q_leader=episode.qpos[:, :ARM_DOF].tolist(),
+            speed=speed,
         )
 
     @property
@@ -56,7 +63,8 @@ class Replay:
         return self.t_s[-1]
 
     def elapsed_s(self, now: float | None = None) -> float:
-        return (time.monotonic() if now is None else now) - self.started
+        """Recorded seconds played so far."""
+        return ((time.monotonic() if now is None else now) - self.started) * self.speed
 
     def frame(self, now: float | None = None) -> tuple[list[float], list[float]] | None:
         """(follower, leader) joints due at ``now``; None once the last frame is past."""
@@ -75,6 +83,7 @@ class Replay:
             "steps": self.steps,
             "t_s": min(self.elapsed_s(), self.duration_s),
             "duration_s": self.duration_s,
+            "speed": self.speed,
         }
 
 

@@ -176,10 +176,11 @@ class Viewer:
         """Called for every telemetry sample (on the event loop): keep the newest only."""
         self._latest = sample
 
-    def replay(self, path: Path, name: str | None = None) -> int:
-        """Play an episode's follower and leader joints back at its own timestamps;
-        returns its steps. Refused (:class:`ReplayBusyError`) while another plays."""
-        replay = Replay.load(path, name or path.name)
+    def replay(self, path: Path, name: str | None = None, speed: float = 1.0) -> int:
+        """Play an episode's follower and leader joints back at its own timestamps
+        (``speed`` recorded seconds per second); returns its steps. Refused
+        (:class:`ReplayBusyError`) while another plays."""
+        replay = Replay.load(path, name or path.name, speed)
         with self._replay_lock:
             if self._replay is not None:
                 raise ReplayBusyError(

@@ -192,8 +192,10 @@ def replay_episode(
     name: Annotated[str, Query(min_length=1, max_length=EPISODE_NAME_MAX)],
     user: CurrentUser,
     state: State,
+    speed: Annotated[float, Query(ge=0.01, le=10.0)] = 1.0,
 ) -> ControlReply:
-    """Play a recorded episode back in the 3D view (the live view resumes when it ends).
+    """Play a recorded episode back in the 3D view (the live view resumes when it ends),
+    at ``speed`` recorded seconds per second (0.25: a slow motion of a contact).
 
     Refused (409) while another replay plays, while an episode is being recorded (the
     view must show the rig then) and without a 3D view."""
@@ -205,7 +207,7 @@ def replay_episode(
     if _recording(state):
         raise HTTPException(409, "cannot replay while an episode is being recorded")
     try:
-        steps = state.viewer.replay(path, name)
+        steps = state.viewer.replay(path, name, speed)
     except ReplayBusyError as exc:
         raise HTTPException(409, str(exc)) from None
     except (OSError, ValueError, KeyError) as exc:  # a corrupted or empty file

@@ -153,3 +153,17 @@ def test_a_new_browser_starts_framing_the_arm(viewer: Viewer) -> None:
     assert np.allclose(camera.look_at, INITIAL_CAMERA_LOOK_AT)
     distance = np.linalg.norm(np.subtract(camera.position, camera.look_at))
     assert 1.5 < distance < 3.0
+
+
+def test_replay_frames_follow_the_recorded_times_at_any_speed() -> None:
+    from gelloforce.app.web.viewer.replay import Replay
+
+    q = [[float(i)] * 7 for i in range(5)]
+    replay = Replay("x", [0.0, 0.1, 0.2, 0.3, 0.4], q, q, started=100.0, speed=0.5)
+    assert replay.frame(100.0)[0][0] == 0.0
+    assert replay.frame(100.25)[0][0] == 0.0  # 0.125 recorded s: still step 1
+    assert replay.frame(100.41)[0][0] == 2.0  # 0.205 s
+    assert replay.status()["step"] == 3 and replay.status()["speed"] == 0.5
+    assert replay.frame(100.81) is None  # past 0.4 s: ended
+    with pytest.raises(ValueError, match="replay speed"):
+        Replay("x", [0.0], q[:1], q[:1], speed=0.0)

@@ -49,9 +49,15 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
 
         # The badge says whether the arm follows GELLO, not only that the process runs.
         page.click('[data-cmd="engage"]')
-        page.wait_for_function("document.querySelector('#rig-state').textContent === 'engaged'")
+        assert _result(page, "").strip() == "engage: ok"
+        # (A loop slowed by a busy machine says "slow loop" there instead, more urgent;
+        # the Engaged field says it either way.)
+        page.wait_for_function(
+            "document.querySelector('#engaged').textContent === 'true' && ['engaged', "
+            "'slow loop'].includes(document.querySelector('#rig-state').textContent)"
+        )
         page.select_option("#controller", "fp_jacobian")
-        assert _result(page, "").strip() == "controller: ok"
+        assert _result(page, "engage: ok ").strip() == "controller: ok"
         deadline = time.monotonic() + 10
         while (
             page.request.get("/api/control/health").json()["status"]["controller"] != "fp_jacobian"
@@ -71,12 +77,13 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
         page.click('[data-cmd="episode/start"]')
         last = _result(page, last)
         assert last.startswith("episode/start: ok")
-        # 10 s at 50 Hz: the replay below lasts as long, time to see it and stop it.
-        wait_recorded_steps(page, 500, timeout_s=60.0)
+        wait_recorded_steps(page, 50)  # 1 s at 50 Hz
         page.click('[data-cmd="episode/stop"][data-body*="true"]')
         last = _result(page, last)
         assert last.startswith("episode/stop: ok") and ".hdf5" in last
         page.wait_for_selector("#episodes tbody button")
+        # In slow motion (0.1x: the 1 s episode plays for 10 s), time to see it and stop it.
+        page.select_option("#replay-speed", "0.1")
         page.click("#episodes tbody button")
         replay = _result(page, last)
         assert re.match(r"replay operator/episode_\d+\.hdf5: ok", replay), replay  # not URL-encoded
@@ -88,7 +95,7 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
             "v => parseFloat(document.querySelector('#replay-progress').value) > v", arg=first
         )
         assert "episode_" in page.locator("#replay-name").inner_text()
-        assert re.search(r"of \d+\)", page.locator("#replay-time").inner_text())
+        assert re.search(r"of \d+, 0\.1×\)", page.locator("#replay-time").inner_text())
         assert page.locator('[data-cmd="episode/start"]').is_disabled()
         assert page.locator("#episodes tbody button").first.is_disabled()
         csrf = {"X-CSRF-Token": page.locator('meta[name="csrf-token"]').get_attribute("content")}

@@ -161,7 +161,7 @@ def test_replay_frames_follow_the_recorded_times_at_any_speed() -> None:
     q = [[float(i)] * 7 for i in range(5)]
     replay = Replay("x", [0.0, 0.1, 0.2, 0.3, 0.4], q, q, started=100.0, speed=0.5)
     assert replay.frame(100.0)[0][0] == 0.0
-    assert replay.frame(100.25)[0][0] == 0.0  # 0.125 recorded s: still step 1
+    assert replay.frame(100.15)[0][0] == 0.0  # 0.075 recorded s: still step 1
     assert replay.frame(100.41)[0][0] == 2.0  # 0.205 s
     assert replay.status()["step"] == 3 and replay.status()["speed"] == 0.5
     assert replay.frame(100.81) is None  # past 0.4 s: ended

@@ -316,9 +316,9 @@ def eval_stage(
         evaluation = json.loads(eval_path.read_text())
     else:
         start = time.perf_counter()
-        progress_dir = out / "logs" / leg.file_name
-        if on_progress:
-            progress_dir.mkdir(parents=True, exist_ok=True)
+        # Always written: a parallel leg's parent process follows it from there.
+        progress_dir = leg_progress_files(leg, out)["eval"].parent
+        progress_dir.mkdir(parents=True, exist_ok=True)
         watcher = _ProgressTail(progress_dir / RUN_PROGRESS, on_progress) if on_progress else None
         try:
             result = roll_out(
@@ -329,7 +329,7 @@ def eval_stage(
                 config.report_seed_start,
                 which,
                 progress,
-                progress_dir=progress_dir if on_progress else None,
+                progress_dir=progress_dir,
             )
         finally:
             if watcher is not None:
@@ -355,6 +355,31 @@ def env_state_width(data_dir: Path) -> int:
             "record them again for the diagnostic learner"
         )
     return int(episode.env_state.shape[1])
+
+
+def leg_progress_files(leg: Leg, out: Path) -> dict[str, Path]:
+    """Where a leg's training and evaluation append their progress (step, total_steps),
+    which the process that started the leg can follow without hearing from it."""
+    return {
+        "train": out / "runs" / leg.tag / RUN_PROGRESS,
+        "eval": out / "logs" / leg.file_name / RUN_PROGRESS,
+    }
+
+
+def last_progress(path: Path) -> dict[str, Any] | None:
+    """The last complete record of a progress file (None: no file or no record yet)."""
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return None
+    for line in text.splitlines()[::-1]:
+        if line.strip():
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:  # a line being written
+                continue
+            return record if isinstance(record, dict) else None
+    return None
 
 
 class _Poller:

@@ -17,7 +17,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from gelloforce.learning.backends.board import StageBoard, write_snapshot
-from gelloforce.learning.stages import Leg, Stage, eval_stage, record_stage, train_stage
+from gelloforce.learning.stages import (
+    Leg,
+    Stage,
+    _Poller,
+    eval_stage,
+    last_progress,
+    leg_progress_files,
+    record_stage,
+    train_stage,
+)
 
 if TYPE_CHECKING:
     from gelloforce.learning.experiment import ExperimentConfig
@@ -100,9 +109,10 @@ def _run_legs(
     node = socket.gethostname()
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         futures = {pool.submit(run_leg, leg, config, out, False, threads): leg for leg in legs}
-        for leg in legs:  # a pool reports no start times: "running" once submitted
-            status.board.started(f"train/{leg.tag}", node)
         status.flush(force=True)
+        # A pool says nothing about which leg started: each stage is "running" once its
+        # progress file moves, with the steps it reports (legs waiting stay pending).
+        watcher = _LegWatcher(legs, out, status, node)
         bar = tqdm(total=len(legs), desc="experiment legs", unit="leg", disable=not progress)
         try:
             for future in as_completed(futures):
@@ -117,8 +127,36 @@ def _run_legs(
                 future.cancel()
             raise
         finally:
+            watcher.stop()
             bar.close()
     return outcomes
+
+
+class _LegWatcher(_Poller):
+    """Follows the legs running in a pool through their progress files (once a second):
+    a stage turns "running" when its file first has a record, and shows its steps; a
+    training that wrote its ``done`` record is done. The pool's results mark the rest."""
+
+    def __init__(self, legs: list[Leg], out: Path, status: _StatusWriter, node: str) -> None:
+        def probe() -> None:
+            board = status.board
+            for leg in legs:
+                for kind, path in leg_progress_files(leg, out).items():
+                    key = f"{kind}/{leg.tag}"
+                    if board.status(key).state == "done":
+                        continue
+                    record = last_progress(path)
+                    if record is None:
+                        continue
+                    if board.status(key).state != "running":
+                        board.started(key, node)
+                    if kind == "train" and record.get("event") == "done":
+                        board.update(key, state="done", finished_at=time.time())
+                    elif "step" in record and "total_steps" in record:
+                        board.progress(key, int(record["step"]), int(record["total_steps"]))
+            status.flush()
+
+        super().__init__(probe)
 
 
 def _leg_here(

@@ -25,6 +25,7 @@ JOB_TICK_S = 0.5
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the FastAPI app; nothing connects or starts until the lifespan runs."""
     from gelloforce.app.web.api_docs import install_api_docs
+    from gelloforce.app.web.body_limit import BodySizeLimit
     from gelloforce.app.web.errors import install_error_handlers
     from gelloforce.app.web.json_guard import NonFiniteJsonGuard
     from gelloforce.app.web.routes.api import auth, control, jobs, results, studies, telemetry, tlx
@@ -33,6 +34,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     from gelloforce.app.web.routes.pages import jobs as job_pages
     from gelloforce.app.web.routes.pages import tlx as tlx_pages
     from gelloforce.app.web.security.tokens import load_or_create_secret_key
+    from gelloforce.app.web.security_headers import SecurityHeaders
     from gelloforce.app.web.templating import STATIC_DIR, build_templates
 
     settings = settings or Settings()
@@ -55,8 +57,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         same_site="lax",
         https_only=False,
     )
-    # Outermost: a JSON body with NaN/Infinity is refused before anything parses it.
+    # A JSON body with NaN/Infinity is refused before anything parses it.
     app.add_middleware(NonFiniteJsonGuard)
+    # No body is read past its route's size limit (a small one without login).
+    app.add_middleware(BodySizeLimit)
+    # Outermost, so that a 413 carries them too.
+    app.add_middleware(SecurityHeaders)
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
 
     @app.get("/favicon.ico", include_in_schema=False)

@@ -144,7 +144,7 @@ def test_f6_replaying_a_damaged_episode_is_422_naming_the_dataset(
     class LoadingViewer:  # what the real viewer does first: load the episode
         replaying = None
 
-        def replay(self, path, name=None):
+        def replay(self, path, name=None, speed=1.0):
             return load_episode(path, load_images=False).num_steps
 
         def replay_status(self):

@@ -153,7 +153,17 @@ def discard_episode(user: CurrentUser, state: State) -> ControlReply:
 def list_episode_files(episodes_dir: Path) -> list[dict[str, Any]]:
     if not episodes_dir.exists():
         return []
-    files = [p for p in episodes_dir.rglob("*") if p.suffix in EPISODE_SUFFIXES and p.is_file()]
+    # Links are not followed: a link in the data folder must not reveal what it points at
+    # (size, time), and replay refuses anything outside the folder anyway.
+    root = episodes_dir.resolve()
+    files = [
+        p
+        for p in episodes_dir.rglob("*")
+        if p.suffix in EPISODE_SUFFIXES
+        and not p.is_symlink()
+        and p.is_file()
+        and root in p.resolve().parents
+    ]
     files.sort(key=lambda p: p.stat().st_mtime, reverse=True)
     return [
         {

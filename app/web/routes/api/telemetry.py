@@ -34,9 +34,25 @@ async def _logged_in(websocket: WebSocket) -> bool:
     return await asyncio.to_thread(lookup)
 
 
+def _same_origin(websocket: WebSocket) -> bool:
+    """A browser always sends ``Origin`` on a websocket; a page of another site that
+    opens this one with the operator's cookie sends its own. Scripts without a browser
+    may send none (they have the cookie or token already)."""
+    from urllib.parse import urlsplit
+
+    origin = websocket.headers.get("origin")
+    if origin is None:
+        return True
+    host = websocket.headers.get("host", "")
+    return urlsplit(origin).netloc.lower() == host.lower()
+
+
 @router.websocket("/ws/telemetry")
 async def telemetry(websocket: WebSocket, rate_hz: float = 30.0) -> None:
     """Send at most ``rate_hz`` samples per second; a slow socket only fills its own queue."""
+    if not _same_origin(websocket):
+        await websocket.close(code=1008, reason="cross-origin websocket refused")
+        return
     if not await _logged_in(websocket):
         await websocket.close(code=1008, reason="login required")
         return

@@ -96,3 +96,21 @@ def test_a_500_keeps_the_token_out_of_the_log_and_closes_the_connection(
     assert "unhandled error on GET /tlx/<redacted>" in logged
     assert token not in logged and token not in caplog.text
     assert ADMIN_PASSWORD not in caplog.text
+
+
+def test_a_200_mib_body_is_refused_at_its_headers_under_uvicorn(served: str) -> None:
+    """Issue 28 item 8, as the attacker did it: the headers announce 200 MiB to a route
+    without login; the answer (413) comes without a byte of the body sent, so nothing
+    was read or held in memory."""
+    import socket
+    from urllib.parse import urlsplit
+
+    host = urlsplit(served)
+    with socket.create_connection((host.hostname, host.port), timeout=10) as sock:
+        sock.sendall(
+            b"POST /api/tlx/xxxx HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+            b"Content-Type: application/json\r\nContent-Length: 209715200\r\n\r\n"
+        )
+        answer = sock.recv(4096).decode(errors="replace")
+    assert answer.startswith("HTTP/1.1 413"), answer[:200]
+    assert "at most 16 KiB" in answer

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 from starlette.datastructures import FormData
 
 from gelloforce.app.web.errors import CsrfFailed, LoginRequired
-from gelloforce.app.web.models import ApiToken, User
+from gelloforce.app.web.models import ApiToken, User, utcnow
 from gelloforce.app.web.security.csrf import FORM_FIELD, HEADER, csrf_matches
 from gelloforce.app.web.security.sessions import SESSION_ID_KEY, session_user
 from gelloforce.app.web.security.tokens import hash_api_token
@@ -41,6 +41,8 @@ def _bearer_user(request: Request, db: Session) -> User | None:
     if scheme.lower() != "bearer" or not token.strip():
         return None
     row = db.scalar(select(ApiToken).where(ApiToken.token_hash == hash_api_token(token.strip())))
+    if row is not None and not row.usable(utcnow()):
+        row = None  # revoked or expired: as if unknown
     user = db.get(User, row.user_id) if row is not None else None
     db.commit()
     return user

@@ -124,3 +124,18 @@ class LoginThrottle:
     def succeeded(self, username: str) -> None:
         with self._lock:
             self._failures.pop(("user", username), None)
+
+
+def revoke_session_tokens(db: Session, raw: str) -> int:
+    """Revoke the API tokens made by the login session ``raw``; returns how many."""
+    from sqlalchemy import update
+
+    from gelloforce.app.web.models import ApiToken, utcnow
+
+    result = db.execute(
+        update(ApiToken)
+        .where(ApiToken.session_hash == hash_api_token(raw), ApiToken.revoked_at.is_(None))
+        .values(revoked_at=utcnow())
+    )
+    db.commit()
+    return int(result.rowcount or 0)

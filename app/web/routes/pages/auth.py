@@ -14,6 +14,7 @@ from gelloforce.app.web.security.sessions import (
     SESSION_ID_KEY,
     check_login,
     end_session,
+    revoke_session_tokens,
     start_session,
 )
 
@@ -66,8 +67,12 @@ def login(request: Request, form: Form, db: DbSession, state: State, _: CsrfChec
 
 @router.post("/logout")
 def logout(request: Request, db: DbSession, _: CsrfChecked) -> Response:
-    """Deletes the server-side session: the cookie, or a copy of it, opens nothing after."""
-    end_session(db, request.session.get(SESSION_ID_KEY))
+    """Deletes the server-side session: the cookie, or a copy of it, opens nothing after,
+    and neither does any API token that session made."""
+    raw = request.session.get(SESSION_ID_KEY)
+    if isinstance(raw, str):
+        revoke_session_tokens(db, raw)
+    end_session(db, raw)
     request.session.clear()
     rotate_csrf_token(request)
     flash(request, "logged out")

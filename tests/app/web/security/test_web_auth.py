@@ -74,7 +74,9 @@ def test_cookie_writes_need_the_csrf_token(client: TestClient) -> None:
 def test_bearer_token_works_without_cookie_or_csrf(client: TestClient, settings) -> None:
     csrf = login(client)
     token = client.post(
-        "/api/tokens", json={"name": "script"}, headers={"X-CSRF-Token": csrf}
+        "/api/tokens",
+        json={"name": "script", "password": ADMIN_PASSWORD},
+        headers={"X-CSRF-Token": csrf},
     ).json()["token"]
     with TestClient(client.app) as script:
         headers = {"Authorization": f"Bearer {token}"}

@@ -10,6 +10,7 @@ import json
 import logging
 import math
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
@@ -122,6 +123,19 @@ def _login_required(request: Request, exc: Exception) -> Response:
     )
 
 
+def _storage_error(request: Request, exc: Exception) -> Response:
+    """A database or file error: a full disk is a 507 that says so, the rest a 500."""
+    from gelloforce.app.web.access_log import redact_path
+    from gelloforce.app.web.disk_errors import disk_full_message, is_disk_full
+
+    if not is_disk_full(exc):
+        return _unexpected(request, exc)
+    log.error("disk full on %s %s: %s", request.method, redact_path(request.url.path), exc)
+    settings = getattr(request.app.state, "settings", None)
+    data_dir = getattr(settings, "data_dir", Path("."))
+    return _error_response(request, 507, disk_full_message(Path(data_dir)))
+
+
 def _unexpected(request: Request, exc: Exception) -> Response:
     from gelloforce.app.web.access_log import redact_path
 
@@ -184,4 +198,8 @@ def install_error_handlers(app: FastAPI) -> None:
         pass
     for exc_type, status in table.items():
         app.add_exception_handler(exc_type, _handler(status))
+    from sqlalchemy.exc import OperationalError
+
+    for storage in (OperationalError, OSError):  # a full disk: 507 naming the folder
+        app.add_exception_handler(storage, _storage_error)
     app.add_exception_handler(Exception, _unexpected)

@@ -74,26 +74,35 @@ def test_forwarded_headers_are_believed_only_from_configured_proxies(settings: S
     assert options["proxy_headers"] is True and options["forwarded_allow_ips"] == "10.0.0.5"
 
 
-@pytest.fixture
-def failing_tlx(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.fixture(params=["bug", "disk full"])
+def failing_tlx(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
     import gelloforce.studies as studies
 
     def broken(*args: object, **kwargs: object) -> None:
+        if request.param == "bug":
+            raise RuntimeError("a bug")
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(studies, "resolve_tlx_token", broken)
+    return str(request.param)
 
 
 def test_a_500_keeps_the_token_out_of_the_log_and_closes_the_connection(
-    failing_tlx: None, settings: Settings, caplog: pytest.LogCaptureFixture
+    failing_tlx: str, settings: Settings, caplog: pytest.LogCaptureFixture
 ) -> None:
+    """A bug: 500 with Connection: close. A full disk: 507 saying so (docs/security.md).
+    Either way the log line has the path without the participant's token."""
     token = "live-token-0123456789abcdef"
     app = create_app(settings)
     with TestClient(app, raise_server_exceptions=False) as client, caplog.at_level(logging.ERROR):
         reply = client.get(f"/tlx/{token}")
-    assert reply.status_code == 500 and reply.headers["connection"] == "close"
     logged = "\n".join(r.getMessage() for r in caplog.records)
-    assert "unhandled error on GET /tlx/<redacted>" in logged
+    if failing_tlx == "bug":
+        assert reply.status_code == 500 and reply.headers["connection"] == "close"
+        assert "unhandled error on GET /tlx/<redacted>" in logged
+    else:
+        assert reply.status_code == 507 and "the data disk is full" in reply.text
+        assert "disk full on GET /tlx/<redacted>" in logged
     assert token not in logged and token not in caplog.text
     assert ADMIN_PASSWORD not in caplog.text
 

@@ -56,7 +56,8 @@
     const box = document.getElementById("stages-box");
     if (!board.stages.length) return;
     box.hidden = false;
-    document.getElementById("stages-backend").textContent = `(${board.backend} backend)`;
+    document.getElementById("stages-backend").textContent =
+      `(${board.backend} backend)` + (board.eta ? ` · ${board.eta}` : "");
     const body = document.querySelector("#stages tbody");
     body.replaceChildren(...board.stages.map((s) => {
       const row = document.createElement("tr");

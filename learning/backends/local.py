@@ -53,14 +53,19 @@ class LocalBackend:
                 "a storage URL needs a backend that runs stages elsewhere (--backend ray)"
             )
         out = storage.local_path()
-        status = _StatusWriter(storage, board)
+        status = _StatusWriter(storage, board, parallel=config.parallel_runs, bar=progress)
         node = socket.gethostname()
         outcomes: dict[str, dict[str, Any]] = {}
         for stage in (s for s in stages if s.kind == "record"):
             board.started(stage.key, node)
             status.flush()
             outcomes[stage.key] = record_stage(
-                stage.task, config, out, progress=progress, workers=config.record_workers
+                stage.task,
+                config,
+                out,
+                progress=progress,
+                workers=config.record_workers,
+                on_progress=status.progress(stage.key),
             )
             board.update(stage.key, state="done", finished_at=time.time())
         legs = [s.leg for s in stages if s.kind == "train" and s.leg is not None]
@@ -68,20 +73,56 @@ class LocalBackend:
             outcomes[f"train/{leg.tag}"] = {"timings_s": {}}
             outcomes[f"eval/{leg.tag}"] = {"timings_s": timings, "evaluation": evaluation}
         status.flush(force=True)
+        status.close()
         return outcomes
 
 
 class _StatusWriter:
-    """Writes the board to the status file at most once a second (progress is frequent)."""
+    """Writes the board to the status file at most once a second (progress is frequent),
+    with the experiment's estimated time left (:mod:`learning.backends.eta`), and keeps
+    the experiment's bar (stages done, the running ones' steps, the ETA) up to date."""
 
-    def __init__(self, storage: Storage, board: StageBoard) -> None:
+    def __init__(
+        self, storage: Storage, board: StageBoard, parallel: int = 1, bar: bool = False
+    ) -> None:
+        from gelloforce.learning.backends.eta import EtaEstimator
+
         self.storage, self.board = storage, board
         self._written_at = 0.0
+        self.estimator = EtaEstimator(parallel)
+        self._bar: Any = None
+        if bar:
+            from tqdm import tqdm
+
+            # tqdm's own ETA counts stages as if they were alike; the postfix has the
+            # one from the measured rates instead.
+            self._bar = tqdm(
+                total=len(board.snapshot()["stages"]),
+                desc="experiment",
+                bar_format="{desc}: {n}/{total} stages |{bar:20}| {elapsed} | {postfix}",
+            )
 
     def flush(self, force: bool = False) -> None:
         if force or time.monotonic() - self._written_at >= 1.0:
-            write_snapshot(self.storage, self.board.snapshot())
+            snapshot = self.board.snapshot()
+            estimate = self.estimator.update(snapshot["stages"])
+            snapshot["eta"] = {
+                "eta_s": estimate.eta_s,
+                "text": estimate.text(),
+                "stages_done": estimate.stages_done,
+                "stages_total": estimate.stages_total,
+                "running": estimate.running,
+            }
+            write_snapshot(self.storage, snapshot)
             self._written_at = time.monotonic()
+            if self._bar is not None:
+                self._bar.n = estimate.stages_done
+                now = "; ".join(estimate.running) or "-"
+                self._bar.set_postfix_str(f"now: {now} | {estimate.text()}", refresh=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
     def progress(self, key: str) -> Any:
         def report(step: int, total: int) -> None:
@@ -100,8 +141,6 @@ def _run_legs(
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    from tqdm import tqdm
-
     workers = min(config.parallel_runs, len(legs))
     threads = max(1, (os.cpu_count() or 1) // workers)
     outcomes: dict[Leg, tuple[dict[str, Any], dict[str, float]]] = {}
@@ -113,7 +152,6 @@ def _run_legs(
         # A pool says nothing about which leg started: each stage is "running" once its
         # progress file moves, with the steps it reports (legs waiting stay pending).
         watcher = _LegWatcher(legs, out, status, node)
-        bar = tqdm(total=len(legs), desc="experiment legs", unit="leg", disable=not progress)
         try:
             for future in as_completed(futures):
                 leg = futures[future]
@@ -121,14 +159,12 @@ def _run_legs(
                 for kind in ("train", "eval"):
                     status.board.update(f"{kind}/{leg.tag}", state="done", node=node)
                 status.flush()
-                bar.update(1)
         except BaseException:
             for future in futures:
                 future.cancel()
             raise
         finally:
             watcher.stop()
-            bar.close()
     return outcomes
 
 

@@ -152,8 +152,13 @@ class JobRunner:
         try:
             board = json.loads(path.read_text())
         except (FileNotFoundError, json.JSONDecodeError):  # not yet, or another kind
-            return {"backend": None, "stages": []}
-        return {"backend": board.get("backend"), "stages": board.get("stages", [])}
+            return {"backend": None, "stages": [], "eta": None}
+        eta = board.get("eta") or {}
+        return {
+            "backend": board.get("backend"),
+            "stages": board.get("stages", []),
+            "eta": eta.get("text") if isinstance(eta, dict) else None,
+        }
 
     def read_log(self, job_id: int, offset: int = 0, max_bytes: int = 65536) -> tuple[str, int]:
         """Log text from byte ``offset`` (at most ``max_bytes``) and the offset to ask next."""

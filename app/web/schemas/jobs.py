@@ -79,6 +79,8 @@ class JobStage(BaseModel):
 class JobStages(BaseModel):
     backend: str | None
     stages: list[JobStage]
+    eta: str | None = None
+    """The experiment's time left in words (learning/backends/eta.py), when known."""
 
 
 class JobLog(BaseModel):

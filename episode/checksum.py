@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from typing import Any
 
 import h5py
@@ -119,7 +120,31 @@ def verify_structure(
     extra = sorted(present - set(digests))
     if extra:
         raise ChecksumMismatch(extra[0], "dataset has no checksum (added after writing?)")
+    _check_shapes(file, metadata_json, present)
     return True
+
+
+def _check_shapes(file: h5py.File, metadata_json: str | bytes, names: set[str]) -> None:
+    """Before anything is hashed: every time-indexed dataset has the episode's rows, and
+    none claims more bytes than the file could hold. A flipped bit in a dataspace made a
+    dataset of 2**40 rows, and hashing it block by block never ended."""
+    try:
+        rows = int(json.loads(metadata_json)["num_steps"])
+    except Exception:  # old metadata without the field: only the size bound applies
+        rows = None
+    try:
+        budget = 64 * os.path.getsize(file.filename) + 2**20
+    except (OSError, TypeError):
+        budget = None
+    for name in sorted(names):
+        dataset = file[name]
+        if dataset.ndim >= 1 and rows is not None and dataset.shape[0] != rows:
+            raise ChecksumMismatch(
+                name, f"has {dataset.shape[0]} rows where the episode has {rows}"
+            )
+        nbytes = int(np.prod(dataset.shape, dtype=np.float64)) * dataset.dtype.itemsize
+        if budget is not None and nbytes > budget:
+            raise ChecksumMismatch(name, f"claims {nbytes} bytes, more than the file holds")
 
 
 def verify(

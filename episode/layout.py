@@ -51,6 +51,12 @@ ATTR_METADATA_JSON = "metadata_json"
 ATTR_NUM_STEPS = "num_steps"
 ATTR_SUCCESS = "success"
 ATTR_FORMAT_VERSION = "format_version"
+#: In a ``.partial`` only: the episode's metadata as the recording began, and how many
+#: rows were flushed to the file (what :mod:`gelloforce.episode.salvage` can keep).
+ATTR_PARTIAL_METADATA = "partial_metadata_json"
+ATTR_ROWS_FLUSHED = "rows_flushed"
+#: Suffix of a salvaged ``.partial`` while its steps are copied into an episode.
+INTERRUPTED_SUFFIX = ".hdf5.interrupted"
 #: 2 added the content checksums (``sha256_json``, episode/checksum.py); 3 records the
 #: leader's present and goal currents apart (2 had only the present one, misnamed).
 FORMAT_VERSION = 3

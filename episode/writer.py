@@ -78,6 +78,9 @@ class EpisodeWriter:
             default stores them raw, the fastest at 50 Hz.
         growth_rows: Rows added each time the datasets fill up (also the chunk length of
             the low-dimensional datasets).
+        checkpoint_rows: Every this many rows the file is flushed and says how many rows
+            it holds, so a killed recorder leaves a ``.partial`` whose steps
+            :mod:`gelloforce.episode.salvage` can keep (50: one second at 50 Hz).
     """
 
     def __init__(
@@ -91,6 +94,7 @@ class EpisodeWriter:
         effort_dof: int | None = None,
         image_compression: str | None = None,
         growth_rows: int = 64,
+        checkpoint_rows: int = 50,
     ) -> None:
         if dof < 1:
             raise ValueError(f"dof must be >= 1, got {dof}")
@@ -134,7 +138,11 @@ class EpisodeWriter:
         self._digests = RunningDigests()  # SHA-256 per dataset, fed as rows are appended
         self._env_state_width: int | None = None  # None: not decided yet, 0: none
         self._state = "open"
+        self._checkpoint_rows = max(int(checkpoint_rows), 1)
+        self._flushed_rows = 0
         self._create_datasets(image_compression)
+        self._file.attrs[layout.ATTR_PARTIAL_METADATA] = to_json(self._metadata)
+        self.checkpoint()
 
     # -- public API -------------------------------------------------------------------
 
@@ -171,6 +179,16 @@ class EpisodeWriter:
         self._digests.update(layout.TIMESTAMP, np.asarray(step.timestamp_s, np.float64), np.float64)
         self._last_timestamp_s = float(step.timestamp_s)
         self._num_steps += 1
+        if self._num_steps - self._flushed_rows >= self._checkpoint_rows:
+            self.checkpoint()
+
+    def checkpoint(self) -> None:
+        """Flush what is written and record the row count (no fsync: a killed process's
+        writes are in the page cache; a power loss may still lose the last second)."""
+        file = self._h5()
+        file.attrs[layout.ATTR_ROWS_FLUSHED] = self._num_steps
+        file.flush()
+        self._flushed_rows = self._num_steps
 
     def finish(self, success: bool, extra_metadata: Mapping[str, Any] | None = None) -> Path:
         """Publish the episode: trim, write metadata, fsync, mark complete, rename.

@@ -253,6 +253,19 @@ def _replay_through_loop(rig: Any, episode: Any, seed: int) -> bool:
     return result.success
 
 
+def dataset_salvage_cmd(args: argparse.Namespace) -> int:
+    from gelloforce.episode.salvage import salvage_folder
+
+    if not Path(args.dir).is_dir():
+        raise CommandError(f"{args.dir} is not a directory")
+    results = salvage_folder(args.dir)
+    for result in results:
+        print(result.describe())
+    if not results:
+        print(f"no interrupted recordings under {args.dir}")
+    return 1 if any(r.episode is None for r in results) else 0
+
+
 def dataset_info_cmd(args: argparse.Namespace) -> int:
     from gelloforce.episode import dataset_info
 
@@ -406,6 +419,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="read every episode in full and check its checksums (exit 1 if any is damaged)",
     )
     info.set_defaults(func=dataset_info_cmd)
+    salvage = dsub.add_parser(
+        "salvage",
+        help="keep the flushed steps of recordings whose process was killed "
+        "(*.hdf5.partial -> episodes marked interrupted); run it when nothing records there",
+    )
+    salvage.add_argument("dir")
+    salvage.set_defaults(func=dataset_salvage_cmd)
 
     from gelloforce.learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT, PIX_FMTS
 

@@ -8,6 +8,7 @@ import logging
 import shlex
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
@@ -80,6 +81,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     return app
 
 
+def _salvage_interrupted(episodes_dir: Path) -> None:
+    """Before the control process starts (nothing records yet): recordings a killed
+    control process or ``serve`` left as ``.partial`` become episodes marked
+    interrupted, with the steps flushed before the kill (episode/salvage.py)."""
+    from gelloforce.episode.salvage import salvage_folder
+
+    for result in salvage_folder(episodes_dir):
+        log.warning("interrupted recording: %s", result.describe())
+
+
 def build_state(settings: Settings):
     """Migrate the database and build every long-lived object (no threads started yet)."""
     from gelloforce.app.web.bootstrap import ensure_admin
@@ -92,6 +103,7 @@ def build_state(settings: Settings):
 
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     upgrade_all(settings.db_url)
+    _salvage_interrupted(settings.episodes_dir)
     engine = make_engine(settings.db_url)
     sessions = session_factory(engine)
     ensure_admin(sessions, settings)

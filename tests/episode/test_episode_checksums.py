@@ -145,3 +145,15 @@ def test_f6_info_without_verify_catches_tampered_metadata(tmp_path: Path) -> Non
         )
     info = dataset_info(tmp_path)
     assert info.num_episodes == 0 and "metadata" in info.damaged_files["episode_0.hdf5"]
+
+
+def test_a_dataset_claiming_2_40_rows_is_refused_at_once(tmp_path: Path) -> None:
+    """A flipped bit in a dataspace (found by the bit-flip test above after the file
+    layout changed): hashing 2**40 rows block by block never ended. The shapes are
+    checked against the episode's rows before anything is read."""
+
+    path = write_synthetic_episode(tmp_path, 0, num_steps=20, image_hw=(16, 16))
+    with h5py.File(path, "r+") as file:
+        file["/observations/qpos"].resize(2**40, axis=0)  # sparse: nothing is allocated
+    with pytest.raises(IncompleteEpisodeError, match="rows where the episode has 20"):
+        load_episode(path)

@@ -10,9 +10,9 @@ the rest :data:`LIMIT_BYTES`, far above any form or JSON command the app takes.
 
 from __future__ import annotations
 
-import json
-
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from gelloforce.app.web.asgi_answer import send_json
 
 #: Any body (an experimenter's JSON command, a study form): the largest the app takes is
 #: a study with its protocol text, a few KiB.
@@ -82,18 +82,5 @@ def _content_length(scope: Scope) -> int | None:
 
 
 async def _send_413(send: Send, limit: int) -> None:
-    body = json.dumps(
-        {"detail": f"request body too large: at most {limit // 1024} KiB on this route"}
-    ).encode()
-    await send(
-        {
-            "type": "http.response.start",
-            "status": 413,
-            "headers": [
-                (b"content-type", b"application/json"),
-                (b"content-length", str(len(body)).encode()),
-                (b"connection", b"close"),
-            ],
-        }
-    )
-    await send({"type": "http.response.body", "body": body})
+    detail = f"request body too large: at most {limit // 1024} KiB on this route"
+    await send_json(send, 413, {"detail": detail}, ((b"connection", b"close"),))

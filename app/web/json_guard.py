@@ -18,6 +18,8 @@ from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from gelloforce.app.web.asgi_answer import send_json
+
 #: Bodies larger than this are not inspected here (routes bound their own inputs).
 MAX_INSPECTED_BYTES = 8 * 1024 * 1024
 
@@ -128,15 +130,4 @@ async def _send_422(send: Send, loc: tuple) -> None:
             }
         ]
     }
-    raw = json.dumps(payload).encode()
-    await send(
-        {
-            "type": "http.response.start",
-            "status": 422,
-            "headers": [
-                (b"content-type", b"application/json"),
-                (b"content-length", str(len(raw)).encode()),
-            ],
-        }
-    )
-    await send({"type": "http.response.body", "body": raw})
+    await send_json(send, 422, payload)

@@ -9,8 +9,6 @@ and freeing space brings the log back without a restart.
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 import sys
 import threading
@@ -20,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from gelloforce.app.web.supervisor import READY_LINE, ControlSupervisor, SupervisorConfig
+from tests.app.small_disk import mounted_tmpfs
 from tests.waiting import wait_for
 
 CHILD = """
@@ -36,19 +35,8 @@ print("after the space was freed", flush=True)
 
 @pytest.fixture
 def small_disk(tmp_path: Path) -> Iterator[Path]:
-    mount = tmp_path / "small"
-    mount.mkdir()
-    if os.geteuid() != 0 or shutil.which("mount") is None:
-        pytest.skip("mounting a tmpfs needs root")
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)], capture_output=True
-    )
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    try:
+    with mounted_tmpfs(tmp_path / "small", "64k") as mount:
         yield mount
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], check=False)
 
 
 def test_a_full_log_disk_never_blocks_the_child_and_recovers_without_restart(

@@ -132,10 +132,11 @@ def revoke_session_tokens(db: Session, raw: str) -> int:
 
     from gelloforce.app.web.models import ApiToken, utcnow
 
-    result = db.execute(
+    rows = db.scalars(
         update(ApiToken)
         .where(ApiToken.session_hash == hash_api_token(raw), ApiToken.revoked_at.is_(None))
         .values(revoked_at=utcnow())
-    )
+        .returning(ApiToken.id)
+    ).all()
     db.commit()
-    return int(result.rowcount or 0)
+    return len(rows)

@@ -34,16 +34,17 @@ def create_token(
         raise HTTPException(401, "wrong password: a token needs the account's password again")
     token = new_api_token()
     raw_session = request.session.get(SESSION_ID_KEY) if "session" in request.scope else None
+    expires_at = utcnow() + timedelta(days=body.ttl_days)
     row = ApiToken(
         user_id=user.id,
         name=body.name,
         token_hash=hash_api_token(token),
-        expires_at=utcnow() + timedelta(days=body.ttl_days),
+        expires_at=expires_at,
         session_hash=hash_api_token(raw_session) if isinstance(raw_session, str) else None,
     )
     db.add(row)
     db.commit()
-    return TokenPublic(token=token, name=body.name, id=row.id, expires_at=row.expires_at)
+    return TokenPublic(token=token, name=body.name, id=row.id, expires_at=expires_at)
 
 
 def _info(row: ApiToken, owner: str) -> TokenInfo:

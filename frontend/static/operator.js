@@ -4,28 +4,33 @@
   const windowSel = document.getElementById("window-s");
   const tauPlot = new TimePlot(document.getElementById("plot-tau"), 7, parseFloat(windowSel.value));
   const curPlot = new TimePlot(document.getElementById("plot-current"), 8, parseFloat(windowSel.value));
-  windowSel.addEventListener("change", () => { tauPlot.windowS = curPlot.windowS = parseFloat(windowSel.value); });
+  windowSel.addEventListener("change", () => { tauPlot.windowS = curPlot.windowS = parseFloat(windowSel.value); fresh = true; });
   const wsState = document.getElementById("ws-state");
   const result = document.getElementById("cmd-result");
   const kf = document.getElementById("kf"), kfValue = document.getElementById("kf-value");
   const controller = document.getElementById("controller");
   const kfUnlock = document.getElementById("kf-unlock");
   const kfNumber = document.getElementById("kf-number"), kfWarning = document.getElementById("kf-warning");
-  let last = null, limits = null;
+  let last = null, limits = null, fresh = false;
 
   function connect() {
     const proto = location.protocol === "https:" ? "wss" : "ws";
     const ws = new WebSocket(`${proto}://${location.host}/ws/telemetry?rate_hz=30`);
     ws.onopen = () => { wsState.textContent = "telemetry: live"; };
     ws.onmessage = (ev) => {
-      const s = JSON.parse(ev.data); last = s;
+      const s = JSON.parse(ev.data); last = s; fresh = true;
       tauPlot.push(s.t_s, s.tau_ext); curPlot.push(s.t_s, s.leader_goal_current_ma);
       wsState.textContent = `telemetry: live (tick ${s.tick}, dropped ${s.dropped})`;
     };
     ws.onclose = () => { wsState.textContent = "telemetry: disconnected, retrying…"; setTimeout(connect, 1000); };
   }
   connect();
-  function frame() { tauPlot.draw(); curPlot.draw(); requestAnimationFrame(frame); }
+  // Redraw only when a sample came in (30 a second), not on every display frame: on a
+  // 2-core machine the page's drawing competes with the control loop for the CPU.
+  function frame() {
+    if (fresh) { tauPlot.draw(); curPlot.draw(); fresh = false; }
+    requestAnimationFrame(frame);
+  }
   requestAnimationFrame(frame);
 
   async function refreshHealth() {

@@ -316,3 +316,20 @@ def test_favicon_is_served(authed: TestClient) -> None:
     resp = authed.get("/favicon.ico")
     assert resp.status_code == 200 and resp.headers["content-type"].startswith("image/svg+xml")
     assert 'rel="icon"' in authed.get("/studies").text
+
+
+def test_the_study_page_shows_its_conditions_and_protocol(authed: TestClient) -> None:
+    """Issue 30 item 4 (second half): after creation the study page says what it
+    compares: each condition's blind label, law, k_f and compensation, the order and
+    the protocol text."""
+    body = study_body(protocol="Sit upright.\nThree practice runs <b>first</b>.")
+    body["condition_b"]["k_f"] = 0.0125
+    resp = authed.post("/api/studies", json=body)
+    assert resp.status_code == 201, resp.text
+    sid = resp.json()["id"]
+    page = authed.get(f"/studies/{sid}").text
+    design = page.split('id="study-design"', 1)[1].split("</section>", 1)[0]
+    row_b = design.split('data-key="B"', 1)[1].split("</tr>", 1)[0]
+    assert "Controller B" in row_b and ">fp<" in row_b and ">0.0125<" in row_b
+    assert "blocks of 4" in design and "NASA-TLX per condition" in design
+    assert "Sit upright.\nThree practice runs &lt;b&gt;first&lt;/b&gt;." in design

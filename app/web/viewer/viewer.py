@@ -314,10 +314,18 @@ def build_scene_model(task: str | None) -> mujoco.MjModel:
 
 def start_viewer(state: Any, settings: Any) -> Viewer | None:
     """Build the model and start Viser; a failure leaves the app running without a 3D view."""
+    from gelloforce.app.web.step_lock import StudyStepLock
+
+    step_lock = StudyStepLock(state.sessions)
     try:
         model = build_scene_model(settings.control_task)
 
         def hand_target(q_rad: list[float], gripper: float) -> None:
+            # Viser has no login: during a study step nobody moves the rig from the 3D
+            # view (the API refuses the same changes then).
+            step = step_lock.active()
+            if step is not None:
+                raise PermissionError(f"the rig is the study's during {step}")
             state.rig.call("set_hand_target", q_rad, gripper)
 
         viewer = Viewer(model, settings.host, settings.viser_port, hand_target=hand_target)

@@ -122,6 +122,7 @@ def build_state(settings: Settings):
         task=settings.control_task,
         cameras=settings.control_cameras,
         rig_args=tuple(shlex.split(settings.control_rig)),
+        episodes_dir=settings.episodes_dir,
     )
     client_factory = _control_client_factory(settings) if settings.start_control else None
     rig = ControlSupervisor(config, client_factory)

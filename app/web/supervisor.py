@@ -56,6 +56,9 @@ class SupervisorConfig:
     """A run this long resets the backoff."""
     status_period_s: float = 0.5
     stop_timeout_s: float = 5.0
+    episodes_dir: Path | None = None
+    """Where the control process records: after it died, the recordings it left as
+    ``.partial`` are salvaged (episode/salvage.py) before the next one starts."""
 
     def __post_init__(self) -> None:
         if self.backoff_initial_s <= 0 or self.backoff_max_s < self.backoff_initial_s:
@@ -187,11 +190,25 @@ class ControlSupervisor:
             self._event(
                 f"control process exited (code {self.last_exit_code}); restarting in {backoff:.1f} s"
             )
+            self._salvage()
             if time.monotonic() - started >= self.config.stable_after_s:
                 backoff = self.config.backoff_initial_s
             if self._stop.wait(backoff):
                 return
             backoff = min(backoff * 2, self.config.backoff_max_s)
+
+    def _salvage(self) -> None:
+        """The dead process's unfinished recordings become episodes marked interrupted
+        (nothing else writes there until the next process starts)."""
+        if self.config.episodes_dir is None:
+            return
+        from gelloforce.episode.salvage import salvage_folder
+
+        try:
+            for result in salvage_folder(self.config.episodes_dir):
+                self._event(f"interrupted recording: {result.describe()}")
+        except Exception:  # a salvage must never keep the rig from restarting
+            log.exception("salvaging interrupted recordings failed")
 
     def _spawn_and_wait(self, log_path: Path) -> bool:
         from gelloforce.app.web.child_env import child_env

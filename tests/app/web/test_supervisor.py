@@ -88,6 +88,8 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         law, k_f = running["controller"], running["k_f"]
         before = client.get(f"/api/participants/{pid}").json()
 
+        # Past the writer's first flushes (every 50 rows), so the kill leaves steps to keep.
+        _wait_health(client, lambda h: ((h["status"] or {}).get("episode_steps") or 0) >= 120)
         old_pid = ready["pid"]
         os.kill(old_pid, signal.SIGKILL)
         down = _wait_health(client, lambda h: h["state"] != "ready")
@@ -102,6 +104,15 @@ def test_control_process_killed_mid_session(tmp_path: Path) -> None:
         )
         assert back["restarts"] >= 1
         assert any("exited (code -9)" in e["text"] for e in back["events"])
+        # The killed trial's recording kept its flushed steps: an episode marked
+        # interrupted, not an unlisted .partial (issue 28).
+        from gelloforce.episode.reader import load_metadata, verify_episode
+
+        trial_dir = settings.episodes_dir / "studies"
+        assert not list(trial_dir.rglob("*.partial"))
+        [salvaged] = [p for p in trial_dir.rglob("*.hdf5") if load_metadata(p).get("interrupted")]
+        assert load_metadata(salvaged)["salvaged_steps"] >= 50 and verify_episode(salvaged)
+        assert any("interrupted recording" in e["text"] for e in back["events"])
         # The restarted process was put back on the study's controller before anyone continued.
         _wait_health(
             client,

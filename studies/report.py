@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -188,8 +189,12 @@ def render_boxplot(result: AnalysisResult, path: Path) -> Path:
     for ax in list(axes.flat)[len(keys) :]:
         ax.set_visible(False)
     fig.suptitle(f"NASA-TLX: {_plain(result.study_name)} (n = {result.n_pairs})")
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    with warnings.catch_warnings():
+        # A label in a script the font lacks is drawn as boxes: not worth a warning per
+        # glyph in the server log.
+        warnings.filterwarnings("ignore", message=r"Glyph \d+ .* missing from font")
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

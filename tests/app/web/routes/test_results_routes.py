@@ -72,3 +72,52 @@ def test_labels_with_dollars_and_backslashes_plot_as_plain_text(authed: TestClie
         run_session(authed, pid, {1: dict.fromkeys(TLX_KEYS, 20), 2: dict.fromkeys(TLX_KEYS, 60)})
     png = authed.get(f"/api/studies/{sid}/boxplot.png")
     assert png.status_code == 200 and png.content[:4] == b"\x89PNG"
+
+
+def test_labels_from_the_whole_unicode_range_never_give_a_5xx(authed: TestClient) -> None:
+    """Issue 28 (schemathesis must-show): labels and names drawn from the full Unicode
+    range, with ``$`` and ``\\`` mixed in, through creation, the study and results pages,
+    the plot and every export: refused with a 4xx or shown, never a 5xx."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    text = st.text(
+        alphabet=st.characters(min_codepoint=0, max_codepoint=0x10FFFF, exclude_categories=("Cs",)),
+        min_size=1,
+        max_size=24,
+    ).map(lambda s: f"${s}\\")
+    seen: list[int] = []
+
+    @given(name=text, a=text, b=text)
+    @settings(
+        max_examples=15, deadline=None, database=None, suppress_health_check=list(HealthCheck)
+    )
+    def check(name: str, a: str, b: str) -> None:
+        body = study_body(
+            name=name,
+            condition_a={"blind_label": a, "feedback_law": "none", "k_f": 0.0},
+            condition_b={"blind_label": b, "feedback_law": "fp", "k_f": 0.01},
+        )
+        created = authed.post("/api/studies", json=body)
+        assert created.status_code < 500, created.text
+        seen.append(created.status_code)
+        if created.status_code != 201:
+            return
+        sid = created.json()["id"]
+        pid = authed.post(f"/api/studies/{sid}/participants", json={"code": "P0"}).json()["id"]
+        run_session(authed, pid, {1: dict.fromkeys(TLX_KEYS, 20), 2: dict.fromkeys(TLX_KEYS, 60)})
+        for url in (
+            f"/studies/{sid}",
+            f"/studies/{sid}/results",
+            f"/api/studies/{sid}/results",
+            f"/api/studies/{sid}/boxplot.png",
+            f"/api/studies/{sid}/export.csv",
+            f"/api/studies/{sid}/results.csv",
+            f"/api/studies/{sid}/trials.csv",
+            "/studies",
+        ):
+            resp = authed.get(url)
+            assert resp.status_code < 500, (url, resp.status_code, resp.text[:300])
+
+    check()
+    assert 201 in seen  # some labels were accepted and went all the way through

@@ -102,6 +102,7 @@ def test_the_job_page_shows_ray_stages_and_cancels_them(tmp_path: Path, ray_clus
             assert rows["record/nut_assembly"][2] == "done"
             assert ray_cluster.stage_processes()
 
+            page.once("dialog", lambda dialog: dialog.accept())  # Cancel asks first
             page.click("#cancel")
             _until(
                 lambda: page.locator("#job-status").inner_text() == "cancelled",

@@ -119,8 +119,13 @@ def reset_task(body: TaskReset, user: CurrentUser, state: State) -> ControlReply
 
 
 def _recording(state: Any) -> bool:
-    status = state.rig.health().get("status") or {}
-    return bool(status.get("recording"))
+    """Whether an episode is being recorded now: asked of the control process itself
+    (the health's status is up to a poll old, and a replay right after a stop was
+    refused on it); without a control process, nothing records."""
+    try:
+        return bool(state.rig.call("status").recording)
+    except Exception:
+        return False
 
 
 @router.post("/episode/start", response_model=ControlReply)

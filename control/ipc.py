@@ -15,7 +15,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import msgpack
 import numpy as np
@@ -25,12 +25,23 @@ from gelloforce.control.ipc_auth import ControlKeys, ensure_keys, load_keys
 from gelloforce.control.messages import (
     ClearEstop,
     Command,
+    CompensationReply,
+    ControllerReply,
     ControlStatus,
     DiscardEpisode,
     Disengage,
     Engage,
+    Engagement,
+    EpisodeDiscarded,
+    EpisodeOpened,
+    EpisodeWritten,
     Estop,
+    EstopLatch,
+    GainReply,
+    HandTargetReply,
     Recover,
+    Recovery,
+    Reply,
     ResetTask,
     SetCompensation,
     SetController,
@@ -40,10 +51,14 @@ from gelloforce.control.messages import (
     StartEpisode,
     Status,
     StopEpisode,
+    Stopping,
+    TaskReset,
     Telemetry,
     command_timeout_s,
     decode_command,
 )
+
+R = TypeVar("R")
 
 #: Commands answered per second at most (sustained / at once); more get an error reply.
 MAX_COMMAND_RATE_HZ = 200.0
@@ -99,8 +114,8 @@ def unpack(data: bytes) -> dict[str, Any]:
 class CommandServer:
     """REP socket served on its own thread; each request is answered by ``handler``.
 
-    ``handler(command) -> dict`` gets the decoded :class:`~control.messages.Command` and
-    runs on this thread; the control process makes it
+    ``handler(command) -> reply`` gets the decoded :class:`~control.messages.Command`
+    and answers with its reply dataclass (``to_wire``'d here); it runs on this thread; the control process makes it
     hand the work to the loop thread (``TeleopLoop.submit``), so state only changes
     between ticks. Exceptions become ``{"ok": False, "error": str}`` replies.
 
@@ -113,7 +128,7 @@ class CommandServer:
     def __init__(
         self,
         endpoint: str,
-        handler: Callable[[Command], dict[str, Any]],
+        handler: Callable[[Command[Any]], Reply | ControlStatus],
         context: zmq.Context[zmq.Socket[bytes]] | None = None,
         keys_dir: str | None = None,
         max_rate_hz: float = MAX_COMMAND_RATE_HZ,
@@ -156,7 +171,7 @@ class CommandServer:
                         f"too many commands: at most {self._limiter.rate_hz:g} per second"
                     )
                 command = decode_command(unpack(data))
-                reply = {"ok": True, **(self.handler(command) or {})}
+                reply = {"ok": True, **self.handler(command).to_wire()}
             except Exception as exc:  # every failure is answered, never raised here
                 reply = {"ok": False, "error": str(exc) or type(exc).__name__}
             self._socket.send(pack(reply))
@@ -307,7 +322,7 @@ class ControlClient:
             self._socket = sock
         return self._socket
 
-    def reply_timeout_s(self, command: Command) -> float:
+    def reply_timeout_s(self, command: Command[Any]) -> float:
         """How long to wait for ``command``'s reply: this client's timeout, or longer where
         the command itself may take longer (its :attr:`Command.timeout_s`, as the control
         process allows it, plus a margin for the reply's way back)."""
@@ -315,9 +330,9 @@ class ControlClient:
             return self.timeout_s
         return max(self.timeout_s, command_timeout_s(command) + REPLY_MARGIN_S)
 
-    def request(self, command: Command) -> dict[str, Any]:
-        """Send one command; its reply without ``ok`` (ControlError if refused,
-        ControlTimeout if unanswered)."""
+    def request(self, command: Command[R]) -> R:
+        """Send one command; its typed reply (ControlError if refused, ControlTimeout if
+        unanswered, MessageError if the reply does not match the command's reply type)."""
         wait_s = self.reply_timeout_s(command)
         with self._lock:
             sock = self._connect()
@@ -342,53 +357,55 @@ class ControlClient:
             reply = unpack(sock.recv())
         if not reply.pop("ok", False):
             raise ControlError(reply.get("error", "refused"))
-        return reply
+        return command.decode_reply(reply)
 
+    # One method per command, for callers that hold a client (tests, benchmarks, tools);
+    # the web app sends the command objects themselves (``ControlSupervisor.call``).
     def status(self) -> ControlStatus:
-        return ControlStatus.from_wire(self.request(Status()))
+        return self.request(Status())
 
-    def engage(self) -> dict[str, Any]:
+    def engage(self) -> Engagement:
         return self.request(Engage())
 
-    def disengage(self) -> dict[str, Any]:
+    def disengage(self) -> Engagement:
         return self.request(Disengage())
 
-    def estop(self) -> dict[str, Any]:
+    def estop(self) -> EstopLatch:
         return self.request(Estop())
 
-    def clear_estop(self) -> dict[str, Any]:
+    def clear_estop(self) -> EstopLatch:
         return self.request(ClearEstop())
 
-    def recover(self) -> dict[str, Any]:
+    def recover(self) -> Recovery:
         """After a robot fault: the robot's error recovery, then the loop's fault cleared."""
         return self.request(Recover())
 
-    def set_controller(self, name: str) -> dict[str, Any]:
+    def set_controller(self, name: str) -> ControllerReply:
         return self.request(SetController(name=name))
 
-    def set_kf(self, k_f: float) -> dict[str, Any]:
+    def set_kf(self, k_f: float) -> GainReply:
         return self.request(SetKf(k_f=float(k_f)))
 
-    def set_compensation(self, on: bool) -> dict[str, Any]:
+    def set_compensation(self, on: bool) -> CompensationReply:
         """Leader compensation (gravity, friction, limits; issue 17) on or off."""
         return self.request(SetCompensation(on=bool(on)))
 
-    def set_hand_target(self, q_rad: list[float], gripper: float) -> dict[str, Any]:
+    def set_hand_target(self, q_rad: list[float], gripper: float) -> HandTargetReply:
         return self.request(SetHandTarget(q_rad=[float(x) for x in q_rad], gripper=float(gripper)))
 
-    def reset_task(self, seed: int | None = None) -> dict[str, Any]:
+    def reset_task(self, seed: int | None = None) -> TaskReset:
         return self.request(ResetTask(seed=seed))
 
-    def start_episode(self, out_dir: str, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
+    def start_episode(self, out_dir: str, metadata: dict[str, Any] | None = None) -> EpisodeOpened:
         return self.request(StartEpisode(out_dir=str(out_dir), metadata=metadata or {}))
 
-    def stop_episode(self, success: bool | None = None) -> dict[str, Any]:
+    def stop_episode(self, success: bool | None = None) -> EpisodeWritten:
         return self.request(StopEpisode(success=success))
 
-    def discard_episode(self) -> dict[str, Any]:
+    def discard_episode(self) -> EpisodeDiscarded:
         return self.request(DiscardEpisode())
 
-    def shutdown(self) -> dict[str, Any]:
+    def shutdown(self) -> Stopping:
         return self.request(Shutdown())
 
     def close(self) -> None:

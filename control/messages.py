@@ -1,9 +1,11 @@
 """The control process's messages, typed once for both sides of the socket.
 
-Three kinds cross the ZeroMQ sockets of ``control/ipc.py``: a **command** (one
+Four kinds cross the ZeroMQ sockets of ``control/ipc.py``: a **command** (one
 dataclass per command the control process understands, its fields the arguments),
-the **status** that ``status`` answers (:class:`ControlStatus`), and one
-**telemetry** sample per tick (:class:`Telemetry`). The control process builds them,
+the **reply** each command is answered with (its own dataclass: ``Command[R]`` names
+``R``, so ``client.request(Engage())`` is an :class:`Engagement` to the type checker and
+to find-references, not a ``dict[str, Any]``), the **status** that ``status`` answers
+(:class:`ControlStatus`), and one **telemetry** sample per tick (:class:`Telemetry`). The control process builds them,
 the web app, the viewer and the benchmarks read them, and both go through
 :func:`to_wire` / the classes' ``from_wire``, so a renamed or retyped field fails in
 the one place that checks messages, with the field's name, not as a silent ``None``
@@ -24,7 +26,7 @@ import dataclasses
 import types
 import typing
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, TypeVar, Union, get_args, get_origin
+from typing import Any, ClassVar, Generic, TypeVar, Union, cast, get_args, get_origin
 
 import numpy as np
 
@@ -140,187 +142,7 @@ def to_wire(message: Any) -> dict[str, Any]:
     return {name: _plain(getattr(message, name)) for name in _field_names(type(message))}
 
 
-# -- commands ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Command:
-    """A request to the control process; ``command`` is its name on the wire."""
-
-    command: ClassVar[str]
-    #: How long carrying the command out may take, for a command that may take longer
-    #: than a tick: the one figure the control process (how long it waits for the loop)
-    #: and its clients (how long they wait for the reply) both use. None: applied at the
-    #: next tick boundary, within milliseconds (:data:`DEFAULT_COMMAND_TIMEOUT_S` on the
-    #: loop's side, the client's own timeout on the other).
-    timeout_s: ClassVar[float | None] = None
-
-    def to_wire(self) -> dict[str, Any]:
-        return {"command": self.command, "args": to_wire(self)}
-
-
-#: How long the control process waits for the loop to apply a command that declares no
-#: time of its own (the loop applies commands at its next tick boundary).
-DEFAULT_COMMAND_TIMEOUT_S = 2.0
-
-
-def command_timeout_s(command: Command | type[Command]) -> float:
-    """How long the control process gives ``command`` (:attr:`Command.timeout_s`)."""
-    declared = command.timeout_s
-    return DEFAULT_COMMAND_TIMEOUT_S if declared is None else float(declared)
-
-
-#: Every command, by its wire name (filled by :func:`_command`).
-COMMANDS: dict[str, type[Command]] = {}
-
-C = TypeVar("C", bound=type[Command])
-
-
-def _command(cls: C) -> C:
-    COMMANDS[cls.command] = cls
-    return cls
-
-
-@_command
-@dataclass(frozen=True)
-class Status(Command):
-    """The loop's and the process's state (answered with a :class:`ControlStatus`)."""
-
-    command: ClassVar[str] = "status"
-
-
-@_command
-@dataclass(frozen=True)
-class Engage(Command):
-    """Start teleoperation (refused unless leader and follower are aligned)."""
-
-    command: ClassVar[str] = "engage"
-
-
-@_command
-@dataclass(frozen=True)
-class Disengage(Command):
-    command: ClassVar[str] = "disengage"
-
-
-@_command
-@dataclass(frozen=True)
-class Estop(Command):
-    """Latch the software e-stop: follower held, leader limp, until ``clear_estop``."""
-
-    command: ClassVar[str] = "estop"
-
-
-@_command
-@dataclass(frozen=True)
-class ClearEstop(Command):
-    command: ClassVar[str] = "clear_estop"
-
-
-@_command
-@dataclass(frozen=True)
-class Recover(Command):
-    """After a robot fault, once the operator says the robot is safe: the robot's own
-    error recovery, then the loop's fault cleared (``engage`` is allowed again)."""
-
-    command: ClassVar[str] = "recover"
-    #: libfranka's error recovery takes from a fraction of a second to a few seconds.
-    timeout_s: ClassVar[float] = 30.0
-
-
-@_command
-@dataclass(frozen=True)
-class SetController(Command):
-    """Switch the feedback law (``none``, ``fp``, ...; control/feedback/laws.py)."""
-
-    command: ClassVar[str] = "set_controller"
-    name: str
-
-
-@_command
-@dataclass(frozen=True)
-class SetKf(Command):
-    """Set the force-feedback gain ``k_f`` (bounded by the loop's configuration)."""
-
-    command: ClassVar[str] = "set_kf"
-    k_f: float
-
-
-@_command
-@dataclass(frozen=True)
-class SetCompensation(Command):
-    """Leader compensation (gravity, friction, joint-limit barriers; issue 17) on or off."""
-
-    command: ClassVar[str] = "set_compensation"
-    on: bool
-
-
-@_command
-@dataclass(frozen=True)
-class SetHandTarget(Command):
-    """Where the simulated operator's hand pulls the virtual GELLO (simulation only)."""
-
-    command: ClassVar[str] = "set_hand_target"
-    q_rad: list[float]
-    gripper: float
-
-
-@_command
-@dataclass(frozen=True)
-class ResetTask(Command):
-    """Reset the simulated task's objects (``seed`` None: the next seed)."""
-
-    command: ClassVar[str] = "reset_task"
-    seed: int | None = None
-
-
-@_command
-@dataclass(frozen=True)
-class StartEpisode(Command):
-    """Start recording into ``out_dir`` (inside the data directory) with ``metadata``."""
-
-    command: ClassVar[str] = "start_episode"
-    out_dir: str
-    metadata: dict[str, Any] = field(default_factory=dict)
-
-
-@_command
-@dataclass(frozen=True)
-class StopEpisode(Command):
-    """Finish the episode; ``success`` None lets a simulated task judge itself."""
-
-    command: ClassVar[str] = "stop_episode"
-    #: Finishing writes the episode out: trim, metadata, digests of every image, fsync.
-    timeout_s: ClassVar[float] = 10.0
-    success: bool | None = None
-
-
-@_command
-@dataclass(frozen=True)
-class DiscardEpisode(Command):
-    command: ClassVar[str] = "discard_episode"
-
-
-@_command
-@dataclass(frozen=True)
-class Shutdown(Command):
-    """Stop the control process at the next tick boundary (leader limp, episode dropped)."""
-
-    command: ClassVar[str] = "shutdown"
-
-
-def decode_command(message: Any) -> Command:
-    """A request map (``{"command": name, "args": {...}}``) as its typed command."""
-    if not isinstance(message, dict):
-        raise MessageError("a request must be a map")
-    name = message.get("command")
-    if name not in COMMANDS:
-        raise MessageError(f"unknown command {name!r}; known: {sorted(COMMANDS)}")
-    args = message.get("args")
-    return _decode_fields(COMMANDS[name], {} if args is None else args, name)
-
-
-# -- status and telemetry -----------------------------------------------------------------------
+# -- status -------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -368,6 +190,287 @@ class ControlStatus:
 
     def to_wire(self) -> dict[str, Any]:
         return to_wire(self)
+
+
+# -- replies ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Reply:
+    """What the control process answers a command with (besides ``ok``)."""
+
+    def to_wire(self) -> dict[str, Any]:
+        return to_wire(self)
+
+
+@dataclass(frozen=True)
+class Engagement(Reply):
+    engaged: bool
+
+
+@dataclass(frozen=True)
+class EstopLatch(Reply):
+    estop: bool
+
+
+@dataclass(frozen=True)
+class Recovery(Reply):
+    recovered: bool
+    fault: str | None
+    """The loop's fault after the recovery (None: cleared, ``engage`` is allowed)."""
+
+
+@dataclass(frozen=True)
+class ControllerReply(Reply):
+    controller: str
+    """The law the loop runs now."""
+
+
+@dataclass(frozen=True)
+class GainReply(Reply):
+    k_f: float
+    """The gain the loop applies now."""
+
+
+@dataclass(frozen=True)
+class CompensationReply(Reply):
+    compensation: bool
+
+
+@dataclass(frozen=True)
+class HandTargetReply(Reply):
+    hand_target: list[float]
+
+
+@dataclass(frozen=True)
+class TaskReset(Reply):
+    seed: int
+    """The seed the task's objects were placed with."""
+
+
+@dataclass(frozen=True)
+class EpisodeOpened(Reply):
+    path: str
+    """Where the episode appears once it is finished."""
+
+
+@dataclass(frozen=True)
+class EpisodeWritten(Reply):
+    path: str
+    steps: int
+    """Rows written."""
+    dropped: int
+    """Rows the tick dropped because the writer thread was too far behind."""
+
+
+@dataclass(frozen=True)
+class EpisodeDiscarded(Reply):
+    discarded: bool
+
+
+@dataclass(frozen=True)
+class Stopping(Reply):
+    stopping: bool
+
+
+# -- commands ---------------------------------------------------------------------------------
+
+R = TypeVar("R")
+
+
+@dataclass(frozen=True)
+class Command(Generic[R]):
+    """A request to the control process; ``command`` is its name on the wire, ``R`` the
+    type of its reply (read off the class's base by :func:`_command`, so it is said once)."""
+
+    command: ClassVar[str]
+    #: The reply's dataclass: ``R`` of ``Command[R]`` (set by :func:`_command`).
+    reply_type: ClassVar[type[Any]]
+    #: How long carrying the command out may take, for a command that may take longer
+    #: than a tick: the one figure the control process (how long it waits for the loop)
+    #: and its clients (how long they wait for the reply) both use. None: applied at the
+    #: next tick boundary, within milliseconds (:data:`DEFAULT_COMMAND_TIMEOUT_S` on the
+    #: loop's side, the client's own timeout on the other).
+    timeout_s: ClassVar[float | None] = None
+
+    def to_wire(self) -> dict[str, Any]:
+        return {"command": self.command, "args": to_wire(self)}
+
+    def decode_reply(self, data: Any) -> R:
+        """The control process's answer to this command as its typed reply."""
+        decoded = _decode_fields(type(self).reply_type, data, f"reply to {self.command!r}")
+        return cast(R, decoded)
+
+
+#: How long the control process waits for the loop to apply a command that declares no
+#: time of its own (the loop applies commands at its next tick boundary).
+DEFAULT_COMMAND_TIMEOUT_S = 2.0
+
+
+def command_timeout_s(command: Command[Any] | type[Command[Any]]) -> float:
+    """How long the control process gives ``command`` (:attr:`Command.timeout_s`)."""
+    declared = command.timeout_s
+    return DEFAULT_COMMAND_TIMEOUT_S if declared is None else float(declared)
+
+
+#: Every command, by its wire name (filled by :func:`_command`).
+COMMANDS: dict[str, type[Command[Any]]] = {}
+
+C = TypeVar("C", bound=type[Command[Any]])
+
+
+def _command(cls: C) -> C:
+    """Register ``cls`` under its wire name; its reply type is the ``R`` of its base."""
+    for base in getattr(cls, "__orig_bases__", ()):
+        if get_origin(base) is Command:
+            (cls.reply_type,) = get_args(base)
+            break
+    else:
+        raise TypeError(f"{cls.__name__} must derive from Command[ReplyType]")
+    COMMANDS[cls.command] = cls
+    return cls
+
+
+@_command
+@dataclass(frozen=True)
+class Status(Command[ControlStatus]):
+    """The loop's and the process's state (answered with a :class:`ControlStatus`)."""
+
+    command: ClassVar[str] = "status"
+
+
+@_command
+@dataclass(frozen=True)
+class Engage(Command[Engagement]):
+    """Start teleoperation (refused unless leader and follower are aligned)."""
+
+    command: ClassVar[str] = "engage"
+
+
+@_command
+@dataclass(frozen=True)
+class Disengage(Command[Engagement]):
+    command: ClassVar[str] = "disengage"
+
+
+@_command
+@dataclass(frozen=True)
+class Estop(Command[EstopLatch]):
+    """Latch the software e-stop: follower held, leader limp, until ``clear_estop``."""
+
+    command: ClassVar[str] = "estop"
+
+
+@_command
+@dataclass(frozen=True)
+class ClearEstop(Command[EstopLatch]):
+    command: ClassVar[str] = "clear_estop"
+
+
+@_command
+@dataclass(frozen=True)
+class Recover(Command[Recovery]):
+    """After a robot fault, once the operator says the robot is safe: the robot's own
+    error recovery, then the loop's fault cleared (``engage`` is allowed again)."""
+
+    command: ClassVar[str] = "recover"
+    #: libfranka's error recovery takes from a fraction of a second to a few seconds.
+    timeout_s: ClassVar[float] = 30.0
+
+
+@_command
+@dataclass(frozen=True)
+class SetController(Command[ControllerReply]):
+    """Switch the feedback law (``none``, ``fp``, ...; control/feedback/laws.py)."""
+
+    command: ClassVar[str] = "set_controller"
+    name: str
+
+
+@_command
+@dataclass(frozen=True)
+class SetKf(Command[GainReply]):
+    """Set the force-feedback gain ``k_f`` (bounded by the loop's configuration)."""
+
+    command: ClassVar[str] = "set_kf"
+    k_f: float
+
+
+@_command
+@dataclass(frozen=True)
+class SetCompensation(Command[CompensationReply]):
+    """Leader compensation (gravity, friction, joint-limit barriers; issue 17) on or off."""
+
+    command: ClassVar[str] = "set_compensation"
+    on: bool
+
+
+@_command
+@dataclass(frozen=True)
+class SetHandTarget(Command[HandTargetReply]):
+    """Where the simulated operator's hand pulls the virtual GELLO (simulation only)."""
+
+    command: ClassVar[str] = "set_hand_target"
+    q_rad: list[float]
+    gripper: float
+
+
+@_command
+@dataclass(frozen=True)
+class ResetTask(Command[TaskReset]):
+    """Reset the simulated task's objects (``seed`` None: the next seed)."""
+
+    command: ClassVar[str] = "reset_task"
+    seed: int | None = None
+
+
+@_command
+@dataclass(frozen=True)
+class StartEpisode(Command[EpisodeOpened]):
+    """Start recording into ``out_dir`` (inside the data directory) with ``metadata``."""
+
+    command: ClassVar[str] = "start_episode"
+    out_dir: str
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+@_command
+@dataclass(frozen=True)
+class StopEpisode(Command[EpisodeWritten]):
+    """Finish the episode; ``success`` None lets a simulated task judge itself."""
+
+    command: ClassVar[str] = "stop_episode"
+    #: Finishing writes the episode out: trim, metadata, digests of every image, fsync.
+    timeout_s: ClassVar[float] = 10.0
+    success: bool | None = None
+
+
+@_command
+@dataclass(frozen=True)
+class DiscardEpisode(Command[EpisodeDiscarded]):
+    command: ClassVar[str] = "discard_episode"
+
+
+@_command
+@dataclass(frozen=True)
+class Shutdown(Command[Stopping]):
+    """Stop the control process at the next tick boundary (leader limp, episode dropped)."""
+
+    command: ClassVar[str] = "shutdown"
+
+
+def decode_command(message: Any) -> Command[Any]:
+    """A request map (``{"command": name, "args": {...}}``) as its typed command."""
+    if not isinstance(message, dict):
+        raise MessageError("a request must be a map")
+    name = message.get("command")
+    if name not in COMMANDS:
+        raise MessageError(f"unknown command {name!r}; known: {sorted(COMMANDS)}")
+    args = message.get("args")
+    return _decode_fields(COMMANDS[name], {} if args is None else args, name)
+
+
+# -- telemetry -----------------------------------------------------------------------
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,8 @@ boundary; the leader is then set limp and an unfinished episode is discarded, so
 stopped process leaves neither current on the servos nor a half-written file.
 
 What crosses the sockets is typed in ``control/messages.py``: commands arrive decoded
-and are dispatched by their class, status and telemetry go out as
+and are dispatched by their class to the method that declares it with ``@handles``
+(each answers with the command's own reply dataclass); status and telemetry go out as
 :class:`~control.messages.ControlStatus` and :class:`~control.messages.Telemetry`.
 A follower that can fault (the FR3) is watched by the loop itself every tick
 (``control/loop.py``); ``recover`` runs the robot's error recovery on the command
@@ -32,7 +33,7 @@ from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
@@ -44,6 +45,45 @@ from gelloforce.control.loop import LoopConfig, LoopSample, TeleopLoop
 from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest, holds_cpu_latency
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.control.rig import Rig, SimulatedRig
+
+_Method = TypeVar("_Method", bound=Callable[..., Any])
+
+#: Where a handler runs: at the loop's next tick boundary (state changes between ticks),
+#: or on the command thread itself (work that must not hold the loop: a robot recovery).
+HandlerThread = Literal["loop", "command"]
+
+
+def handles(
+    command: type[msg.Command[Any]], thread: HandlerThread = "loop"
+) -> Callable[[_Method], _Method]:
+    """Mark a :class:`ControlProcess` method as the handler of ``command``.
+
+    The method takes the command and returns its reply (``command.reply_type``), or a
+    Future of it for work the loop only starts (the recorder's writer finishes it).
+    """
+
+    def mark(method: _Method) -> _Method:
+        method.__dict__["handles"] = (command, thread)
+        return method
+
+    return mark
+
+
+def _handler_table(cls: type) -> dict[type[msg.Command[Any]], tuple[str, HandlerThread]]:
+    """Every ``@handles`` method of ``cls`` by its command; each command exactly once."""
+    table: dict[type[msg.Command[Any]], tuple[str, HandlerThread]] = {}
+    for name in dir(cls):
+        marked = getattr(getattr(cls, name), "handles", None)
+        if marked is None:
+            continue
+        command, thread = marked
+        if command in table:
+            raise TypeError(f"{command.__name__} has two handlers: {table[command][0]}, {name}")
+        table[command] = (name, thread)
+    missing = sorted(c.__name__ for c in msg.COMMANDS.values() if c not in table)
+    if missing:
+        raise TypeError(f"no handler for {', '.join(missing)}")
+    return table
 
 
 @dataclass
@@ -147,23 +187,8 @@ class ControlProcess:
         self._stop = threading.Event()
         self._tick_times: deque[float] = deque(maxlen=max(2, int(config.loop.rate_hz) + 1))
         self.measured_rate_hz = 0.0
-        #: Commands answered on the loop thread, at the next tick boundary.
-        #: A handler may return a Future: the command thread waits for it (the recorder).
-        self._on_loop: dict[type[msg.Command], Callable[[Any], Any]] = {
-            msg.Status: lambda _: self.status().to_wire(),
-            msg.Engage: self._cmd_engage,
-            msg.Disengage: self._cmd_disengage,
-            msg.Estop: self._cmd_estop,
-            msg.ClearEstop: self._cmd_clear_estop,
-            msg.SetController: self._cmd_set_controller,
-            msg.SetKf: self._cmd_set_kf,
-            msg.SetCompensation: self._cmd_set_compensation,
-            msg.SetHandTarget: self._cmd_set_hand_target,
-            msg.ResetTask: self._cmd_reset_task,
-            msg.StartEpisode: self._cmd_start_episode,
-            msg.StopEpisode: self._cmd_stop_episode,
-            msg.DiscardEpisode: self._cmd_discard_episode,
-        }
+        #: Each command's handler (``@handles``) and the thread it runs on.
+        self._handlers = _HANDLERS
 
     # -- telemetry -------------------------------------------------------------------------
     def _publish(self, sample: LoopSample) -> None:
@@ -191,7 +216,8 @@ class ControlProcess:
         )
 
     # -- commands ----------------------------------------------------------------------------
-    def status(self) -> msg.ControlStatus:
+    @handles(msg.Status)
+    def status(self, _: msg.Status | None = None) -> msg.ControlStatus:
         loop = self.loop
         return msg.ControlStatus(
             engaged=loop.engaged,
@@ -236,16 +262,14 @@ class ControlProcess:
             parts.append(self._latency.describe())
         return "; ".join(parts)
 
-    def _handle(self, command: msg.Command) -> dict[str, Any]:
-        """On the command thread: hand the work to the loop (or stop, or recover)."""
-        if isinstance(command, msg.Shutdown):
-            self._stop.set()
-            return {"stopping": True}
-        if isinstance(command, msg.Recover):
-            return self._recover()
-        if isinstance(command, msg.SetCompensation) and command.on:
-            self.loop.prepare_compensation()  # the slow part, here rather than in a tick
-        handler = self._on_loop[type(command)]
+    def _handle(self, command: msg.Command[Any]) -> msg.Reply | msg.ControlStatus:
+        """On the command thread: run the command's handler there, or hand it to the loop
+        (and wait for what the loop only started)."""
+        name, thread = self._handlers[type(command)]
+        handler = getattr(self, name)
+        if thread == "command":
+            reply: msg.Reply | msg.ControlStatus = handler(command)
+            return reply
         timeout_s = msg.command_timeout_s(command)
         deadline = time.monotonic() + timeout_s
         result = self.loop.submit(lambda: handler(command), timeout_s, repr(command.command))
@@ -253,7 +277,7 @@ class ControlProcess:
             # The loop flipped the state at a tick boundary; the slow part (the writer
             # thread finishing a file) is waited for here, never on the loop's thread.
             try:
-                done: dict[str, Any] = result.result(max(0.0, deadline - time.monotonic()))
+                done: msg.Reply = result.result(max(0.0, deadline - time.monotonic()))
             except FutureTimeout:
                 raise TimeoutError(
                     f"the recorder did not complete {command.command!r} within "
@@ -261,10 +285,16 @@ class ControlProcess:
                     "it is done"
                 ) from None
             return done
-        reply: dict[str, Any] = result
+        reply = result
         return reply
 
-    def _recover(self) -> dict[str, Any]:
+    @handles(msg.Shutdown, thread="command")
+    def _cmd_shutdown(self, _: msg.Shutdown) -> msg.Stopping:
+        self._stop.set()
+        return msg.Stopping(stopping=True)
+
+    @handles(msg.Recover, thread="command")
+    def _cmd_recover(self, _: msg.Recover) -> msg.Recovery:
         """The robot's error recovery, on the command thread, not the loop's: libfranka
         takes from a fraction of a second to seconds, during which the loop keeps
         ticking disengaged (the follower ignores commands until it is back)."""
@@ -275,42 +305,54 @@ class ControlProcess:
             )
         follower.recover()
         self.loop.submit(self.loop.clear_follower_fault)
-        return {"recovered": True, "fault": self.loop.safety.fault}
+        return msg.Recovery(recovered=True, fault=self.loop.safety.fault)
 
-    def _cmd_engage(self, _: msg.Engage) -> dict[str, Any]:
+    @handles(msg.Engage)
+    def _cmd_engage(self, _: msg.Engage) -> msg.Engagement:
         self.loop.engage()
-        return {"engaged": True}
+        return msg.Engagement(engaged=True)
 
-    def _cmd_disengage(self, _: msg.Disengage) -> dict[str, Any]:
+    @handles(msg.Disengage)
+    def _cmd_disengage(self, _: msg.Disengage) -> msg.Engagement:
         self.loop.disengage()
-        return {"engaged": False}
+        return msg.Engagement(engaged=False)
 
-    def _cmd_estop(self, _: msg.Estop) -> dict[str, Any]:
+    @handles(msg.Estop)
+    def _cmd_estop(self, _: msg.Estop) -> msg.EstopLatch:
         self.loop.estop()
-        return {"estop": True}
+        return msg.EstopLatch(estop=True)
 
-    def _cmd_clear_estop(self, _: msg.ClearEstop) -> dict[str, Any]:
+    @handles(msg.ClearEstop)
+    def _cmd_clear_estop(self, _: msg.ClearEstop) -> msg.EstopLatch:
         self.loop.clear_estop()
-        return {"estop": False}
+        return msg.EstopLatch(estop=False)
 
-    def _cmd_set_controller(self, command: msg.SetController) -> dict[str, Any]:
+    @handles(msg.SetController)
+    def _cmd_set_controller(self, command: msg.SetController) -> msg.ControllerReply:
         self.loop.set_controller(command.name)
-        return {"controller": self.loop.controller}
+        return msg.ControllerReply(controller=self.loop.controller)
 
-    def _cmd_set_kf(self, command: msg.SetKf) -> dict[str, Any]:
+    @handles(msg.SetKf)
+    def _cmd_set_kf(self, command: msg.SetKf) -> msg.GainReply:
         self.loop.set_kf(command.k_f)
-        return {"k_f": self.loop.k_f}
+        return msg.GainReply(k_f=self.loop.k_f)
 
-    def _cmd_set_compensation(self, command: msg.SetCompensation) -> dict[str, Any]:
-        self.loop.set_compensation(command.on)
-        return {"compensation": self.loop.config.compensation}
+    @handles(msg.SetCompensation, thread="command")
+    def _cmd_set_compensation(self, command: msg.SetCompensation) -> msg.CompensationReply:
+        """Prepared here (identifying the leader's model is the slow part), switched at a
+        tick boundary."""
+        if command.on:
+            self.loop.prepare_compensation()
+        self.loop.submit(lambda: self.loop.set_compensation(command.on))
+        return msg.CompensationReply(compensation=self.loop.config.compensation)
 
     def _simulated(self, what: str) -> SimulatedRig:
         if self._sim_rig is None:
             raise RuntimeError(f"{what} needs the simulated rig")
         return self._sim_rig
 
-    def _cmd_set_hand_target(self, command: msg.SetHandTarget) -> dict[str, Any]:
+    @handles(msg.SetHandTarget)
+    def _cmd_set_hand_target(self, command: msg.SetHandTarget) -> msg.HandTargetReply:
         rig = self._simulated("set_hand_target (the simulated operator's hand)")
         q = np.asarray(command.q_rad, dtype=float)
         if q.shape != (7,) or not np.all(np.isfinite(q)):
@@ -320,15 +362,17 @@ class ControlProcess:
                 f"gripper must be a finite fraction in [0, 1], got {command.gripper!r}"
             )
         rig.set_hand_target(q, float(np.clip(command.gripper, 0.0, 1.0)))
-        return {"hand_target": q.tolist()}
+        return msg.HandTargetReply(hand_target=q.tolist())
 
-    def _cmd_reset_task(self, command: msg.ResetTask) -> dict[str, Any]:
+    @handles(msg.ResetTask)
+    def _cmd_reset_task(self, command: msg.ResetTask) -> msg.TaskReset:
         rig = self._simulated("reset_task (reset real tasks by hand)")
         if self.loop.engaged:
             raise RuntimeError("disengage before resetting the task")
-        return {"seed": rig.reset(command.seed)}
+        return msg.TaskReset(seed=int(rig.reset(command.seed)))
 
-    def _cmd_start_episode(self, command: msg.StartEpisode) -> Future[dict[str, Any]]:
+    @handles(msg.StartEpisode)
+    def _cmd_start_episode(self, command: msg.StartEpisode) -> Future[msg.EpisodeOpened]:
         metadata = dict(command.metadata)
         # ``record_images: false`` records this episode without the cameras.
         images = bool(metadata.pop("record_images", True))
@@ -345,7 +389,7 @@ class ControlProcess:
             "compensation": self.loop.config.compensation,
         }
         opened = self.recorder.request_start(self._confined(command.out_dir), meta, images=images)
-        return _mapped(opened, lambda path: {"path": str(path)})
+        return _mapped(opened, lambda path: msg.EpisodeOpened(path=str(path)))
 
     def _confined(self, out_dir: str) -> Path:
         """``out_dir`` resolved (symlinks too); refused unless it lies in the data directory.
@@ -361,14 +405,18 @@ class ControlProcess:
             raise ValueError(f"out_dir must lie inside the data directory {root}, got {out_dir!r}")
         return path
 
-    def _cmd_stop_episode(self, command: msg.StopEpisode) -> Future[dict[str, Any]]:
+    @handles(msg.StopEpisode)
+    def _cmd_stop_episode(self, command: msg.StopEpisode) -> Future[msg.EpisodeWritten]:
         success = command.success
         if success is None and self._sim_rig is not None:
             success = self._sim_rig.task_success()  # the scene as it is at this tick
-        return self.recorder.request_stop(success)
+        written = self.recorder.request_stop(success)
+        return _mapped(written, lambda done: msg.EpisodeWritten(**done))
 
-    def _cmd_discard_episode(self, _: msg.DiscardEpisode) -> Future[dict[str, Any]]:
-        return self.recorder.request_discard()
+    @handles(msg.DiscardEpisode)
+    def _cmd_discard_episode(self, _: msg.DiscardEpisode) -> Future[msg.EpisodeDiscarded]:
+        gone = self.recorder.request_discard()
+        return _mapped(gone, lambda _: msg.EpisodeDiscarded(discarded=True))
 
     # -- life cycle ----------------------------------------------------------------------------
     def request_stop(self, *_: object) -> None:
@@ -404,9 +452,12 @@ class ControlProcess:
             self.publisher.close()
 
 
-def _mapped(future: Future[Any], fn: Callable[[Any], dict[str, Any]]) -> Future[dict[str, Any]]:
+_Result = TypeVar("_Result")
+
+
+def _mapped(future: Future[Any], fn: Callable[[Any], _Result]) -> Future[_Result]:
     """A future of ``fn(result)`` (``fn`` runs on the thread that completes ``future``)."""
-    out: Future[dict[str, Any]] = Future()
+    out: Future[_Result] = Future()
 
     def relay(done: Future[Any]) -> None:
         error = done.exception()
@@ -417,3 +468,7 @@ def _mapped(future: Future[Any], fn: Callable[[Any], dict[str, Any]]) -> Future[
 
     future.add_done_callback(relay)
     return out
+
+
+#: ControlProcess's handlers, checked once at import: every command has exactly one.
+_HANDLERS = _handler_table(ControlProcess)

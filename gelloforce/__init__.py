@@ -2,9 +2,9 @@
 
 Everything installs under this one import name. The subpackages live in the top-level
 folders of the repository (``app/``, ``control/``, ``sim/``, ``learning/``,
-``studies/``, ``frontend/``, ``episode/``); ``setup.py`` maps ``gelloforce.<name>`` to
-each folder, so a checkout reads as the user asked for and site-packages gets exactly
-one package.
+``studies/``, ``frontend/``, ``episode/``); ``gelloforce/<name>`` are committed relative
+links to them, so a checkout reads as the user asked for, tools (and ``python -m
+gelloforce``) read it as this package, and site-packages gets exactly one package.
 
 Layers, top to bottom (a package imports only those below it; the contract is checked
 by import-linter, ``[tool.importlinter]`` in ``pyproject.toml``):

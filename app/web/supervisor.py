@@ -21,11 +21,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
-from gelloforce.control.messages import ControlStatus
+from gelloforce.control.ipc import ControlClient
+from gelloforce.control.messages import Command, ControlStatus, Status
 
 log = logging.getLogger(__name__)
+
+R = TypeVar("R")
 
 READY_LINE = "control ready"
 #: How a failed status poll reads in ``last_error`` (cleared by the next answer).
@@ -87,11 +90,11 @@ class ControlSupervisor:
     """Owner of the control child process and of the one command client that talks to it."""
 
     def __init__(
-        self, config: SupervisorConfig, client_factory: Callable[[], Any] | None = None
+        self, config: SupervisorConfig, client_factory: Callable[[], ControlClient] | None = None
     ) -> None:
         self.config = config
         self._client_factory = client_factory
-        self._client: Any = None
+        self._client: ControlClient | None = None
         self._client_lock = threading.Lock()
         self._proc: subprocess.Popen[str] | None = None
         self._stop = threading.Event()
@@ -297,11 +300,12 @@ class ControlSupervisor:
                 self._client.close()
             self._client = None
 
-    def call(self, method: str, *args: Any, timeout_s: float | None = None, **kwargs: Any) -> Any:
-        """Call ``ControlClient.<method>`` with one request at a time (REQ sockets are strict).
+    def call(self, command: Command[R], timeout_s: float | None = None) -> R:
+        """Send ``command`` and return its typed reply, one request at a time (REQ
+        sockets are strict).
 
-        ``timeout_s`` replaces the client's timeout for this call (finishing an episode
-        with camera images, fsync included, can take longer than a status poll may).
+        ``timeout_s`` replaces the client's timeout for this call; a command that may
+        take longer declares it itself (``Command.timeout_s``), which the client honours.
 
         Raises:
             RigOffline: no control process is serving.
@@ -315,10 +319,10 @@ class ControlSupervisor:
                 self._client = self._client_factory()
             client = self._client
             if timeout_s is None:
-                return getattr(client, method)(*args, **kwargs)
+                return client.request(command)
             saved, client.timeout_s = client.timeout_s, timeout_s
             try:
-                return getattr(client, method)(*args, **kwargs)
+                return client.request(command)
             finally:
                 client.timeout_s = saved
 
@@ -338,7 +342,7 @@ class ControlSupervisor:
             if self._state != "ready":
                 continue
             try:
-                self.last_status = self.call("status")
+                self.last_status = self.call(Status())
                 self.last_status_at = time.time()
             except Exception as exc:  # recorded, shown as health
                 self.last_error = f"{STATUS_ERROR_PREFIX}{exc}"

@@ -18,7 +18,7 @@ from gelloforce.control.ipc import (
     ControlTimeout,
 )
 from gelloforce.control.ipc_auth import ControlKeyError, ensure_keys, load_keys
-from gelloforce.control.messages import Shutdown, Status
+from gelloforce.control.messages import Disengage, Engagement, Shutdown
 
 from .conftest import free_port, spawn_control
 
@@ -26,7 +26,9 @@ from .conftest import free_port, spawn_control
 def _server(tmp_path, **kwargs):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     keys_dir = str(tmp_path / "keys")
-    server = CommandServer(endpoint, lambda c: {"echo": c.command}, keys_dir=keys_dir, **kwargs)
+    server = CommandServer(
+        endpoint, lambda c: Engagement(engaged=False), keys_dir=keys_dir, **kwargs
+    )
     server.start()
     return server, ControlEndpoints(command=endpoint, keys_dir=keys_dir)
 
@@ -34,7 +36,7 @@ def _server(tmp_path, **kwargs):
 def test_f9_command_socket_refuses_clients_without_the_key(tmp_path):
     server, ep = _server(tmp_path)
     try:
-        assert ControlClient(ep, timeout_s=2).request(Status()) == {"echo": "status"}
+        assert ControlClient(ep, timeout_s=2).request(Disengage()) == Engagement(engaged=False)
         # Anyone else on the machine: no keys at all (the old, open socket) ...
         with pytest.raises(ControlTimeout):
             ControlClient(ControlEndpoints(command=ep.command), timeout_s=0.5).request(Shutdown())
@@ -85,13 +87,13 @@ def test_f9_command_rate_is_limited_in_the_server(tmp_path):
         refused = 0
         for _ in range(30):
             try:
-                client.request(Status())
+                client.request(Disengage())
             except ControlError as exc:
                 assert "too many commands" in str(exc)
                 refused += 1
         assert refused >= 15
         time.sleep(0.3)
-        assert client.request(Status()) == {"echo": "status"}
+        assert client.request(Disengage()) == Engagement(engaged=False)
     finally:
         server.stop()
 
@@ -115,7 +117,7 @@ def test_f9_control_process_confines_episodes_and_enforces_k_f(tmp_path):
         (data / "link").symlink_to(outside)
         with pytest.raises(ControlError, match="inside the data directory"):
             client.start_episode(str(data / "link" / "eps"), {})
-        path = client.start_episode(str(data / "episodes" / "ok"), {})["path"]
+        path = client.start_episode(str(data / "episodes" / "ok"), {}).path
         assert path.startswith(str(data.resolve()))
         client.discard_episode()
 

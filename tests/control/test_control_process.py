@@ -63,24 +63,24 @@ def test_commands_telemetry_recording_and_clean_exit(control_process, tmp_path):
     assert len(samples[-1].q_follower) == 7 and len(samples[-1].leader_goal_current_ma) == 8
 
     wait_for(lambda: client.status().bias_calibrated, 10.0, "start-up bias calibration")
-    assert client.engage()["engaged"] is True
-    assert client.set_kf(0.02)["k_f"] == 0.02
+    assert client.engage().engaged is True
+    assert client.set_kf(0.02).k_f == 0.02
     with pytest.raises(ControlError, match="outside the range the rig allows"):
         client.set_kf(3.0)
     with pytest.raises(ControlError, match="unknown feedback law"):
         client.set_controller("magic")
-    assert client.set_controller("fp_jacobian")["controller"] == "fp_jacobian"
+    assert client.set_controller("fp_jacobian").controller == "fp_jacobian"
     assert client.status().compensation is False  # off unless asked for (issue 17)
-    assert client.set_compensation(True)["compensation"] is True
+    assert client.set_compensation(True).compensation is True
     assert client.status().compensation is True
-    assert client.set_compensation(False)["compensation"] is False
+    assert client.set_compensation(False).compensation is False
     with pytest.raises(ControlError, match="unknown command"):
         client.request(_SelfDestruct())
-    path = client.start_episode(str(tmp_path / "eps"), {"operator": "test"})["path"]
+    path = client.start_episode(str(tmp_path / "eps"), {"operator": "test"}).path
     wait_for(lambda: client.status().episode_steps >= 15, 10.0, "15 recorded ticks")
     stopped = client.stop_episode(False)
-    assert stopped["path"] == path and stopped["steps"] >= 15
-    assert client.estop()["estop"] is True
+    assert stopped.path == path and stopped.steps >= 15
+    assert client.estop().estop is True
     assert client.status().estop is True
     with pytest.raises(ControlError, match="has no faults to recover from"):
         client.recover()
@@ -104,10 +104,10 @@ def test_compensation_from_the_command_line_and_in_the_episode(tmp_path):
     try:
         client = ControlClient(ep, timeout_s=3.0)
         assert client.status().compensation is True
-        path = client.start_episode(str(tmp_path / "eps"), {"compensation": False})["path"]
+        path = client.start_episode(str(tmp_path / "eps"), {"compensation": False}).path
         time.sleep(0.3)
         client.stop_episode(False)
-        assert client.set_compensation(False)["compensation"] is False
+        assert client.set_compensation(False).compensation is False
         assert client.status().compensation is False
         client.shutdown()
         proc.wait(timeout=10)

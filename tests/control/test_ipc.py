@@ -11,7 +11,7 @@ from gelloforce.control.ipc import (
     pack,
     unpack,
 )
-from gelloforce.control.messages import Status
+from gelloforce.control.messages import Disengage, Engagement, MessageError, SetKf, Status
 
 
 def test_numpy_round_trips_as_plain_lists_and_pickle_is_never_used():
@@ -33,13 +33,18 @@ def test_server_answers_errors_and_garbage_without_dying(tmp_path):
     def handler(command):
         if command.command == "engage":
             raise RuntimeError("leader and follower are not aligned")
-        return {"echo": command.command}
+        return Engagement(engaged=False)  # not what set_kf answers: the client says so
 
     server = CommandServer(endpoint, handler)
     server.start()
     try:
         client = ControlClient(ControlEndpoints(command=endpoint), timeout_s=2)
-        assert client.request(Status()) == {"echo": "status"}
+        reply = client.request(Disengage())
+        assert reply == Engagement(engaged=False) and reply.engaged is False  # typed
+        with pytest.raises(
+            MessageError, match=r"reply to 'set_kf': unknown field\(s\) \['engaged'\]"
+        ):
+            client.request(SetKf(k_f=0.01))
         with pytest.raises(ControlError, match="not aligned"):
             client.engage()
         import zmq
@@ -54,7 +59,7 @@ def test_server_answers_errors_and_garbage_without_dying(tmp_path):
         reply = unpack(raw.recv())
         assert reply == {"ok": False, "error": "set_kf.k_f must be a number, got 'high'"}
         raw.close(0)
-        assert client.request(Status()) == {"echo": "status"}  # still serving
+        assert client.disengage() == Engagement(engaged=False)  # still serving
     finally:
         server.stop()
 

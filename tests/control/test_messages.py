@@ -104,14 +104,60 @@ def test_the_plots_use_telemetry_fields_only():
     assert set(view) == set(msg.Telemetry.PLOT_FIELDS) and view["tick"] == 9
 
 
-def test_the_control_process_answers_every_command():
-    """A new command in messages.py without a handler in process.py fails here."""
-    import inspect
+def test_the_control_process_answers_every_command_with_its_reply_type():
+    """Each command has one ``@handles`` method, annotated to return the command's own
+    reply type (or a Future of it): a new command without a handler fails at import."""
+    import typing
+    from concurrent.futures import Future
 
-    source = inspect.getsource(ControlProcess)
-    for cls in msg.COMMANDS.values():
-        # An entry in the loop's dispatch table, or one of the commands answered off it.
-        handled = f"msg.{cls.__name__}: " in source or (
-            f"isinstance(command, msg.{cls.__name__})" in source
+    from gelloforce.control.process import _HANDLERS
+
+    assert set(_HANDLERS) == set(msg.COMMANDS.values())
+    for command, (name, _thread) in _HANDLERS.items():
+        returned = typing.get_type_hints(getattr(ControlProcess, name))["return"]
+        if typing.get_origin(returned) is Future:
+            (returned,) = typing.get_args(returned)
+        assert returned is command.reply_type, (command.__name__, returned)
+
+
+def test_a_command_without_a_handler_or_with_two_is_refused():
+    from gelloforce.control.process import _handler_table, handles
+
+    class Missing:
+        @handles(msg.Status)
+        def status(self, _: msg.Status) -> msg.ControlStatus: ...
+
+    with pytest.raises(TypeError, match="no handler for .*Engage"):
+        _handler_table(Missing)
+
+    class Twice(ControlProcess):
+        @handles(msg.Engage)
+        def engage_again(self, _: msg.Engage) -> msg.Engagement: ...
+
+    with pytest.raises(TypeError, match="Engage has two handlers"):
+        _handler_table(Twice)
+
+
+def test_a_command_must_name_its_reply_type():
+    with pytest.raises(TypeError, match="must derive from Command\\[ReplyType\\]"):
+
+        @msg._command
+        @dataclasses.dataclass(frozen=True)
+        class Untyped(msg.Command):  # type: ignore[type-arg]
+            command = "untyped"
+
+
+@pytest.mark.parametrize("command", every_command(), ids=lambda c: c.command)
+def test_every_reply_round_trips_and_a_wrong_one_is_named(command):
+    reply_type = command.reply_type
+    if reply_type is msg.ControlStatus:
+        reply = status()
+    else:
+        values = {bool: True, int: 3, float: 0.5, str: "x", list[float]: [0.1] * 7}
+        hints = __import__("typing").get_type_hints(reply_type)
+        reply = reply_type(
+            **{f.name: values.get(hints[f.name]) for f in dataclasses.fields(reply_type)}
         )
-        assert handled, f"ControlProcess does not handle {cls.__name__}"
+    assert command.decode_reply(unpack(pack(reply.to_wire()))) == reply
+    with pytest.raises(msg.MessageError, match=f"reply to {command.command!r}"):
+        command.decode_reply({"bogus": 1})

@@ -24,6 +24,7 @@ import numpy as np
 from gelloforce.app.web.viewer.geoms import geom_mesh
 from gelloforce.app.web.viewer.ik import solve_ik
 from gelloforce.app.web.viewer.replay import IDLE, Replay, ReplayBusyError
+from gelloforce.control import messages as msg
 from gelloforce.control.messages import Telemetry
 
 log = logging.getLogger(__name__)
@@ -326,7 +327,9 @@ def start_viewer(state: Any, settings: Any) -> Viewer | None:
             step = step_lock.active()
             if step is not None:
                 raise PermissionError(f"the rig is the study's during {step}")
-            state.rig.call("set_hand_target", q_rad, gripper)
+            state.rig.call(
+                msg.SetHandTarget(q_rad=[float(q) for q in q_rad], gripper=float(gripper))
+            )
 
         viewer = Viewer(model, settings.host, settings.viser_port, hand_target=hand_target)
     except Exception:

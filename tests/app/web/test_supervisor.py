@@ -16,6 +16,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from gelloforce.app.web import Settings, create_app
+from gelloforce.control.messages import Engage
 from tests.app.browser_support import free_port
 from tests.app.conftest import ADMIN_PASSWORD, TLX_KEYS, login, run_session, study_body
 
@@ -183,7 +184,7 @@ def test_commands_without_a_rig_say_it_is_offline(tmp_path: Path) -> None:
 
     rig = ControlSupervisor(SupervisorConfig("tcp://127.0.0.1:1", "tcp://127.0.0.1:2", tmp_path))
     with pytest.raises(RigOffline, match="start_control is off"):
-        rig.call("engage")
+        rig.call(Engage())
     assert rig.health()["state"] == "offline"
 
 

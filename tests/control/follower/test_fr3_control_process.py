@@ -107,7 +107,7 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 #    target the loop sends reaches the leader), the follower then settles on
                 #    it, no reflex. Waited for, not slept: franka-sim, a Python 1 kHz server,
                 #    runs slower than real time on a slower or loaded machine.
-                assert client.engage()["engaged"] is True
+                assert client.engage().engaged is True
                 with TelemetrySubscriber(ep.telemetry) as sub:  # every sample, in order
                     wait_for(lambda: _ramp_done(sub.recv(0.5)), 10.0, "ramp's end", poll_s=0)
                     wait_for(lambda: _settled(sub.recv(0.5)), 15.0, "error < 0.01", poll_s=0)
@@ -137,8 +137,8 @@ def test_gelloforce_control_on_franka_sim_engages_faults_recovers_and_survives(
                 assert "127.0.0.1" in status.fault and "stopped answering" in status.fault
                 with pytest.raises(Exception, match="faulted"):
                     client.engage()
-                assert client.recover()["fault"] is None
-                assert client.engage()["engaged"] is True
+                assert client.recover().fault is None
+                assert client.engage().engaged is True
                 time.sleep(1.5)
                 status = client.status()
                 assert status.engaged and status.fault is None, status

@@ -18,6 +18,7 @@ from gelloforce.app.web.schemas.control import (
     Health,
     TaskReset,
 )
+from gelloforce.control import messages as msg
 from gelloforce.episode.layout import EPISODE_SUFFIXES
 
 #: Folder (inside data_dir) of the demonstrations recorded from the operator view.
@@ -38,8 +39,9 @@ def health_of(state: Any) -> Health:
     )
 
 
-def _reply(value: Any) -> ControlReply:
-    return ControlReply(reply=value if isinstance(value, dict) else {"value": value})
+def _reply(value: msg.Reply) -> ControlReply:
+    """The control process's typed reply as the API's ``{"reply": {...}}``."""
+    return ControlReply(reply=value.to_wire())
 
 
 @router.get("/health", response_model=Health)
@@ -51,22 +53,22 @@ def health(user: CurrentUser, state: State) -> Health:
 @router.post("/engage", response_model=ControlReply)
 def engage(user: CurrentUser, state: State) -> ControlReply:
     """Refused (409) unless leader and follower are within the engage tolerance."""
-    return _reply(state.rig.call("engage"))
+    return _reply(state.rig.call(msg.Engage()))
 
 
 @router.post("/disengage", response_model=ControlReply)
 def disengage(user: CurrentUser, state: State) -> ControlReply:
-    return _reply(state.rig.call("disengage"))
+    return _reply(state.rig.call(msg.Disengage()))
 
 
 @router.post("/estop", response_model=ControlReply)
 def estop(user: CurrentUser, state: State) -> ControlReply:
-    return _reply(state.rig.call("estop"))
+    return _reply(state.rig.call(msg.Estop()))
 
 
 @router.post("/clear-estop", response_model=ControlReply)
 def clear_estop(user: CurrentUser, state: State) -> ControlReply:
-    return _reply(state.rig.call("clear_estop"))
+    return _reply(state.rig.call(msg.ClearEstop()))
 
 
 @router.post("/recover", response_model=ControlReply)
@@ -74,7 +76,7 @@ def recover(user: CurrentUser, state: State) -> ControlReply:
     """After a robot fault (a reflex, a lost connection), once the operator has checked
     that the robot is safe: the robot's own error recovery, then the loop's fault cleared.
     Refused (409) for a follower that cannot fault (the simulated Panda)."""
-    return _reply(state.rig.call("recover"))  # Recover.timeout_s: libfranka's recovery
+    return _reply(state.rig.call(msg.Recover()))  # Recover.timeout_s: libfranka's recovery
 
 
 def refuse_during_study_step(state: Any, what: str) -> None:
@@ -102,7 +104,7 @@ def refuse_during_study_step(state: Any, what: str) -> None:
 def set_controller(body: ControllerSet, user: CurrentUser, state: State) -> ControlReply:
     """Refused (409) while a study step is in progress."""
     refuse_during_study_step(state, "change the controller")
-    return _reply(state.rig.call("set_controller", body.controller))
+    return _reply(state.rig.call(msg.SetController(name=body.controller)))
 
 
 @router.post("/kf", response_model=ControlReply)
@@ -110,12 +112,12 @@ def set_kf(body: GainSet, user: CurrentUser, state: State) -> ControlReply:
     """k_f beyond the control process's k_f_max is refused with 409 and its reason, and so
     is any k_f while a study step is in progress."""
     refuse_during_study_step(state, "change k_f")
-    return _reply(state.rig.call("set_kf", body.k_f))
+    return _reply(state.rig.call(msg.SetKf(k_f=body.k_f)))
 
 
 @router.post("/reset", response_model=ControlReply)
 def reset_task(body: TaskReset, user: CurrentUser, state: State) -> ControlReply:
-    return _reply(state.rig.call("reset_task", body.seed))
+    return _reply(state.rig.call(msg.ResetTask(seed=body.seed)))
 
 
 def _recording(state: Any) -> bool:
@@ -123,7 +125,7 @@ def _recording(state: Any) -> bool:
     (the health's status is up to a poll old, and a replay right after a stop was
     refused on it); without a control process, nothing records."""
     try:
-        return bool(state.rig.call("status").recording)
+        return state.rig.call(msg.Status()).recording
     except Exception:
         return False
 
@@ -140,19 +142,19 @@ def start_episode(body: EpisodeStart, user: CurrentUser, state: State) -> Contro
         )
     out_dir = state.settings.data_dir / OPERATOR_DATASET
     metadata = {"operator": user.username, "note": body.note, "started_unix_s": time.time()}
-    return _reply(state.rig.call("start_episode", str(out_dir), metadata))
+    return _reply(state.rig.call(msg.StartEpisode(out_dir=str(out_dir), metadata=metadata)))
 
 
 @router.post("/episode/stop", response_model=ControlReply)
 def stop_episode(body: EpisodeStop, user: CurrentUser, state: State) -> ControlReply:
     refuse_during_study_step(state, "stop the recording")
-    return _reply(state.rig.call("stop_episode", body.success))  # StopEpisode.timeout_s
+    return _reply(state.rig.call(msg.StopEpisode(success=body.success)))  # StopEpisode.timeout_s
 
 
 @router.post("/episode/discard", response_model=ControlReply)
 def discard_episode(user: CurrentUser, state: State) -> ControlReply:
     refuse_during_study_step(state, "discard the recording")
-    return _reply(state.rig.call("discard_episode"))
+    return _reply(state.rig.call(msg.DiscardEpisode()))
 
 
 def list_episode_files(episodes_dir: Path) -> list[dict[str, Any]]:

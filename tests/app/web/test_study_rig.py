@@ -1,4 +1,4 @@
-"""confirm_controller (app/web/guided.py): a condition's leader compensation is set and read back.
+"""confirm_controller (app/web/study_rig.py): a condition's leader compensation is set and read back.
 
 A stand-in for the control process answers the supervisor's calls the way ``ControlClient``
 does; the real process is exercised in tests/control/test_control_process.py.
@@ -12,7 +12,8 @@ from typing import Any
 
 import pytest
 
-from gelloforce.app.web.guided import ControllerNotConfirmed, confirm_controller
+from gelloforce.app.web.study_rig import ControllerNotConfirmed, confirm_controller
+from gelloforce.control import messages as msg
 from tests.control.message_samples import status
 
 
@@ -20,21 +21,25 @@ class _Rig:
     """Records the calls; ``ignore_compensation`` plays a rig that does not switch it."""
 
     def __init__(self, ignore_compensation: bool = False) -> None:
-        self.calls: list[tuple[str, tuple[Any, ...]]] = []
+        self.calls: list[msg.Command[Any]] = []
         self.state = status(controller="none", k_f=0.0, compensation=False)
         self.ignore_compensation = ignore_compensation
 
-    def call(self, method: str, *args: Any) -> Any:
-        self.calls.append((method, args))
-        if method == "set_controller":
-            self.state = replace(self.state, controller=args[0])
-        elif method == "set_kf":
-            self.state = replace(self.state, k_f=float(args[0]))
-        elif method == "set_compensation" and not self.ignore_compensation:
-            self.state = replace(self.state, compensation=bool(args[0]))
-        elif method == "status":
+    def call(self, command: msg.Command[Any]) -> Any:
+        self.calls.append(command)
+        if isinstance(command, msg.SetController):
+            self.state = replace(self.state, controller=command.name)
+            return msg.ControllerReply(controller=command.name)
+        if isinstance(command, msg.SetKf):
+            self.state = replace(self.state, k_f=command.k_f)
+            return msg.GainReply(k_f=command.k_f)
+        if isinstance(command, msg.SetCompensation):
+            if not self.ignore_compensation:
+                self.state = replace(self.state, compensation=command.on)
+            return msg.CompensationReply(compensation=self.state.compensation)
+        if isinstance(command, msg.Status):
             return self.state
-        return {}
+        raise AssertionError(f"confirm_controller sent {command!r}")
 
 
 def _state(rig: _Rig) -> Any:
@@ -49,8 +54,8 @@ def test_the_condition_s_compensation_is_set_and_confirmed(compensation: bool) -
         "fp",
         0.02,
     )
-    assert ("set_compensation", (compensation,)) in rig.calls
-    assert rig.calls[-1][0] == "status"  # read back after every setting
+    assert msg.SetCompensation(on=compensation) in rig.calls
+    assert rig.calls[-1] == msg.Status()  # read back after every setting
     assert rig.state.compensation is compensation
 
 

@@ -51,8 +51,8 @@ def virtual_gello_process(
 
 
 class TreeFinder:
-    """Import ``gelloforce`` and ``gelloforce.<folder>`` from a checkout's folders (the
-    mapping setup.py installs) instead of the installed package; deeper modules follow
+    """Import ``gelloforce`` and ``gelloforce.<folder>`` from a checkout's folders (an old
+    revision's, whose ``gelloforce/`` may have no links yet) instead of the installed package; deeper modules follow
     from their parents' paths. Insert it first in ``sys.meta_path`` of a fresh process,
     before anything imports gelloforce (benchmarks/experiment_speed.py)."""
 

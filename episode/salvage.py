@@ -16,6 +16,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -92,7 +93,7 @@ def salvage_partial(partial: str | os.PathLike[str]) -> SalvageResult:
     return SalvageResult(partial, episode, rows, "the recording process ended mid-episode")
 
 
-def _copy(source: Path, folder: Path, name: str, rows: int, meta: dict) -> Path:
+def _copy(source: Path, folder: Path, name: str, rows: int, meta: dict[str, Any]) -> Path:
     dof = int(meta["dof"])
     effort_dof = int(meta.get("effort_dof", dof - 1))
     cameras = {cam: (int(h), int(w)) for cam, (h, w) in (meta.get("cameras") or {}).items()}

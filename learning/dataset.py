@@ -168,7 +168,7 @@ class ChunkDataset:
         device: torch.device,
         *,
         shift_px: int = 0,
-    ) -> dict:
+    ) -> dict[str, torch.Tensor]:
         """Normalised tensors for the given sample indices (see ACTModel.forward).
 
         ``shift_px`` > 0 applies the random-shift augmentation to the frames while they
@@ -191,7 +191,9 @@ class ChunkDataset:
             out["env_state"] = self._env[rows].to(device)
         return out
 
-    def batch_per_sample(self, indices: Sequence[int] | torch.Tensor, device: torch.device) -> dict:
+    def batch_per_sample(
+        self, indices: Sequence[int] | torch.Tensor, device: torch.device
+    ) -> dict[str, torch.Tensor]:
         """The first data path (a Python loop per sample), kept as the reference that
         :meth:`batch` must equal and as the benchmark's baseline."""
         cfg, stats = self.config, self.stats

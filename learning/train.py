@@ -93,7 +93,7 @@ def _recorded_cameras(paths: list[str]) -> dict[str, list[int]]:
     return {name: [int(hw[0]), int(hw[1])] for name, hw in cameras.items()}
 
 
-def _check_resume(payload: dict, train_cfg: TrainConfig, model_cfg: ACTConfig) -> None:
+def _check_resume(payload: dict[str, Any], train_cfg: TrainConfig, model_cfg: ACTConfig) -> None:
     saved_model = ACTConfig.from_dict(payload["model_config"])
     if saved_model != model_cfg:
         mine, theirs = model_cfg.to_dict(), saved_model.to_dict()
@@ -346,7 +346,7 @@ def _train_step(
         )
     losses = act_loss(out, batch["actions"], batch["is_pad"], model.config.kl_weight)
     state.optimizer.zero_grad(set_to_none=True)
-    losses["loss"].backward()
+    losses["loss"].backward()  # type: ignore[no-untyped-call]
     factor = cfg.lr_factor(state.step)
     for group, base_lr in zip(state.optimizer.param_groups, base_lrs, strict=True):
         group["lr"] = base_lr * factor

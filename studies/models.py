@@ -32,7 +32,7 @@ from gelloforce.studies.errors import NotFoundError
 from gelloforce.studies.tlx import SUBSCALE_KEYS
 
 
-class UTCDateTime(TypeDecorator):
+class UTCDateTime(TypeDecorator[datetime]):
     """Timezone-aware UTC datetimes on every backend (SQLite stores them naive)."""
 
     impl = DateTime

@@ -1,12 +1,12 @@
-"""Check the layer contract (``[tool.importlinter]`` in pyproject.toml) on the installed tree.
+"""Check the layer contract (``[tool.importlinter]`` in pyproject.toml) on the checkout
+and on the installed tree.
 
-Why not ``lint-imports`` in the checkout: the subpackages of ``gelloforce`` live in the
-repository's top-level folders (``app/``, ``control/``, ...) and setup.py maps them, so
-in a checkout or an editable install ``gelloforce/`` holds only ``__init__.py`` and
-import-linter (which walks the root package's folder) finds no layers. So this script
-installs the project the way ``pip install .`` does, without dependencies, into a
-temporary directory, and runs import-linter on that tree. It also checks that the wheel
-puts exactly one top-level package, ``gelloforce``, into site-packages.
+The subpackages of ``gelloforce`` live in the repository's top-level folders (``app/``,
+``control/``, ...) and ``gelloforce/<layer>`` are committed relative links to them, so
+import-linter reads the checkout as the package. This script also installs the project
+the way ``pip install .`` does, without dependencies, into a temporary directory: it
+checks that the wheel puts exactly one top-level package, ``gelloforce``, into
+site-packages (with real folders, not links), and lints that tree too.
 
 Usage: ``python tools/check_layers.py [--plant MODULE:IMPORTED]``. ``--plant`` adds one
 import to the installed copy before checking (``gelloforce.control.loop:gelloforce.app``
@@ -94,8 +94,17 @@ def main(argv: list[str] | None = None) -> int:
         if tops != ["gelloforce"]:
             print(f"the wheel installs {tops}, not exactly ['gelloforce']")
             return 1
+        links = sorted(p.name for p in (target / "gelloforce").iterdir() if p.is_symlink())
+        if links:
+            print(f"the wheel installs links, not folders: {links}")
+            return 1
         if args.plant:
             plant(target, args.plant)
+        else:  # the checkout as it is (a planted import goes into the installed copy only)
+            checkout = lint(ROOT)
+            if checkout.returncode != 0:
+                print("the checkout:", checkout.stdout.strip(), checkout.stderr.strip())
+                return 1
         done = lint(target)
         print(done.stdout.split("Contracts\n---------", 1)[-1].strip() or done.stdout)
         if done.stderr.strip():

@@ -6,10 +6,14 @@ import argparse
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import CAMERA_SOURCE_HELP
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+
+if TYPE_CHECKING:
+    from gelloforce.learning.robot_eval import RobotRollout
 
 EVAL_EXAMPLE = """examples:
   gelloforce eval --run runs/nut_pf_s0 --task nut_assembly --rollouts 15 --video runs/nut_pf_s0/rollout.gif
@@ -137,7 +141,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
         stopper[:] = [threading.Thread(target=wait_for_enter, daemon=True)]
         stopper[0].start()
 
-    def judge(rollout) -> bool:
+    def judge(rollout: RobotRollout) -> bool:
         print(f"rollout ended ({rollout.ended_by}) after {rollout.duration_s:.1f} s")
         if stopper and stopper[0].is_alive():
             print("press Enter to continue")
@@ -253,7 +257,7 @@ def _eval_progress_dir(out: str | None) -> Path | None:
     return None if (folder / "config.json").exists() else folder
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "eval",
         help="roll a trained policy out: in a simulated task through the FP loop, or on a robot",

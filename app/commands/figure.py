@@ -18,11 +18,15 @@ import argparse
 import csv
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.learning.plot import save_figure
 from gelloforce.sim.contact_episode import ContactTrace
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 #: Joints the figure shows (1-based, as the paper names them).
 FIGURE_JOINTS = (2, 4)
@@ -124,7 +128,7 @@ def plot_contact(traces: Sequence[ContactTrace], path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def _shade_contact(ax, trace: ContactTrace) -> None:
+def _shade_contact(ax: Axes, trace: ContactTrace) -> None:
     pressing = trace.depth_fraction > 0.0
     if pressing.any():
         t = trace.t_s[pressing]
@@ -154,7 +158,7 @@ def figure_contact(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "figure",
         help="the paper's figures from the simulated rig (contact: Fig. 2)",

@@ -5,8 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
+
+if TYPE_CHECKING:
+    from gelloforce.control.dynamixel.bus import DynamixelBus
 
 DOCTOR_EXAMPLE = """example:
   gelloforce doctor --port /dev/ttyUSB0
@@ -34,7 +38,7 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     return values
 
 
-def _open_bus(args: argparse.Namespace):
+def _open_bus(args: argparse.Namespace) -> DynamixelBus:
     from gelloforce.control.dynamixel.bus import DynamixelBus
     from gelloforce.control.dynamixel.errors import DynamixelError
 
@@ -192,7 +196,7 @@ def calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 or a pty")
         p.add_argument(

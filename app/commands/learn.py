@@ -18,7 +18,7 @@ loss_curve.png.
 """
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from gelloforce.learning.act.config import FORCE_MODES, INPUTS, PRESETS
 
     parser = subparsers.add_parser(

@@ -4,12 +4,14 @@ at 50 Hz."""
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
@@ -26,6 +28,11 @@ from gelloforce.app.commands.options import (
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.control.feedback.registry import law_names, laws_help
 
+if TYPE_CHECKING:
+    from gelloforce.control.loop import TeleopLoop
+
+T = TypeVar("T")
+
 RECORD_EXAMPLE = """examples:
   # 25 scripted demonstrations of the nut task through the full FP loop, with two cameras:
   gelloforce record --task nut_assembly --episodes 25 --operator scripted --controller fp \\
@@ -36,7 +43,7 @@ RECORD_EXAMPLE = """examples:
 """
 
 
-def _loop_for(rig, args, clock: str):
+def _loop_for(rig: Any, args: argparse.Namespace, clock: str) -> TeleopLoop:
     from gelloforce.sim.demonstrations import make_loop
 
     try:
@@ -45,7 +52,7 @@ def _loop_for(rig, args, clock: str):
         raise CommandError(str(exc)) from None
 
 
-def _metadata(args, operator: str) -> dict:
+def _metadata(args: argparse.Namespace, operator: str) -> dict[str, Any]:
     from gelloforce.episode.metadata import software_version
 
     return {
@@ -67,7 +74,7 @@ def record(args: argparse.Namespace) -> int:
     return _record_human(args, cameras)
 
 
-def _record_scripted(args: argparse.Namespace, cameras: dict) -> int:
+def _record_scripted(args: argparse.Namespace, cameras: dict[str, tuple[int, int]]) -> int:
     from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
 
     try:
@@ -98,7 +105,7 @@ def _record_scripted(args: argparse.Namespace, cameras: dict) -> int:
     return 0
 
 
-def _record_human(args: argparse.Namespace, cameras: dict) -> int:
+def _record_human(args: argparse.Namespace, cameras: dict[str, tuple[int, int]]) -> int:
     """A person teleoperates in real time; Enter starts and stops each episode."""
     from gelloforce.control.cameras import CameraError
     from gelloforce.control.dynamixel.errors import DynamixelError
@@ -155,7 +162,7 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
             input(f"Episode {i + 1}/{args.episodes}: press Enter to start recording... ")
             meta = {**_metadata(args, "human"), "sim": not args.leader_port}
             # Each change flips at a tick boundary; the file work is waited for here.
-            loop.submit(lambda meta=meta: recorder.request_start(args.out, meta)).result(30)
+            loop.submit(functools.partial(recorder.request_start, args.out, meta)).result(30)
             input("Recording. Press Enter to stop... ")
             answer = input("Success? [y]es / [n]o / [d]iscard: ").strip().lower()[:1]
             if answer == "d":
@@ -163,7 +170,7 @@ def _record_human(args: argparse.Namespace, cameras: dict) -> int:
                 print("discarded")
             else:
                 try:
-                    stopping = loop.submit(lambda a=answer: recorder.request_stop(a == "y"))
+                    stopping = loop.submit(functools.partial(recorder.request_stop, answer == "y"))
                     result = stopping.result(60)
                 except RuntimeError as exc:  # e.g. a camera stopped mid-episode
                     print(f"episode not saved: {exc}")
@@ -277,7 +284,7 @@ def dataset_info_cmd(args: argparse.Namespace) -> int:
     return 1 if info.damaged_files else 0
 
 
-def _convert(args: argparse.Namespace, convert) -> Any:
+def _convert(args: argparse.Namespace, convert: Callable[[], T]) -> T:
     """Run an export/import, turning input and output problems into one-line errors."""
     from gelloforce.episode import IncompleteEpisodeError
     from gelloforce.learning.lerobot_format import LeRobotFormatError
@@ -325,7 +332,7 @@ def dataset_import_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "record",
         help="record demonstrations (scripted expert or a person) at 50 Hz with force",

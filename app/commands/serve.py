@@ -21,7 +21,7 @@ also be set as GELLOFORCE_<NAME> in the environment (see docs/web.md).
 """
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = subparsers.add_parser(
         "serve",
         help="run the web app and the (simulated) control process",
@@ -52,7 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run_serve)
 
 
-def settings_from_args(args: argparse.Namespace):
+def settings_from_args(args: argparse.Namespace) -> Settings:
     """Environment first (GELLOFORCE_*), then the flags given on the command line."""
     from pydantic import ValidationError
 

@@ -38,7 +38,7 @@ _EXAMPLES: dict[str, str] = {
 }
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``study`` verb and its sub-verbs to the top-level parser."""
     study = subparsers.add_parser(
         "study",
@@ -48,7 +48,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     verbs = study.add_subparsers(dest="study_command", metavar="SUBCOMMAND")
-    study.set_defaults(func=lambda _args: study.print_help() or 1)
+
+    def show_help(_args: argparse.Namespace) -> int:
+        study.print_help()
+        return 1
+
+    study.set_defaults(func=show_help)
     for name, (help_text, build, handler) in _VERBS.items():
         parser = verbs.add_parser(
             name,

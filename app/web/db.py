@@ -8,9 +8,13 @@ migrated without knowing the other's tables.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sqlalchemy import Engine, MetaData
 from sqlalchemy.orm import DeclarativeBase
+
+if TYPE_CHECKING:
+    from alembic.config import Config
 
 #: Version table of the web app's Alembic history (the studies library uses its own).
 VERSION_TABLE = "alembic_version_app"
@@ -34,7 +38,7 @@ def migrations_dir() -> Path:
     return Path(__file__).resolve().parent / "migrations"
 
 
-def alembic_config(engine: Engine):
+def alembic_config(engine: Engine) -> Config:
     """An Alembic config built in code, bound to ``engine`` (no alembic.ini needed)."""
     from alembic.config import Config
 

@@ -36,7 +36,9 @@ def _parse_float(text: str) -> float | _NonFinite:
     return value if math.isfinite(value) else _NonFinite(text)
 
 
-def find_non_finite(value: Any, path: tuple[str | int, ...] = ("body",)) -> tuple | None:
+def find_non_finite(
+    value: Any, path: tuple[str | int, ...] = ("body",)
+) -> tuple[str | int, ...] | None:
     """The location of the first non-finite number in a parsed body, or None."""
     if isinstance(value, _NonFinite):
         return path
@@ -55,7 +57,7 @@ def find_non_finite(value: Any, path: tuple[str | int, ...] = ("body",)) -> tupl
     return None
 
 
-def non_finite_location(body: bytes) -> tuple | None:
+def non_finite_location(body: bytes) -> tuple[str | int, ...] | None:
     """Where ``body`` (JSON) holds ``NaN``, ``Infinity`` or an overflowing number."""
     try:
         parsed = json.loads(body, parse_constant=_NonFinite, parse_float=_parse_float)
@@ -64,7 +66,7 @@ def non_finite_location(body: bytes) -> tuple | None:
     return find_non_finite(parsed)
 
 
-def location_text(loc: tuple) -> str:
+def location_text(loc: tuple[str | int, ...]) -> str:
     return ".".join(str(part) for part in loc)
 
 
@@ -119,7 +121,7 @@ def _replay(messages: list[Message], then: Receive | None = None) -> Receive:
     return receive
 
 
-async def _send_422(send: Send, loc: tuple) -> None:
+async def _send_422(send: Send, loc: tuple[str | int, ...]) -> None:
     where = location_text(loc)
     payload = {
         "detail": [

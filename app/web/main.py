@@ -6,9 +6,10 @@ import asyncio
 import contextlib
 import logging
 import shlex
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from fastapi import FastAPI
 from fastapi.responses import FileResponse
@@ -16,6 +17,10 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.sessions import SessionMiddleware
 
 from gelloforce.app.web.settings import Settings
+
+if TYPE_CHECKING:
+    from gelloforce.app.web.state import AppState
+    from gelloforce.control.ipc import ControlClient, TelemetrySubscriber
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +96,7 @@ def _salvage_interrupted(episodes_dir: Path) -> None:
         log.warning("interrupted recording: %s", result.describe())
 
 
-def build_state(settings: Settings):
+def build_state(settings: Settings) -> AppState:
     """Migrate the database and build every long-lived object (no threads started yet)."""
     from gelloforce.app.web.bootstrap import ensure_admin
     from gelloforce.app.web.db import upgrade_all
@@ -132,8 +137,8 @@ def build_state(settings: Settings):
     )
 
 
-def _control_client_factory(settings: Settings):
-    def make():
+def _control_client_factory(settings: Settings) -> Callable[[], ControlClient]:
+    def make() -> ControlClient:
         from gelloforce.control.ipc import ControlClient, ControlEndpoints
         from gelloforce.control.ipc_auth import KEYS_DIRNAME
 
@@ -148,8 +153,8 @@ def _control_client_factory(settings: Settings):
     return make
 
 
-def _subscriber_factory(settings: Settings):
-    def make():
+def _subscriber_factory(settings: Settings) -> Callable[[], TelemetrySubscriber]:
+    def make() -> TelemetrySubscriber:
         from gelloforce.control.ipc import TelemetrySubscriber
 
         return TelemetrySubscriber(settings.control_telemetry)
@@ -157,7 +162,7 @@ def _subscriber_factory(settings: Settings):
     return make
 
 
-async def _tick_jobs(state) -> None:
+async def _tick_jobs(state: AppState) -> None:
     while True:
         try:
             await asyncio.to_thread(state.jobs.tick)
@@ -168,7 +173,7 @@ async def _tick_jobs(state) -> None:
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    from gelloforce.app.web.guided import restore_rig
+    from gelloforce.app.web.study_rig import restore_rig
     from gelloforce.app.web.telemetry import TelemetryReader
 
     settings: Settings = app.state.settings

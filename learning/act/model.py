@@ -77,7 +77,7 @@ class ACTModel(nn.Module):
         self.query_embed = nn.Embedding(config.chunk_size, dim)
         self.action_head = nn.Linear(dim, config.action_dim)
         # Image-token positions by (h, w, cameras, device, dtype): constants, not state.
-        self._positions: dict[tuple, torch.Tensor] = {}
+        self._positions: dict[tuple[int, int, int, torch.device, torch.dtype], torch.Tensor] = {}
 
     @property
     def backbone_weights_path(self) -> str | None:

@@ -36,7 +36,7 @@ def fast_bf16(device: torch.device | str) -> bool:
         cpu = torch.cpu
         amx = getattr(cpu, "_is_amx_tile_supported", lambda: False)()
         avx512_bf16 = getattr(cpu, "_is_avx512_bf16_supported", lambda: False)()
-        return bool(amx or avx512_bf16) and torch.backends.mkldnn.is_available()
+        return bool(amx or avx512_bf16) and torch.backends.mkldnn.is_available()  # type: ignore[no-untyped-call]
     return False
 
 

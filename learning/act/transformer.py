@@ -43,7 +43,7 @@ def attend(
     weight, bias = attn.in_proj_weight, attn.in_proj_bias
     assert bias is not None
     if query is key:  # one product for both: [W_q; W_k]
-        q, k = F.linear(query, weight[: 2 * dim], bias[: 2 * dim]).split(dim, dim=-1)
+        q, k = F.linear(query, weight[: 2 * dim], bias[: 2 * dim]).split(dim, dim=-1)  # type: ignore[no-untyped-call]
     else:
         q = F.linear(query, weight[:dim], bias[:dim])
         k = F.linear(key, weight[dim : 2 * dim], bias[dim : 2 * dim])

@@ -48,7 +48,9 @@ def log_name(stage: Stage) -> str:
     return f"logs/{stage.key.replace('/', '__')}.log"
 
 
-def execute(stage: Stage, config: Any, storage_url: str, board: Any, *_upstream: Any) -> dict:
+def execute(
+    stage: Stage, config: Any, storage_url: str, board: Any, *_upstream: Any
+) -> dict[str, Any]:
     """Run ``stage`` on this worker and publish its outputs; returns its outcome.
 
     ``_upstream`` are the outcomes of the stage it depends on: passed as object
@@ -70,7 +72,7 @@ def execute(stage: Stage, config: Any, storage_url: str, board: Any, *_upstream:
         # heard back: the work is there, so this attempt only reports it.
         ray.get(board.update.remote(stage.key, run_s=0.0))
         return stored_outcome(stage, storage)
-    resources = context.get_assigned_resources()
+    resources = context.get_assigned_resources()  # type: ignore[no-untyped-call]
     threads = max(1, int(resources.get("CPU", 1)))
     device = "cuda" if resources.get("GPU", 0) > 0 else "cpu"
 

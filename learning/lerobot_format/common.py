@@ -9,6 +9,7 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -54,7 +55,7 @@ def check_distinct(data: str | os.PathLike[str], out: str | os.PathLike[str]) ->
         raise LeRobotFormatError(f"--out {out} is or contains the input {data}; pick another")
 
 
-def read_json(path: Path) -> dict:
+def read_json(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise LeRobotFormatError(f"{path} is missing: not a LeRobot v3 dataset")
     try:
@@ -67,7 +68,7 @@ def read_json(path: Path) -> dict:
     return data
 
 
-def write_json(data: dict, path: Path) -> None:
+def write_json(data: dict[str, Any], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", encoding="utf-8") as f:
         json.dump(data, f, indent=4)

@@ -32,13 +32,14 @@ from gelloforce.learning.lerobot_format.common import (
     check_distinct,
     write_json,
 )
+from gelloforce.learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT
 from gelloforce.learning.lerobot_format.stats import (
     ImageHistogram,
     flat_episode_columns,
     vector_stats,
 )
 from gelloforce.learning.lerobot_format.stats import to_json as stats_to_json
-from gelloforce.learning.lerobot_format.video import DEFAULT_CRF, DEFAULT_PIX_FMT, VideoWriter
+from gelloforce.learning.lerobot_format.video import VideoWriter
 
 log = logging.getLogger(__name__)
 
@@ -160,7 +161,7 @@ def _frame_columns(
     return columns
 
 
-def _table(columns: dict[str, np.ndarray], features: dict[str, dict]) -> pa.Table:
+def _table(columns: dict[str, np.ndarray], features: dict[str, dict[str, Any]]) -> pa.Table:
     arrays = {}
     for key in features:
         if features[key]["dtype"] == "video":
@@ -235,9 +236,11 @@ def export_lerobot(
     return ExportSummary(Path(out), *summary)
 
 
-def _export(paths: list[Path], root: Path, *, pix_fmt: str, crf: int) -> tuple:
+def _export(
+    paths: list[Path], root: Path, *, pix_fmt: str, crf: int
+) -> tuple[int, int, int, tuple[str, ...], tuple[str, ...]]:
     first: _Layout | None = None
-    features: dict[str, dict] = {}
+    features: dict[str, dict[str, Any]] = {}
     writer: pq.ParquetWriter | None = None
     videos: dict[str, VideoWriter] = {}
     histograms: dict[str, ImageHistogram] = {}

@@ -87,7 +87,7 @@ class _Dataset:
             )
         try:
             self.fps = int(self.info["fps"])
-            self.features: dict[str, dict] = dict(self.info["features"])
+            self.features: dict[str, dict[str, Any]] = dict(self.info["features"])
             self.data_path = str(self.info["data_path"])
             self.video_path = self.info.get("video_path")
         except (KeyError, TypeError, ValueError) as exc:

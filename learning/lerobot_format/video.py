@@ -85,7 +85,7 @@ class VideoWriter:
         self._container.close()
         self._container = None
 
-    def info(self) -> dict:
+    def info(self) -> dict[str, int | str | bool | None]:
         """The ``info`` block LeRobot keeps for a video feature in info.json."""
         with av.open(str(self.path)) as container:
             stream = container.streams.video[0]

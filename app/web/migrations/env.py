@@ -2,16 +2,23 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from alembic import context
 
 import gelloforce.app.web.models  # noqa: F401 - registers the tables on AppBase.metadata
 from gelloforce.app.web.db import VERSION_TABLE, AppBase
 from gelloforce.studies.db import foreign_keys_off_while_migrating
 
+if TYPE_CHECKING:
+    from alembic.runtime.environment import NameFilterParentNames, NameFilterType
+
 target_metadata = AppBase.metadata
 
 
-def include_name(name, type_, parent_names) -> bool:
+def include_name(
+    name: str | None, type_: NameFilterType, parent_names: NameFilterParentNames
+) -> bool:
     """Only our own tables, so autogenerate never proposes dropping the studies library's."""
     if type_ == "table":
         return name in target_metadata.tables

@@ -7,16 +7,21 @@ participants, the study or the controllers.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
 from gelloforce.app.web.deps import CsrfChecked, DbSession, Form
 from gelloforce.app.web.routes.pages.common import render
 
+if TYPE_CHECKING:
+    from gelloforce.studies.tlx import Subscale
+
 router = APIRouter(include_in_schema=False)
 
 
-def _subscales() -> tuple:
+def _subscales() -> tuple[Subscale, ...]:
     from gelloforce.studies import SUBSCALES
 
     return SUBSCALES

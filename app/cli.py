@@ -52,6 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # MuJoCo picks its OpenGL backend when first imported (the verbs import it lazily,
+    # after this): EGL renders offscreen on a headless, CPU-only machine, and children
+    # (the control process, training jobs, Ray workers) inherit it. A value set wins.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -31,6 +31,11 @@ Prints (issue #3 targets in brackets):
 
 from __future__ import annotations
 
+import os
+
+# Before the first `import mujoco`: EGL renders offscreen on a headless machine.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import argparse
 import contextlib
 import gc

@@ -10,6 +10,11 @@ prints the ratio of simulated to wall time for each (higher is faster than real 
 
 from __future__ import annotations
 
+import os
+
+# Before the first `import mujoco`: EGL renders offscreen on a headless machine.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import argparse
 import tempfile
 import time

@@ -21,6 +21,11 @@ no gap longer than 2 periods.
 
 from __future__ import annotations
 
+import os
+
+# Before the first `import mujoco`: EGL renders offscreen on a headless machine.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import argparse
 import importlib.util
 import subprocess

@@ -20,9 +20,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-# MuJoCo picks its OpenGL backend when first imported; EGL renders offscreen on a
-# headless, CPU-only machine. A value the user set wins.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# MuJoCo picks its OpenGL backend (MUJOCO_GL) when first imported: the programs choose
+# it (the CLI's main, tests/conftest.py, the benchmarks), never an import of this module
+# (sim/scene_frames.py says what to set when no context can be made).
 # Under software GL (Mesa's llvmpipe behind EGL) rasterise in the calling thread, not in a
 # pool of one thread per core: the simulation's frames are tiny (48x64 for policies and
 # recordings), where the pool's hand-offs cost more than they save (2.2 against 3.7 ms

@@ -24,7 +24,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +36,10 @@ from gelloforce.learning.sim_rollout import (
     run_leader_rollouts,
 )
 from gelloforce.sim.episode_runner import EpisodeResult, OperatorAction, run_episode
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 #: Rollout seeds start here so evaluation scenes differ from the demonstrations' (0..24):
 #: `gelloforce eval`'s default, the development seeds. Table I rolls out on its own
@@ -81,7 +85,7 @@ def training_offsamples(run_dir: str | Path) -> int | None:
     return int(metadata.get("render_offsamples", LEGACY_OFFSAMPLES))
 
 
-def loop_state(sample: Any, config: Any) -> np.ndarray:
+def loop_state(sample: LoopSample, config: Any) -> np.ndarray:
     """This tick's model state, from the same source the policy was trained on."""
     if config.state_source == "follower":
         return np.append(sample.q_follower, sample.gripper_follower)
@@ -98,10 +102,10 @@ class PolicyOperator:
     frames: list[np.ndarray] | None = None
     video_camera: str = "scene"
 
-    def reset(self, rig: Any, seed: int) -> None:
+    def reset(self, rig: SimRig, seed: int) -> None:
         self.policy.reset()
 
-    def act(self, sample: Any, rig: Any) -> OperatorAction:
+    def act(self, sample: LoopSample, rig: SimRig) -> OperatorAction:
         images = {name: rig.render(name, hw[1], hw[0]) for name, hw in self.cameras.items()}
         if self.frames is not None:
             frame = images.get(self.video_camera)
@@ -182,7 +186,7 @@ class _TickProgress:
     def ticker(self, index: int) -> Any:
         """The on_tick of rollout ``index``: one engaged tick."""
 
-        def on_tick(_sample: Any, _target: Any) -> None:
+        def on_tick(_sample: LoopSample, _target: Any) -> None:
             if self._counted[index] >= self.ticks_per_rollout:
                 return  # the settling ticks after the operator is done
             self._counted[index] += 1
@@ -215,10 +219,10 @@ class _TickProgress:
         )
 
 
-def _filming(on_tick: Any, rig: Any, frames: list[np.ndarray], camera: str = "scene") -> Any:
+def _filming(on_tick: Any, rig: SimRig, frames: list[np.ndarray], camera: str = "scene") -> Any:
     """An on_tick that also keeps each tick's frame of ``camera`` for the rollout's GIF."""
 
-    def filmed(sample: Any, target: Any) -> None:
+    def filmed(sample: LoopSample, target: Any) -> None:
         frames.append(rig.render(camera, 320, 240))
         on_tick(sample, target)
 
@@ -314,7 +318,7 @@ def evaluate(
     outcomes: dict[int, dict[str, Any]] = {}
     frames: list[np.ndarray] | None = [] if video_path is not None else None
 
-    def ended(index: int, episode: EpisodeResult, rig: Any) -> None:
+    def ended(index: int, episode: EpisodeResult, rig: SimRig) -> None:
         outcome = asdict(episode)
         outcome["rollout_mode"] = rollout_mode
         if index == 0 and frames is not None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +38,10 @@ __all__ = [
 ]
 from gelloforce.sim.episode_runner import EpisodeResult, describe_failure, settle
 
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
+
 #: What the policy's phase is called in a rollout's phase counts.
 POLICY_PHASE = "policy"
 
@@ -48,7 +52,7 @@ def _open(target: np.ndarray | None) -> bool | None:
     return None if target is None else bool(target[7] < 0.5)
 
 
-def leader_place_loop(rig: Any, policy: Any, cameras: dict[str, tuple[int, int]]) -> TeleopLoop:
+def leader_place_loop(rig: SimRig, policy: Any, cameras: dict[str, tuple[int, int]]) -> TeleopLoop:
     """The 50 Hz loop with ``policy`` as its leader on the simulated rig's follower; the
     virtual GELLO is not stepped (nobody holds it) and no feedback law runs."""
     env_state = None
@@ -82,7 +86,7 @@ class LeaderRollout:
 
     def __init__(
         self,
-        rig: Any,
+        rig: SimRig,
         loop: TeleopLoop,
         seed: int,
         max_duration_s: float,
@@ -174,7 +178,7 @@ class LeaderRollout:
 
 
 def run_leader_rollout(
-    rig: Any,
+    rig: SimRig,
     loop: TeleopLoop,
     seed: int,
     max_duration_s: float,
@@ -229,7 +233,7 @@ def run_leader_rollouts(
     queue = list(enumerate(seeds))[::-1]
     running: list[tuple[int, LeaderRollout]] = []
 
-    def start(rig: Any, loop: TeleopLoop) -> None:
+    def start(rig: SimRig, loop: TeleopLoop) -> None:
         while queue:
             index, seed = queue.pop()
             rollout = LeaderRollout(rig, loop, seed, max_duration_s)

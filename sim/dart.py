@@ -17,9 +17,13 @@ boundaries so grasps and releases are always executed clean.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 #: Free-space phases of each task's expert where noise is injected.
 NOISY_PHASES: dict[str, tuple[str, ...]] = {
@@ -85,7 +89,7 @@ class DartOperator:
         """Whether the episode of ``seed`` gets noise (the draw :meth:`reset` makes)."""
         return bool(np.random.default_rng([int(seed), 0xDA27]).random() < self.config.fraction)
 
-    def reset(self, rig: Any, seed: int) -> None:
+    def reset(self, rig: SimRig, seed: int) -> None:
         self.expert.reset(rig, seed)
         # Its own stream, so switching DART on leaves the expert's plan unchanged.
         self._rng = np.random.default_rng([int(seed), 0xDA27])
@@ -98,7 +102,7 @@ class DartOperator:
         """The offset in the hand target now (what the recorder removes from the label)."""
         return self.offset_rad.copy()
 
-    def act(self, sample: Any, rig: Any) -> Any:
+    def act(self, sample: LoopSample, rig: SimRig) -> Any:
         action = self.expert.act(sample, rig)
         if not self.active:
             return action

@@ -5,13 +5,16 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gelloforce.control.clock import CLOCKS
 from gelloforce.control.loop import LoopConfig, TeleopLoop
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.sim.dart import DartConfig, DartOperator
 from gelloforce.sim.episode_runner import EpisodeResult, run_episode
+
+if TYPE_CHECKING:
+    from gelloforce.sim.rig import SimRig
 
 SUMMARY_NAME = "recording_summary.json"
 
@@ -55,7 +58,7 @@ class DemonstrationSettings:
 
 
 def make_loop(
-    rig: Any,
+    rig: SimRig,
     controller: str = "fp",
     k_f: float = 0.015,
     rate_hz: float = 50.0,

@@ -13,12 +13,16 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from gelloforce.control.loop import LoopSample, TeleopLoop
 from gelloforce.control.recorder import EpisodeRecorder
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 
 @dataclass(frozen=True)
@@ -36,8 +40,8 @@ class Operator(Protocol):
 
     max_duration_s: float
 
-    def reset(self, rig: Any, seed: int) -> None: ...
-    def act(self, sample: LoopSample, rig: Any) -> Any: ...
+    def reset(self, rig: SimRig, seed: int) -> None: ...
+    def act(self, sample: LoopSample, rig: SimRig) -> Any: ...
 
 
 @dataclass
@@ -67,7 +71,7 @@ def settle(loop: TeleopLoop, ticks: int) -> LoopSample:
 
 
 def run_episode(
-    rig: Any,
+    rig: SimRig,
     loop: TeleopLoop,
     operator: Operator,
     seed: int,

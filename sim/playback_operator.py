@@ -9,11 +9,15 @@ is at fault, not the rollout path (``gelloforce replay --through-loop``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gelloforce.sim.episode_runner import OperatorAction
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 
 @dataclass
@@ -29,10 +33,10 @@ class PlaybackOperator:
         if self.actions.ndim != 2 or self.actions.shape[1] != 8 or not len(self.actions):
             raise ValueError(f"actions must be (T, 8) with T >= 1, got {self.actions.shape}")
 
-    def reset(self, rig: Any, seed: int) -> None:
+    def reset(self, rig: SimRig, seed: int) -> None:
         self._step = 0
 
-    def act(self, sample: Any, rig: Any) -> OperatorAction:
+    def act(self, sample: LoopSample, rig: SimRig) -> OperatorAction:
         row = self.actions[min(self._step, len(self.actions) - 1)]
         self._step += 1
         return OperatorAction(

@@ -17,13 +17,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
 from gelloforce.sim.experts.ik import DlsIk, IkConfig
 from gelloforce.sim.experts.tracking import JointTracker, TrackingConfig
 from gelloforce.sim.experts.trajectory import ArcPath, JointMotion, LinePath, Motion, Pose
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 
 @dataclass(frozen=True)
@@ -46,10 +50,10 @@ class Expert(Protocol):
     task_name: ClassVar[str]
     max_duration_s: float
 
-    def reset(self, rig: Any, seed: int | None = None) -> None:
+    def reset(self, rig: SimRig, seed: int | None = None) -> None:
         """Plan a new episode from the task's targets; ``seed`` draws the variation."""
 
-    def act(self, sample: Any, rig: Any) -> ExpertAction:
+    def act(self, sample: LoopSample, rig: SimRig) -> ExpertAction:
         """The hand's target after this tick's ``LoopSample``."""
 
 
@@ -125,7 +129,7 @@ class ExpertLog:
     """The first grasp was misplaced on purpose (``ExpertConfig.miss_probability``)."""
 
 
-Handler = Callable[[Any, Any], None]
+Handler = Callable[["LoopSample", "SimRig"], None]
 
 
 class ScriptedExpert:
@@ -151,7 +155,7 @@ class ScriptedExpert:
         self._rng = np.random.default_rng(0)
 
     # --- protocol ---------------------------------------------------------------------
-    def reset(self, rig: Any, seed: int | None = None) -> None:
+    def reset(self, rig: SimRig, seed: int | None = None) -> None:
         """Plan a new episode; call after ``rig.reset(seed)``, before the first ``act``.
 
         ``seed`` (default: ``default_seed``, else ``rig.seed``) draws the episode's
@@ -184,7 +188,7 @@ class ScriptedExpert:
         self.plan(rig)
         self.enter(self.first_phase)
 
-    def act(self, sample: Any, rig: Any) -> ExpertAction:
+    def act(self, sample: LoopSample, rig: SimRig) -> ExpertAction:
         # Simulated time from the physics, not sample.t_s: a loop ticked by hand (without
         # clock.wait()) keeps t_s at zero, while MuJoCo's clock always advances.
         t = float(rig.follower.data.time)
@@ -209,7 +213,7 @@ class ScriptedExpert:
         )
 
     # --- for subclasses ---------------------------------------------------------------
-    def plan(self, rig: Any) -> None:
+    def plan(self, rig: SimRig) -> None:
         """Draw the episode's variation and register the phase handlers."""
         raise NotImplementedError
 
@@ -299,14 +303,14 @@ class ScriptedExpert:
         """The TCP pose the plan asks for now (world frame)."""
         return self._pose_cmd
 
-    def tcp_pose(self, sample: Any) -> Pose:
+    def tcp_pose(self, sample: LoopSample) -> Pose:
         """The follower's measured TCP pose (world frame), from its joint angles."""
         return self._world_pose(np.asarray(sample.q_follower, dtype=float))
 
-    def tracking_error_m(self, sample: Any) -> float:
+    def tracking_error_m(self, sample: LoopSample) -> float:
         return float(np.linalg.norm(self.tcp_pose(sample).pos - self._pose_cmd.pos))
 
-    def settled(self, sample: Any) -> bool:
+    def settled(self, sample: LoopSample) -> bool:
         """The motion is over and the follower has arrived (or waiting longer is futile)."""
         if not self.motion_finished():
             return False

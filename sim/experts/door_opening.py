@@ -15,12 +15,16 @@ and carries on pulling.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
 from gelloforce.sim.experts.trajectory import Pose
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 UP = np.array([0.0, 0.0, 1.0])
 APPROACH_GRIPPER = 0.45
@@ -58,7 +62,7 @@ class DoorOpeningExpert(ScriptedExpert):
     def __init__(self, config: ExpertConfig | None = None, **kwargs: Any) -> None:
         super().__init__(config or ExpertConfig(max_duration_s=40.0), **kwargs)
 
-    def plan(self, rig: Any) -> None:
+    def plan(self, rig: SimRig) -> None:
         rng = self._rng
         self.handlers = {
             "start": self._start,
@@ -88,11 +92,11 @@ class DoorOpeningExpert(ScriptedExpert):
         self._choose_branch(rig)
 
     # --- geometry ---------------------------------------------------------------------
-    def _targets(self, rig: Any) -> dict[str, np.ndarray]:
+    def _targets(self, rig: SimRig) -> dict[str, np.ndarray]:
         return rig.task.targets(rig.follower.model, rig.follower.data)
 
     def _grasp_pose(
-        self, rig: Any, tilt_rad: float | None = None, sign: float | None = None
+        self, rig: SimRig, tilt_rad: float | None = None, sign: float | None = None
     ) -> Pose:
         """TCP on the lever's grasp point, pointing into the door and tilted down by
         ``tilt_rad``, fingers closing across the lever (one above it, one below)."""
@@ -108,7 +112,7 @@ class DoorOpeningExpert(ScriptedExpert):
         rot = np.column_stack([np.cross(closing, approach), closing, approach])
         return Pose(t["handle_pos"] + self.insert_depth_m * approach, rot)
 
-    def _choose_branch(self, rig: Any) -> None:
+    def _choose_branch(self, rig: SimRig) -> None:
         """Pick approach tilt, finger direction and arm configuration for the episode.
 
         Pointing the hand at a lever 16 cm above the table is awkward for a Panda (the
@@ -153,7 +157,7 @@ class DoorOpeningExpert(ScriptedExpert):
         self.branch_score = float(best_score)
 
     def _walk_task(
-        self, rig: Any, tilt: float, sign: float, seed: np.ndarray
+        self, rig: SimRig, tilt: float, sign: float, seed: np.ndarray
     ) -> tuple[np.ndarray, float]:
         """Pre-grasp joints of a candidate branch, and its worst joint-limit margin (rad)
         over the whole task minus a penalty for poses the IK cannot reach."""
@@ -181,21 +185,21 @@ class DoorOpeningExpert(ScriptedExpert):
             score = min(score, margin - 20.0 * error)
         return first.q_rad, score
 
-    def _grasp_offset_m(self, sample: Any, rig: Any) -> float:
+    def _grasp_offset_m(self, sample: LoopSample, rig: SimRig) -> float:
         grasp = self._targets(rig)["handle_pos"]
         return float(np.linalg.norm(self.tcp_pose(sample).pos - grasp))
 
-    def _slipped(self, sample: Any, rig: Any) -> bool:
+    def _slipped(self, sample: LoopSample, rig: SimRig) -> bool:
         return self._grasp_offset_m(sample, rig) > self._held_offset_m + SLIP_DISTANCE_M
 
     # --- phases -----------------------------------------------------------------------
-    def _start(self, sample: Any, rig: Any) -> None:
+    def _start(self, sample: LoopSample, rig: SimRig) -> None:
         if not sample.engaged:
             return
         self.pause(0.2, 0.6)
         self._go_reach(rig)
 
-    def _go_reach(self, rig: Any) -> None:
+    def _go_reach(self, rig: SimRig) -> None:
         self._grasp = self._grasp_pose(rig)
         if self.plan_miss and self.attempts == 0:
             # A misjudged reach: the hand closes above the lever and comes away empty.
@@ -210,7 +214,7 @@ class DoorOpeningExpert(ScriptedExpert):
             self.move_to(self._grasp.translated(back + jitter))
         self.enter("reach")
 
-    def _reach(self, sample: Any, rig: Any) -> None:
+    def _reach(self, sample: LoopSample, rig: SimRig) -> None:
         # The deterministic expert flows through the pre-grasp point: it starts inserting
         # when the planned motion ends instead of waiting for the follower to come to
         # rest there. A rest in free space is a state whose next action nothing in the
@@ -223,12 +227,12 @@ class DoorOpeningExpert(ScriptedExpert):
             self.move_to(self._grasp, speed_scale=0.3)
             self.enter("insert")
 
-    def _insert(self, sample: Any, rig: Any) -> None:
+    def _insert(self, sample: LoopSample, rig: SimRig) -> None:
         if self.settled(sample):
             self.gripper = 1.0
             self.enter("close")
 
-    def _close(self, sample: Any, rig: Any) -> None:
+    def _close(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s < CLOSE_TIME_S:
             return
         t = self._targets(rig)
@@ -242,7 +246,7 @@ class DoorOpeningExpert(ScriptedExpert):
         else:
             self._go_pull(rig)
 
-    def _turn(self, sample: Any, rig: Any) -> None:
+    def _turn(self, sample: LoopSample, rig: SimRig) -> None:
         t = self._targets(rig)
         if self._slipped(sample, rig):
             self._start_regrasp(rig)
@@ -252,13 +256,13 @@ class DoorOpeningExpert(ScriptedExpert):
         ):
             self._go_pull(rig)
 
-    def _go_pull(self, rig: Any) -> None:
+    def _go_pull(self, rig: SimRig) -> None:
         t = self._targets(rig)
         swing = self.open_goal_rad - float(t["hinge_rad"])
         self.move_arc(t["hinge_axis"], t["hinge_pos"], swing, self.pull_time_s * swing / 0.36)
         self.enter("pull")
 
-    def _pull(self, sample: Any, rig: Any) -> None:
+    def _pull(self, sample: LoopSample, rig: SimRig) -> None:
         t = self._targets(rig)
         opened = float(t["hinge_rad"]) >= self.open_goal_rad - 0.01
         past_success = float(t["hinge_rad"]) >= float(t["success_hinge_rad"]) + 0.01
@@ -278,13 +282,13 @@ class DoorOpeningExpert(ScriptedExpert):
         elif slipped:
             self._start_regrasp(rig)
 
-    def _release(self, sample: Any, rig: Any) -> None:
+    def _release(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= OPEN_TIME_S:
             back = -0.08 * self.pose_cmd.rot[:, 2]
             self.move_to(self.pose_cmd.translated(back), speed_scale=0.6)
             self.enter("retreat")
 
-    def _retreat(self, sample: Any, rig: Any) -> None:
+    def _retreat(self, sample: LoopSample, rig: SimRig) -> None:
         if not self.motion_finished():
             return
         model, data = rig.follower.model, rig.follower.data
@@ -293,7 +297,7 @@ class DoorOpeningExpert(ScriptedExpert):
         else:
             self._start_regrasp(rig)  # not open far enough: take the lever again
 
-    def _start_regrasp(self, rig: Any) -> None:
+    def _start_regrasp(self, rig: SimRig) -> None:
         self.attempts += 1
         self.log.recoveries += 1
         self.gripper = 0.0
@@ -303,11 +307,11 @@ class DoorOpeningExpert(ScriptedExpert):
         self.move_to(self.pose_cmd.translated(-0.06 * self.pose_cmd.rot[:, 2]), speed_scale=0.5)
         self.enter("regrasp")
 
-    def _regrasp(self, sample: Any, rig: Any) -> None:
+    def _regrasp(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= OPEN_TIME_S and self.motion_finished():
             self.pause()
             self._go_reach(rig)
 
 
-def _idle(sample: Any, rig: Any) -> None:
+def _idle(sample: LoopSample, rig: SimRig) -> None:
     """Terminal phases: hold still."""

@@ -16,12 +16,16 @@ grasp to a camera but feels no resistance on the pull (``ExpertLog.planted_miss`
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
 from gelloforce.sim.experts.trajectory import Pose
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 DOWN = np.array([0.0, 0.0, -1.0])
 UP = -DOWN
@@ -60,7 +64,7 @@ class DrawerOpeningExpert(ScriptedExpert):
     def __init__(self, config: ExpertConfig | None = None, **kwargs: Any) -> None:
         super().__init__(config or ExpertConfig(max_duration_s=40.0), **kwargs)
 
-    def plan(self, rig: Any) -> None:
+    def plan(self, rig: SimRig) -> None:
         self.handlers = {
             "start": self._start,
             "reach": self._reach,
@@ -83,10 +87,10 @@ class DrawerOpeningExpert(ScriptedExpert):
         self._opening_at_close_m = 0.0
 
     # --- geometry ---------------------------------------------------------------------
-    def _targets(self, rig: Any) -> dict[str, np.ndarray]:
+    def _targets(self, rig: SimRig) -> dict[str, np.ndarray]:
         return rig.task.targets(rig.follower.model, rig.follower.data)
 
-    def _grasp_pose(self, rig: Any) -> Pose:
+    def _grasp_pose(self, rig: SimRig) -> Pose:
         """Pointing down at the bar's middle, fingers closing along the pull; a planted
         miss (first attempt only) is the same pose raised above the bar."""
         t = self._targets(rig)
@@ -98,44 +102,44 @@ class DrawerOpeningExpert(ScriptedExpert):
             pos = pos + PLANTED_MISS_HEIGHT_M * UP
         return Pose(pos, rot)
 
-    def _pulled_m(self, sample: Any, rig: Any) -> float:
+    def _pulled_m(self, sample: LoopSample, rig: SimRig) -> float:
         """How far the measured TCP has moved along the pull since the fingers closed."""
         pull = np.asarray(self._targets(rig)["pull_dir"], dtype=float)
         return float((self.tcp_pose(sample).pos - self._close_tcp) @ pull)
 
-    def _bar_offset_m(self, sample: Any, rig: Any) -> float:
+    def _bar_offset_m(self, sample: LoopSample, rig: SimRig) -> float:
         bar = self._targets(rig)["handle_pos"]
         return float(np.linalg.norm(self.tcp_pose(sample).pos - bar))
 
-    def _opening_m(self, rig: Any) -> float:
+    def _opening_m(self, rig: SimRig) -> float:
         return float(self._targets(rig)["opening_m"])
 
     # --- phases -----------------------------------------------------------------------
-    def _start(self, sample: Any, rig: Any) -> None:
+    def _start(self, sample: LoopSample, rig: SimRig) -> None:
         if not sample.engaged:
             return
         self.pause(0.2, 0.6)
         self._go_reach(rig)
 
-    def _go_reach(self, rig: Any) -> None:
+    def _go_reach(self, rig: SimRig) -> None:
         self._grasp = self._grasp_pose(rig)
         self.gripper = APPROACH_GRIPPER
         jitter = np.append(self.draw(-0.01, 0.01, 2), self.pregrasp_height_m)
         self.move_to(self._grasp.translated(jitter))
         self.enter("reach")
 
-    def _reach(self, sample: Any, rig: Any) -> None:
+    def _reach(self, sample: LoopSample, rig: SimRig) -> None:
         if self.motion_finished():
             self.pause()
             self.move_to(self._grasp, speed_scale=0.4)
             self.enter("descend")
 
-    def _descend(self, sample: Any, rig: Any) -> None:
+    def _descend(self, sample: LoopSample, rig: SimRig) -> None:
         if self.settled(sample):
             self.gripper = 1.0
             self.enter("close")
 
-    def _close(self, sample: Any, rig: Any) -> None:
+    def _close(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s < CLOSE_TIME_S:
             return
         self._close_tcp = self.tcp_pose(sample).pos.copy()
@@ -148,7 +152,7 @@ class DrawerOpeningExpert(ScriptedExpert):
         self.move_to(self.pose_cmd.translated(travel * pull), duration_s=duration)
         self.enter("pull")
 
-    def _pull(self, sample: Any, rig: Any) -> None:
+    def _pull(self, sample: LoopSample, rig: SimRig) -> None:
         opening = self._opening_m(rig)
         followed = opening - self._opening_at_close_m >= FOLLOW_MIN_M
         if not followed and self._pulled_m(sample, rig) >= JUDGE_PULL_M:
@@ -165,12 +169,12 @@ class DrawerOpeningExpert(ScriptedExpert):
             self.gripper = 0.0  # stuck short of the goal: let go and look again
             self.enter("release")
 
-    def _release(self, sample: Any, rig: Any) -> None:
+    def _release(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= OPEN_TIME_S:
             self.move_to(self.pose_cmd.translated(0.08 * UP), speed_scale=0.6)
             self.enter("retreat")
 
-    def _retreat(self, sample: Any, rig: Any) -> None:
+    def _retreat(self, sample: LoopSample, rig: SimRig) -> None:
         if not self.motion_finished():
             return
         if rig.task.success(rig.follower.model, rig.follower.data):
@@ -188,11 +192,11 @@ class DrawerOpeningExpert(ScriptedExpert):
         self.move_to(self.pose_cmd.translated(0.05 * UP), speed_scale=0.5)
         self.enter("regrasp")
 
-    def _regrasp(self, sample: Any, rig: Any) -> None:
+    def _regrasp(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= OPEN_TIME_S and self.motion_finished():
             self.pause()
             self._go_reach(rig)
 
 
-def _idle(sample: Any, rig: Any) -> None:
+def _idle(sample: LoopSample, rig: SimRig) -> None:
     """Terminal phases: hold still."""

@@ -14,12 +14,16 @@ follower's joints; it acts only through the hand target it returns.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
 from gelloforce.sim.experts.trajectory import Pose, axis_rotation
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 DOWN = np.array([0.0, 0.0, -1.0])
 UP = -DOWN
@@ -47,7 +51,7 @@ class NutAssemblyExpert(ScriptedExpert):
     def __init__(self, config: ExpertConfig | None = None, **kwargs: Any) -> None:
         super().__init__(config or ExpertConfig(max_duration_s=45.0), **kwargs)
 
-    def plan(self, rig: Any) -> None:
+    def plan(self, rig: SimRig) -> None:
         rng = self._rng
         self.handlers = {
             "start": self._start,
@@ -76,13 +80,13 @@ class NutAssemblyExpert(ScriptedExpert):
         self._close_z_m = 0.0
 
     # --- geometry ---------------------------------------------------------------------
-    def _targets(self, rig: Any) -> dict[str, np.ndarray]:
+    def _targets(self, rig: SimRig) -> dict[str, np.ndarray]:
         return rig.task.targets(rig.follower.model, rig.follower.data)
 
-    def _metrics(self, rig: Any) -> dict[str, float]:
+    def _metrics(self, rig: SimRig) -> dict[str, float]:
         return rig.task.metrics(rig.follower.model, rig.follower.data)
 
-    def _grasp_pose(self, rig: Any) -> Pose:
+    def _grasp_pose(self, rig: SimRig) -> Pose:
         """Fingers across the handle, pointing down, at the handle's centre (with jitter)."""
         t = self._targets(rig)
         closing = np.asarray(t["grasp_closing_axis"], dtype=float)
@@ -98,36 +102,36 @@ class NutAssemblyExpert(ScriptedExpert):
         return Pose(pos, rot)
 
     # --- phases -----------------------------------------------------------------------
-    def _start(self, sample: Any, rig: Any) -> None:
+    def _start(self, sample: LoopSample, rig: SimRig) -> None:
         if not sample.engaged:
             return
         self.pause(0.2, 0.6)  # the operator settles their grip before moving
         self._go_reach(rig)
 
-    def _go_reach(self, rig: Any) -> None:
+    def _go_reach(self, rig: SimRig) -> None:
         self._grasp = self._grasp_pose(rig)
         jitter = np.append(self.draw(-0.01, 0.01, 2), self.pregrasp_height_m)
         self.move_to(self._grasp.translated(jitter))
         self.enter("reach")
 
-    def _reach(self, sample: Any, rig: Any) -> None:
+    def _reach(self, sample: LoopSample, rig: SimRig) -> None:
         if self.motion_finished():
             self.pause()
             self.move_to(self._grasp, speed_scale=0.5)
             self.enter("descend")
 
-    def _descend(self, sample: Any, rig: Any) -> None:
+    def _descend(self, sample: LoopSample, rig: SimRig) -> None:
         if self.settled(sample):
             self.gripper = 1.0
             self.enter("close")
 
-    def _close(self, sample: Any, rig: Any) -> None:
+    def _close(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= CLOSE_TIME_S:
             self._close_z_m = float(self.tcp_pose(sample).pos[2])
             self.move_to(self.pose_cmd.translated(self.lift_height_m * UP), speed_scale=0.7)
             self.enter("lift")
 
-    def _lift(self, sample: Any, rig: Any) -> None:
+    def _lift(self, sample: LoopSample, rig: SimRig) -> None:
         # Judge the grasp once the follower's hand has risen a few centimetres.
         risen_m = float(self.tcp_pose(sample).pos[2]) - self._close_z_m
         if risen_m < JUDGE_RISE_M and not self.motion_finished():
@@ -141,12 +145,12 @@ class NutAssemblyExpert(ScriptedExpert):
             self.move_to(self._hover_pose(rig, sample))
             self.enter("carry")
 
-    def _remember_hold(self, sample: Any, rig: Any) -> None:
+    def _remember_hold(self, sample: LoopSample, rig: SimRig) -> None:
         tcp = self.tcp_pose(sample)
         nut = self._targets(rig)["nut_pos"]
         self._nut_in_tcp = tcp.rot.T @ (nut - tcp.pos)
 
-    def _hover_pose(self, rig: Any, sample: Any) -> Pose:
+    def _hover_pose(self, rig: SimRig, sample: LoopSample) -> Pose:
         """TCP pose that puts the held nut's centre above the peg top."""
         t = self._targets(rig)
         geo = rig.task.config.geometry
@@ -154,17 +158,17 @@ class NutAssemblyExpert(ScriptedExpert):
         nut_goal = t["peg_top"] + (self.hover_clearance_m + geo.ring_half_height_m) * UP
         return Pose(nut_goal - rot @ self._nut_in_tcp, rot)
 
-    def _dropped(self, rig: Any) -> bool:
+    def _dropped(self, rig: SimRig) -> bool:
         return self._metrics(rig)["nut_height_above_table_m"] < MIN_RISE_M * 0.5
 
-    def _carry(self, sample: Any, rig: Any) -> None:
+    def _carry(self, sample: LoopSample, rig: SimRig) -> None:
         if self._dropped(rig):
             self._start_regrasp()
         elif self.motion_finished():
             self._motion = None
             self.enter("align")
 
-    def _align(self, sample: Any, rig: Any) -> None:
+    def _align(self, sample: LoopSample, rig: SimRig) -> None:
         """Nudge the hand until the nut's measured centre is over the peg's axis."""
         if self._dropped(rig):
             self._start_regrasp()
@@ -180,7 +184,7 @@ class NutAssemblyExpert(ScriptedExpert):
             self.move_to(self.pose_cmd.translated(dz * UP), speed_scale=0.4)
             self.enter("lower")
 
-    def _lower(self, sample: Any, rig: Any) -> None:
+    def _lower(self, sample: LoopSample, rig: SimRig) -> None:
         # The deterministic expert lets go when the planned lowering ends rather than
         # after the follower has come to rest over the peg: a rest whose end nothing
         # observable announces is where policies stop (see the door's pre-grasp point).
@@ -190,12 +194,12 @@ class NutAssemblyExpert(ScriptedExpert):
             self.gripper = 0.0
             self.enter("release")
 
-    def _release(self, sample: Any, rig: Any) -> None:
+    def _release(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= OPEN_TIME_S:
             self.move_to(self.pose_cmd.translated(self.retreat_height_m * UP), speed_scale=0.6)
             self.enter("retreat")
 
-    def _retreat(self, sample: Any, rig: Any) -> None:
+    def _retreat(self, sample: LoopSample, rig: SimRig) -> None:
         if not self.motion_finished():
             return
         model, data = rig.follower.model, rig.follower.data
@@ -218,11 +222,11 @@ class NutAssemblyExpert(ScriptedExpert):
         self.move_to(self.pose_cmd.translated(0.05 * UP), speed_scale=0.5)
         self.enter("regrasp")
 
-    def _regrasp(self, sample: Any, rig: Any) -> None:
+    def _regrasp(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= OPEN_TIME_S and self.motion_finished():
             self.pause()
             self._go_reach(rig)
 
 
-def _idle(sample: Any, rig: Any) -> None:
+def _idle(sample: LoopSample, rig: SimRig) -> None:
     """Terminal phases: hold still."""

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gelloforce.sim.demonstrations import make_loop  # the loop `gelloforce record` uses
 from gelloforce.sim.episode_runner import run_episode as run_shared_episode
 from gelloforce.sim.experts.base import Expert, ExpertAction
+
+if TYPE_CHECKING:
+    from gelloforce.sim.rig import SimRig
 
 __all__ = ["EpisodeOutcome", "make_loop", "run_episode"]
 
@@ -36,7 +39,7 @@ class EpisodeOutcome:
 
 
 def run_episode(
-    rig: Any,
+    rig: SimRig,
     expert: Expert,
     seed: int,
     controller: str = "fp",

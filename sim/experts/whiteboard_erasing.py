@@ -22,7 +22,7 @@ the cameras, erases nothing, and feels like nothing (``ExpertLog.planted_miss``)
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -30,6 +30,10 @@ from gelloforce.control.follower.panda_constants import FINGER_OPEN_M
 from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
 from gelloforce.sim.experts.press import PressConfig, PressLoop, PressPath, tcp_wrench
 from gelloforce.sim.experts.trajectory import LinePath, Motion, Pose
+
+if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.rig import SimRig
 
 HOVER_M = 0.05
 """Reach height of the felt above the board."""
@@ -63,7 +67,7 @@ class WhiteboardErasingExpert(ScriptedExpert):
         super().__init__(config or ExpertConfig(max_duration_s=60.0), **kwargs)
         self.press = PressLoop(press)
 
-    def plan(self, rig: Any) -> None:
+    def plan(self, rig: SimRig) -> None:
         self.handlers = {
             "start": self._start,
             "grip": self._grip,
@@ -99,7 +103,7 @@ class WhiteboardErasingExpert(ScriptedExpert):
         self._waypoints = self._stroke_waypoints(t)
 
     # --- geometry ---------------------------------------------------------------------
-    def _targets(self, rig: Any) -> dict[str, np.ndarray]:
+    def _targets(self, rig: SimRig) -> dict[str, np.ndarray]:
         return rig.task.targets(rig.follower.model, rig.follower.data)
 
     def _stroke_waypoints(self, t: dict[str, np.ndarray]) -> list[np.ndarray]:
@@ -128,7 +132,7 @@ class WhiteboardErasingExpert(ScriptedExpert):
         pos = np.asarray(felt_point, dtype=float) + (height_m + self._face_offset) * self._normal
         return Pose(pos, self._rot)
 
-    def press_n(self, sample: Any, rig: Any) -> float:
+    def press_n(self, sample: LoopSample, rig: SimRig) -> float:
         """Estimated force pressing the felt on the board (N), from ``tau_ext``, tared."""
         wrench = tcp_wrench(rig.follower.nominal_dynamics, sample.q_follower, sample.tau_ext)
         return float(-(wrench - self._bias)[:3] @ self._normal)
@@ -139,7 +143,7 @@ class WhiteboardErasingExpert(ScriptedExpert):
         return dt
 
     # --- phases -----------------------------------------------------------------------
-    def _start(self, sample: Any, rig: Any) -> None:
+    def _start(self, sample: LoopSample, rig: SimRig) -> None:
         if not sample.engaged:
             return
         width = float(self._targets(rig)["grip_width_m"])
@@ -147,7 +151,7 @@ class WhiteboardErasingExpert(ScriptedExpert):
         self.pause(0.2, 0.6)
         self.enter("grip")
 
-    def _grip(self, sample: Any, rig: Any) -> None:
+    def _grip(self, sample: LoopSample, rig: SimRig) -> None:
         if self.phase_time_s >= GRIP_S:
             self._go_above_start("reach")
 
@@ -156,13 +160,13 @@ class WhiteboardErasingExpert(ScriptedExpert):
         self.move_to(self._felt_pose(self._waypoints[0], HOVER_M).translated(jitter))
         self.enter(phase)
 
-    def _reach(self, sample: Any, rig: Any) -> None:
+    def _reach(self, sample: LoopSample, rig: SimRig) -> None:
         if self.motion_finished():
             self.move_to(self._felt_pose(self._waypoints[0], APPROACH_M), speed_scale=0.5)
             self._tare_samples = []
             self.enter("tare")
 
-    def _tare(self, sample: Any, rig: Any) -> None:
+    def _tare(self, sample: LoopSample, rig: SimRig) -> None:
         """Hold still in the air and take the force estimate's reading as zero."""
         if not self.settled(sample):
             return
@@ -185,7 +189,7 @@ class WhiteboardErasingExpert(ScriptedExpert):
         path = PressPath(LinePath(start, end), -self._normal, self.press.depth)
         self._motion = Motion(path, self._t_s, max(duration_s, self.config.min_motion_s))
 
-    def _descend(self, sample: Any, rig: Any) -> None:
+    def _descend(self, sample: LoopSample, rig: SimRig) -> None:
         self.press.update(self.press_n(sample, rig), self._tick_s())
         if self.press.steady_s >= SETTLE_S:
             self.press_log = []
@@ -206,14 +210,14 @@ class WhiteboardErasingExpert(ScriptedExpert):
         self._press_along([a, b], duration_s=1.5 * length / self.wipe_speed_mps)
         return True
 
-    def _wipe(self, sample: Any, rig: Any) -> None:
+    def _wipe(self, sample: LoopSample, rig: SimRig) -> None:
         force = self.press_n(sample, rig)
         self.press.update(force, self._tick_s())
         self.press_log.append(force)
         if self.motion_finished() and not self._next_stroke():
             self._judge_pass(rig)
 
-    def _judge_pass(self, rig: Any) -> None:
+    def _judge_pass(self, rig: SimRig) -> None:
         """Lift; the pass counts if it felt a firm press for most of the strokes."""
         log = np.asarray(self.press_log)
         self.pass_forces.append(list(self.press_log))
@@ -222,7 +226,7 @@ class WhiteboardErasingExpert(ScriptedExpert):
         self.move_to(self.pose_cmd.translated(HOVER_M * self._normal), speed_scale=0.5)
         self.enter("lift")
 
-    def _lift(self, sample: Any, rig: Any) -> None:
+    def _lift(self, sample: LoopSample, rig: SimRig) -> None:
         if not self.motion_finished():
             return
         self.hold_correction = False
@@ -238,10 +242,10 @@ class WhiteboardErasingExpert(ScriptedExpert):
         self.pause()
         self._go_above_start("rewipe")
 
-    def _retreat(self, sample: Any, rig: Any) -> None:
+    def _retreat(self, sample: LoopSample, rig: SimRig) -> None:
         if self.motion_finished():
             self.finish()
 
 
-def _idle(sample: Any, rig: Any) -> None:
+def _idle(sample: LoopSample, rig: SimRig) -> None:
     """Terminal phases: hold still."""

@@ -46,7 +46,10 @@ def virtual_gello_process(
     from tests.sim.virtual_gello_cli import initial_q_arg, running_virtual_gello
 
     extra = ["--initial-q", initial_q_arg(initial_q)] if initial_q else []
-    with running_virtual_gello("--baud", str(baud), *extra, *extra_args) as path:
+    # The designs a benchmark compares say the responder's priority themselves.
+    with running_virtual_gello(
+        "--baud", str(baud), *extra, *extra_args, firmware_priority=False
+    ) as path:
         yield path
 
 

@@ -90,9 +90,10 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
     rig = build_sim_rig(SimRigConfig(task=None))
-    # 3 s, then it stops: room for the 0.4 s good episode even when a loaded machine
-    # starts the first tick a second or two after the file was opened.
-    video = _video(tmp_path / "cam.avi", frames=int(3 * FPS))
+    # 8 s, then it stops: room for the 0.4 s good episode even when a loaded machine
+    # starts the first tick seconds after the file was opened (3 s were not enough with
+    # one core kept busy and another test beside this one).
+    video = _video(tmp_path / "cam.avi", frames=int(8 * FPS))
     loop = make_loop(rig, clock="realtime")
     # The file plays in real time from the moment it is opened: open it last, so a slow
     # (loaded) machine building the rig does not use up the frames before the first tick.
@@ -113,8 +114,12 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
         assert episode.images["wrist"][:, 12, 16, 0].min() > 200  # red frames were kept
         # Then the file ends mid-episode: the loop keeps ticking, the episode is aborted.
         recorder.start(out, {"task": "camera test"})
-        loop.run(lambda: False, max_ticks=loop.tick_count + 300)  # 6 s
-        assert loop.tick_count >= 320 and loop.last_sample is not None
+        started = loop.tick_count
+        # Until the recorder gives up on the camera (within the file's 8 s and its 0.3 s
+        # staleness on any machine), and some ticks beyond: the loop goes on.
+        loop.run(lambda: not recorder.recording, max_ticks=started + 50 * 30)
+        loop.run(lambda: False, max_ticks=loop.tick_count + 20)
+        assert loop.tick_count > started + 20 and loop.last_sample is not None
         assert not recorder.recording
         assert "camera 'wrist'" in (recorder.aborted or "")
         with pytest.raises(RuntimeError, match="recording aborted after .* stopped delivering"):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
-from typing import Any
+from typing import TYPE_CHECKING
 
 from sqlalchemy.orm import Session
 
@@ -18,6 +18,17 @@ from gelloforce.studies._tx import commit
 from gelloforce.studies.errors import StepOrderError, StudyValidationError
 from gelloforce.studies.models import Condition, ConditionSession, Participant, Recording, utcnow
 from gelloforce.studies.schemas import Step
+
+if TYPE_CHECKING:
+    from typing import TypedDict, Unpack
+
+    class _StepDetails(TypedDict, total=False):
+        """The keyword fields of :class:`Step` that :func:`_step` passes on."""
+
+        in_progress: bool
+        remaining_s: float | None
+        interrupted: str | None
+
 
 #: "episode" is the measured trial; "practice" the free practice before it (kept apart so
 #: the trial's outcome never labels the practice).
@@ -68,7 +79,7 @@ def next_step(participant: Participant, now: datetime | None = None) -> Step:
     return Step("done")
 
 
-def _step(kind: str, s: ConditionSession, **kwargs: Any) -> Step:
+def _step(kind: str, s: ConditionSession, **kwargs: Unpack[_StepDetails]) -> Step:
     return Step(kind, s.period, s.condition.key, s.condition.blind_label, **kwargs)
 
 

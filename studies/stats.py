@@ -10,9 +10,24 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from typing import TypedDict
+
+    class _WilcoxonCommon(TypedDict):
+        """The fields of :class:`WilcoxonOutcome` known before the test runs."""
+
+        zero_method: str
+        zero_handling: str
+        n_pairs: int
+        n_nonzero: int
+        r_plus: float
+        r_minus: float
+        effect_size: float
+
 
 #: Effect size reported with every test (rendered into the Markdown output and docs).
 EFFECT_SIZE_FORMULA = (
@@ -91,7 +106,7 @@ def paired_wilcoxon(
     r_plus = float(ranks[nonzero > 0].sum())
     r_minus = float(ranks[nonzero < 0].sum())
     effect = (r_plus - r_minus) / (r_plus + r_minus) if nonzero.size else math.nan
-    common: dict[str, Any] = dict(
+    common: _WilcoxonCommon = dict(
         zero_method=zero_method,
         zero_handling=_ZERO_HANDLING[zero_method],
         n_pairs=int(d.size),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
@@ -20,6 +21,9 @@ from gelloforce.app.commands.options import (
 )
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.control.feedback.registry import law_names, laws_help
+
+if TYPE_CHECKING:
+    from gelloforce.control.rig import Rig
 
 EXAMPLE = """example:
   gelloforce control --sim --task nut_assembly            # virtual GELLO + MuJoCo Panda
@@ -76,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(
             "--leader-bus is for the real rig; --sim's GELLO is in the loop's process"
         )
+    rig: Rig
     try:
         if args.sim:
             from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig

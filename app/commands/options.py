@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
+
+if TYPE_CHECKING:
+    import argparse
+
+    from gelloforce.control.hardware_rig import HardwareRig
 
 
 def parse_cameras(text: str | None) -> dict[str, tuple[int, int]]:
@@ -98,7 +103,9 @@ CAMERA_SOURCE_HELP = (
 )
 
 
-def hardware_rig_from_args(args: Any, cameras: dict[str, tuple[int, int]]) -> Any:
+def hardware_rig_from_args(
+    args: argparse.Namespace, cameras: dict[str, tuple[int, int]]
+) -> HardwareRig:
     """The real rig from the shared flags (--leader-port, --calibration, --follower,
     --robot, --camera-source) of `record` and `control`."""
     from gelloforce.control.hardware_rig import build_hardware_rig

@@ -30,6 +30,9 @@ from gelloforce.control.feedback.registry import law_names, laws_help
 
 if TYPE_CHECKING:
     from gelloforce.control.loop import TeleopLoop
+    from gelloforce.control.rig import Rig
+    from gelloforce.episode.reader import Episode
+    from gelloforce.sim.rig import SimRig
 
 T = TypeVar("T")
 
@@ -123,6 +126,7 @@ def _record_human(args: argparse.Namespace, cameras: dict[str, tuple[int, int]])
         raise CommandError("--camera-source is for the real rig (with --leader-port)")
     if args.leader_bus != "auto" and not args.leader_port:
         raise CommandError("--leader-bus is for the real rig (with --leader-port)")
+    rig: Rig
     try:
         if args.leader_port:
             rig = hardware_rig_from_args(args, cameras)
@@ -222,7 +226,7 @@ def replay(args: argparse.Namespace) -> int:
     return 0
 
 
-def _replay_into_follower(rig: Any, episode: Any) -> bool | None:
+def _replay_into_follower(rig: SimRig, episode: Episode) -> bool | None:
     import numpy as np
 
     meta = episode.metadata
@@ -241,7 +245,7 @@ def _replay_into_follower(rig: Any, episode: Any) -> bool | None:
     return bool(rig.task.success(rig.follower.model, rig.follower.data)) if rig.task else None
 
 
-def _replay_through_loop(rig: Any, episode: Any, seed: int) -> bool:
+def _replay_through_loop(rig: SimRig, episode: Episode, seed: int) -> bool:
     from gelloforce.sim.demonstrations import make_loop
     from gelloforce.sim.episode_runner import run_episode
     from gelloforce.sim.playback_operator import PlaybackOperator

@@ -20,7 +20,7 @@ It prints "virtual GELLO on /dev/pts/N (...)"; point any Dynamixel host at that 
 """
 
 
-def register(subparsers: Any) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = subparsers.add_parser(
         "virtual-gello",
         help="emulate a GELLO leader (8 Dynamixels, Protocol 2.0) on a pty",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
@@ -30,7 +30,7 @@ class AppState:
     rig: ControlSupervisor
     hub: TelemetryHub
     viewer: Viewer | None = None
-    rig_log: list[dict[str, Any]] = field(default_factory=list)
+    rig_log: list[dict[str, object]] = field(default_factory=list)
     """Controller switches made for study sessions, with their outcome ("rig offline", ...)."""
     login_throttle: LoginThrottle = field(default_factory=LoginThrottle)
     tlx_links: TlxLinkStore = field(default_factory=TlxLinkStore)

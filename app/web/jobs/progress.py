@@ -62,7 +62,7 @@ def summarize(points: list[dict[str, Any]]) -> dict[str, Any]:
     return summary
 
 
-def _number(value: Any) -> int | float | None:
+def _number(value: object) -> int | float | None:
     if isinstance(value, int | float) and not isinstance(value, bool):
         return value
     return None

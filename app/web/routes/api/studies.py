@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from fastapi import APIRouter, Request
 
@@ -19,10 +19,18 @@ from gelloforce.app.web.schemas.studies import (
     StudyPublic,
 )
 
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+    from gelloforce.app.web.state import AppState
+    from gelloforce.studies.models import Participant, Study
+    from gelloforce.studies.schemas import Step, StudySpec
+    from gelloforce.studies.service import DeletionReport
+
 router = APIRouter(prefix="/api", tags=["studies"])
 
 
-def step_public(step: Any) -> StepPublic:
+def step_public(step: Step) -> StepPublic:
     return StepPublic(
         kind=step.kind,
         period=step.period,
@@ -34,7 +42,7 @@ def step_public(step: Any) -> StepPublic:
     )
 
 
-def participant_public(p: Any) -> ParticipantPublic:
+def participant_public(p: Participant) -> ParticipantPublic:
     from gelloforce.studies import next_step
 
     return ParticipantPublic(
@@ -48,7 +56,7 @@ def participant_public(p: Any) -> ParticipantPublic:
     )
 
 
-def study_spec(body: StudyCreate) -> Any:
+def study_spec(body: StudyCreate) -> StudySpec:
     """Turn the API schema into the library's validated spec (its rules run in __post_init__)."""
     from gelloforce.studies import ConditionSpec, StudySpec
 
@@ -74,7 +82,7 @@ def study_spec(body: StudyCreate) -> Any:
     )
 
 
-def checked_study_spec(body: StudyCreate, state: Any) -> Any:
+def checked_study_spec(body: StudyCreate, state: AppState) -> StudySpec:
     """The spec, with every condition checked against the rig's k_f limits (422 naming them)."""
     from gelloforce.app.web.rig_limits import rig_limits
 
@@ -83,7 +91,7 @@ def checked_study_spec(body: StudyCreate, state: Any) -> Any:
     return spec
 
 
-def enroll(db: Any, study: Any, body: ParticipantCreate) -> Any:
+def enroll(db: Session, study: Study, body: ParticipantCreate) -> Participant:
     from gelloforce.studies import DemographicsSpec, enroll_participant
     from gelloforce.studies.models import utcnow
 
@@ -138,7 +146,7 @@ def read_participant(participant_id: Id, user: CurrentUser, db: DbSession) -> Pa
     return participant_public(get_participant_by_id(db, participant_id))
 
 
-def _refuse_during_own_step(db: Any, participant: Any, what: str) -> None:
+def _refuse_during_own_step(db: Session, participant: Participant, what: str) -> None:
     """Withdrawal and deletion wait until the participant's practice or trial has ended
     (or was interrupted): its episode is still being recorded on the rig."""
     from gelloforce.studies import steps_in_progress
@@ -152,7 +160,7 @@ def _refuse_during_own_step(db: Any, participant: Any, what: str) -> None:
             )
 
 
-def withdraw_participant(db: Any, participant_id: int, refill: bool = True) -> Any:
+def withdraw_participant(db: Session, participant_id: int, refill: bool = True) -> Participant:
     from gelloforce.studies import get_participant_by_id
     from gelloforce.studies.service import withdraw
 
@@ -162,8 +170,8 @@ def withdraw_participant(db: Any, participant_id: int, refill: bool = True) -> A
 
 
 def delete_participant_checked(
-    db: Any, participant_id: int, code: str, delete_files: bool = False
-) -> Any:
+    db: Session, participant_id: int, code: str, delete_files: bool = False
+) -> DeletionReport:
     """Delete after the caller has typed the participant's code (no id typo deletes
     someone else); returns the library's :class:`DeletionReport`."""
     from gelloforce.studies import get_participant_by_id
@@ -227,7 +235,7 @@ def session_action(
     )
 
 
-def tlx_url(request: Request, state: Any, token: str) -> str:
+def tlx_url(request: Request, state: AppState, token: str) -> str:
     """The participant link; ``public_base_url`` lets a phone on the LAN reach it."""
     base = state.settings.public_base_url or str(request.base_url)
     return f"{base.rstrip('/')}/tlx/{token}"

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fastapi import Request
 from fastapi.responses import HTMLResponse, RedirectResponse
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
 
 FLASH_KEY = "flash"
 
@@ -33,12 +36,12 @@ def redirect(url: str) -> RedirectResponse:
     return RedirectResponse(url, status_code=303)
 
 
-def form_str(form: Any, name: str, default: str = "") -> str:
+def form_str(form: Mapping[str, object], name: str, default: str = "") -> str:
     value = form.get(name, default)
     return value.strip() if isinstance(value, str) else default
 
 
-def form_float(form: Any, name: str, default: float | None = None) -> float | None:
+def form_float(form: Mapping[str, object], name: str, default: float | None = None) -> float | None:
     from gelloforce.studies.errors import StudyValidationError
 
     text = form_str(form, name)
@@ -57,7 +60,7 @@ def form_float(form: Any, name: str, default: float | None = None) -> float | No
     return value
 
 
-def form_int(form: Any, name: str, default: int | None = None) -> int | None:
+def form_int(form: Mapping[str, object], name: str, default: int | None = None) -> int | None:
     from gelloforce.studies.errors import StudyValidationError
 
     text = form_str(form, name)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import io
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
@@ -27,6 +27,13 @@ from gelloforce.app.web.schemas.studies import (
     ParticipantCreate,
     StudyCreate,
 )
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+    from gelloforce.app.web.state import AppState
+    from gelloforce.studies.models import Participant
+    from gelloforce.studies.schemas import Step
 
 router = APIRouter(include_in_schema=False)
 
@@ -55,8 +62,8 @@ STUDY_FORM_FIELDS = (
 
 def _studies_page(
     request: Request,
-    db: Any,
-    state: Any,
+    db: Session,
+    state: AppState,
     form: dict[str, str] | None = None,
     status_code: int = 200,
 ) -> Response:
@@ -238,7 +245,7 @@ def _local_only(url: str) -> bool:
         return False
 
 
-def _tlx_link_key(participant: Any, step: Any) -> str:
+def _tlx_link_key(participant: Participant, step: Step) -> str:
     """One link per TLX step: the second step never shows the first (used) link."""
     return f"{participant.id}:{step.period}:{step.condition_key}"
 

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from _common import cpu_model
 from gelloforce.control.calibration import PANDA_HOME_RAD
 from gelloforce.control.clock import RealTimeClock
 from gelloforce.control.loop import LoopConfig, TeleopLoop
@@ -151,6 +152,7 @@ def main() -> None:
     for _, design in tqdm(runs, desc="recording runs", unit="run"):
         results[design].append(one_run(rig, design, args.seconds, cameras, old))
     rig.close()
+    print(f"CPU: {cpu_model()}; load average {os.getloadavg()[0]:.2f} at the end")
     print(
         f"real-time loop at {RATE_HZ:g} Hz, two {h}x{w} cameras, {args.seconds:g} s recorded "
         f"then a stop, {args.runs} interleaved runs (median [min, max])"

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 from gelloforce.control.feedback.registry import law_names
 from gelloforce.studies.allocation import validate_block_size
-from gelloforce.studies.errors import StudyValidationError
+from gelloforce.studies.errors import StepOrderError, StudyValidationError
 
 #: When the TLX is asked: after each condition, or for both conditions at the end.
 TLX_TIMINGS: tuple[str, ...] = ("per_condition", "end")
@@ -196,6 +196,13 @@ class Step:
     interrupted: str | None = None
     """Why a step in progress cannot simply go on (it must be restarted), else None."""
     extra: dict[str, object] = field(default_factory=dict)
+
+    def condition_period(self) -> tuple[str, int]:
+        """The (condition key, period) of a practice, trial or TLX step; StepOrderError for
+        a step that has none (consent, outcome of nothing, done)."""
+        if self.condition_key is None or self.period is None:
+            raise StepOrderError(f"{self.describe()} has no condition and period")
+        return self.condition_key, self.period
 
     def describe(self) -> str:
         """A one-line human description, e.g. "practice, period 1, Controller B (in progress)"."""

@@ -57,3 +57,23 @@ def test_every_promised_name_resolves(module: str, tmp_path: Path) -> None:
         timeout=240,
     )
     assert done.returncode == 0, f"{module}: {done.stderr.strip()[-2000:]}"
+
+
+def test_the_lazy_exports_are_declared_for_the_type_checker_too():
+    """studies/__init__.py names each lazy export twice: in ``_EXPORTS`` (what runs) and in
+    its ``TYPE_CHECKING`` imports (what mypy and an IDE read); both must agree, or a
+    ``from gelloforce.studies import X`` is silently Any to the type checker."""
+    import ast
+
+    import gelloforce.studies as studies
+
+    tree = ast.parse(Path(studies.__file__).read_text())
+    declared: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", None) == "TYPE_CHECKING":
+            for imp in node.body:
+                assert isinstance(imp, ast.ImportFrom)
+                for alias in imp.names:
+                    assert alias.asname == alias.name  # an explicit re-export
+                    declared[alias.name] = imp.module or ""
+    assert declared == studies._EXPORTS

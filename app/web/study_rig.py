@@ -209,7 +209,7 @@ def restore_rig(state: AppState) -> None:
     with state.sessions() as db:
         active = []
         for p, step in steps_in_progress(db):
-            s = p.session_for_period(step.period)
+            s = p.session_for_period(step.condition_period()[1])
             cond = s.condition
             started = s.trial_started_at if step.kind == "trial" else s.practice_started_at
             active.append(
@@ -269,7 +269,7 @@ def restart_practice_recording(state: AppState, pid: int) -> None:
     with state.sessions() as db:
         p = get_participant_by_id(db, pid)
         step = next_step(p)
-        cond = p.study.condition(step.condition_key)
+        cond = p.study.condition(step.condition_period()[0])
         db.commit()
         start_recording(state, p, cond, step.period, phase="practice", required=False)
 

@@ -60,7 +60,7 @@ def study_spec(body: StudyCreate) -> StudySpec:
     """Turn the API schema into the library's validated spec (its rules run in __post_init__)."""
     from gelloforce.studies import ConditionSpec, StudySpec
 
-    conditions = tuple(
+    a, b = (
         ConditionSpec(
             key=key,
             blind_label=c.blind_label,
@@ -70,6 +70,7 @@ def study_spec(body: StudyCreate) -> StudySpec:
         )
         for key, c in (("A", body.condition_a), ("B", body.condition_b))
     )
+    conditions = (a, b)
     return StudySpec(
         name=body.name,
         task=body.task,

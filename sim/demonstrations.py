@@ -14,7 +14,7 @@ from gelloforce.sim.dart import DartConfig, DartOperator
 from gelloforce.sim.episode_runner import EpisodeResult, run_episode
 
 if TYPE_CHECKING:
-    from gelloforce.sim.rig import SimRig
+    from gelloforce.control.rig import Rig
 
 SUMMARY_NAME = "recording_summary.json"
 
@@ -58,13 +58,14 @@ class DemonstrationSettings:
 
 
 def make_loop(
-    rig: SimRig,
+    rig: Rig,
     controller: str = "fp",
     k_f: float = 0.015,
     rate_hz: float = 50.0,
     clock: str = "stepped",
 ) -> TeleopLoop:
-    """The FP loop on the sim rig as `gelloforce record` runs it (stepped clock by default)."""
+    """The FP loop as `gelloforce record` runs it, on the sim rig or a real one (stepped
+    clock by default)."""
     config = LoopConfig(rate_hz=rate_hz, controller=controller, k_f=k_f)
     return TeleopLoop.for_rig(rig, config, clock=CLOCKS[clock](rate_hz))
 

@@ -46,7 +46,7 @@ RECORD_EXAMPLE = """examples:
 """
 
 
-def _loop_for(rig: Any, args: argparse.Namespace, clock: str) -> TeleopLoop:
+def _loop_for(rig: Rig, args: argparse.Namespace, clock: str) -> TeleopLoop:
     from gelloforce.sim.demonstrations import make_loop
 
     try:

@@ -15,10 +15,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from typing import Any
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
+
+if TYPE_CHECKING:
+    from _hashlib import HASH
 
 #: Root attribute: JSON ``{dataset path: sha256 hex, ..., "@metadata_json": hex}``.
 ATTR_CHECKSUMS = "sha256_json"
@@ -43,7 +46,7 @@ class RunningDigests:
     """One SHA-256 per dataset, fed row by row in the order the rows are stored."""
 
     def __init__(self) -> None:
-        self._hashes: dict[str, Any] = {}
+        self._hashes: dict[str, HASH] = {}
 
     def update(self, dataset: str, row: np.ndarray, dtype: np.dtype | type) -> None:
         data = np.ascontiguousarray(row, dtype=dtype)

@@ -136,7 +136,7 @@ def _spread(values: list[float | None]) -> list[float]:
     return [min(known), float(np.mean(known)), max(known)] if known else []
 
 
-def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], Any]:
+def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], object]:
     with h5py.File(path, "r") as file:
         # The cheap checks even without --verify: metadata digest and the dataset list.
         metadata_json = file.attrs[layout.ATTR_METADATA_JSON]

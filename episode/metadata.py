@@ -23,7 +23,7 @@ def software_version() -> str:
         return "unknown"
 
 
-def _to_json_value(value: Any) -> Any:
+def _to_json_value(value: object) -> object:
     """Convert numpy scalars/arrays (common in calibration data) to plain JSON values."""
     if isinstance(value, np.ndarray):
         return value.tolist()
@@ -41,7 +41,11 @@ def to_json(metadata: Mapping[str, Any]) -> str:
 
 
 def with_defaults(
-    metadata: Mapping[str, Any], *, dof: int, effort_dof: int, cameras: Mapping[str, Any]
+    metadata: Mapping[str, Any],
+    *,
+    dof: int,
+    effort_dof: int,
+    cameras: Mapping[str, tuple[int, int]],
 ) -> dict[str, Any]:
     """Return a copy of ``metadata`` with the fields every episode records filled in."""
     clash = RESERVED_KEYS.intersection(metadata)

@@ -319,7 +319,7 @@ class EpisodeWriter:
     def _grow(self) -> None:
         self._resize(self._capacity + self._growth)
 
-    def _vector(self, name: str, value: Any, width: int, pad: bool) -> np.ndarray:
+    def _vector(self, name: str, value: object, width: int, pad: bool) -> np.ndarray:
         array = np.asarray(value, dtype=np.float64)
         if array.shape != (width,):
             raise ValueError(f"{name}: expected shape ({width},), got {array.shape}")

@@ -38,8 +38,16 @@ from gelloforce.learning.sim_rollout import (
 from gelloforce.sim.episode_runner import EpisodeResult, OperatorAction, run_episode
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from gelloforce.control.loop import LoopSample
+    from gelloforce.learning.act.config import ACTConfig
+    from gelloforce.learning.policy import ACTPolicy
+    from gelloforce.learning.progress import ProgressLog
     from gelloforce.sim.rig import SimRig
+
+    #: What a rollout's on_tick is called with: this tick's sample and target.
+    OnTick = Callable[[LoopSample, np.ndarray], None]
 
 #: Rollout seeds start here so evaluation scenes differ from the demonstrations' (0..24):
 #: `gelloforce eval`'s default, the development seeds. Table I rolls out on its own
@@ -85,7 +93,7 @@ def training_offsamples(run_dir: str | Path) -> int | None:
     return int(metadata.get("render_offsamples", LEGACY_OFFSAMPLES))
 
 
-def loop_state(sample: LoopSample, config: Any) -> np.ndarray:
+def loop_state(sample: LoopSample, config: ACTConfig) -> np.ndarray:
     """This tick's model state, from the same source the policy was trained on."""
     if config.state_source == "follower":
         return np.append(sample.q_follower, sample.gripper_follower)
@@ -96,7 +104,7 @@ def loop_state(sample: LoopSample, config: Any) -> np.ndarray:
 class PolicyOperator:
     """Adapts an :class:`learning.policy.ACTPolicy` to the episode runner's operator."""
 
-    policy: Any
+    policy: ACTPolicy
     cameras: dict[str, tuple[int, int]]
     max_duration_s: float = 25.0
     frames: list[np.ndarray] | None = None
@@ -168,7 +176,9 @@ class _TickProgress:
     by side (``batch`` > 1) each count their own ticks.
     """
 
-    def __init__(self, total_ticks: int, ticks_per_rollout: int, log: Any, bar: Any) -> None:
+    def __init__(
+        self, total_ticks: int, ticks_per_rollout: int, log: ProgressLog | None, bar: Any
+    ) -> None:
         self.rollouts = total_ticks // max(ticks_per_rollout, 1)
         self.total_ticks = total_ticks
         self.ticks_per_rollout = ticks_per_rollout
@@ -183,10 +193,10 @@ class _TickProgress:
         self.rollout = index
         self._counted[index] = 0
 
-    def ticker(self, index: int) -> Any:
+    def ticker(self, index: int) -> Callable[[LoopSample, object], None]:
         """The on_tick of rollout ``index``: one engaged tick."""
 
-        def on_tick(_sample: LoopSample, _target: Any) -> None:
+        def on_tick(_sample: LoopSample, _target: object) -> None:
             if self._counted[index] >= self.ticks_per_rollout:
                 return  # the settling ticks after the operator is done
             self._counted[index] += 1
@@ -197,14 +207,14 @@ class _TickProgress:
 
         return on_tick
 
-    def end_rollout(self, index: int, **fields: Any) -> None:
+    def end_rollout(self, index: int, **fields: object) -> None:
         rest = self.ticks_per_rollout - self._counted.pop(index, 0)
         self.done += rest
         self.bar.update(rest)
         self.rollout = index
         self._write("rollout_end", **fields)
 
-    def _write(self, event: str, **fields: Any) -> None:
+    def _write(self, event: str, **fields: object) -> None:
         if self.log is None:
             return
         rate = self.done / max(time.monotonic() - self._wall0, 1e-9)
@@ -219,10 +229,12 @@ class _TickProgress:
         )
 
 
-def _filming(on_tick: Any, rig: SimRig, frames: list[np.ndarray], camera: str = "scene") -> Any:
+def _filming(
+    on_tick: OnTick, rig: SimRig, frames: list[np.ndarray], camera: str = "scene"
+) -> OnTick:
     """An on_tick that also keeps each tick's frame of ``camera`` for the rollout's GIF."""
 
-    def filmed(sample: LoopSample, target: Any) -> None:
+    def filmed(sample: LoopSample, target: np.ndarray) -> None:
         frames.append(rig.render(camera, 320, 240))
         on_tick(sample, target)
 
@@ -335,11 +347,11 @@ def evaluate(
     try:
         if rollout_mode == "leader":
             slots = [(rig, leader_place_loop(rig, PolicySlot(policy), cameras)) for rig in rigs]
-            rig_of: dict[int, Any] = {}
+            rig_of: dict[int, SimRig] = {}
 
             def started(index: int, rollout: LeaderRollout) -> None:
                 counter.start_rollout(index)
-                on_tick = counter.ticker(index)
+                on_tick: OnTick = counter.ticker(index)
                 if index == 0 and frames is not None:
                     on_tick = _filming(on_tick, rollout.rig, frames)
                 rollout.on_tick = on_tick

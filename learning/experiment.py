@@ -418,7 +418,7 @@ def _comparison_row(task: str, comparison: dict[str, Any]) -> str:
 
 def _csv_rows(
     statistics: dict[str, dict[str, Any]], columns: list[str], config: ExperimentConfig
-) -> list[list[Any]]:
+) -> list[list[object]]:
     """One row of :data:`CSV_COLUMNS` per cell present."""
     spans = [_span(r) for r in config.seed_ranges()]
     rows = []

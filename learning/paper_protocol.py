@@ -26,7 +26,7 @@ PAPER_SETTINGS: dict[str, Any] = {
 }
 
 
-def apply_paper_settings(options: Any) -> list[str]:
+def apply_paper_settings(options: object) -> list[str]:
     """Set every :data:`PAPER_SETTINGS` attribute on ``options`` (an argparse namespace);
     returns ``"name: given -> paper"`` for each value it changed."""
     changed = []

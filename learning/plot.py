@@ -5,7 +5,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def plot_loss_curve(history: Sequence[dict[str, Any]], path: Path) -> Path:
@@ -64,7 +67,7 @@ def plot_table1(
     return save_figure(fig, path)
 
 
-def save_figure(fig: Any, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
     """Write ``fig`` to ``path`` by rename (a reader never sees half a PNG) and close it."""
     import matplotlib.pyplot as plt
 

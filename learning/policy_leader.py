@@ -20,12 +20,16 @@ force but the policy itself.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gelloforce.control.leader import LeaderState
 from gelloforce.learning.observation import Observation
+
+if TYPE_CHECKING:
+    from gelloforce.control.follower.base import Follower, FollowerState
+    from gelloforce.learning.policy import ACTPolicy, PolicySlot
 
 Renderer = Callable[[str, int, int], np.ndarray]
 
@@ -46,8 +50,8 @@ class PolicyLeader:
 
     def __init__(
         self,
-        policy: Any,
-        follower: Any,
+        policy: ACTPolicy | PolicySlot,
+        follower: Follower,
         render: Renderer,
         cameras: Mapping[str, tuple[int, int]],
         env_state: Callable[[], np.ndarray] | None = None,
@@ -79,7 +83,7 @@ class PolicyLeader:
         nobody executes."""
         self._holding = True
 
-    def _state(self, follower_state: Any) -> np.ndarray:
+    def _state(self, follower_state: FollowerState) -> np.ndarray:
         if self.policy.config.state_source == "follower":
             return np.append(follower_state.q_rad, follower_state.gripper)
         # A leader-state policy: the leader is where this policy last put it.
@@ -103,7 +107,7 @@ class PolicyLeader:
         return not self._holding and self.policy.needs_query()
 
     def _observe(
-        self, fs: Any
+        self, fs: FollowerState
     ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray | None]:
         self.queries += 1
         images = {name: self.render(name, hw[1], hw[0]) for name, hw in self.cameras.items()}

@@ -10,7 +10,7 @@ from typing import Any
 PROGRESS_NAME = "progress.jsonl"
 
 
-def _clean(value: Any) -> Any:
+def _clean(value: object) -> object:
     if isinstance(value, float) and not math.isfinite(value):
         return None  # JSON has no NaN/inf
     return value
@@ -36,7 +36,7 @@ class ProgressLog:
             self.path.write_text("")
         self._handle = self.path.open("a", encoding="utf-8")
 
-    def write(self, event: str, **fields: Any) -> None:
+    def write(self, event: str, **fields: object) -> None:
         record = {"event": event, **{k: _clean(v) for k, v in fields.items()}}
         self._handle.write(json.dumps(record) + "\n")
         self._handle.flush()

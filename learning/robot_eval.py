@@ -17,10 +17,13 @@ import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gelloforce.control.loop import TeleopLoop
 from gelloforce.learning.policy_leader import PolicyLeader
+
+if TYPE_CHECKING:
+    from gelloforce.control.recorder import EpisodeRecorder
 
 
 @dataclass
@@ -103,7 +106,7 @@ def evaluate_on_robot(
     max_duration_s: float,
     wait_for_start: Callable[[int], None],
     judge: Callable[[RobotRollout], bool],
-    recorder: Any = None,
+    recorder: EpisodeRecorder | None = None,
     record_dir: str | Path | None = None,
     stop_event: threading.Event | None = None,
 ) -> RobotEvaluation:

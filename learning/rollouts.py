@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from gelloforce.learning.evaluate import EvaluationResult
     from gelloforce.learning.experiment import ExperimentConfig
 
 
@@ -22,7 +23,7 @@ def roll_out(
     which: str,
     progress: bool,
     progress_dir: Path | None = None,
-) -> Any:
+) -> EvaluationResult:
     """Rollouts of one of a run's policies with the experiment's rollout mode, controller,
     time limit and execution settings (:func:`learning.evaluate.evaluate`)."""
     from gelloforce.learning.evaluate import evaluate

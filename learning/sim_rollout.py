@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +40,7 @@ from gelloforce.sim.episode_runner import EpisodeResult, describe_failure, settl
 
 if TYPE_CHECKING:
     from gelloforce.control.loop import LoopSample
+    from gelloforce.learning.policy import ACTPolicy, PolicySlot
     from gelloforce.sim.rig import SimRig
 
 #: What the policy's phase is called in a rollout's phase counts.
@@ -52,7 +53,9 @@ def _open(target: np.ndarray | None) -> bool | None:
     return None if target is None else bool(target[7] < 0.5)
 
 
-def leader_place_loop(rig: SimRig, policy: Any, cameras: dict[str, tuple[int, int]]) -> TeleopLoop:
+def leader_place_loop(
+    rig: SimRig, policy: ACTPolicy | PolicySlot, cameras: dict[str, tuple[int, int]]
+) -> TeleopLoop:
     """The 50 Hz loop with ``policy`` as its leader on the simulated rig's follower; the
     virtual GELLO is not stepped (nobody holds it) and no feedback law runs."""
     env_state = None
@@ -194,7 +197,7 @@ def run_leader_rollout(
     return rollout.result()
 
 
-def query_together(policy: Any, rollouts: Sequence[LeaderRollout]) -> int:
+def query_together(policy: ACTPolicy, rollouts: Sequence[LeaderRollout]) -> int:
     """Give every rollout that must query this tick its chunk from one batched query of
     ``policy`` (the :class:`learning.policy.ACTPolicy` their slots share); returns how
     many were asked. Each leader then reads its chunk in :meth:`PolicyLeader.read`."""
@@ -207,8 +210,8 @@ def query_together(policy: Any, rollouts: Sequence[LeaderRollout]) -> int:
 
 
 def run_leader_rollouts(
-    policy: Any,
-    slots: Sequence[tuple[Any, TeleopLoop]],
+    policy: ACTPolicy,
+    slots: Sequence[tuple[SimRig, TeleopLoop]],
     seeds: Sequence[int],
     max_duration_s: float,
     *,

@@ -231,7 +231,7 @@ def _run(
 
     progress = ProgressLog(run_dir, resume_step=state.step if payload is not None else None)
 
-    def emit(event: str, **fields: Any) -> None:
+    def emit(event: str, **fields: object) -> None:
         progress.write(event, **fields)
         if on_progress is not None:
             on_progress({"event": event, **fields})

@@ -7,27 +7,12 @@ size with its formula, because "p = 0.06" alone cannot be checked or compared.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from typing import TypedDict
-
-    class _WilcoxonCommon(TypedDict):
-        """The fields of :class:`WilcoxonOutcome` known before the test runs."""
-
-        zero_method: str
-        zero_handling: str
-        n_pairs: int
-        n_nonzero: int
-        r_plus: float
-        r_minus: float
-        effect_size: float
-
 
 #: Effect size reported with every test (rendered into the Markdown output and docs).
 EFFECT_SIZE_FORMULA = (
@@ -106,7 +91,9 @@ def paired_wilcoxon(
     r_plus = float(ranks[nonzero > 0].sum())
     r_minus = float(ranks[nonzero < 0].sum())
     effect = (r_plus - r_minus) / (r_plus + r_minus) if nonzero.size else math.nan
-    common: _WilcoxonCommon = dict(
+    # What is known before the test runs (or without it).
+    outcome = functools.partial(
+        WilcoxonOutcome,
         zero_method=zero_method,
         zero_handling=_ZERO_HANDLING[zero_method],
         n_pairs=int(d.size),
@@ -116,19 +103,15 @@ def paired_wilcoxon(
         effect_size=effect,
     )
     if d.size == 0:
-        return WilcoxonOutcome(
-            math.nan, math.nan, "not computed (no participant with answers for both)", **common
-        )
+        return outcome(math.nan, math.nan, "not computed (no participant with answers for both)")
     if nonzero.size == 0:
-        return WilcoxonOutcome(
-            math.nan, math.nan, "not computed (all differences are zero)", **common
-        )
+        return outcome(math.nan, math.nan, "not computed (all differences are zero)")
     method = choose_method(d)
     scipy_method = stats.PermutationMethod() if method == "permutation" else method
     result = stats.wilcoxon(
         d, zero_method=zero_method, method=scipy_method, alternative="two-sided"
     )
-    return WilcoxonOutcome(float(result.statistic), float(result.pvalue), method, **common)
+    return outcome(float(result.statistic), float(result.pvalue), method)
 
 
 def bonferroni(p_values: Sequence[float]) -> list[float]:

@@ -8,18 +8,21 @@ backend's ``run``, so the local backend works without it.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gelloforce.learning.backends.local import LocalBackend
 from gelloforce.learning.backends.ray_backend import ExperimentError, RayBackend
 
+if TYPE_CHECKING:
+    from gelloforce.learning.experiment import Backend
+
 #: Name -> factory taking the backend's options (``address`` for Ray).
-BACKENDS: dict[str, Callable[..., Any]] = {"local": LocalBackend, "ray": RayBackend}
+BACKENDS: dict[str, Callable[..., Backend]] = {"local": LocalBackend, "ray": RayBackend}
 
 __all__ = ["BACKENDS", "ExperimentError", "LocalBackend", "RayBackend", "make_backend"]
 
 
-def make_backend(name: str, **options: Any) -> Any:
+def make_backend(name: str, **options: Any) -> Backend:
     """The backend called ``name``, built with ``options``.
 
     Raises:

@@ -61,7 +61,7 @@ class StageBoard:
         self._stages = {s.key: StageStatus(s.key, s.kind, s.cell) for s in stages}
         self._version = 0
 
-    def update(self, key: str, **fields: Any) -> None:
+    def update(self, key: str, **fields: object) -> None:
         status = self._stages[key]
         for name, value in fields.items():
             if not hasattr(status, name):

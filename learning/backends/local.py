@@ -30,6 +30,7 @@ from gelloforce.learning.stages import (
 
 if TYPE_CHECKING:
     from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.learning.stages import ProgressFn
     from gelloforce.learning.storage import Storage
 
 
@@ -124,7 +125,7 @@ class _StatusWriter:
         if self._bar is not None:
             self._bar.close()
 
-    def progress(self, key: str) -> Any:
+    def progress(self, key: str) -> ProgressFn:
         def report(step: int, total: int) -> None:
             self.board.progress(key, step, total)
             self.flush()

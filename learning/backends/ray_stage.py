@@ -23,10 +23,13 @@ import time
 import traceback
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from gelloforce.learning.stages import Stage, is_done, run_stage, stored_outcome
 from gelloforce.learning.storage import Storage
+
+if TYPE_CHECKING:
+    from gelloforce.learning.experiment import ExperimentConfig
 
 #: Lines of a failed stage's log quoted in its error.
 LOG_TAIL_LINES = 30
@@ -49,7 +52,7 @@ def log_name(stage: Stage) -> str:
 
 
 def execute(
-    stage: Stage, config: Any, storage_url: str, board: Any, *_upstream: Any
+    stage: Stage, config: ExperimentConfig, storage_url: str, board: Any, *_upstream: object
 ) -> dict[str, Any]:
     """Run ``stage`` on this worker and publish its outputs; returns its outcome.
 

@@ -205,7 +205,7 @@ class _Dataset:
         images = []
         for value in frames.column(key).to_pylist():
             if isinstance(value, dict) and value.get("bytes"):
-                source: Any = io.BytesIO(value["bytes"])
+                source: io.BytesIO | Path = io.BytesIO(value["bytes"])
             elif isinstance(value, dict) and value.get("path"):
                 source = self.root / value["path"]
             else:

@@ -8,8 +8,6 @@ come from exact 256-bin histograms, so the whole dataset's figures are exact too
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from gelloforce.learning.lerobot_format.schema import QUANTILE_KEYS, QUANTILES
@@ -75,11 +73,11 @@ class ImageHistogram:
         return stats
 
 
-def to_json(stats: dict[str, dict[str, np.ndarray]]) -> dict[str, dict[str, list[Any]]]:
+def to_json(stats: dict[str, dict[str, np.ndarray]]) -> dict[str, dict[str, list[object]]]:
     return {key: {k: np.asarray(v).tolist() for k, v in s.items()} for key, s in stats.items()}
 
 
-def flat_episode_columns(stats: dict[str, dict[str, np.ndarray]]) -> dict[str, list[Any]]:
+def flat_episode_columns(stats: dict[str, dict[str, np.ndarray]]) -> dict[str, list[object]]:
     """``stats/<feature>/<stat>`` columns of one episode row, as LeRobot writes them."""
     return {
         f"stats/{key}/{name}": np.asarray(value).tolist()

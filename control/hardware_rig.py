@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +16,11 @@ from gelloforce.control.leader import GelloLeader, LeaderConfig
 from gelloforce.control.leader_process import ProcessLeader
 from gelloforce.control.rig import GELLO_LENGTH_SCALE
 from gelloforce.control.threaded_leader import ThreadedLeader
+
+if TYPE_CHECKING:
+    from gelloforce.control.cameras import CameraSet
+    from gelloforce.control.dynamics import PandaDynamics
+    from gelloforce.control.rig import Advanceable
 
 #: Where the GELLO's bus can run (``build_hardware_rig``'s ``leader_bus``).
 LEADER_BUS_KINDS = ("tick", "thread", "process")
@@ -31,15 +36,15 @@ class HardwareRig:
     leader: GelloLeader | ThreadedLeader | ProcessLeader
     follower: Follower
     calibration: GelloCalibration
-    dynamics: Any
+    dynamics: PandaDynamics
     length_scale: float = GELLO_LENGTH_SCALE
-    task: Any = None
+    task: object = None
     seed: int | None = None
     #: :class:`control.cameras.CameraSet` of the rig's real cameras, if any were given.
-    cameras: Any = None
+    cameras: CameraSet | None = None
 
     @property
-    def simulated(self) -> list[Any]:
+    def simulated(self) -> list[Advanceable]:
         return []
 
     def follower_jacobian(self, q: np.ndarray) -> np.ndarray:

@@ -268,7 +268,7 @@ class EpisodeRecorder:
             offset = None if self.label_offset is None else self.label_offset()
             if offset is not None:
                 q_target = q_target - np.asarray(offset, dtype=float)
-            fields = {
+            fields: dict[str, object] = {
                 "qpos": np.append(sample.q_leader, sample.gripper_leader),
                 "qvel": np.append(sample.dq_leader, 0.0),
                 "tau_ext_nm": np.array(sample.tau_ext, dtype=float),
@@ -289,6 +289,6 @@ class EpisodeRecorder:
                 job.dropped += 1
 
 
-def _copied(value: Any) -> Any:
+def _copied(value: np.ndarray | None) -> np.ndarray | None:
     """An array the tick may overwrite later, copied now (None stays None)."""
     return None if value is None else np.array(value, dtype=float)

@@ -21,11 +21,14 @@ from collections.abc import Mapping
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gelloforce.control.frames import FrameSource
+
+if TYPE_CHECKING:
+    from gelloforce.episode import EpisodeWriter
 
 
 @dataclass
@@ -46,7 +49,7 @@ class EpisodeJob:
     """Rows the tick could not hand over because the writer was too far behind."""
     written: int = 0
     """Rows the writer has appended (writer thread)."""
-    writer: Any = None
+    writer: EpisodeWriter | None = None
     """The :class:`gelloforce.episode.EpisodeWriter` (writer thread only)."""
 
 
@@ -54,7 +57,7 @@ class EpisodeJob:
 class Row:
     """One recorded tick: the episode's fields and the snapshot its images come from."""
 
-    fields: dict[str, Any]
+    fields: dict[str, object]
     snapshot: object
 
 
@@ -115,7 +118,7 @@ class RecordingWorker:
             self._jobs.put(("close", None, None))
             self._thread.join(timeout=timeout_s)
 
-    def _put(self, kind: str, job: EpisodeJob | None, payload: Any) -> None:
+    def _put(self, kind: str, job: EpisodeJob | None, payload: object) -> None:
         if self._closed:
             raise RuntimeError("the recorder is closed")
         if self._thread is None:

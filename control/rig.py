@@ -70,7 +70,7 @@ class Rig(Protocol):
     @property
     def length_scale(self) -> float: ...
     @property
-    def task(self) -> Any:
+    def task(self) -> object:
         """A task object (``sim.tasks``) or None; the control process only passes it on."""
         ...
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,14 @@ from gelloforce.control.dynamixel.bus import DynamixelBus
 from gelloforce.control.leader import GelloLeader, LeaderConfig
 from gelloforce.control.rig import GELLO_LENGTH_SCALE
 from gelloforce.sim.operator_hand import OperatorHandConfig
+
+if TYPE_CHECKING:
+    from gelloforce.control.rig import Advanceable
+    from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig
+    from gelloforce.sim.panda_scene import SceneExtra
+    from gelloforce.sim.sim_follower import SimPandaFollower
+    from gelloforce.sim.transports import InProcessPort
+    from gelloforce.sim.virtual_gello import VirtualGello
 
 #: Quarter-turn horn offsets and servo directions planted in the virtual GELLO, so that
 #: the start-up calibration has real work to do (a real GELLO is never at zero either).
@@ -52,19 +60,19 @@ class SimRigConfig:
     baud_rate_bps: int = 4_000_000
     follower: dict[str, Any] = field(default_factory=dict)
     #: Extra scene builders (``spec -> None``), e.g. a fixed block for contact tests.
-    scene_extras: tuple[Any, ...] = ()
+    scene_extras: tuple[SceneExtra, ...] = ()
     #: The simulated operator's hand (sim.operator_hand.OperatorHandConfig). The default
     #: is a person holding GELLO firmly (co-contracted arm): 5 Nm/rad, 0.2 Nm s/rad.
-    hand: Any = None
+    hand: OperatorHandConfig | None = None
     #: Issue 17: the virtual GELLO's rigid-body arm (sim.leader_dynamics.LeaderDynamicsConfig):
     #: gravity, link masses, stiction. None (default): the gravity-free decoupled axes.
-    leader_dynamics: Any = None
+    leader_dynamics: LeaderDynamicsConfig | None = None
 
 
 class _GelloClock:
     """Adapts :meth:`VirtualGello.step` to the loop's ``advance(dt_s)``."""
 
-    def __init__(self, gello: Any) -> None:
+    def __init__(self, gello: VirtualGello) -> None:
         self.gello = gello
 
     def advance(self, dt_s: float) -> None:
@@ -75,18 +83,18 @@ class _GelloClock:
 class SimRig:
     """Everything the loop, the recorder and the experts need, in one place."""
 
-    gello: Any
-    port: Any
+    gello: VirtualGello
+    port: InProcessPort
     bus: DynamixelBus
     leader: GelloLeader
-    follower: Any
+    follower: SimPandaFollower
     task: Any
     calibration: GelloCalibration
     seed: int
     length_scale: float = GELLO_LENGTH_SCALE
 
     @property
-    def simulated(self) -> list[Any]:
+    def simulated(self) -> list[Advanceable]:
         return [_GelloClock(self.gello), self.follower]
 
     def follower_jacobian(self, q: np.ndarray) -> np.ndarray:

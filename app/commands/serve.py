@@ -84,13 +84,36 @@ def run_serve(args: argparse.Namespace) -> int:
     from gelloforce.app.web.main import create_app
 
     settings = settings_from_args(args)
-    app = create_app(settings)
+    try:
+        app = create_app(settings)  # writes the secret key on a first start
+        _prepare_data_dir(settings)
+    except Exception as exc:  # a full disk is said as such, the rest as it is
+        from gelloforce.app.cli import CommandError
+        from gelloforce.app.web.disk_errors import free_space_text, is_disk_full
+
+        if not is_disk_full(exc):
+            raise
+        raise CommandError(
+            f"cannot start: the data disk is full ({settings.data_dir}: "
+            f"{free_space_text(settings.data_dir)}); free some space and start again "
+            "(nothing stored before is lost)"
+        ) from None
     print(
         f"gelloforce: open http://{settings.host}:{settings.port}/ (data in {settings.data_dir})",
         flush=True,
     )
     uvicorn.run(app, **uvicorn_options(settings))
     return 0
+
+
+def _prepare_data_dir(settings: Settings) -> None:
+    """The start-up's writes, before uvicorn: the data folder and the databases' migrations
+    (the app's lifespan runs them again, a no-op then). Failing here is a sentence; in the
+    lifespan it would be uvicorn's traceback."""
+    from gelloforce.app.web.db import upgrade_all
+
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    upgrade_all(settings.db_url)
 
 
 def uvicorn_options(settings: Settings) -> dict[str, Any]:

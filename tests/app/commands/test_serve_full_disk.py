@@ -1,0 +1,60 @@
+"""`gelloforce serve` on a full data disk says so and exits, and loses nothing (issue 28,
+item 7): it used to end in uvicorn's traceback, ``sqlite3.OperationalError: disk I/O
+error``. On a real tmpfs the test mounts and fills."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from tests.app.small_disk import mounted_tmpfs
+
+
+def _fill(folder: Path) -> Path:
+    filler = folder / "filler"
+    with filler.open("wb") as f:
+        try:
+            while True:
+                f.write(b"\0" * 65536)
+                f.flush()
+        except OSError:
+            pass
+    return filler
+
+
+@pytest.mark.parametrize("first_start", [True, False], ids=["fresh", "existing data"])
+def test_serve_on_a_full_disk_says_so_and_keeps_what_is_stored(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], first_start: bool
+) -> None:
+    from gelloforce.app.cli import main
+    from gelloforce.app.commands.serve import _prepare_data_dir, settings_from_args
+    from gelloforce.app.web.security.tokens import load_or_create_secret_key
+
+    with mounted_tmpfs(tmp_path / "disk", "8m") as disk:
+        data = disk / "data"
+        argv = ["serve", "--data-dir", str(data), "--no-control", "--port", "1"]
+        if not first_start:  # the data folder an earlier start made
+            _prepare_data_dir(settings_from_args(_parse(argv)))
+            load_or_create_secret_key(data)
+        filler = _fill(disk)
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "cannot start: the data disk is full" in err and str(data) in err, err
+        assert "Traceback" not in err
+        filler.unlink()  # space again: nothing was lost, and it starts
+        if not first_start:
+            with sqlite3.connect(data / "gelloforce.sqlite3") as db:
+                assert db.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+        _prepare_data_dir(settings_from_args(_parse(argv)))
+
+
+def _parse(argv: list[str]):
+    import argparse
+
+    from gelloforce.app.commands import serve
+
+    parser = argparse.ArgumentParser()
+    serve.register(parser.add_subparsers())
+    return parser.parse_args(argv)

@@ -117,10 +117,12 @@ def _prepare_data_dir(settings: Settings) -> None:
 
 
 def uvicorn_options(settings: Settings) -> dict[str, Any]:
-    """How uvicorn serves the app: the settings' address, our log config, and forwarded
-    headers believed only from the configured proxies (uvicorn believes them from
-    127.0.0.1 by default, which let any local client pick its own address)."""
+    """How uvicorn serves the app: the settings' address, our log config, a deadline for
+    each request's headers, and forwarded headers believed only from the configured
+    proxies (uvicorn believes them from 127.0.0.1 by default, which let any local client
+    pick its own address)."""
     from gelloforce.app.web.access_log import uvicorn_log_config
+    from gelloforce.app.web.header_timeout import protocol_with_header_timeout
 
     proxies = settings.trusted_proxies.strip()
     return {
@@ -129,6 +131,8 @@ def uvicorn_options(settings: Settings) -> dict[str, Any]:
         "log_level": "info",
         "log_config": uvicorn_log_config(),
         "ws": "auto",
+        # h11 with a deadline for each request's headers (a slow client is closed).
+        "http": protocol_with_header_timeout(settings.header_timeout_s),
         "proxy_headers": bool(proxies),
         "forwarded_allow_ips": proxies or None,
     }

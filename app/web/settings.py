@@ -54,6 +54,10 @@ class Settings(BaseSettings):
     secret_key: str | None = None
     """Key that signs session cookies; default a random key persisted in ``data_dir``."""
     session_max_age_s: int = Field(default=12 * 3600, gt=0)
+    #: Seconds a connection may take to send a request's headers (from its opening, or
+    #: from the previous response): a client that dribbles them (slowloris) is closed
+    #: instead of holding a connection for ever (app/web/header_timeout.py).
+    header_timeout_s: float = Field(default=10.0, gt=0, le=300)
     tlx_token_ttl_s: int = Field(default=24 * 3600, gt=0)
     max_concurrent_jobs: int = Field(default=1, ge=1)
     """Jobs beyond this wait as "queued" (training is CPU-heavy)."""

@@ -123,3 +123,66 @@ def test_a_200_mib_body_is_refused_at_its_headers_under_uvicorn(served: str) -> 
         answer = sock.recv(4096).decode(errors="replace")
     assert answer.startswith("HTTP/1.1 413"), answer[:200]
     assert "at most 16 KiB" in answer
+
+
+@pytest.fixture
+def served_with_header_timeout(settings: Settings) -> Iterator[str]:
+    settings = settings.model_copy(update={"port": _free_port(), "header_timeout_s": 1.0})
+    options = uvicorn_options(settings)
+    options["log_config"] = None
+    server = uvicorn.Server(uvicorn.Config(create_app(settings), **options))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, 30.0, "uvicorn started")
+        yield f"127.0.0.1:{settings.port}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=30)
+
+
+def _closed_by_server(sock, deadline_s: float, dribble: bytes = b"") -> float | None:
+    """Send ``dribble`` a byte at a time (0.2 s apart) until the server closes the socket;
+    seconds until it did, or None if it held on past ``deadline_s``."""
+    import time
+
+    sock.settimeout(0.2)
+    start = time.monotonic()
+    i = 0
+    while time.monotonic() - start < deadline_s:
+        try:
+            if sock.recv(4096) == b"":
+                return time.monotonic() - start
+        except TimeoutError:
+            pass
+        except OSError:
+            return time.monotonic() - start
+        try:
+            sock.sendall(dribble[i % len(dribble) : i % len(dribble) + 1] if dribble else b"")
+        except OSError:
+            return time.monotonic() - start
+        i += 1
+    return None
+
+
+def test_a_client_that_dribbles_its_headers_is_closed(served_with_header_timeout: str) -> None:
+    """Slowloris (issue 28): one header byte every 0.2 s kept a connection open for ever,
+    since any byte resets uvicorn's keep-alive timer. With a 1 s header deadline the
+    server closes it; a normal request on another connection is served meanwhile, and a
+    kept-alive connection gets the same deadline for its next request."""
+    import socket
+
+    host, port = served_with_header_timeout.split(":")
+    with socket.create_connection((host, int(port))) as slow:
+        slow.sendall(b"GET /login HTTP/1.1\r\nHost: x\r\n")
+        closed_after = _closed_by_server(slow, 20.0, dribble=b"X-Slow: aaaaaaaa\r\n")
+    assert closed_after is not None, "the server kept a dribbling client for 20 s"
+    assert closed_after >= 0.5  # not before the deadline's order of magnitude
+    with httpx.Client(base_url=f"http://{served_with_header_timeout}", timeout=30) as http:
+        assert http.get("/login").status_code == 200
+    with socket.create_connection((host, int(port))) as kept:
+        kept.sendall(b"GET /login HTTP/1.1\r\nHost: x\r\n\r\n")
+        kept.settimeout(10)
+        assert kept.recv(4096).startswith(b"HTTP/1.1 200")
+        kept.sendall(b"GET /login HTTP/1.1\r\n")  # the next request, dribbled
+        assert _closed_by_server(kept, 20.0, dribble=b"X-Slow: b\r\n") is not None

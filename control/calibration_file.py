@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 #: Largest |angle| accepted for offsets and gripper angles: two servo turns.
 MAX_ANGLE_RAD = 4 * math.pi
@@ -35,11 +35,11 @@ class CalibrationFileError(ValueError):
     """A calibration file that does not fit the schema; the message names the key."""
 
 
-def _is_int(value: Any) -> bool:
+def _is_int(value: object) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _is_number(value: Any) -> bool:
+def _is_number(value: object) -> TypeGuard[int | float]:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
@@ -64,7 +64,7 @@ class _Checker:
             raise self.fail(f"{key}.{unknown[0]}", f"is not a known key; known: {sorted(allowed)}")
         return value
 
-    def angle(self, key: str, value: Any) -> float:
+    def angle(self, key: str, value: object) -> float:
         if not _is_number(value):
             raise self.fail(key, f"must be a number (radians), got {value!r}")
         number = float(value)
@@ -74,12 +74,12 @@ class _Checker:
             raise self.fail(key, f"must be within ±{MAX_ANGLE_RAD:.2f} rad, got {number}")
         return number
 
-    def servo_id(self, key: str, value: Any) -> int:
+    def servo_id(self, key: str, value: object) -> int:
         if not _is_int(value) or not 0 <= value <= MAX_SERVO_ID:
             raise self.fail(key, f"must be a servo ID, an integer 0..{MAX_SERVO_ID}, got {value!r}")
         return int(value)
 
-    def array(self, table: dict[str, Any], key: str, name: str, length: int | None) -> list[Any]:
+    def array(self, table: dict[str, Any], key: str, name: str, length: int | None) -> list[object]:
         if key not in table:
             raise self.missing(name)
         value = table[key]

@@ -15,7 +15,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import msgpack
 import numpy as np
@@ -58,6 +58,11 @@ from gelloforce.control.messages import (
     decode_command,
 )
 
+if TYPE_CHECKING:
+    import logging
+
+    from zmq.auth.thread import ThreadAuthenticator
+
 R = TypeVar("R")
 
 #: Commands answered per second at most (sustained / at once); more get an error reply.
@@ -87,7 +92,7 @@ class ControlTimeout(ControlError):
     """The control process did not answer in time (not running, or stuck)."""
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: object) -> object:
     """numpy arrays and scalars -> lists and floats, recursively, for msgpack."""
     if isinstance(value, np.ndarray):
         return value.tolist()
@@ -215,7 +220,9 @@ class _OneClientKey:
         return key == self.client_public
 
 
-def _start_authenticator(context: zmq.Context[zmq.Socket[bytes]], keys: ControlKeys) -> Any:
+def _start_authenticator(
+    context: zmq.Context[zmq.Socket[bytes]], keys: ControlKeys
+) -> ThreadAuthenticator:
     from zmq.auth.thread import ThreadAuthenticator
 
     auth = ThreadAuthenticator(context, log=_quiet_log())
@@ -224,7 +231,7 @@ def _start_authenticator(context: zmq.Context[zmq.Socket[bytes]], keys: ControlK
     return auth
 
 
-def _quiet_log() -> Any:
+def _quiet_log() -> logging.Logger:
     import logging
 
     log = logging.getLogger("gelloforce.control.ipc.auth")

@@ -23,7 +23,7 @@ import queue
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -119,6 +119,7 @@ class LoopSample:
 Listener = Callable[[LoopSample], None]
 #: Where a submitted command's result (ok, value or exception) comes back.
 _Reply = queue.SimpleQueue[tuple[bool, Any]]
+_T = TypeVar("_T")
 
 
 class TeleopLoop:
@@ -210,7 +211,7 @@ class TeleopLoop:
         return self.config.controller
 
     # -- commands (thread-safe: queued, applied at the next tick) ----------------------
-    def submit(self, fn: Callable[[], Any], timeout_s: float = 2.0, what: str = "") -> Any:
+    def submit(self, fn: Callable[[], _T], timeout_s: float = 2.0, what: str = "") -> _T:
         """Run ``fn`` on the loop thread at the next tick boundary and return its result.
 
         Raises:

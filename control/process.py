@@ -452,14 +452,15 @@ class ControlProcess:
             self.publisher.close()
 
 
+_Source = TypeVar("_Source")
 _Result = TypeVar("_Result")
 
 
-def _mapped(future: Future[Any], fn: Callable[[Any], _Result]) -> Future[_Result]:
+def _mapped(future: Future[_Source], fn: Callable[[_Source], _Result]) -> Future[_Result]:
     """A future of ``fn(result)`` (``fn`` runs on the thread that completes ``future``)."""
     out: Future[_Result] = Future()
 
-    def relay(done: Future[Any]) -> None:
+    def relay(done: Future[_Source]) -> None:
         error = done.exception()
         if error is not None:
             out.set_exception(error)

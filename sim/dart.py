@@ -17,12 +17,13 @@ boundaries so grasps and releases are always executed clean.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
     from gelloforce.control.loop import LoopSample
+    from gelloforce.sim.experts.base import ExpertAction, ExpertLog, ScriptedExpert
     from gelloforce.sim.rig import SimRig
 
 #: Free-space phases of each task's expert where noise is injected.
@@ -65,7 +66,11 @@ class DartOperator:
     """
 
     def __init__(
-        self, expert: Any, task: str, config: DartConfig | None = None, rate_hz: float = 50.0
+        self,
+        expert: ScriptedExpert,
+        task: str,
+        config: DartConfig | None = None,
+        rate_hz: float = 50.0,
     ) -> None:
         self.expert = expert
         self.config = config or DartConfig()
@@ -82,7 +87,7 @@ class DartOperator:
         return float(self.expert.max_duration_s)
 
     @property
-    def log(self) -> Any:
+    def log(self) -> ExpertLog:
         return self.expert.log
 
     def noisy(self, seed: int) -> bool:
@@ -102,7 +107,7 @@ class DartOperator:
         """The offset in the hand target now (what the recorder removes from the label)."""
         return self.offset_rad.copy()
 
-    def act(self, sample: LoopSample, rig: SimRig) -> Any:
+    def act(self, sample: LoopSample, rig: SimRig) -> ExpertAction:
         action = self.expert.act(sample, rig)
         if not self.active:
             return action

@@ -14,7 +14,10 @@ from gelloforce.sim.dart import DartConfig, DartOperator
 from gelloforce.sim.episode_runner import EpisodeResult, run_episode
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from gelloforce.control.rig import Rig
+    from gelloforce.sim.experts.base import ScriptedExpert
 
 SUMMARY_NAME = "recording_summary.json"
 
@@ -83,13 +86,13 @@ class _Station:
             rig, settings.controller, settings.k_f, settings.rate_hz, settings.clock
         )
         self.dart = DartConfig(fraction=settings.dart_fraction, sigma_rad=settings.dart_sigma_rad)
-        self.operator: Any = None
+        self.operator: ScriptedExpert | DartOperator | None = None
 
-        def label_offset() -> Any:
+        def label_offset() -> np.ndarray | None:
             current = self.operator
             return current.label_offset() if isinstance(current, DartOperator) else None
 
-        def env_state() -> Any:
+        def env_state() -> np.ndarray:
             return rig.task.env_state(rig.follower.model, rig.follower.data)
 
         self.recorder = EpisodeRecorder(

@@ -13,7 +13,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -21,6 +21,8 @@ from gelloforce.control.loop import LoopSample, TeleopLoop
 from gelloforce.control.recorder import EpisodeRecorder
 
 if TYPE_CHECKING:
+    import mujoco
+
     from gelloforce.control.loop import LoopSample
     from gelloforce.sim.rig import SimRig
 
@@ -35,13 +37,32 @@ class OperatorAction:
     phase: str = ""
 
 
-class Operator(Protocol):
+class HandAction(Protocol):
+    """What :func:`run_episode` reads of an operator's action (:class:`OperatorAction`,
+    an expert's ``ExpertAction``)."""
+
+    @property
+    def q_hand_rad(self) -> np.ndarray: ...
+    @property
+    def gripper(self) -> float: ...
+    @property
+    def done(self) -> bool: ...
+    @property
+    def phase(self) -> str: ...
+
+
+_Action_co = TypeVar("_Action_co", bound=HandAction, covariant=True)
+_Action = TypeVar("_Action", bound=HandAction)
+
+
+class Operator(Protocol[_Action_co]):
     """Something that acts on the simulated operator hand once per control tick."""
 
-    max_duration_s: float
+    @property
+    def max_duration_s(self) -> float: ...
 
     def reset(self, rig: SimRig, seed: int) -> None: ...
-    def act(self, sample: LoopSample, rig: SimRig) -> Any: ...
+    def act(self, sample: LoopSample, rig: SimRig) -> _Action_co: ...
 
 
 @dataclass
@@ -73,14 +94,14 @@ def settle(loop: TeleopLoop, ticks: int) -> LoopSample:
 def run_episode(
     rig: SimRig,
     loop: TeleopLoop,
-    operator: Operator,
+    operator: Operator[_Action],
     seed: int,
     recorder: EpisodeRecorder | None = None,
     out_dir: str | Path | None = None,
     metadata: dict[str, Any] | None = None,
     engage_ticks: int = 25,
     linger_s: float = 0.5,
-    on_tick: Callable[[LoopSample, Any], None] | None = None,
+    on_tick: Callable[[LoopSample, _Action], None] | None = None,
     episode_index: int | str | None = None,
 ) -> EpisodeResult:
     """Reset the task to ``seed``, engage, let the operator act until done or time-out.
@@ -160,7 +181,9 @@ def run_episode(
     )
 
 
-def describe_failure(task: Any, model: Any, data: Any, fault: str | None) -> str | None:
+def describe_failure(
+    task: object, model: mujoco.MjModel, data: mujoco.MjData, fault: str | None
+) -> str | None:
     """The words for a failed episode: the loop's fault, else what the task says (None
     for a task without ``describe_failure``). Rollouts of either mode call it."""
     if fault is not None:
@@ -169,7 +192,7 @@ def describe_failure(task: Any, model: Any, data: Any, fault: str | None) -> str
     return None if describe is None else str(describe(model, data))
 
 
-def _expert_log_metadata(operator: Any) -> dict[str, Any] | None:
+def _expert_log_metadata(operator: object) -> dict[str, Any] | None:
     """What a scripted expert's log says about the episode, for its metadata: whether the
     first grasp was a planted miss, how many recoveries followed, whether it gave up. A
     dataset can then be split by recoveries, which the recorded signals alone only show

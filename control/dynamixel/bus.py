@@ -16,7 +16,7 @@ import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from dynamixel_sdk import (
@@ -57,6 +57,14 @@ T = TypeVar("T")
 #: when a servo counts as silent; this only bounds each wait inside it, so a silent servo
 #: is reported no later than before.
 READ_BLOCK_S = 0.001
+
+
+class BusPort(Protocol):
+    """What the bus itself calls on its port: a ``dynamixel_sdk.PortHandler`` or an object
+    with the same interface (the SDK's ``PacketHandler`` and groups use the rest of it)."""
+
+    def clearPort(self) -> None: ...
+    def closePort(self) -> None: ...
 
 
 def to_signed(value: int, size: int) -> int:
@@ -116,7 +124,7 @@ class DynamixelBus:
             on a long daisy chain is normal, a servo that stays silent is not.
     """
 
-    def __init__(self, port: Any, retries: int = 2, fast_sync_read: bool = True) -> None:
+    def __init__(self, port: BusPort, retries: int = 2, fast_sync_read: bool = True) -> None:
         if retries < 0:
             raise ValueError("retries must be >= 0")
         #: Use FAST SYNC READ (X-series firmware >= 45) and fall back to SYNC_READ.
@@ -131,7 +139,7 @@ class DynamixelBus:
         self._lock = threading.RLock()
         self._sync_reads: dict[tuple[tuple[int, ...], int, int], GroupSyncRead] = {}
         self._sync_writes: dict[tuple[str, tuple[int, ...]], tuple[GroupSyncWrite, int]] = {}
-        self._state_dtypes: dict[int, tuple[Any, np.dtype]] = {}
+        self._state_dtypes: dict[int, tuple[ControlTable, np.dtype]] = {}
 
     # -- opening -------------------------------------------------------------------
     @classmethod
@@ -214,11 +222,11 @@ class DynamixelBus:
         self,
         servo_id: int | None,
         operation: str,
-        attempt_fn: Callable[[], tuple[Any, int, int]],
-    ) -> Any:
+        attempt_fn: Callable[[], tuple[T, int, int]],
+    ) -> T:
         """Run ``attempt_fn() -> (value, comm_result, error)`` with bounded retries."""
 
-        def attempt(number: int) -> Any:
+        def attempt(number: int) -> T:
             value, result, error = attempt_fn()
             self._check_reply(servo_id, operation, result, error, number)
             return value
@@ -419,7 +427,7 @@ class DynamixelBus:
         return dtype
 
     @staticmethod
-    def _build_state_dtype(table: Any) -> np.dtype:
+    def _build_state_dtype(table: ControlTable) -> np.dtype:
         start = table[Reg.PRESENT_CURRENT].address
         fields = {
             "current": Reg.PRESENT_CURRENT,

@@ -24,12 +24,33 @@ import json
 import sys
 import time
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from gelloforce.control.follower.rate_limiter import SetpointLimiter, TorqueRateLimiter
 from gelloforce.control.follower.shm_channel import Layout, SharedBlock
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    class _Duration(Protocol):
+        def to_sec(self) -> float: ...
+
+    class _RobotState(Protocol):
+        """What is read of ``pylibfranka.RobotState`` (untyped third-party)."""
+
+        @property
+        def time(self) -> _Duration: ...
+        @property
+        def control_command_success_rate(self) -> float: ...
+        @property
+        def q(self) -> Sequence[float]: ...
+        @property
+        def dq(self) -> Sequence[float]: ...
+        @property
+        def tau_ext_hat_filtered(self) -> Sequence[float]: ...
+
 
 DOF = 7
 
@@ -193,7 +214,12 @@ def _connect_and_run(settings: RealtimeSettings, block: SharedBlock) -> str | No
 
 
 def _publish(
-    block: SharedBlock, out: np.ndarray, state: Any, ticks: int, q_d: np.ndarray, tau: np.ndarray
+    block: SharedBlock,
+    out: np.ndarray,
+    state: _RobotState,
+    ticks: int,
+    q_d: np.ndarray,
+    tau: np.ndarray,
 ) -> None:
     out[T_MONO] = time.monotonic()
     out[T_ROBOT] = state.time.to_sec()

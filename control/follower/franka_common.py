@@ -12,7 +12,7 @@ import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 
@@ -116,6 +116,25 @@ class TargetClipper:
         return self.q_target_rad.copy()
 
 
+class GripperState(Protocol):
+    """What is read of libfranka's ``GripperState`` (widths in m)."""
+
+    @property
+    def width(self) -> float: ...
+    @property
+    def max_width(self) -> float: ...
+
+
+class FrankaGripper(Protocol):
+    """What is called on libfranka's ``Gripper`` (panda-python's or pylibfranka's; untyped)."""
+
+    def read_once(self) -> GripperState: ...
+    def grasp(
+        self, width: float, speed: float, force: float, epsilon_inner: float, epsilon_outer: float
+    ) -> bool: ...
+    def move(self, width: float, speed: float) -> bool: ...
+
+
 class GripperWorker:
     """Runs the (blocking, seconds-long) Franka Hand motions off the control thread.
 
@@ -124,7 +143,7 @@ class GripperWorker:
     measured after the last motion.
     """
 
-    def __init__(self, gripper: Any, config: FrankaConfig) -> None:
+    def __init__(self, gripper: FrankaGripper, config: FrankaConfig) -> None:
         self._gripper = gripper
         self._config = config
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="franka-gripper")

@@ -9,7 +9,8 @@ Panda. Its ``JointPosition`` controller is a joint impedance law running in the 
 from __future__ import annotations
 
 import time
-from typing import Any
+from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -26,6 +27,32 @@ from gelloforce.control.follower.panda_constants import DOF
 #: a message of the wrong size (libfranka >= 0.10 servers: an FR3, franka-sim) or a
 #: version check it refuses.
 _PROTOCOL_MISMATCH = ("incorrect object size", "incompatible library version")
+
+
+class _RobotState(Protocol):
+    """What is read of ``panda_py``'s ``RobotState`` (untyped, from libfranka)."""
+
+    @property
+    def q(self) -> Sequence[float]: ...
+    @property
+    def dq(self) -> Sequence[float]: ...
+    @property
+    def tau_ext_hat_filtered(self) -> Sequence[float]: ...
+
+
+class _JointPositionController(Protocol):
+    """What is called on ``panda_py.controllers.JointPosition``."""
+
+    def set_control(self, q: np.ndarray) -> None: ...
+
+
+class _Panda(Protocol):
+    """What is called on ``panda_py.Panda`` (untyped third-party)."""
+
+    def get_state(self) -> _RobotState: ...
+    def start_controller(self, controller: _JointPositionController) -> None: ...
+    def stop_controller(self) -> None: ...
+    def raise_error(self) -> None: ...
 
 
 def _unreachable_reason(host: str, exc: BaseException) -> str:
@@ -51,8 +78,8 @@ class PandaPyFollower:
 
     def __init__(self, config: FrankaConfig | None = None) -> None:
         self.config = config or FrankaConfig()
-        self._panda: Any = None
-        self._controller: Any = None
+        self._panda: _Panda | None = None
+        self._controller: _JointPositionController | None = None
         self._gripper: GripperWorker | None = None
         self._clipper: TargetClipper | None = None
         self._t0 = 0.0
@@ -82,7 +109,7 @@ class PandaPyFollower:
             raise FollowerError(f"the Panda at {host} refused control: {exc}") from exc
         self._t0 = time.monotonic()
 
-    def _require(self) -> tuple[Any, Any, TargetClipper]:
+    def _require(self) -> tuple[_Panda, _JointPositionController, TargetClipper]:
         if self._panda is None or self._controller is None or self._clipper is None:
             raise FollowerError("the Panda follower is not connected; call connect() first")
         return self._panda, self._controller, self._clipper

@@ -20,7 +20,6 @@ import contextlib
 import subprocess
 import threading
 import time
-from typing import Any
 
 import numpy as np
 
@@ -72,7 +71,7 @@ class PylibfrankaFollower:
         )
         self._allow_provoke = allow_provoke
         self._block: SharedBlock | None = None
-        self._process: Any = None
+        self._process: subprocess.Popen[bytes] | None = None
         self._gripper: GripperWorker | None = None
         self._q_target = np.zeros(DOF)
         self._last = np.zeros(rt.STATE_SIZE)

@@ -234,7 +234,7 @@ class ScriptedExpert:
         """Seconds since the current phase began."""
         return self._t_s - self._phase_t0_s
 
-    def draw(self, low: float, high: float, size: int | None = None) -> Any:
+    def draw(self, low: float, high: float, size: int | None = None) -> float | np.ndarray:
         """A plan parameter in [low, high]: random with ``config.vary``, else the middle."""
         if self.config.vary:
             return self._rng.uniform(low, high, size)

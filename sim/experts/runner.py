@@ -9,13 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from gelloforce.sim.demonstrations import make_loop  # the loop `gelloforce record` uses
 from gelloforce.sim.episode_runner import run_episode as run_shared_episode
 from gelloforce.sim.experts.base import Expert, ExpertAction
 
 if TYPE_CHECKING:
+    from gelloforce.control.loop import LoopSample
     from gelloforce.sim.rig import SimRig
 
 __all__ = ["EpisodeOutcome", "make_loop", "run_episode"]
@@ -45,7 +46,7 @@ def run_episode(
     controller: str = "fp",
     k_f: float = 0.015,
     rate_hz: float = 50.0,
-    on_tick: Callable[[Any, ExpertAction], None] | None = None,
+    on_tick: Callable[[LoopSample, ExpertAction], None] | None = None,
 ) -> EpisodeOutcome:
     """Reset the rig to ``seed``, calibrate, engage and let the expert play one episode.
 

@@ -32,24 +32,18 @@ from gelloforce.control.follower.rate_limiter import SetpointLimiter, TorqueRate
 from gelloforce.control.follower.shm_channel import Layout, SharedBlock
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from gelloforce.control.follower.franka_common import LibfrankaRobotState
 
     class _Duration(Protocol):
         def to_sec(self) -> float: ...
 
-    class _RobotState(Protocol):
+    class _RobotState(LibfrankaRobotState, Protocol):
         """What is read of ``pylibfranka.RobotState`` (untyped third-party)."""
 
         @property
         def time(self) -> _Duration: ...
         @property
         def control_command_success_rate(self) -> float: ...
-        @property
-        def q(self) -> Sequence[float]: ...
-        @property
-        def dq(self) -> Sequence[float]: ...
-        @property
-        def tau_ext_hat_filtered(self) -> Sequence[float]: ...
 
 
 DOF = 7

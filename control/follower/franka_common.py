@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib
 import ipaddress
 import threading
+from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from types import ModuleType
@@ -114,6 +115,18 @@ class TargetClipper:
         step = self._config.max_step_rad
         self.q_target_rad = self.q_target_rad + np.clip(q - self.q_target_rad, -step, step)
         return self.q_target_rad.copy()
+
+
+class LibfrankaRobotState(Protocol):
+    """What is read of libfranka's ``RobotState``, as pylibfranka and panda_py hand it
+    over (untyped third-party)."""
+
+    @property
+    def q(self) -> Sequence[float]: ...
+    @property
+    def dq(self) -> Sequence[float]: ...
+    @property
+    def tau_ext_hat_filtered(self) -> Sequence[float]: ...
 
 
 class GripperState(Protocol):

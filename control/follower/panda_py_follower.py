@@ -9,7 +9,6 @@ Panda. Its ``JointPosition`` controller is a joint impedance law running in the 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
@@ -18,6 +17,7 @@ from gelloforce.control.follower.base import FollowerError, FollowerState, Follo
 from gelloforce.control.follower.franka_common import (
     FrankaConfig,
     GripperWorker,
+    LibfrankaRobotState,
     TargetClipper,
     import_optional,
 )
@@ -29,17 +29,6 @@ from gelloforce.control.follower.panda_constants import DOF
 _PROTOCOL_MISMATCH = ("incorrect object size", "incompatible library version")
 
 
-class _RobotState(Protocol):
-    """What is read of ``panda_py``'s ``RobotState`` (untyped, from libfranka)."""
-
-    @property
-    def q(self) -> Sequence[float]: ...
-    @property
-    def dq(self) -> Sequence[float]: ...
-    @property
-    def tau_ext_hat_filtered(self) -> Sequence[float]: ...
-
-
 class _JointPositionController(Protocol):
     """What is called on ``panda_py.controllers.JointPosition``."""
 
@@ -49,7 +38,7 @@ class _JointPositionController(Protocol):
 class _Panda(Protocol):
     """What is called on ``panda_py.Panda`` (untyped third-party)."""
 
-    def get_state(self) -> _RobotState: ...
+    def get_state(self) -> LibfrankaRobotState: ...
     def start_controller(self, controller: _JointPositionController) -> None: ...
     def stop_controller(self) -> None: ...
     def raise_error(self) -> None: ...

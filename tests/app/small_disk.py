@@ -12,6 +12,20 @@ from pathlib import Path
 import pytest
 
 
+def fill_disk(folder: Path) -> Path:
+    """Write a file into ``folder`` until its file system is full; returns it (delete it
+    to free the space again)."""
+    filler = folder / "filler.bin"
+    with filler.open("wb") as out:
+        try:
+            while True:
+                out.write(b"\0" * 65536)
+                out.flush()
+        except OSError:
+            pass
+    return filler
+
+
 @contextmanager
 def mounted_tmpfs(mount: Path, size: str) -> Iterator[Path]:
     """A tmpfs of ``size`` (mount's ``size=``, e.g. ``64k``) at ``mount``; skips the test

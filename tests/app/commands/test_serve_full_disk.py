@@ -9,19 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.small_disk import mounted_tmpfs
-
-
-def _fill(folder: Path) -> Path:
-    filler = folder / "filler"
-    with filler.open("wb") as f:
-        try:
-            while True:
-                f.write(b"\0" * 65536)
-                f.flush()
-        except OSError:
-            pass
-    return filler
+from tests.app.small_disk import fill_disk, mounted_tmpfs
 
 
 @pytest.mark.parametrize("first_start", [True, False], ids=["fresh", "existing data"])
@@ -38,7 +26,7 @@ def test_serve_on_a_full_disk_says_so_and_keeps_what_is_stored(
         if not first_start:  # the data folder an earlier start made
             _prepare_data_dir(settings_from_args(_parse(argv)))
             load_or_create_secret_key(data)
-        filler = _fill(disk)
+        filler = fill_disk(disk)
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert "cannot start: the data disk is full" in err and str(data) in err, err

@@ -14,26 +14,13 @@ from fastapi.testclient import TestClient
 
 from gelloforce.app.web import Settings, create_app
 from tests.app.conftest import ADMIN_PASSWORD, login, study_body
-from tests.app.small_disk import mounted_tmpfs
+from tests.app.small_disk import fill_disk, mounted_tmpfs
 
 
 @pytest.fixture
 def small_data_dir(tmp_path: Path) -> Iterator[Path]:
     with mounted_tmpfs(tmp_path / "small", "4m") as mount:
         yield mount
-
-
-def _fill(folder: Path) -> Path:
-    """Write a file until the file system is full; returns it (delete it to free space)."""
-    filler = folder / "filler.bin"
-    with filler.open("wb") as out:
-        try:
-            while True:
-                out.write(b"\0" * 65536)
-                out.flush()
-        except OSError:
-            pass
-    return filler
 
 
 def test_a_full_disk_says_so_and_recovers_without_restart(small_data_dir: Path) -> None:
@@ -55,7 +42,7 @@ def test_a_full_disk_says_so_and_recovers_without_restart(small_data_dir: Path) 
             client.post(f"/api/participants/{pid}/actions/{action}", json={})
         client.post(f"/api/participants/{pid}/actions/outcome", json={"success": True})
 
-        filler = _fill(small_data_dir)
+        filler = fill_disk(small_data_dir)
         # Enough rows that SQLite must grow its WAL: the write meets the full disk.
         body = study_body(name="during", protocol="p" * 19_000, practice_duration_s=0)
         refused = client.post("/api/studies", json=body)

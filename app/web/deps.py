@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Path, Request
+from fastapi import Depends, HTTPException, Path, Request
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 from starlette.datastructures import FormData
@@ -13,6 +13,7 @@ from starlette.datastructures import FormData
 from gelloforce.app.web.errors import CsrfFailed, LoginRequired
 from gelloforce.app.web.models import ApiToken, User, utcnow
 from gelloforce.app.web.security.csrf import FORM_FIELD, HEADER, csrf_matches
+from gelloforce.app.web.security.scopes import parse_scopes, refusal
 from gelloforce.app.web.security.sessions import SESSION_ID_KEY, session_user
 from gelloforce.app.web.security.tokens import hash_api_token
 from gelloforce.app.web.state import AppState
@@ -36,6 +37,8 @@ DbSession = Annotated[Session, Depends(get_db)]
 
 
 def _bearer_user(request: Request, db: Session) -> User | None:
+    """The token's user, once the token may do this request (403 naming the scope it
+    lacks); None without a usable token."""
     header = request.headers.get("authorization", "")
     scheme, _, token = header.partition(" ")
     if scheme.lower() != "bearer" or not token.strip():
@@ -45,6 +48,10 @@ def _bearer_user(request: Request, db: Session) -> User | None:
         row = None  # revoked or expired: as if unknown
     user = db.get(User, row.user_id) if row is not None else None
     db.commit()
+    if row is not None and user is not None:
+        refused = refusal(request.method, request.url.path, parse_scopes(row.scopes))
+        if refused is not None:
+            raise HTTPException(403, refused)
     return user
 
 

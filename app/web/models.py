@@ -9,6 +9,10 @@ from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import Mapped, mapped_column
 
 from gelloforce.app.web.db import AppBase
+from gelloforce.app.web.security.scopes import TOKEN_SCOPES
+
+#: A token row made without scopes (a test's, a legacy one): every scope.
+ALL_TOKEN_SCOPES = " ".join(TOKEN_SCOPES)
 
 
 class UTCDateTime(TypeDecorator[datetime]):
@@ -60,6 +64,8 @@ class ApiToken(AppBase):
     revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     session_hash: Mapped[str | None] = mapped_column(String(64))
     """The login session that made it: logging out of that session revokes it."""
+    scopes: Mapped[str] = mapped_column(String(200), default=ALL_TOKEN_SCOPES)
+    """Space-separated (``app/web/security/scopes.py``); what a request with it may do."""
 
     def usable(self, now: datetime) -> bool:
         return self.revoked_at is None and (self.expires_at is None or now < self.expires_at)

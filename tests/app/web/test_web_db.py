@@ -28,7 +28,7 @@ def test_both_chains_share_the_file_and_keep_their_own_versions(tmp_path: Path) 
         assert {VERSION_TABLE, "alembic_version_studies"} <= tables
         with engine.connect() as conn:
             assert (
-                conn.execute(text(f"SELECT version_num FROM {VERSION_TABLE}")).scalar() == "app0003"
+                conn.execute(text(f"SELECT version_num FROM {VERSION_TABLE}")).scalar() == "app0004"
             )
         from alembic import command
 
@@ -72,8 +72,10 @@ def test_a_token_made_before_app0003_gets_an_expiry_and_keeps_working(tmp_path: 
             expires, revoked = conn.execute(
                 text("SELECT expires_at, revoked_at FROM app_api_tokens")
             ).one()
+            scopes = conn.execute(text("SELECT scopes FROM app_api_tokens")).scalar()
         left = datetime.fromisoformat(str(expires)).replace(tzinfo=UTC) - datetime.now(UTC)
         assert 29 < left.total_seconds() / 86400 <= 30 and revoked is None
+        assert scopes == "read studies control jobs tokens"  # app0004: what it could do before
         command.downgrade(alembic_config(engine), "app0002")
         with engine.connect() as conn:
             assert conn.execute(text("SELECT name FROM app_api_tokens")).scalar() == "legacy"

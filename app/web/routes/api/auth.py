@@ -11,6 +11,7 @@ from gelloforce.app.web.deps import CurrentUser, DbSession, Id
 from gelloforce.app.web.models import ApiToken, User, utcnow
 from gelloforce.app.web.schemas.users import TokenCreate, TokenInfo, TokenPublic, UserPublic
 from gelloforce.app.web.security.passwords import verify_password
+from gelloforce.app.web.security.scopes import TOKEN_SCOPES, format_scopes, parse_scopes
 from gelloforce.app.web.security.sessions import SESSION_ID_KEY
 from gelloforce.app.web.security.tokens import hash_api_token, new_api_token
 
@@ -28,8 +29,9 @@ def create_token(
 ) -> TokenPublic:
     """A bearer token for ``Authorization: Bearer <token>``; shown once, stored hashed.
 
-    Needs the account's password again (401 otherwise), expires after ``ttl_days``, and
-    is revoked when the login session that made it logs out."""
+    Needs the account's password again (401 otherwise), expires after ``ttl_days``, is
+    revoked when the login session that made it logs out, and may do only what its
+    ``scopes`` allow (``read`` unless more are asked for; app/web/security/scopes.py)."""
     if not verify_password(body.password, user.password_hash):
         raise HTTPException(401, "wrong password: a token needs the account's password again")
     token = new_api_token()
@@ -41,10 +43,17 @@ def create_token(
         token_hash=hash_api_token(token),
         expires_at=expires_at,
         session_hash=hash_api_token(raw_session) if isinstance(raw_session, str) else None,
+        scopes=format_scopes(body.scopes),
     )
     db.add(row)
     db.commit()
-    return TokenPublic(token=token, name=body.name, id=row.id, expires_at=expires_at)
+    return TokenPublic(
+        token=token,
+        name=body.name,
+        id=row.id,
+        expires_at=expires_at,
+        scopes=sorted(parse_scopes(row.scopes), key=list(TOKEN_SCOPES).index),
+    )
 
 
 def _info(row: ApiToken, owner: str) -> TokenInfo:
@@ -56,6 +65,7 @@ def _info(row: ApiToken, owner: str) -> TokenInfo:
         expires_at=row.expires_at,
         revoked_at=row.revoked_at,
         active=row.usable(utcnow()),
+        scopes=sorted(parse_scopes(row.scopes), key=list(TOKEN_SCOPES).index),
     )
 
 

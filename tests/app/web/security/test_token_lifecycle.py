@@ -24,7 +24,9 @@ def test_a_token_needs_the_password_and_dies_with_the_session_that_made_it(
     assert stolen.status_code == 401 and "password" in stolen.json()["detail"]
     assert _mint(client, csrf, name="attacker").status_code == 422  # no password at all
 
-    made = _mint(client, csrf, name="script", password=ADMIN_PASSWORD, ttl_days=2)
+    made = _mint(
+        client, csrf, name="script", password=ADMIN_PASSWORD, ttl_days=2, scopes=["read", "control"]
+    )
     assert made.status_code == 201, made.text
     token, token_id = made.json()["token"], made.json()["id"]
     bearer = {"Authorization": f"Bearer {token}"}
@@ -72,3 +74,43 @@ def test_tokens_are_revoked_by_their_owner_and_expire(client: TestClient) -> Non
     states = {t["name"]: t["active"] for t in client.get("/api/tokens").json()}
     assert states == {"a": False, "b": False}
     assert client.delete("/api/tokens/999", headers={"X-CSRF-Token": csrf}).status_code == 404
+
+
+def test_a_token_does_only_what_its_scopes_allow(client: TestClient) -> None:
+    """Issue 28 item 3, scopes: a read-only token (the default) reads and writes nothing;
+    a control token commands the rig but creates no study; no token submits a page's
+    form; what the token may do is listed; an unknown scope is refused at minting."""
+    from tests.app.conftest import study_body
+
+    csrf = login(client)
+    plain = _mint(client, csrf, name="reader", password=ADMIN_PASSWORD)
+    assert plain.status_code == 201 and plain.json()["scopes"] == ["read"]
+    rig = _mint(client, csrf, name="rig", password=ADMIN_PASSWORD, scopes=["control", "read"])
+    assert rig.json()["scopes"] == ["read", "control"]
+    bad = _mint(client, csrf, name="x", password=ADMIN_PASSWORD, scopes=["root"])
+    assert bad.status_code == 422
+    assert _mint(client, csrf, name="x", password=ADMIN_PASSWORD, scopes=[]).status_code == 422
+
+    reader = {"Authorization": f"Bearer {plain.json()['token']}"}
+    controller = {"Authorization": f"Bearer {rig.json()['token']}"}
+    with TestClient(client.app) as script:
+        assert script.get("/api/users/me", headers=reader).status_code == 200
+        assert script.get("/api/studies", headers=reader).status_code == 200
+        refused = script.post("/api/control/estop", headers=reader)
+        assert refused.status_code == 403
+        assert "needs 'control'" in refused.json()["detail"], refused.json()
+        assert script.post("/api/studies", json=study_body(), headers=reader).status_code == 403
+        # The control token reaches the rig (offline here: 503, not a refusal of the token).
+        assert script.post("/api/control/estop", headers=controller).status_code != 403
+        no_study = script.post("/api/studies", json=study_body(), headers=controller)
+        assert no_study.status_code == 403 and "needs 'studies'" in no_study.json()["detail"]
+        # Minting or revoking with a token needs the 'tokens' scope.
+        assert (
+            script.delete(f"/api/tokens/{plain.json()['id']}", headers=controller).status_code
+            == 403
+        )
+        # A page's form is the browser session's, never a token's.
+        form = script.post("/jobs", data={"kind": "train"}, headers=controller)
+        assert form.status_code == 403 and "cannot POST /jobs" in form.text, form.text[-600:]
+    listed = {t["name"]: t["scopes"] for t in client.get("/api/tokens").json()}
+    assert listed == {"reader": ["read"], "rig": ["read", "control"]}

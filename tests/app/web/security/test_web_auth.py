@@ -75,7 +75,7 @@ def test_bearer_token_works_without_cookie_or_csrf(client: TestClient, settings)
     csrf = login(client)
     token = client.post(
         "/api/tokens",
-        json={"name": "script", "password": ADMIN_PASSWORD},
+        json={"name": "script", "password": ADMIN_PASSWORD, "scopes": ["read", "studies"]},
         headers={"X-CSRF-Token": csrf},
     ).json()["token"]
     with TestClient(client.app) as script:

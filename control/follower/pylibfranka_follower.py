@@ -250,13 +250,6 @@ class PylibfrankaFollower:
                 self._fault = str(exc)
                 raise FollowerFaultError(str(exc)) from None
 
-    def _provoke_reflex(self) -> None:
-        """Tests only: send one torque step above the FCI's torque-rate limit, so that the
-        fault path is exercised by a real reflex of the robot (needs allow_provoke)."""
-        if not self._allow_provoke or self._block is None:
-            raise FollowerError("reflex provocation is off for this follower")
-        self._block.words[rt.PROVOKE] = 1
-
     # -- the Follower protocol ------------------------------------------------------------------
     def _require(self) -> SharedBlock:
         if self._block is None:

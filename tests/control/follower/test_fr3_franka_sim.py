@@ -16,6 +16,7 @@ import pytest
 
 pytest.importorskip("pylibfranka")
 
+from gelloforce.control.follower import fr3_realtime as rt
 from gelloforce.control.follower.franka_common import FrankaConfig
 from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower
 
@@ -40,9 +41,20 @@ def franka_sim(fsim_python, tmp_path_factory):
         yield server
 
 
+class ProvokingFollower(PylibfrankaFollower):
+    """The FR3 adapter with the one thing only a test does: make the robot process send
+    one torque step above the FCI's torque-rate limit, so that the fault path is
+    exercised by a real reflex of the (simulated) robot. The robot process honours it
+    only when started with ``allow_provoke``."""
+
+    def provoke_reflex(self) -> None:
+        assert self._allow_provoke and self._block is not None
+        self._block.words[rt.PROVOKE] = 1
+
+
 @pytest.fixture
 def follower(franka_sim):
-    f = PylibfrankaFollower(
+    f = ProvokingFollower(
         FrankaConfig(hostname=HOST, use_gripper=False),
         stale_after_s=float(STALE_AFTER_S),
         allow_provoke=True,
@@ -116,7 +128,7 @@ def test_a_0_78_rad_jump_on_joints_2_and_4_is_rate_limited_not_a_reflex(follower
 
 def test_a_provoked_reflex_is_a_fault_and_recover_makes_it_move_again(follower, franka_sim):
     q0 = follower.state().q_rad
-    follower._provoke_reflex()  # one torque step of 5000 Nm/s, five times the limit
+    follower.provoke_reflex()  # one torque step of 5000 Nm/s, five times the limit
     deadline = time.monotonic() + 1.0
     while follower.fault is None and time.monotonic() < deadline:
         time.sleep(0.005)

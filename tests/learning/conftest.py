@@ -9,6 +9,23 @@ import pytest
 from gelloforce.episode.synthetic import write_synthetic_dataset
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _one_torch_thread_for_the_session():
+    """The same, for what module- and session-scoped fixtures train: they are set up
+    before any function-scoped fixture, so with only the fixture below the robot-eval
+    policy trained on torch's default threads, two per worker beside a second worker
+    and one busy core, and ran past the 300 s timeout (stress CI of b420ecf)."""
+    try:
+        import torch
+    except ImportError:
+        yield
+        return
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
 @pytest.fixture(autouse=True)
 def _one_torch_thread():
     """Two cores are shared by several engineers; one thread also keeps runs deterministic."""

@@ -22,6 +22,9 @@ from tests.learning.recorded_episode import HOME, REACH, train_small_on_reach
 
 CAMERAS = {"wrist": (24, 32)}
 
+#: One worker trains the module's policy, not both (``-n 2 --dist loadgroup``).
+pytestmark = pytest.mark.xdist_group("robot_eval")
+
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):

@@ -11,6 +11,7 @@ import logging
 import re
 import threading
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 import httpx
 import pytest
@@ -31,8 +32,9 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-@pytest.fixture
-def served(settings: Settings) -> Iterator[str]:
+@contextmanager
+def _uvicorn(settings: Settings) -> Iterator[int]:
+    """The app under a real uvicorn server with ``serve``'s options; yields its port."""
     settings = settings.model_copy(update={"port": _free_port()})
     options = uvicorn_options(settings)
     options["log_config"] = None  # the test's own logging
@@ -41,10 +43,16 @@ def served(settings: Settings) -> Iterator[str]:
     thread.start()
     try:
         wait_for(lambda: server.started, 30.0, "uvicorn started")
-        yield f"http://127.0.0.1:{settings.port}"
+        yield settings.port
     finally:
         server.should_exit = True
         thread.join(timeout=30)
+
+
+@pytest.fixture
+def served(settings: Settings) -> Iterator[str]:
+    with _uvicorn(settings) as port:
+        yield f"http://127.0.0.1:{port}"
 
 
 def _failed_login(http: httpx.Client, user: str, forwarded_for: str) -> int:
@@ -127,18 +135,8 @@ def test_a_200_mib_body_is_refused_at_its_headers_under_uvicorn(served: str) -> 
 
 @pytest.fixture
 def served_with_header_timeout(settings: Settings) -> Iterator[str]:
-    settings = settings.model_copy(update={"port": _free_port(), "header_timeout_s": 1.0})
-    options = uvicorn_options(settings)
-    options["log_config"] = None
-    server = uvicorn.Server(uvicorn.Config(create_app(settings), **options))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    try:
-        wait_for(lambda: server.started, 30.0, "uvicorn started")
-        yield f"127.0.0.1:{settings.port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=30)
+    with _uvicorn(settings.model_copy(update={"header_timeout_s": 1.0})) as port:
+        yield f"127.0.0.1:{port}"
 
 
 def _closed_by_server(sock, deadline_s: float, dribble: bytes = b"") -> float | None:

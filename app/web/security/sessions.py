@@ -58,6 +58,13 @@ def session_user(db: Session, raw: object) -> User | None:
     return db.get(User, row.user_id)
 
 
+def session_hash_live(db: Session, id_hash: str) -> bool:
+    """Whether the session whose id hashes to ``id_hash`` is live (the 3D view's passes
+    hold the hash, never the id itself)."""
+    row = db.get(WebSession, id_hash)
+    return row is not None and row.expires_at > datetime.now(UTC)
+
+
 def end_session(db: Session, raw: object) -> None:
     """Delete the session (logout); a copied cookie is useless afterwards."""
     if isinstance(raw, str) and raw:

@@ -23,6 +23,7 @@ import numpy as np
 
 from gelloforce.app.web.viewer.geoms import geom_mesh
 from gelloforce.app.web.viewer.ik import solve_ik
+from gelloforce.app.web.viewer.login_gate import LoginGate, viewer_url
 from gelloforce.app.web.viewer.replay import IDLE, Replay, ReplayBusyError
 from gelloforce.control import messages as msg
 from gelloforce.control.messages import Telemetry
@@ -55,7 +56,10 @@ class Viewer:
         host: str,
         port: int,
         hand_target: Callable[[list[float], float], None] | None = None,
+        gate: LoginGate | None = None,
     ) -> None:
+        """``gate`` admits only clients with a live login (the web app always gives
+        one); without it every client of ``port`` is served, as by viser itself."""
         import viser
 
         self.model = model
@@ -64,6 +68,16 @@ class Viewer:
         self._ik_data = mujoco.MjData(model)
         self._hand_target = hand_target
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.gate = gate
+        if gate is not None:
+            try:
+                gate.install(self.server)
+            except Exception:
+                self.server.stop()
+                raise
+            # A client that connected in the instant before the gate was installed
+            # is dropped; it reconnects through the gate.
+            self.server._websock_server.disconnect_all_clients()
         self.port = self.server.get_port()
         # Viser's default camera sits far out and shows the arm small: frame the robot
         # and its table the way an operator stands beside it (base at the origin).
@@ -176,6 +190,14 @@ class Viewer:
     def on_sample(self, sample: Telemetry) -> None:
         """Called for every telemetry sample (on the event loop): keep the newest only."""
         self._latest = sample
+
+    def url(self, host: str, session_hash: str | None) -> str:
+        """The iframe URL for a browser of the login session ``session_hash`` (its pass
+        in the websocket URL); without a gate or a session, Viser's plain page."""
+        token = None
+        if self.gate is not None and session_hash is not None:
+            token = self.gate.passes.issue(session_hash)
+        return viewer_url(host, self.port, token)
 
     def replay(self, path: Path, name: str | None = None, speed: float = 1.0) -> int:
         """Play an episode's follower and leader joints back at its own timestamps
@@ -315,15 +337,22 @@ def build_scene_model(task: str | None) -> mujoco.MjModel:
 
 def start_viewer(state: Any, settings: Any) -> Viewer | None:
     """Build the model and start Viser; a failure leaves the app running without a 3D view."""
+    from gelloforce.app.web.security.sessions import session_hash_live
     from gelloforce.app.web.step_lock import StudyStepLock
+    from gelloforce.app.web.viewer.login_gate import ViewerPasses
 
     step_lock = StudyStepLock(state.sessions)
+
+    def is_live(session_hash: str) -> bool:
+        with state.sessions() as db:
+            return session_hash_live(db, session_hash)
+
     try:
         model = build_scene_model(settings.control_task)
 
         def hand_target(q_rad: list[float], gripper: float) -> None:
-            # Viser has no login: during a study step nobody moves the rig from the 3D
-            # view (the API refuses the same changes then).
+            # During a study step nobody moves the rig from the 3D view, logged in or
+            # not (the API refuses the same changes then).
             step = step_lock.active()
             if step is not None:
                 raise PermissionError(f"the rig is the study's during {step}")
@@ -331,7 +360,13 @@ def start_viewer(state: Any, settings: Any) -> Viewer | None:
                 msg.SetHandTarget(q_rad=[float(q) for q in q_rad], gripper=float(gripper))
             )
 
-        viewer = Viewer(model, settings.host, settings.viser_port, hand_target=hand_target)
+        viewer = Viewer(
+            model,
+            settings.host,
+            settings.viser_port,
+            hand_target=hand_target,
+            gate=LoginGate(ViewerPasses(is_live)),
+        )
     except Exception:
         log.exception("3D viewer not started")
         return None

@@ -8,6 +8,8 @@ from fastapi.responses import Response
 from gelloforce.app.web.deps import CurrentUser, State
 from gelloforce.app.web.routes.api.control import OPERATOR_DATASET
 from gelloforce.app.web.routes.pages.common import render
+from gelloforce.app.web.security.sessions import SESSION_ID_KEY
+from gelloforce.app.web.security.tokens import hash_api_token
 
 router = APIRouter(include_in_schema=False)
 
@@ -18,7 +20,9 @@ def operator_page(request: Request, user: CurrentUser, state: State) -> Response
     viser_url = None
     if state.viewer is not None:
         host = request.url.hostname or settings.host
-        viser_url = f"http://{host}:{state.viewer.port}"
+        raw = request.session.get(SESSION_ID_KEY)
+        session_hash = hash_api_token(raw) if isinstance(raw, str) and raw else None
+        viser_url = state.viewer.url(host, session_hash)
     context = {
         "viser_url": viser_url,
         "health": state.rig.health(),

@@ -42,8 +42,21 @@ def test_operator_controls_plots_recording_and_replay(tmp_path: Path) -> None:
         operator_page(pw, tmp_path / "profile", base, PASSWORD) as page,
     ):
         src = page.locator("#viser").get_attribute("src")
-        assert re.match(r"http://127\.0\.0\.1:\d+$", src)
+        # Viser's own page, told to open its websocket with this login's pass in it.
+        assert re.match(r"http://127\.0\.0\.1:\d+/\?websocket=ws%3A%2F%2F.+%2Fpass%2F", src)
         assert page.request.get(src).status == 200  # Viser serves its own client
+        viser_frames: list[str] = []
+        page.on(
+            "websocket",
+            lambda ws: (
+                "/pass/" in ws.url and ws.on("framereceived", lambda _: viser_frames.append(ws.url))
+            ),
+        )
+        page.reload()  # the iframe's websocket again, now watched: admitted, the scene arrives
+        deadline = time.monotonic() + 30
+        while len(viser_frames) < 5:
+            assert time.monotonic() < deadline, "the 3D view's websocket got no scene"
+            page.wait_for_timeout(100)
         page.wait_for_function("document.querySelector('#ws-state').textContent.includes('live')")
         assert re.search(r"\d+(\.\d+)? Hz", page.locator("#rate").inner_text())
 

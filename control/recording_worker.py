@@ -27,6 +27,11 @@ import numpy as np
 
 from gelloforce.control.frames import FrameSource
 
+#: Free space a recording leaves on the data disk: below it the episode ends at its next
+#: checkpoint (once a second), so the database, the TLX answers and the logs beside the
+#: episodes can still be written.
+RESERVE_BYTES = 16 * 2**20
+
 if TYPE_CHECKING:
     from gelloforce.episode import EpisodeWriter
 
@@ -156,11 +161,16 @@ class RecordingWorker:
         try:
             index = next_episode_index(job.out_dir) if job.index is None else job.index
             job.writer = EpisodeWriter(
-                job.out_dir, index, cameras=job.cameras, dof=8, metadata=job.metadata
+                job.out_dir,
+                index,
+                cameras=job.cameras,
+                dof=8,
+                metadata=job.metadata,
+                reserve_bytes=RESERVE_BYTES,
             )
         except Exception as exc:
-            job.failed = f"could not open the episode in {job.out_dir}: {exc}"
-            job.opened.set_exception(exc)
+            job.failed = f"could not open the episode in {job.out_dir}: {_why(exc, job)}"
+            job.opened.set_exception(RuntimeError(job.failed))
             return
         job.opened.set_result(job.writer.final_path)
 
@@ -177,7 +187,7 @@ class RecordingWorker:
             job.writer.append(images=images, **row.fields)
         except Exception as exc:
             # An episode with a hole in it is not a demonstration: end it, keep the loop.
-            self._fail(job, f"recording aborted after {job.written} steps: {exc}")
+            self._fail(job, f"recording aborted after {job.written} steps: {_why(exc, job)}")
             return
         job.written += 1
 
@@ -202,10 +212,10 @@ class RecordingWorker:
                 extra = {**extra, "dropped_steps": job.dropped}
             path = writer.finish(success, extra)
         except Exception as exc:
-            job.failed = f"could not finish the episode: {exc}"
+            job.failed = f"could not finish the episode: {_why(exc, job)}"
             with contextlib.suppress(OSError):
                 writer.discard()
-            done.set_exception(exc)
+            done.set_exception(RuntimeError(job.failed))
             return
         done.set_result({"path": str(path), "steps": job.written, "dropped": job.dropped})
 
@@ -218,3 +228,17 @@ class RecordingWorker:
                 done.set_exception(exc)
                 return
         done.set_result({"discarded": True})
+
+
+def _why(exc: BaseException, job: EpisodeJob) -> str:
+    """The failure in words; a full disk named as such, with its folder and free space
+    (measured before the episode's own file is deleted, which frees some)."""
+    from gelloforce.episode.disk_space import free_space_text, is_disk_full
+
+    if is_disk_full(exc):
+        return (
+            f"the data disk is full ({job.out_dir}: {free_space_text(job.out_dir)}, "
+            f"{RESERVE_BYTES // 2**20} MiB are kept for the database); the episode was "
+            "discarded, episodes saved before are kept"
+        )
+    return str(exc) or type(exc).__name__

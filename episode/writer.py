@@ -11,6 +11,8 @@ killed recorder leaves behind ends in ``.partial``, which every reader refuses.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import logging
 import math
 import os
@@ -26,6 +28,9 @@ from gelloforce.episode import layout
 from gelloforce.episode.checksum import ATTR_CHECKSUMS, RunningDigests
 from gelloforce.episode.metadata import measured_rate_hz, scalar_attrs, to_json, with_defaults
 from gelloforce.episode.step import EpisodeStep
+
+#: Free space every episode leaves on its file system at least (see EpisodeWriter).
+MIN_FREE_BYTES = 4 * 2**20
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +86,24 @@ class EpisodeWriter:
         checkpoint_rows: Every this many rows the file is flushed and says how many rows
             it holds, so a killed recorder leaves a ``.partial`` whose steps
             :mod:`gelloforce.episode.salvage` can keep (50: one second at 50 Hz).
+        reserve_bytes: Free space the episode leaves on its file system. ``append``
+            refuses a row with ``OSError(ENOSPC)`` when fewer bytes than this, plus the
+            rows not yet flushed and two more, are free: the episode ends while its
+            file is whole. At least :data:`MIN_FREE_BYTES`; a recorder asks for more,
+            so that the database beside its episodes can still be written.
+
+    Why the writer stops before the disk is full instead of letting a write fail: HDF5
+    does not survive a write that finds no space. Its flush fails ("Can't flush cache"),
+    later calls say "Slist already enabled?", and the process crashes (SIGSEGV) when
+    the file is garbage-collected or at exit, which in the control process would take
+    the loop down (seen on a tmpfs, h5py 3 / HDF5 1.14). The free space is read with
+    one ``statvfs`` per row (microseconds).
+
+    Every dataset is also held open while the episode is written. HDF5 writes a chunk
+    when it leaves the chunk cache; when that happened at the close of a dataset looked
+    up for one row (``file[path][i] = ...``), h5py reported a failed write only as an
+    "Exception ignored" on stderr, and ``append`` and ``flush`` went on as if the rows
+    were stored. Held open, a failure is raised by the write or the flush.
     """
 
     def __init__(
@@ -95,7 +118,9 @@ class EpisodeWriter:
         image_compression: str | None = None,
         growth_rows: int = 64,
         checkpoint_rows: int = 50,
+        reserve_bytes: int = 0,
     ) -> None:
+        reserve_bytes = max(int(reserve_bytes), MIN_FREE_BYTES)
         if dof < 1:
             raise ValueError(f"dof must be >= 1, got {dof}")
         effort_dof = dof - 1 if effort_dof is None else effort_dof
@@ -140,6 +165,11 @@ class EpisodeWriter:
         self._state = "open"
         self._checkpoint_rows = max(int(checkpoint_rows), 1)
         self._flushed_rows = 0
+        self._reserve_bytes = reserve_bytes
+        self._row_bytes = 8 * (dof * (len(_VECTOR_FIELDS) + 2) + 1) + sum(
+            3 * h * w for h, w in self._cameras.values()
+        )  # an upper bound of one row's data, uncompressed
+        self._ds: dict[str, h5py.Dataset] = {}  # every dataset, held open (see above)
         self._create_datasets(image_compression)
         self._file.attrs[layout.ATTR_PARTIAL_METADATA] = to_json(self._metadata)
         self.checkpoint()
@@ -165,17 +195,20 @@ class EpisodeWriter:
             raise TypeError("pass either an EpisodeStep or keyword fields, not both")
         rows = self._validated_rows(step)
         images = self._validated_images(step.images)
-        file = self._h5()
+        self._h5()
+        self._require_space()
         if self._num_steps == self._capacity:
             self._grow()
         i = self._num_steps
+        ds = self._ds
         for path, row in rows.items():
-            file[path][i] = row
+            ds[path][i] = row
             self._digests.update(path, row, _STATE_DTYPE)
         for cam, image in images.items():
-            file[f"{layout.IMAGES_GROUP}/{cam}"][i] = image
-            self._digests.update(f"{layout.IMAGES_GROUP}/{cam}", image, np.uint8)
-        file[layout.TIMESTAMP][i] = step.timestamp_s
+            path = f"{layout.IMAGES_GROUP}/{cam}"
+            ds[path][i] = image
+            self._digests.update(path, image, np.uint8)
+        ds[layout.TIMESTAMP][i] = step.timestamp_s
         self._digests.update(layout.TIMESTAMP, np.asarray(step.timestamp_s, np.float64), np.float64)
         self._last_timestamp_s = float(step.timestamp_s)
         self._num_steps += 1
@@ -210,7 +243,7 @@ class EpisodeWriter:
             effort_dof=self.effort_dof,
             cameras=self._cameras,
         )
-        timestamps = file[layout.TIMESTAMP]
+        timestamps = self._ds[layout.TIMESTAMP]
         metadata["success"] = bool(success)
         metadata["num_steps"] = self._num_steps
         metadata["duration_s"] = float(timestamps[self._num_steps - 1] - timestamps[0])
@@ -229,8 +262,7 @@ class EpisodeWriter:
         file.flush()
         # The marker goes in only after everything else is on its way to disk.
         file.attrs[layout.ATTR_COMPLETE] = True
-        file.close()
-        self._file = None
+        self._close()
         with open(self.partial_path, "rb+") as raw:
             os.fsync(raw.fileno())
         if self.final_path.exists():  # someone published the same name meanwhile
@@ -247,7 +279,8 @@ class EpisodeWriter:
         if self._state != "open":
             return
         if self._file is not None:
-            self._file.close()
+            with contextlib.suppress(Exception):  # a full disk: the file goes anyway
+                self._close()
             self._file = None
         self.partial_path.unlink(missing_ok=True)
         self._state = "discarded"
@@ -268,6 +301,38 @@ class EpisodeWriter:
 
     # -- internals --------------------------------------------------------------------
 
+    def _require_space(self) -> None:
+        """Refuse the next row while it could be the one that meets a full disk."""
+        unflushed = self._num_steps - self._flushed_rows + 2
+        needed = self._reserve_bytes + unflushed * self._row_bytes
+        stat = os.statvfs(self.directory)
+        free = stat.f_bavail * stat.f_frsize
+        if free < needed:
+            raise OSError(
+                errno.ENOSPC,
+                f"No space left for the episode: {free / 2**20:.1f} MiB free, "
+                f"{self._reserve_bytes / 2**20:.0f} MiB are kept free",
+                str(self.directory),
+            )
+
+    def _close(self) -> None:
+        """Close the datasets held open, then the file (their last chunks go out here)."""
+        datasets, self._ds = self._ds, {}
+        file, self._file = self._file, None
+        failure: BaseException | None = None
+        for dataset in datasets.values():
+            try:
+                dataset.id.close()
+            except Exception as exc:  # a full disk: close the rest all the same
+                failure = failure or exc
+        if file is not None:
+            try:
+                file.close()
+            except Exception as exc:
+                failure = failure or exc
+        if failure is not None:
+            raise failure
+
     def _h5(self) -> h5py.File:
         if self._file is None:
             raise RuntimeError(f"episode writer is {self._state}")
@@ -280,19 +345,19 @@ class EpisodeWriter:
     def _create_datasets(self, image_compression: str | None) -> None:
         file = self._h5()
         for path, _attr, _pad in _VECTOR_FIELDS:
-            file.create_dataset(
+            self._ds[path] = file.create_dataset(
                 path,
                 shape=(0, self.dof),
                 maxshape=(None, self.dof),
                 chunks=(self._growth, self.dof),
                 dtype=_STATE_DTYPE,
             )
-        file.create_dataset(
+        self._ds[layout.TIMESTAMP] = file.create_dataset(
             layout.TIMESTAMP, shape=(0,), maxshape=(None,), chunks=(self._growth,), dtype=np.float64
         )
         file.require_group(layout.IMAGES_GROUP)
         for cam, (height, width) in self._cameras.items():
-            file.create_dataset(
+            self._ds[f"{layout.IMAGES_GROUP}/{cam}"] = file.create_dataset(
                 f"{layout.IMAGES_GROUP}/{cam}",
                 shape=(0, height, width, 3),
                 maxshape=(None, height, width, 3),
@@ -302,14 +367,8 @@ class EpisodeWriter:
             )
 
     def _datasets(self) -> list[h5py.Dataset]:
-        file = self._h5()
-        paths = [p for p, _a, _pad in _VECTOR_FIELDS] + [layout.TIMESTAMP]
-        paths += [f"{layout.IMAGES_GROUP}/{cam}" for cam in self._cameras]
-        if self._has_true_tau:
-            paths.append(layout.TAU_EXT_TRUE)
-        if self._env_state_width:
-            paths.append(layout.ENV_STATE)
-        return [file[p] for p in paths]
+        self._h5()
+        return list(self._ds.values())
 
     def _resize(self, rows: int) -> None:
         for dataset in self._datasets():
@@ -338,7 +397,7 @@ class EpisodeWriter:
         if self._has_true_tau is None:
             self._has_true_tau = has_true
             if has_true:
-                self._h5().create_dataset(
+                self._ds[layout.TAU_EXT_TRUE] = self._h5().create_dataset(
                     layout.TAU_EXT_TRUE,
                     shape=(self._capacity, self.dof),
                     maxshape=(None, self.dof),
@@ -356,7 +415,7 @@ class EpisodeWriter:
         if self._env_state_width is None:
             self._env_state_width = width
             if width:
-                self._h5().create_dataset(
+                self._ds[layout.ENV_STATE] = self._h5().create_dataset(
                     layout.ENV_STATE,
                     shape=(self._capacity, width),
                     maxshape=(None, width),

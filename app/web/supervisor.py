@@ -363,7 +363,7 @@ class ControlSupervisor:
     def health(self) -> dict[str, Any]:
         """What the console shows: process state, restarts and the loop's own numbers."""
         age = None if self.last_status_at is None else time.time() - self.last_status_at
-        status = self.last_status if self._state == "ready" else None
+        status = self._ready_status()
         degraded = self.degraded()
         description = self.describe_state()
         if degraded:  # shown wherever the state is (both consoles' badges)
@@ -384,9 +384,13 @@ class ControlSupervisor:
             "slow_loop": self.slow_loop(),
         }
 
+    def _ready_status(self) -> ControlStatus | None:
+        """The latest status while the process is ready (None otherwise)."""
+        return self.last_status if self._state == "ready" else None
+
     def slow_loop(self) -> str | None:
         """:func:`slow_loop_text` of the latest status while the process is ready."""
-        return slow_loop_text(self.last_status if self._state == "ready" else None)
+        return slow_loop_text(self._ready_status())
 
     def degraded(self) -> list[str]:
         """What works less than it should while the rig still runs (empty: nothing)."""
@@ -397,6 +401,9 @@ class ControlSupervisor:
         slow = self.slow_loop()
         if slow is not None:
             problems.append(slow)
+        status = self._ready_status()
+        if status is not None and status.recording_aborted is not None:
+            problems.append(f"the last recording failed: {status.recording_aborted}")
         if self.log_failure is not None:
             problems.append(
                 f"{self.log_failure}; {self.log_write_failures} lines of the control "

@@ -163,8 +163,8 @@ def test_a_writer_failure_ends_the_episode_not_the_loop(rig, tmp_path):
         ticks += 1
         assert ticks < 5000, "the writer's failure never reached the tick"
     assert "recording aborted after 3 steps" in recorder.aborted
-    assert "No space left" in recorder.aborted
-    with pytest.raises(RuntimeError, match="No space left"):
+    assert f"the data disk is full ({tmp_path}: " in recorder.aborted  # said in words
+    with pytest.raises(RuntimeError, match="the data disk is full"):
         recorder.stop(True)
     recorder.close()
     assert list_episodes(tmp_path) == []

@@ -15,6 +15,8 @@ from gelloforce.app.commands.options import (
     LEADER_BUS_HELP,
     REALTIME_SETUP_CHOICES,
     REALTIME_SETUP_HELP,
+    add_endpoint_arguments,
+    add_follower_argument,
     hardware_rig_from_args,
     parse_cameras,
     use_realtime_setup,
@@ -151,8 +153,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="with --sim: the virtual GELLO's arm has mass, gravity and stiction "
         "(sim/leader_dynamics.py), so compensation has something to undo",
     )
-    p.add_argument("--command", dest="command_endpoint", default="tcp://127.0.0.1:5560")
-    p.add_argument("--telemetry", dest="telemetry_endpoint", default="tcp://127.0.0.1:5561")
+    add_endpoint_arguments(p)
     p.add_argument(
         "--keys-dir",
         help="CURVE keys of the command channel, written 0600 at start "
@@ -163,7 +164,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--cameras", help="record cameras, e.g. wrist:96x128,scene:96x128")
     p.add_argument("--leader-port", help="GELLO serial device (real rig)")
     p.add_argument("--calibration", help="GELLO calibration file (real rig)")
-    p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
+    add_follower_argument(p)
     p.add_argument("--robot", help="robot address (real rig)")
     p.add_argument(
         "--robot-timeout-s",

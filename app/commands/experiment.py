@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
-from gelloforce.app.commands.options import CAMERA_SOURCE_HELP
+from gelloforce.app.commands.options import CAMERA_SOURCE_HELP, add_follower_argument
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 
 if TYPE_CHECKING:
@@ -275,7 +275,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", help="write per-rollout results as JSON")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--robot", help="robot address: roll out on the real robot (interactive)")
-    p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
+    add_follower_argument(p)
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
     p.add_argument("--record-dir", help="robot: keep every rollout as an episode here")
     p.set_defaults(func=run_eval)

@@ -136,3 +136,36 @@ def hardware_rig_from_args(
             else None
         ),
     )
+
+
+def add_follower_argument(parser: argparse.ArgumentParser) -> None:
+    """``--follower``: its choices are the kinds in the follower registry
+    (``control.follower.FOLLOWERS``), read when the parser is built."""
+    from gelloforce.control.follower import DEFAULT_FOLLOWER, FOLLOWERS
+
+    parser.add_argument(
+        "--follower",
+        default=DEFAULT_FOLLOWER,
+        choices=sorted(FOLLOWERS),
+        help=f"which real robot (default {DEFAULT_FOLLOWER})",
+    )
+
+
+def add_endpoint_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--command`` / ``--telemetry``: the control process's endpoints, defaulting to
+    :class:`~gelloforce.control.ipc.ControlEndpoints`' (which ``serve`` also uses)."""
+    from gelloforce.control.ipc import ControlEndpoints
+
+    defaults = ControlEndpoints()
+    parser.add_argument(
+        "--command",
+        dest="command_endpoint",
+        default=defaults.command,
+        help=f"command socket (REP) to bind (default {defaults.command})",
+    )
+    parser.add_argument(
+        "--telemetry",
+        dest="telemetry_endpoint",
+        default=defaults.telemetry,
+        help=f"telemetry socket (PUB) to bind (default {defaults.telemetry})",
+    )

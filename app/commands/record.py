@@ -21,6 +21,7 @@ from gelloforce.app.commands.options import (
     LEADER_BUS_HELP,
     REALTIME_SETUP_CHOICES,
     REALTIME_SETUP_HELP,
+    add_follower_argument,
     hardware_rig_from_args,
     parse_cameras,
     use_realtime_setup,
@@ -382,7 +383,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", required=True, help="dataset directory")
     p.add_argument("--leader-port", help="real GELLO (human operator)")
     p.add_argument("--calibration", help="GELLO calibration file (real GELLO)")
-    p.add_argument("--follower", default="panda", choices=["panda", "fr3"])
+    add_follower_argument(p)
     p.add_argument("--robot", help="robot address (real rig)")
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
     p.add_argument("--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP)

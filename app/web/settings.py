@@ -8,6 +8,11 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from gelloforce.control.ipc import ControlEndpoints
+
+#: The control process's endpoints by default: the ones it binds when started alone.
+_ENDPOINTS = ControlEndpoints()
+
 
 class Settings(BaseSettings):
     """Everything ``gelloforce serve`` can be told; the defaults run the simulated rig locally."""
@@ -27,9 +32,9 @@ class Settings(BaseSettings):
     port: int = Field(default=8000, ge=0, le=65535)
     viser_port: int = Field(default=8080, ge=0, le=65535)
     """Port of the Viser 3D server embedded in the operator page; 0 disables Viser."""
-    control_command: str = "tcp://127.0.0.1:5560"
+    control_command: str = _ENDPOINTS.command
     """ZeroMQ REQ endpoint of the control process."""
-    control_telemetry: str = "tcp://127.0.0.1:5561"
+    control_telemetry: str = _ENDPOINTS.telemetry
     """ZeroMQ PUB endpoint of the control process."""
     start_control: bool = True
     """Start and supervise ``gelloforce control --sim``; False runs the app with the rig offline."""

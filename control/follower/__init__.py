@@ -40,6 +40,9 @@ def _make_fr3(**config: Any) -> Follower:
     return PylibfrankaFollower(FrankaConfig(**config))
 
 
+#: The kind a command builds when none is named (the paper's robot).
+DEFAULT_FOLLOWER = "panda"
+
 FOLLOWERS: dict[str, FollowerFactory] = {
     "panda": _make_panda,
     "fr3": _make_fr3,
@@ -63,6 +66,7 @@ def make_follower(kind: str, **config: Any) -> Follower:
 
 
 __all__ = [
+    "DEFAULT_FOLLOWER",
     "FOLLOWERS",
     "Follower",
     "FollowerError",

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-from typing import Any
 
 from starlette.types import Send
 
 
 async def send_json(
-    send: Send, status: int, payload: Any, extra_headers: tuple[tuple[bytes, bytes], ...] = ()
+    send: Send, status: int, payload: object, extra_headers: tuple[tuple[bytes, bytes], ...] = ()
 ) -> None:
     raw = json.dumps(payload).encode()
     headers = [(b"content-type", b"application/json"), (b"content-length", str(len(raw)).encode())]

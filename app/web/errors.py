@@ -11,7 +11,7 @@ import logging
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TypedDict
 from urllib.parse import quote
 
 from fastapi import FastAPI, Request
@@ -43,7 +43,7 @@ def wants_html(request: Request) -> bool:
     return not (path.startswith("/api/") or path.startswith("/ws/") or path == "/openapi.json")
 
 
-def _finite(value: Any) -> Any:
+def _finite(value: object) -> object:
     """``value`` with every non-finite float replaced by its name, so JSON can carry it."""
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
@@ -57,7 +57,7 @@ def _finite(value: Any) -> Any:
 
 
 def safe_json_response(
-    content: Any, status_code: int, headers: Mapping[str, str] | None = None
+    content: object, status_code: int, headers: Mapping[str, str] | None = None
 ) -> Response:
     """A JSON response that cannot fail to render: an error handler must never raise."""
     try:
@@ -76,9 +76,17 @@ def _error_response(request: Request, status: int, detail: str) -> Response:
     return safe_json_response({"detail": detail}, status)
 
 
-def validation_details(exc: RequestValidationError) -> list[dict[str, Any]]:
+class ValidationDetail(TypedDict):
+    """One entry of a 422's ``detail``: pydantic's error type, location and message."""
+
+    type: str
+    loc: list[int | str]
+    msg: str
+
+
+def validation_details(exc: RequestValidationError) -> list[ValidationDetail]:
     """pydantic's errors without the offending input (it may be NaN, huge, or a secret)."""
-    details = []
+    details: list[ValidationDetail] = []
     for error in exc.errors():
         loc = [p if isinstance(p, int) else str(p) for p in error.get("loc", ())]
         where = ".".join(str(p) for p in loc)

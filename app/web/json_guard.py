@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -37,7 +36,7 @@ def _parse_float(text: str) -> float | _NonFinite:
 
 
 def find_non_finite(
-    value: Any, path: tuple[str | int, ...] = ("body",)
+    value: object, path: tuple[str | int, ...] = ("body",)
 ) -> tuple[str | int, ...] | None:
     """The location of the first non-finite number in a parsed body, or None."""
     if isinstance(value, _NonFinite):

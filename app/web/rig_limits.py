@@ -10,11 +10,17 @@ the loop's own defaults (``control.loop``), which is what ``gelloforce control``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 from gelloforce.control.feedback.gain_limits import KfLimits
 from gelloforce.control.feedback.registry import law_spec
 from gelloforce.studies.errors import StudyValidationError
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from gelloforce.app.web.state import AppState
+    from gelloforce.studies.schemas import ConditionSpec
 
 
 @dataclass(frozen=True)
@@ -46,7 +52,7 @@ class RigLimits:
         if reason is not None:
             raise StudyValidationError(f"condition {key}: {reason} ({self.source})")
 
-    def check_conditions(self, conditions: Any) -> None:
+    def check_conditions(self, conditions: Iterable[ConditionSpec]) -> None:
         """Check every ``ConditionSpec`` of a study spec."""
         for cond in conditions:
             self.check(cond.key, cond.feedback_law, float(cond.k_f))
@@ -65,13 +71,20 @@ def default_limits() -> RigLimits:
     )
 
 
-def rig_limits(state: Any) -> RigLimits:
+def _float(value: object) -> float:
+    """``float(value)`` of a JSON value; TypeError for one that is no number or string."""
+    if isinstance(value, int | float | str):
+        return float(value)
+    raise TypeError(f"not a number: {value!r}")
+
+
+def rig_limits(state: AppState) -> RigLimits:
     """The running rig's limits from its last status, else the defaults."""
     status = state.rig.health().get("status") or {}
     try:
         return RigLimits(
-            k_f_max=float(status["k_f_max"]),
-            k_f_safe_max=float(status["k_f_safe_max"]),
+            k_f_max=_float(status["k_f_max"]),
+            k_f_safe_max=_float(status["k_f_safe_max"]),
             passivity_guard=bool(status["passivity_guard"]),
             source="the running rig",
         )

@@ -13,11 +13,14 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
 
 
 class StudyStepLock:
-    def __init__(self, sessions: Callable[[], Any], max_age_s: float = 0.5) -> None:
+    def __init__(self, sessions: Callable[[], Session], max_age_s: float = 0.5) -> None:
         self._sessions = sessions
         self.max_age_s = max_age_s
         self._checked_at = -float("inf")

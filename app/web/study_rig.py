@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from sqlalchemy.orm import Session
 
@@ -103,7 +103,7 @@ def engage_rig(state: AppState, p: Participant) -> str:
 
 
 def rig_note(
-    state: AppState, participant: ParticipantLike, what: str, outcome: str, **extra: Any
+    state: AppState, participant: ParticipantLike, what: str, outcome: str, **extra: object
 ) -> None:
     """Log a rig action for the participant's console (keyed by id: codes repeat across studies)."""
     state.rig_log.append(

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import IO, TypedDict, TypeVar
 
 from gelloforce.control.ipc import ControlClient
 from gelloforce.control.messages import Command, ControlStatus, Status
@@ -34,6 +34,23 @@ READY_LINE = "control ready"
 #: How a failed status poll reads in ``last_error`` (cleared by the next answer).
 STATUS_ERROR_PREFIX = "status: "
 _PR_SET_PDEATHSIG = 1
+
+
+class RigHealth(TypedDict):
+    """:meth:`ControlSupervisor.health` as plain JSON values (the API's ``Health``)."""
+
+    state: str
+    description: str
+    pid: int | None
+    restarts: int
+    last_exit_code: int | None
+    last_error: str | None
+    status_age_s: float | None
+    status: dict[str, object] | None
+    """The latest ``ControlStatus`` as its wire dict, while the process is ready."""
+    events: list[dict[str, object]]
+    degraded: list[str]
+    slow_loop: str | None
 
 
 class RigOffline(RuntimeError):
@@ -110,7 +127,7 @@ class ControlSupervisor:
         """Lines of the child's output that could not be written to control.log."""
         self.log_failure: str | None = None
         """Why control.log cannot be written now (None: it can)."""
-        self.on_ready: list[Callable[[], Any]] = []
+        self.on_ready: list[Callable[[], object]] = []
         """Called (in the supervisor thread) each time the control process reports ready."""
         self._threads: list[threading.Thread] = []
         self._keeper: threading.Thread | None = None
@@ -360,7 +377,7 @@ class ControlSupervisor:
         silent = time.time() - self.last_status_at
         return silent if silent > max(3.0, 5 * self.config.status_period_s) else None
 
-    def health(self) -> dict[str, Any]:
+    def health(self) -> RigHealth:
         """What the console shows: process state, restarts and the loop's own numbers."""
         age = None if self.last_status_at is None else time.time() - self.last_status_at
         status = self._ready_status()

@@ -15,7 +15,7 @@ import logging
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Protocol
 
 from gelloforce.control.messages import MessageError, Telemetry
 
@@ -80,6 +80,14 @@ class TelemetryHub:
                 log.exception("telemetry listener failed")
 
 
+class TelemetrySource(Protocol):
+    """What :class:`TelemetryReader` reads from (``control.ipc.TelemetrySubscriber``)."""
+
+    def recv(self, timeout_s: float = ...) -> Telemetry | None: ...
+
+    def close(self) -> None: ...
+
+
 class TelemetryReader:
     """Receive samples from the control process in a thread and publish them on the loop.
 
@@ -94,7 +102,7 @@ class TelemetryReader:
         self,
         hub: TelemetryHub,
         loop: asyncio.AbstractEventLoop,
-        make_subscriber: Callable[[], Any],
+        make_subscriber: Callable[[], TelemetrySource],
         poll_timeout_s: float = 0.1,
     ) -> None:
         self._hub = hub

@@ -8,12 +8,13 @@ the job's own folder: a job cannot be told to overwrite another's files.
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Generic, Literal, TypeVar
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic.config import JsonDict
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
@@ -34,10 +35,10 @@ def _preset(name: str) -> str:
     return name
 
 
-def _preset_enum(schema: dict[str, Any]) -> None:
+def _preset_enum(schema: JsonDict) -> None:
     from gelloforce.learning.act.config import PRESETS
 
-    schema["enum"] = sorted(PRESETS)
+    schema["enum"] = [*sorted(PRESETS)]  # a list of JsonValue (sorted gives a list[str])
 
 
 #: A preset of learning.act.config.PRESETS, read from the registry (never a copy).
@@ -116,14 +117,14 @@ def _experiment_argv(p: ExperimentParams, out_dir: Path) -> list[str]:
     return argv + (["--steps", str(p.steps)] if p.steps is not None else [])
 
 
-def _check_train(params: dict[str, Any]) -> None:
+def _check_train(params: Mapping[str, object]) -> None:
     """A training job that could only fail is refused before it launches: the run needs
     :data:`~gelloforce.learning.split.MIN_EPISODES` successful episodes (the ones it
     trains on) to split them into training and validation. A folder that does not
     exist yet is left to the job, which names it in its failure."""
     from gelloforce.learning.split import MIN_EPISODES, trainable_episodes
 
-    data = Path(params["data"])
+    data = Path(str(params["data"]))  # a str: validated by TrainParams
     if not data.is_dir():
         return
     count = len(trainable_episodes(data))
@@ -135,30 +136,38 @@ def _check_train(params: dict[str, Any]) -> None:
         )
 
 
+P = TypeVar("P", bound=BaseModel)
+
+
 @dataclass(frozen=True)
-class JobKind:
+class JobKind(Generic[P]):
     """One launchable kind: its parameter model and how they become CLI arguments."""
 
     name: str
     title: str
-    params_model: type[BaseModel]
-    cli_args: Callable[[Any, Path], list[str]]
+    params_model: type[P]
+    cli_args: Callable[[P, Path], list[str]]
     #: Checks of the (validated, confined) parameters against what is on disk, run
     #: before a job is queued; raises :class:`JobParamsError`.
-    precheck: Callable[[dict[str, Any]], None] | None = None
+    precheck: Callable[[Mapping[str, object]], None] | None = None
+
+    def argv(self, params: Mapping[str, object], out_dir: Path) -> list[str]:
+        """The CLI arguments of ``params``, validated by this kind's model."""
+        return self.cli_args(self.params_model.model_validate(params), out_dir)
 
 
-JOB_KINDS: dict[str, JobKind] = {
-    kind.name: kind
-    for kind in (
-        JobKind("train", "Train an ACT policy", TrainParams, _train_argv, _check_train),
-        JobKind("eval", "Evaluate a policy", EvalParams, _eval_argv),
-        JobKind("experiment", "Run the Table I experiment", ExperimentParams, _experiment_argv),
-    )
-}
+#: Each kind keeps its own parameter model's type (``cli_args`` takes that model).
+KnownJobKind = JobKind[TrainParams] | JobKind[EvalParams] | JobKind[ExperimentParams]
+
+_KINDS: tuple[KnownJobKind, ...] = (
+    JobKind("train", "Train an ACT policy", TrainParams, _train_argv, _check_train),
+    JobKind("eval", "Evaluate a policy", EvalParams, _eval_argv),
+    JobKind("experiment", "Run the Table I experiment", ExperimentParams, _experiment_argv),
+)
+JOB_KINDS: dict[str, KnownJobKind] = {kind.name: kind for kind in _KINDS}
 
 
-def validate_params(kind: str, params: dict[str, Any]) -> dict[str, Any]:
+def validate_params(kind: str, params: Mapping[str, object]) -> dict[str, object]:
     """Check ``params`` for ``kind`` and return them with defaults filled in."""
     try:
         job_kind = JOB_KINDS[kind]
@@ -174,15 +183,13 @@ def validate_params(kind: str, params: dict[str, Any]) -> dict[str, Any]:
         raise JobParamsError(f"{kind} parameters: {problems}") from None
 
 
-def precheck(kind: str, params: dict[str, Any]) -> None:
+def precheck(kind: str, params: Mapping[str, object]) -> None:
     """Refuse parameters that the job could only fail on (:attr:`JobKind.precheck`)."""
     check = JOB_KINDS[kind].precheck
     if check is not None:
         check(params)
 
 
-def build_argv(kind: str, params: dict[str, Any], out_dir: Path) -> list[str]:
+def build_argv(kind: str, params: Mapping[str, object], out_dir: Path) -> list[str]:
     """The full argv of the job process (``python -m app.cli <verb> ...``)."""
-    job_kind = JOB_KINDS[kind]
-    model = job_kind.params_model.model_validate(params)
-    return [sys.executable, "-m", "gelloforce.app.cli", *job_kind.cli_args(model, out_dir)]
+    return [sys.executable, "-m", "gelloforce.app.cli", *JOB_KINDS[kind].argv(params, out_dir)]

@@ -13,8 +13,8 @@ already names the data directory from the server's working directory
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 from gelloforce.app.web.jobs.kinds import JobParamsError
 
@@ -46,10 +46,11 @@ def _inside(path: Path, root: Path) -> bool:
     return path == root or root in path.parents
 
 
-def confine_params(params: dict[str, Any], data_dir: Path) -> dict[str, Any]:
+def confine_params(params: Mapping[str, object], data_dir: Path) -> dict[str, object]:
     """``params`` with every path parameter resolved and checked."""
     out = dict(params)
     for field in PATH_PARAMS:
-        if isinstance(out.get(field), str):
-            out[field] = confine(out[field], data_dir, field)
+        value = out.get(field)
+        if isinstance(value, str):
+            out[field] = confine(value, data_dir, field)
     return out

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 #: Keys a progress line may use for the same quantity; the first found wins.
 _ALIASES: dict[str, tuple[str, ...]] = {
@@ -16,7 +15,7 @@ _ALIASES: dict[str, tuple[str, ...]] = {
 }
 
 
-def read_progress(path: Path, max_points: int = 500) -> list[dict[str, Any]]:
+def read_progress(path: Path, max_points: int = 500) -> list[dict[str, object]]:
     """All complete lines of ``path`` as dicts (the last ``max_points``); [] when absent.
 
     A line still being written (no trailing newline, or invalid JSON) is skipped rather
@@ -26,7 +25,7 @@ def read_progress(path: Path, max_points: int = 500) -> list[dict[str, Any]]:
         text = path.read_text()
     except (FileNotFoundError, IsADirectoryError):
         return []
-    points: list[dict[str, Any]] = []
+    points: list[dict[str, object]] = []
     for line in text.splitlines()[-max_points:]:
         line = line.strip()
         if not line:
@@ -40,9 +39,9 @@ def read_progress(path: Path, max_points: int = 500) -> list[dict[str, Any]]:
     return points
 
 
-def summarize(points: list[dict[str, Any]]) -> dict[str, Any]:
+def summarize(points: list[dict[str, object]]) -> dict[str, object]:
     """The latest step, loss, val loss and ETA found in ``points`` (None where never given)."""
-    summary: dict[str, Any] = {key: None for key in _ALIASES}
+    summary: dict[str, object] = {key: None for key in _ALIASES}
     for point in points:
         for key, names in _ALIASES.items():
             for name in names:

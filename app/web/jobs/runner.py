@@ -15,9 +15,9 @@ import os
 import signal
 import subprocess
 import sys
+from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
@@ -91,7 +91,7 @@ class JobRunner:
         return self.job_dir(job_id) / RUN_DIR_NAME / PROGRESS_FILE
 
     # -- actions -------------------------------------------------------------------------
-    def submit(self, kind: str, params: dict[str, Any], user_id: int | None = None) -> Job:
+    def submit(self, kind: str, params: Mapping[str, object], user_id: int | None = None) -> Job:
         """Validate and queue a job; it starts at once when a slot is free.
 
         Raises:
@@ -134,7 +134,7 @@ class JobRunner:
         with self._sessions() as db:
             return list(db.scalars(select(Job).order_by(Job.id.desc()).limit(limit)))
 
-    def progress(self, job_id: int) -> dict[str, Any]:
+    def progress(self, job_id: int) -> dict[str, object]:
         """Latest step/loss/val loss/ETA plus the loss history for a plot."""
         self.get(job_id)
         points = read_progress(self.progress_path(job_id))
@@ -144,7 +144,7 @@ class JobRunner:
         ]
         return summary
 
-    def stages(self, job_id: int) -> dict[str, Any]:
+    def stages(self, job_id: int) -> dict[str, object]:
         """An experiment job's stages (state, node, attempt, progress of each cell's stage),
         as its backend last wrote them; no stages for other jobs or before the first."""
         self.get(job_id)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, OperatorGain
@@ -42,7 +40,7 @@ class EpisodeStart(BaseModel):
 
 class ControlReply(BaseModel):
     ok: bool = True
-    reply: dict[str, Any] = Field(default_factory=dict)
+    reply: dict[str, object] = Field(default_factory=dict)
 
 
 class Health(BaseModel):
@@ -53,8 +51,8 @@ class Health(BaseModel):
     last_exit_code: int | None
     last_error: str | None
     status_age_s: float | None
-    status: dict[str, Any] | None
-    events: list[dict[str, Any]]
+    status: dict[str, object] | None
+    events: list[dict[str, object]]
     telemetry_clients: int
     telemetry_received: int
     degraded: list[str] = []

@@ -9,9 +9,10 @@ check enforce them with messages that name the condition (``app/web/rig_limits.p
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated
 
 from pydantic import AfterValidator, Field
+from pydantic.config import JsonDict
 
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F, K_F_LIMITS
 from gelloforce.control.feedback.registry import law_names, law_spec
@@ -22,7 +23,7 @@ def _registered(name: str) -> str:
     return name
 
 
-def _law_enum(schema: dict[str, Any]) -> None:
+def _law_enum(schema: JsonDict) -> None:
     schema["enum"] = list(law_names())
 
 

@@ -4,22 +4,25 @@ from __future__ import annotations
 
 import json
 from datetime import datetime
-from typing import Any
+from typing import TYPE_CHECKING
 
 from pydantic import BaseModel, ConfigDict, Field
+
+if TYPE_CHECKING:
+    from gelloforce.app.web.models import Job
 
 
 class JobCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     kind: str = Field(min_length=1, max_length=32, description="train, eval or experiment")
-    params: dict[str, Any] = Field(default_factory=dict)
+    params: dict[str, object] = Field(default_factory=dict)
 
 
 class JobPublic(BaseModel):
     id: int
     kind: str
-    params: dict[str, Any]
+    params: dict[str, object]
     argv: list[str]
     status: str
     pid: int | None
@@ -30,7 +33,7 @@ class JobPublic(BaseModel):
     ended_at: datetime | None
 
     @classmethod
-    def of(cls, job: Any) -> JobPublic:
+    def of(cls, job: Job) -> JobPublic:
         return cls(
             id=job.id,
             kind=job.kind,
@@ -58,7 +61,7 @@ class JobProgress(BaseModel):
     rollouts_total: int | None = None
     successes: int | None = None
     points: int
-    history: list[dict[str, Any]]
+    history: list[dict[str, object]]
 
 
 class JobStage(BaseModel):

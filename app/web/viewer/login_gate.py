@@ -31,7 +31,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable
-from typing import Any
+from typing import Protocol
 from urllib.parse import quote
 
 log = logging.getLogger(__name__)
@@ -45,6 +45,36 @@ CLOSE_REASON = "log in to the gelloforce web app: the 3D view opens from its ope
 RECHECK_S = 1.0
 #: Passes remembered at most; the oldest is forgotten first (its page must reload).
 MAX_PASSES = 1024
+
+
+#: How viser 1.1 dispatches a client's message (``WebsockMessageHandler``); the message
+#: itself is only passed on or dropped here.
+Dispatch = Callable[[int, object], Awaitable[None]]
+
+
+class _Connection(Protocol):
+    """A live websocket of viser's server (``websockets``' ``ServerConnection``)."""
+
+    async def close(self, code: int, reason: str) -> None: ...
+
+
+class _ViserClient(Protocol):
+    """The parts of viser's ``WebsockClientConnection`` that the gate uses."""
+
+    client_id: int
+    _handle_incoming_message: Dispatch
+
+
+class _WebsockServer(Protocol):
+    """The parts of viser's ``WebsockServer`` that the gate uses (two of them private,
+    checked by :meth:`LoginGate.install`)."""
+
+    _live_connections: dict[int, _Connection]
+    _handle_incoming_message: Dispatch
+
+    def on_client_connect(self, cb: Callable[[_ViserClient], Awaitable[None]]) -> None: ...
+
+    def on_client_disconnect(self, cb: Callable[[_ViserClient], None]) -> None: ...
 
 
 class ViewerPasses:
@@ -140,9 +170,9 @@ class LoginGate:
         self._pass_of: dict[int, str] = {}
         self.refused_connections = 0
         self.dropped_messages = 0
-        self._ws: Any = None
+        self._ws: _WebsockServer | None = None
 
-    def install(self, viser_server: Any) -> None:
+    def install(self, viser_server: object) -> None:
         """Hook into ``viser_server`` (a ``viser.ViserServer``) before any client connects."""
         ws = getattr(viser_server, "_websock_server", None)
         if (
@@ -155,9 +185,9 @@ class LoginGate:
                 "the 3D view cannot check logins, so it is not started (pin viser 1.1)"
             )
         self._ws = ws
-        dispatch: Callable[[int, Any], Awaitable[None]] = ws._handle_incoming_message
+        dispatch: Dispatch = ws._handle_incoming_message
 
-        async def gated(client_id: int, message: Any) -> None:
+        async def gated(client_id: int, message: object) -> None:
             if await self._allowed(client_id):
                 await dispatch(client_id, message)
 
@@ -165,8 +195,12 @@ class LoginGate:
         ws.on_client_connect(self._on_connect)  # awaited before the client's consumer starts
         ws.on_client_disconnect(self._on_disconnect)
 
-    async def _on_connect(self, client: Any) -> None:
-        connection = self._ws._live_connections.get(client.client_id)
+    def _connection(self, client_id: int) -> _Connection | None:
+        """The websocket of ``client_id`` (None once it is gone)."""
+        return None if self._ws is None else self._ws._live_connections.get(client_id)
+
+    async def _on_connect(self, client: _ViserClient) -> None:
+        connection = self._connection(client.client_id)
         request = getattr(connection, "request", None)
         token = pass_from_path(getattr(request, "path", "") or "")
         if token is not None and await asyncio.to_thread(self.passes.admits, token):
@@ -175,14 +209,14 @@ class LoginGate:
         self.refused_connections += 1
         log.warning("3D view: refused a client without a live login (id %s)", client.client_id)
 
-        async def drop(client_id: int, message: Any) -> None:  # its own handlers, too
+        async def drop(client_id: int, message: object) -> None:  # its own handlers, too
             self.dropped_messages += 1
 
         client._handle_incoming_message = drop
         if connection is not None:
             await connection.close(CLOSE_POLICY, CLOSE_REASON)
 
-    def _on_disconnect(self, client: Any) -> None:
+    def _on_disconnect(self, client: _ViserClient) -> None:
         self._pass_of.pop(client.client_id, None)
 
     async def _allowed(self, client_id: int) -> bool:
@@ -197,7 +231,7 @@ class LoginGate:
         if token is not None:  # the login ended: this client's control ends with it
             self._pass_of.pop(client_id, None)
             log.warning("3D view: a client's login ended; closing it (id %s)", client_id)
-            connection = self._ws._live_connections.get(client_id)
+            connection = self._connection(client_id)
             if connection is not None:
                 await connection.close(CLOSE_POLICY, CLOSE_REASON)
         return False

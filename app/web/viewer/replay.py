@@ -12,7 +12,6 @@ import bisect
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 ARM_DOF = 7
 
@@ -75,7 +74,7 @@ class Replay:
         self.index = max(bisect.bisect_right(self.t_s, elapsed) - 1, 0)
         return self.q_follower[self.index], self.q_leader[self.index]
 
-    def status(self) -> dict[str, Any]:
+    def status(self) -> dict[str, object]:
         return {
             "playing": True,
             "name": self.name,
@@ -88,4 +87,4 @@ class Replay:
 
 
 #: What :meth:`Viewer.replay_status` says when nothing plays.
-IDLE: dict[str, Any] = {"playing": False}
+IDLE: dict[str, object] = {"playing": False}

@@ -16,7 +16,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -27,6 +27,12 @@ from gelloforce.app.web.viewer.login_gate import LoginGate, viewer_url
 from gelloforce.app.web.viewer.replay import IDLE, Replay, ReplayBusyError
 from gelloforce.control import messages as msg
 from gelloforce.control.messages import Telemetry
+
+if TYPE_CHECKING:
+    from viser import FrameHandle, GuiUplotHandle, TransformControlsEvent, TransformControlsHandle
+
+    from gelloforce.app.web.settings import Settings
+    from gelloforce.app.web.state import AppState
 
 log = logging.getLogger(__name__)
 
@@ -103,9 +109,11 @@ class Viewer:
         self._thread.start()
 
     # -- scene construction -----------------------------------------------------------------
-    def _add_bodies(self, root: str, opacity: float | None, robot_only: bool) -> dict[int, Any]:
+    def _add_bodies(
+        self, root: str, opacity: float | None, robot_only: bool
+    ) -> dict[int, FrameHandle]:
         m = self.model
-        frames: dict[int, Any] = {}
+        frames: dict[int, FrameHandle] = {}
         for body in range(1, m.nbody):
             name = m.body(body).name or f"body{body}"
             if robot_only and not name.startswith(ROBOT_BODY_PREFIX):
@@ -130,7 +138,7 @@ class Viewer:
                 )
         return frames
 
-    def _add_drag_handle(self) -> Any:
+    def _add_drag_handle(self) -> TransformControlsHandle:
         from gelloforce.sim.panda_scene import set_home
 
         set_home(self.model, self._data)  # the rig starts at home; so do the handle and the IK
@@ -149,7 +157,7 @@ class Viewer:
         self._dragging = False
 
         @handle.on_update
-        def _(event: Any) -> None:
+        def _(event: TransformControlsEvent) -> None:
             if getattr(event, "phase", None) == "end":
                 self._dragging = False  # the next drag re-seeds from the hand's real target
                 return
@@ -157,10 +165,10 @@ class Viewer:
 
         return handle
 
-    def _add_plots(self) -> dict[str, Any]:
+    def _add_plots(self) -> dict[str, GuiUplotHandle]:
         from viser import uplot
 
-        plots = {}
+        plots: dict[str, GuiUplotHandle] = {}
         # Collapsed by default: expanded, viser's GUI panel covers most of the arm. The
         # operator page draws the same two series at full width below the 3D view.
         with self.server.gui.add_folder("Torque plots", expand_by_default=False):
@@ -218,7 +226,7 @@ class Viewer:
             playing, self._replay = self._replay is not None, None
         return playing
 
-    def replay_status(self) -> dict[str, Any]:
+    def replay_status(self) -> dict[str, object]:
         """Name, step, time and duration of the replay playing, or ``{"playing": False}``."""
         replay = self._replay
         return dict(IDLE) if replay is None else replay.status()
@@ -249,7 +257,7 @@ class Viewer:
             log.debug("hand target not sent: %s", exc)
 
     # -- drawing ----------------------------------------------------------------------------
-    def _pose(self, data: mujoco.MjData, frames: dict[int, Any]) -> None:
+    def _pose(self, data: mujoco.MjData, frames: dict[int, FrameHandle]) -> None:
         for body, frame in frames.items():
             frame.position = data.xpos[body]
             frame.wxyz = data.xquat[body]
@@ -335,7 +343,7 @@ def build_scene_model(task: str | None) -> mujoco.MjModel:
     return build_panda_model((lambda spec: task_obj.build(spec, TABLE_TOP_Z),))
 
 
-def start_viewer(state: Any, settings: Any) -> Viewer | None:
+def start_viewer(state: AppState, settings: Settings) -> Viewer | None:
     """Build the model and start Viser; a failure leaves the app running without a 3D view."""
     from gelloforce.app.web.security.sessions import session_hash_live
     from gelloforce.app.web.step_lock import StudyStepLock

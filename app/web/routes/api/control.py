@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated
 
 from fastapi import APIRouter, HTTPException, Query
 
@@ -21,6 +21,9 @@ from gelloforce.app.web.schemas.control import (
 from gelloforce.control import messages as msg
 from gelloforce.episode.layout import EPISODE_SUFFIXES
 
+if TYPE_CHECKING:
+    from gelloforce.app.web.state import AppState
+
 #: Folder (inside data_dir) of the demonstrations recorded from the operator view.
 OPERATOR_DATASET = "episodes/operator"
 
@@ -31,7 +34,7 @@ EPISODE_NAME_MAX = 1024
 EPISODE_PART_MAX = 255
 
 
-def health_of(state: Any) -> Health:
+def health_of(state: AppState) -> Health:
     return Health(
         **state.rig.health(),
         telemetry_clients=state.hub.client_count,
@@ -79,7 +82,7 @@ def recover(user: CurrentUser, state: State) -> ControlReply:
     return _reply(state.rig.call(msg.Recover()))  # Recover.timeout_s: libfranka's recovery
 
 
-def refuse_during_study_step(state: Any, what: str) -> None:
+def refuse_during_study_step(state: AppState, what: str) -> None:
     """409 while a study practice or trial runs: its controller and recording are the study's.
 
     Engage, disengage and e-stop stay free (safety); changing the controller, the gain or
@@ -120,7 +123,7 @@ def reset_task(body: TaskReset, user: CurrentUser, state: State) -> ControlReply
     return _reply(state.rig.call(msg.ResetTask(seed=body.seed)))
 
 
-def _recording(state: Any) -> bool:
+def _recording(state: AppState) -> bool:
     """Whether an episode is being recorded now: asked of the control process itself
     (the health's status is up to a poll old, and a replay right after a stop was
     refused on it); without a control process, nothing records."""
@@ -157,7 +160,7 @@ def discard_episode(user: CurrentUser, state: State) -> ControlReply:
     return _reply(state.rig.call(msg.DiscardEpisode()))
 
 
-def list_episode_files(episodes_dir: Path) -> list[dict[str, Any]]:
+def list_episode_files(episodes_dir: Path) -> list[dict[str, object]]:
     if not episodes_dir.exists():
         return []
     # Links are not followed: a link in the data folder must not reveal what it points at
@@ -183,7 +186,7 @@ def list_episode_files(episodes_dir: Path) -> list[dict[str, Any]]:
 
 
 @router.get("/episodes")
-def episodes(user: CurrentUser, state: State) -> list[dict[str, Any]]:
+def episodes(user: CurrentUser, state: State) -> list[dict[str, object]]:
     """Recorded episode files under ``data_dir/episodes``, newest first."""
     return list_episode_files(state.settings.episodes_dir)
 

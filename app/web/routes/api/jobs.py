@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Query
 
@@ -14,7 +14,7 @@ router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 
 
 @router.get("/kinds")
-def list_kinds(user: CurrentUser) -> list[dict[str, Any]]:
+def list_kinds(user: CurrentUser) -> list[dict[str, object]]:
     """Each kind with the JSON schema of its parameters."""
     return [
         {"name": k.name, "title": k.title, "params_schema": k.params_model.model_json_schema()}
@@ -39,13 +39,13 @@ def read_job(job_id: Id, user: CurrentUser, state: State) -> JobPublic:
 
 @router.get("/{job_id}/progress", response_model=JobProgress)
 def read_progress(job_id: Id, user: CurrentUser, state: State) -> JobProgress:
-    return JobProgress(**state.jobs.progress(job_id))
+    return JobProgress.model_validate(state.jobs.progress(job_id))
 
 
 @router.get("/{job_id}/stages", response_model=JobStages)
 def read_stages(job_id: Id, user: CurrentUser, state: State) -> JobStages:
     """An experiment's stages: each cell's stage, the node running it, its progress."""
-    return JobStages(**state.jobs.stages(job_id))
+    return JobStages.model_validate(state.jobs.stages(job_id))
 
 
 @router.get("/{job_id}/log", response_model=JobLog)

@@ -5,12 +5,18 @@ from __future__ import annotations
 import math
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from fastapi import APIRouter
 from fastapi.responses import Response
 
 from gelloforce.app.web.deps import CurrentUser, DbSession, Id
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+    from gelloforce.studies.analysis import AnalysisResult
+    from gelloforce.studies.trials import ConditionOutcomes, TrialSummary
 
 router = APIRouter(prefix="/api/studies", tags=["results"])
 
@@ -21,7 +27,7 @@ def _finite(value: float | None) -> float | None:
     return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
-def result_dict(result: Any) -> dict[str, Any]:
+def result_dict(result: AnalysisResult) -> dict[str, object]:
     """The analysis as plain JSON (NaN, which JSON lacks, becomes null)."""
     rows = []
     for row in result.rows:
@@ -59,8 +65,8 @@ def result_dict(result: Any) -> dict[str, Any]:
     }
 
 
-def _trials_dict(trials: Any) -> dict[str, Any]:
-    def side(c: Any) -> dict[str, Any]:
+def _trials_dict(trials: TrialSummary) -> dict[str, object]:
+    def side(c: ConditionOutcomes) -> dict[str, object]:
         return {
             "n_trials": c.n_trials,
             "n_success": c.n_success,
@@ -85,14 +91,14 @@ def _trials_dict(trials: Any) -> dict[str, Any]:
     }
 
 
-def analyze_study(db: Any, study_id: Id) -> Any:
+def analyze_study(db: Session, study_id: Id) -> AnalysisResult:
     from gelloforce.studies import analyze, get_study
 
     return analyze(db, get_study(db, study_id))
 
 
 @router.get("/{study_id}/results")
-def results(study_id: Id, user: CurrentUser, db: DbSession) -> dict[str, Any]:
+def results(study_id: Id, user: CurrentUser, db: DbSession) -> dict[str, object]:
     return result_dict(analyze_study(db, study_id))
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from fastapi import Request
 from fastapi.responses import HTMLResponse, RedirectResponse
@@ -15,7 +15,10 @@ FLASH_KEY = "flash"
 
 
 def render(
-    request: Request, template: str, context: dict[str, Any] | None = None, status_code: int = 200
+    request: Request,
+    template: str,
+    context: Mapping[str, object] | None = None,
+    status_code: int = 200,
 ) -> HTMLResponse:
     """Render ``template`` with the user, the pending flash messages and ``context``."""
     flashes = request.session.pop(FLASH_KEY, [])

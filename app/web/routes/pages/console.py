@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import io
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
@@ -267,7 +267,7 @@ def session_page(
     if step.kind == "tlx" and token:
         url = tlx_url(request, state, token)
         link = {"url": url, "qr_svg": _qr_svg(url), "local_only": _local_only(url)}
-    context: dict[str, Any] = {
+    context: dict[str, object] = {
         "participant": participant,
         "study": participant.study,
         "step": step,

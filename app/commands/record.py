@@ -11,7 +11,7 @@ import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
@@ -56,7 +56,7 @@ def _loop_for(rig: Rig, args: argparse.Namespace, clock: str) -> TeleopLoop:
         raise CommandError(str(exc)) from None
 
 
-def _metadata(args: argparse.Namespace, operator: str) -> dict[str, Any]:
+def _metadata(args: argparse.Namespace, operator: str) -> dict[str, object]:
     from gelloforce.episode.metadata import software_version
 
     return {

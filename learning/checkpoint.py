@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ LAST_POLICY_NAME = "policy_last.pt"  # weights after the last step
 FORMAT_VERSION = 1
 
 
-def save_atomic(payload: dict[str, Any], path: Path) -> None:
+def save_atomic(payload: Mapping[str, object], path: Path) -> None:
     """torch.save to ``path`` such that a crash leaves the old file or the new, never half."""
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"format_version": FORMAT_VERSION, **payload}, tmp)
@@ -24,7 +25,10 @@ def save_atomic(payload: dict[str, Any], path: Path) -> None:
 
 
 def load(path: Path, device: torch.device | str = "cpu") -> dict[str, Any]:
-    """Load a file written by :func:`save_atomic` (tensors, dicts, lists only)."""
+    """Load a file written by :func:`save_atomic` (tensors, dicts, lists only).
+
+    Its values are untyped: an unpickled dict whose entries (a checkpoint's or a
+    policy's, see :mod:`gelloforce.learning.train_state`) its readers take as they are."""
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found")
     payload = torch.load(path, map_location=device, weights_only=True)

@@ -24,7 +24,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 
@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from gelloforce.control.loop import LoopSample
     from gelloforce.learning.act.config import ACTConfig
     from gelloforce.learning.policy import ACTPolicy
-    from gelloforce.learning.progress import ProgressLog
+    from gelloforce.learning.progress import ProgressBar, ProgressLog
     from gelloforce.sim.rig import SimRig
 
     #: What a rollout's on_tick is called with: this tick's sample and target.
@@ -139,17 +139,34 @@ class PolicyOperator:
         )
 
 
+class EvaluationRecord(TypedDict):
+    """:meth:`EvaluationResult.to_dict`: an evaluation as JSON."""
+
+    run_dir: str
+    task: str
+    success_rate: float
+    rollouts: list[dict[str, object]]
+
+
+class StoredEvaluation(EvaluationRecord):
+    """An evaluation as ``eval/<leg>.json`` of an experiment holds it, with the policy
+    that was rolled out (``last``, ``best`` or ``step<N>``)."""
+
+    policy: str
+
+
 @dataclass
 class EvaluationResult:
     run_dir: str
     task: str
-    rollouts: list[dict[str, Any]] = field(default_factory=list)
+    #: Each rollout's outcome: the EpisodeResult's fields, ``rollout_mode``, ``video``.
+    rollouts: list[dict[str, object]] = field(default_factory=list)
 
     @property
     def success_rate(self) -> float:
-        return float(np.mean([r["success"] for r in self.rollouts])) if self.rollouts else 0.0
+        return float(np.mean([bool(r["success"]) for r in self.rollouts])) if self.rollouts else 0.0
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> EvaluationRecord:
         return {
             "run_dir": self.run_dir,
             "task": self.task,
@@ -177,7 +194,7 @@ class _TickProgress:
     """
 
     def __init__(
-        self, total_ticks: int, ticks_per_rollout: int, log: ProgressLog | None, bar: Any
+        self, total_ticks: int, ticks_per_rollout: int, log: ProgressLog | None, bar: ProgressBar
     ) -> None:
         self.rollouts = total_ticks // max(ticks_per_rollout, 1)
         self.total_ticks = total_ticks
@@ -327,7 +344,7 @@ def evaluate(
     if offsamples is not None:
         for rig in rigs:  # before the first render makes the cameras' GL buffers
             rig.follower.model.vis.quality.offsamples = offsamples
-    outcomes: dict[int, dict[str, Any]] = {}
+    outcomes: dict[int, dict[str, object]] = {}
     frames: list[np.ndarray] | None = [] if video_path is not None else None
 
     def ended(index: int, episode: EpisodeResult, rig: SimRig) -> None:

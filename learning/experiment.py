@@ -23,7 +23,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol, TypedDict
 
 from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
 
@@ -39,11 +39,19 @@ from gelloforce.learning.seed_ranges import (
     seed_ranges_of,
 )
 from gelloforce.learning.stages import DIAGNOSTIC, Leg, env_state_width
-from gelloforce.learning.table_stats import describe_power, design_power, table_statistics
+from gelloforce.learning.table_stats import (
+    Cell,
+    Comparison,
+    DesignPower,
+    TaskStatistics,
+    describe_power,
+    design_power,
+    table_statistics,
+)
 
 if TYPE_CHECKING:
-    from gelloforce.learning.backends.board import StageBoard
-    from gelloforce.learning.stages import Stage
+    from gelloforce.learning.backends.board import BoardSnapshot, StageBoard
+    from gelloforce.learning.stages import Stage, StageOutcome
     from gelloforce.learning.storage import Storage
 
 __all__ = [
@@ -55,6 +63,35 @@ __all__ = [
     "run_experiment",
     "write_table",
 ]
+
+
+class SeedProtocol(TypedDict):
+    """:func:`seed_protocol`: the report's record of the seeds (ranges as ``to_dict``)."""
+
+    demonstrations: dict[str, int]
+    selection: dict[str, int]
+    report: dict[str, int]
+    training_seeds: list[int]
+    development: dict[str, int]
+    report_overlaps_development: bool
+
+
+class ExperimentReport(TypedDict):
+    """What :func:`run_experiment` returns and writes to ``experiment_results.json``."""
+
+    results: dict[str, dict[str, list[float]]]
+    timings_s: dict[str, float]
+    wall_s: float
+    legs_wall_s: list[float]
+    stages_run: list[str]
+    backend: str
+    stage_overhead_s: dict[str, float]
+    table: str
+    seed_protocol: SeedProtocol
+    power: DesignPower
+    statistics: dict[str, TaskStatistics]
+    seed_counts: dict[str, dict[str, list[tuple[int, int]]]]
+    rollout_counts: dict[str, dict[str, list[int]]]
 
 
 @dataclass
@@ -168,7 +205,7 @@ def run_experiment(
     out_dir: str | Path,
     progress: bool = True,
     backend: Backend | None = None,
-) -> dict[str, Any]:
+) -> ExperimentReport:
     """Run (or resume) the experiment into ``out_dir``; returns the report.
 
     ``out_dir`` is a folder, or for a backend that runs stages elsewhere (Ray) any
@@ -221,7 +258,7 @@ def run_experiment(
             json.loads(storage.read_text(results_name)) if storage.exists(results_name) else {}
         )
         calls = [*previous.get("legs_wall_s", []), time.perf_counter() - t0]
-        report = {
+        report: ExperimentReport = {
             "results": results,
             # A resumed leg's record/<task> entry only checked the data; keep the real cost.
             "timings_s": {
@@ -282,7 +319,7 @@ def _check_resume(storage: Storage, config: ExperimentConfig, out_dir: str | Pat
         )
 
 
-def seed_protocol(config: ExperimentConfig) -> dict[str, Any]:
+def seed_protocol(config: ExperimentConfig) -> SeedProtocol:
     """The report's record of which scene seeds did what, and of the training seeds."""
     demonstrations, selection, report = config.seed_ranges()
     return {
@@ -321,7 +358,7 @@ def _report_dir(storage: Storage) -> Iterator[Path]:
             storage.push(path, path.name)
 
 
-def _overheads(snapshot: dict[str, Any]) -> dict[str, float]:
+def _overheads(snapshot: BoardSnapshot) -> dict[str, float]:
     """Seconds each stage that ran spent outside its own work: waiting for a worker once
     its inputs existed, starting, moving its inputs and outputs (backends that record
     ``ready_at`` and ``run_s``; the local backend runs in place and reports none)."""
@@ -345,7 +382,7 @@ class Backend(Protocol):
         storage: Storage,
         board: StageBoard,
         progress: bool,
-    ) -> dict[str, dict[str, Any]]:
+    ) -> dict[str, StageOutcome]:
         """Each stage's outcome by key (``timings_s``; ``evaluation`` for eval stages),
         running those not finished yet, each after the stage it depends on."""
         ...
@@ -393,7 +430,7 @@ def _span(seeds: SeedRange) -> str:
     return "" if seeds.count == 0 else f"{seeds.start}-{seeds.stop - 1}"
 
 
-def _cell_text(cell: dict[str, Any]) -> str:
+def _cell_text(cell: Cell) -> str:
     """``mean [low, high]`` (%), then the seeds' own rates, or the counts for one seed."""
     text = f"{_pct(cell['mean_rate'])} [{_pct(cell['ci_low'])}, {_pct(cell['ci_high'])}]"
     if cell["seeds"] >= 2:
@@ -401,13 +438,14 @@ def _cell_text(cell: dict[str, Any]) -> str:
     return text + f" ({cell['successes']}/{cell['rollouts']})"
 
 
-def _comparison_row(task: str, comparison: dict[str, Any]) -> str:
+def _comparison_row(task: str, comparison: Comparison) -> str:
     """The markdown comparison row of one task (differences in percentage points)."""
     cmh, diff, fisher = comparison["cmh"], comparison["difference"], comparison["fisher_pooled"]
     per_seed = ", ".join(f"{100 * d:+.1f}" for d in diff["per_seed"])
     mean = f"{100 * diff['mean']:+.1f}"
-    if diff["ci_low"] is not None:
-        mean += f" [{100 * diff['ci_low']:+.1f}, {100 * diff['ci_high']:+.1f}]"
+    low, high = diff["ci_low"], diff["ci_high"]  # both None with one seed, or neither
+    if low is not None and high is not None:
+        mean += f" [{100 * low:+.1f}, {100 * high:+.1f}]"
     odds = f"{_num(cmh['odds_ratio'])} [{_num(cmh['odds_ratio_ci_low'])}, "
     odds += f"{_num(cmh['odds_ratio_ci_high'])}]"
     return (
@@ -417,7 +455,7 @@ def _comparison_row(task: str, comparison: dict[str, Any]) -> str:
 
 
 def _csv_rows(
-    statistics: dict[str, dict[str, Any]], columns: list[str], config: ExperimentConfig
+    statistics: dict[str, TaskStatistics], columns: list[str], config: ExperimentConfig
 ) -> list[list[object]]:
     """One row of :data:`CSV_COLUMNS` per cell present."""
     spans = [_span(r) for r in config.seed_ranges()]
@@ -465,10 +503,10 @@ def _csv_rows(
 
 
 def write_table(
-    statistics: dict[str, dict[str, Any]],
+    statistics: dict[str, TaskStatistics],
     config: ExperimentConfig,
     out: Path,
-    power: dict[str, Any] | None = None,
+    power: DesignPower | None = None,
 ) -> str:
     """Table I (success rate %, mean over training seeds [95 % interval]) and the
     seed-level comparison of the first two input sets, as Markdown and CSV, and its bar

@@ -10,10 +10,8 @@ reader of the table knows what "paper protocol" does and does not mean.
 
 from __future__ import annotations
 
-from typing import Any
-
 #: Experiment option -> the paper's value (option names as ``gelloforce experiment`` has them).
-PAPER_SETTINGS: dict[str, Any] = {
+PAPER_SETTINGS: dict[str, object] = {
     # Table I's four columns, all simulated here (docs/tasks.md).
     "tasks": "nut_assembly,door_opening,drawer_opening,whiteboard_erasing",
     "episodes": 25,

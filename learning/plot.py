@@ -5,13 +5,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from gelloforce.learning.table_stats import TaskStatistics
 
-def plot_loss_curve(history: Sequence[dict[str, Any]], path: Path) -> Path:
+
+def plot_loss_curve(history: Sequence[Mapping[str, float | None]], path: Path) -> Path:
     """Training (window mean) and validation loss against step, log scale."""
     import matplotlib
 
@@ -36,7 +38,7 @@ def plot_loss_curve(history: Sequence[dict[str, Any]], path: Path) -> Path:
 
 
 def plot_table1(
-    statistics: Mapping[str, Mapping[str, Any]], columns: Sequence[str], path: Path
+    statistics: Mapping[str, TaskStatistics], columns: Sequence[str], path: Path
 ) -> Path:
     """Success rate per task and column, the bar at the mean over training seeds and the
     error bar its 95 % interval (:func:`gelloforce.learning.table_stats.summarise_cell`;

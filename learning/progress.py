@@ -5,9 +5,23 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Protocol
 
 PROGRESS_NAME = "progress.jsonl"
+
+
+class ProgressBar(Protocol):
+    """What gelloforce uses of a tqdm bar (tqdm ships no types)."""
+
+    n: int
+
+    def update(self, n: int = 1) -> object: ...
+
+    def set_postfix(self, **values: object) -> None: ...
+
+    def set_postfix_str(self, s: str = "", refresh: bool = True) -> None: ...
+
+    def close(self) -> None: ...
 
 
 def _clean(value: object) -> object:
@@ -45,7 +59,7 @@ class ProgressLog:
         self._handle.close()
 
 
-def read_progress(run_dir: Path) -> list[dict[str, Any]]:
+def read_progress(run_dir: Path) -> list[dict[str, object]]:
     """All complete records of a run's progress file."""
     path = Path(run_dir) / PROGRESS_NAME
     records = []

@@ -17,7 +17,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from gelloforce.control.loop import TeleopLoop
 from gelloforce.learning.policy_leader import PolicyLeader
@@ -50,7 +50,7 @@ class RobotEvaluation:
             return 0.0
         return sum(r.success for r in self.rollouts) / len(self.rollouts)
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         return {
             "run_dir": self.run_dir,
             "task": self.task,

@@ -69,7 +69,7 @@ class SeedRange:
             return f"{self.name} seed {self.start}"
         return f"{self.name} seeds {self.start}-{self.stop - 1}"
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, int]:
         """JSON form for the report: ``stop`` exclusive, as in ``range``."""
         return {"start": self.start, "stop": self.stop, "count": self.count}
 

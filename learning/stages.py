@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Required, TypedDict
 
 if TYPE_CHECKING:
+    from gelloforce.learning.evaluate import StoredEvaluation
     from gelloforce.learning.experiment import ExperimentConfig
     from gelloforce.learning.storage import Storage
 
@@ -29,6 +30,23 @@ ProgressFn = Callable[[int, int], None]
 
 SUMMARY_NAME = "recording_summary.json"
 RUN_PROGRESS = "progress.jsonl"
+
+
+class StageOutcome(TypedDict, total=False):
+    """What a stage returns (:func:`run_stage`): the wall time of each part it ran, and
+    the evaluation of an eval stage or the recording summary of a record stage."""
+
+    timings_s: Required[dict[str, float]]
+    evaluation: StoredEvaluation
+    summary: Mapping[str, object]
+
+
+class ProgressRecord(TypedDict, total=False):
+    """The fields of a progress.jsonl record that a follower reads (records hold more)."""
+
+    event: str
+    step: int
+    total_steps: int
 
 
 @dataclass(frozen=True)
@@ -146,7 +164,7 @@ def is_done(stage: Stage, storage: Storage, config: ExperimentConfig) -> bool:
     return storage.exists(f"eval/{stage.leg.file_name}.json")
 
 
-def stored_outcome(stage: Stage, storage: Storage) -> dict[str, Any]:
+def stored_outcome(stage: Stage, storage: Storage) -> StageOutcome:
     """The outcome of a stage already finished in ``storage`` (see :func:`is_done`), as
     :func:`run_stage` returns it when there is nothing left to run."""
     if stage.kind != "eval" or stage.leg is None:
@@ -172,7 +190,7 @@ def run_stage(
     threads: int | None = None,
     device: str = "cpu",
     on_progress: ProgressFn | None = None,
-) -> dict[str, Any]:
+) -> StageOutcome:
     """Run one stage on the experiment folder ``out``; a finished part is not redone.
 
     Returns ``{"timings_s": {key: seconds}}`` (empty when nothing had to run), plus the
@@ -199,7 +217,7 @@ def record_stage(
     progress: bool = False,
     workers: int = 1,
     on_progress: ProgressFn | None = None,
-) -> dict[str, Any]:
+) -> StageOutcome:
     """Record (or complete) a task's demonstrations in ``out/data/<task>``."""
     # Import the training stack (torchvision -> torch._dynamo -> triton's bundled LLVM)
     # before the recorder opens MuJoCo's EGL context (Mesa's llvmpipe, another LLVM):
@@ -242,7 +260,7 @@ def train_stage(
     progress: bool = False,
     device: str = "cpu",
     on_progress: ProgressFn | None = None,
-) -> dict[str, Any]:
+) -> StageOutcome:
     """Train (or resume) one leg's policy in ``out/runs/<tag>``; nothing if it is done."""
     from gelloforce.learning.act.config import preset
     from gelloforce.learning.train import train
@@ -277,9 +295,10 @@ def train_stage(
         **overrides,
     )
 
-    def report(record: dict[str, Any]) -> None:
-        if on_progress is not None and isinstance(record.get("step"), int):
-            on_progress(record["step"], train_cfg.steps)
+    def report(record: dict[str, object]) -> None:
+        step = record.get("step")
+        if on_progress is not None and isinstance(step, int):
+            on_progress(step, train_cfg.steps)
 
     train(
         train_cfg,
@@ -297,7 +316,7 @@ def eval_stage(
     *,
     progress: bool = False,
     on_progress: ProgressFn | None = None,
-) -> dict[str, Any]:
+) -> StageOutcome:
     """Choose (``select_rollouts``) and evaluate one leg's policy into ``out/eval/``, on
     the report seeds (``config.report_seed_start``...)."""
     from gelloforce.learning.rollouts import roll_out, select_policy
@@ -312,6 +331,7 @@ def eval_stage(
             run_dir, leg.task, config, out / "selection" / eval_path.name, progress
         )
         timings[f"select/{leg.tag}"] = time.perf_counter() - start
+    evaluation: StoredEvaluation
     if eval_path.exists():
         evaluation = json.loads(eval_path.read_text())
     else:
@@ -366,7 +386,7 @@ def leg_progress_files(leg: Leg, out: Path) -> dict[str, Path]:
     }
 
 
-def last_progress(path: Path) -> dict[str, Any] | None:
+def last_progress(path: Path) -> ProgressRecord | None:
     """The last complete record of a progress file (None: no file or no record yet)."""
     try:
         text = path.read_text()
@@ -375,7 +395,7 @@ def last_progress(path: Path) -> dict[str, Any] | None:
     for line in text.splitlines()[::-1]:
         if line.strip():
             try:
-                record = json.loads(line)
+                record: ProgressRecord = json.loads(line)
             except json.JSONDecodeError:  # a line being written
                 continue
             return record if isinstance(record, dict) else None

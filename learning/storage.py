@@ -15,7 +15,10 @@ from __future__ import annotations
 import posixpath
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fsspec import AbstractFileSystem
 
 
 class StorageError(RuntimeError):
@@ -44,7 +47,7 @@ class Storage:
             known = ", ".join(sorted(fsspec.available_protocols())[:12])
             raise StorageError(f"cannot open storage {text!r}: {exc} (known: {known}...)") from None
         self.url = text
-        self.fs: Any = fs
+        self.fs: AbstractFileSystem = fs
         self.root: str = path.rstrip("/") or "/"
         self.is_local = "file" in _protocols(fs)
         """A path on this machine (or a shared filesystem mounted here)."""
@@ -129,6 +132,6 @@ class Storage:
         self.fs.mv(tmp, target)
 
 
-def _protocols(fs: Any) -> tuple[str, ...]:
+def _protocols(fs: AbstractFileSystem) -> tuple[str, ...]:
     protocol = fs.protocol
     return (protocol,) if isinstance(protocol, str) else tuple(protocol)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
 
@@ -38,6 +38,88 @@ TESTS = ("cmh", "fisher")
 SEED_INTERVAL = "t interval over training seeds"
 ROLLOUT_INTERVAL = "Wilson interval over rollouts (1 training seed: rollout-level)"
 POOLED_FISHER_NOTE = "pooled over seeds (treats rollouts as independent)"
+
+
+class Cell(TypedDict):
+    """One Table I cell (:func:`summarise_cell`), as the report's JSON holds it."""
+
+    seeds: int
+    successes: int
+    rollouts: int
+    per_seed_rate: list[float]
+    per_seed_counts: list[list[int]]
+    mean_rate: float
+    std_rate: float
+    ci_low: float
+    ci_high: float
+    interval: str
+    confidence: float
+
+
+class SeedDifference(TypedDict):
+    """:func:`seed_difference`: ``b`` minus ``a`` per seed (interval None with 1 seed)."""
+
+    per_seed: list[float]
+    mean: float
+    ci_low: float | None
+    ci_high: float | None
+    interval: str
+
+
+class CmhTest(TypedDict):
+    """:func:`cmh_test` (None: no information, or not finite)."""
+
+    test: str
+    statistic: float | None
+    p_value: float | None
+    odds_ratio: float | None
+    odds_ratio_ci_low: float | None
+    odds_ratio_ci_high: float | None
+    continuity_correction: bool
+    strata: int
+
+
+class PooledFisher(TypedDict):
+    """:func:`pooled_fisher`."""
+
+    test: str
+    note: str
+    successes_a: int
+    rollouts_a: int
+    successes_b: int
+    rollouts_b: int
+    odds_ratio: float | None
+    p_value: float
+
+
+class Comparison(TypedDict):
+    """Input set ``b`` against ``a`` in one task."""
+
+    a: str
+    b: str
+    cmh: CmhTest
+    difference: SeedDifference
+    fisher_pooled: PooledFisher
+
+
+class TaskStatistics(TypedDict):
+    """One task's entry of :func:`table_statistics`."""
+
+    cells: dict[str, Cell]
+    comparison: Comparison | None
+
+
+class DesignPower(TypedDict):
+    """:func:`design_power`: the report's power entry."""
+
+    rates: list[float]
+    seeds: int
+    rollouts_per_seed: int
+    alpha: float
+    draws: int
+    seed_sd_logit: float
+    power_cmh: float
+    power_fisher_pooled: float
 
 
 def _finite(value: float) -> float | None:
@@ -78,7 +160,7 @@ def wilson_interval(
     return float(low), float(high)
 
 
-def summarise_cell(counts: Sequence[Counts], confidence: float = CONFIDENCE) -> dict[str, Any]:
+def summarise_cell(counts: Sequence[Counts], confidence: float = CONFIDENCE) -> Cell:
     """One Table I cell: per-seed rates, their mean and its interval (see module doc).
 
     The t interval is clipped to [0, 1] (it is symmetric and knows nothing of the bounds).
@@ -107,7 +189,7 @@ def summarise_cell(counts: Sequence[Counts], confidence: float = CONFIDENCE) -> 
 
 def seed_difference(
     a: Sequence[Counts], b: Sequence[Counts], confidence: float = CONFIDENCE
-) -> dict[str, Any]:
+) -> SeedDifference:
     """Per-seed difference in success rate, ``b`` minus ``a`` (seed k of one input set
     against seed k of the other), its mean and t interval over seeds (None with 1 seed)."""
     if len(a) != len(b):
@@ -134,9 +216,7 @@ def _strata(a: Sequence[Counts], b: Sequence[Counts]) -> np.ndarray:
     ).transpose(1, 2, 0)
 
 
-def cmh_test(
-    a: Sequence[Counts], b: Sequence[Counts], confidence: float = CONFIDENCE
-) -> dict[str, Any]:
+def cmh_test(a: Sequence[Counts], b: Sequence[Counts], confidence: float = CONFIDENCE) -> CmhTest:
     """Cochran-Mantel-Haenszel test of "same odds of success" stratified by training seed,
     with the Mantel-Haenszel pooled odds ratio (b against a) and its interval.
 
@@ -163,7 +243,7 @@ def cmh_test(
     }
 
 
-def pooled_fisher(a: Sequence[Counts], b: Sequence[Counts]) -> dict[str, Any]:
+def pooled_fisher(a: Sequence[Counts], b: Sequence[Counts]) -> PooledFisher:
     """Fisher's exact test (two-sided) on the rollouts pooled over seeds: kept to compare
     with the earlier tables; it treats rollouts of one policy as independent."""
     from scipy.stats import fisher_exact
@@ -187,13 +267,13 @@ def table_statistics(
     seed_counts: Mapping[str, Mapping[str, Sequence[Counts]]],
     inputs: Sequence[str],
     confidence: float = CONFIDENCE,
-) -> dict[str, dict[str, Any]]:
+) -> dict[str, TaskStatistics]:
     """Per task: every column's cell (:func:`summarise_cell`) and, where both are there,
     the comparison of the first two input sets ``inputs[1]`` against ``inputs[0]``."""
-    statistics: dict[str, dict[str, Any]] = {}
+    statistics: dict[str, TaskStatistics] = {}
     for task, by_label in seed_counts.items():
         cells = {label: summarise_cell(counts, confidence) for label, counts in by_label.items()}
-        comparison = None
+        comparison: Comparison | None = None
         if len(inputs) >= 2 and inputs[0] in by_label and inputs[1] in by_label:
             a, b = by_label[inputs[0]], by_label[inputs[1]]
             comparison = {
@@ -271,7 +351,7 @@ def design_power(
     *,
     seed_sd: float = 0.0,
     draws: int = POWER_DRAWS,
-) -> dict[str, Any]:
+) -> DesignPower:
     """The report's power entry: the table's test (CMH) and the pooled Fisher test, for
     the experiment's design, against the stated pair of success rates."""
     by_test = {
@@ -290,7 +370,7 @@ def design_power(
     }
 
 
-def describe_power(entry: Mapping[str, Any]) -> str:
+def describe_power(entry: DesignPower) -> str:
     """One line for the experiment's log and the table's caption."""
     a, b = entry["rates"]
     return (

@@ -32,11 +32,11 @@ from gelloforce.learning.progress import ProgressLog
 from gelloforce.learning.seeding import deterministic, resolve_device
 from gelloforce.learning.split import split_episodes, trainable_episodes
 from gelloforce.learning.train_config import TrainConfig
-from gelloforce.learning.train_state import LossWindow, TrainState
+from gelloforce.learning.train_state import HistoryRecord, LossWindow, TrainState
 
 log = logging.getLogger(__name__)
 
-ProgressCallback = Callable[[dict[str, Any]], None]
+ProgressCallback = Callable[[dict[str, object]], None]
 CONFIG_NAME = "config.json"
 NORM_NAME = "normalization.json"
 PLOT_NAME = "loss_curve.png"
@@ -50,7 +50,7 @@ class TrainResult:
     run_dir: Path
     step: int
     best_val_loss: float
-    history: list[dict[str, Any]]
+    history: list[HistoryRecord]
     policy_path: Path
 
 
@@ -268,7 +268,7 @@ def _run(
             step = state.step
             bar.update(1)
 
-            record: dict[str, Any] | None = None
+            record: HistoryRecord | None = None
             if step % train_cfg.val_every_steps == 0 or step == total:
                 val = evaluate(state.model, val_data, val_indices, train_cfg.batch_size, device)
                 record = {"val_loss": val["loss"], "val_l1": val["l1"]}
@@ -305,7 +305,7 @@ def _run(
                     plot_loss_curve(state.history, run_dir / PLOT_NAME)
                     plotted = time.monotonic()
         last_val = next(
-            (r["val_loss"] for r in reversed(state.history) if r.get("val_loss") is not None),
+            (v for r in reversed(state.history) if (v := r.get("val_loss")) is not None),
             float("nan"),
         )
         ckpt.save_atomic(state.policy(stats, last_val, precision), run_dir / ckpt.LAST_POLICY_NAME)

@@ -13,6 +13,7 @@ payloads are made from it, each in one place:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +26,10 @@ from gelloforce.learning.train_config import TrainConfig
 
 #: The losses averaged over the steps between two log lines.
 LOSS_KEYS = ("loss", "l1", "kl")
+
+#: One line of a run's loss history: ``step``, the window's mean losses, ``val_loss``
+#: (None between validations) and ``val_l1`` at a validation.
+HistoryRecord = dict[str, float | None]
 
 
 @dataclass
@@ -48,7 +53,7 @@ class LossWindow:
         return {**self.sums, "count": self.count}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> LossWindow:
+    def from_dict(cls, data: Mapping[str, float]) -> LossWindow:
         return cls({key: float(data[key]) for key in LOSS_KEYS}, int(data["count"]))
 
 
@@ -61,7 +66,7 @@ class TrainState:
     sampler: torch.Generator
     step: int = 0
     best_val_loss: float = float("inf")
-    history: list[dict[str, Any]] = field(default_factory=list)
+    history: list[HistoryRecord] = field(default_factory=list)
     window: LossWindow = field(default_factory=LossWindow)
 
     @classmethod
@@ -103,9 +108,9 @@ class TrainState:
         stats: NormStats,
         split: dict[str, list[str]],
         device: torch.device,
-    ) -> dict[str, Any]:
+    ) -> dict[str, object]:
         """Everything an exact resume needs."""
-        state: dict[str, Any] = {
+        state: dict[str, object] = {
             "step": self.step,
             "model": self.model.state_dict(),
             "optimizer": self.optimizer.state_dict(),
@@ -123,14 +128,16 @@ class TrainState:
             state["cuda_rng"] = torch.cuda.get_rng_state()
         return state
 
-    def policy(self, stats: NormStats, val_loss: float, precision: str = "fp32") -> dict[str, Any]:
+    def policy(
+        self, stats: NormStats, val_loss: float, precision: str = "fp32"
+    ) -> dict[str, object]:
         """The weights and what a rollout needs to use them."""
         return policy_payload(self.model, stats, self.step, val_loss, precision)
 
 
 def policy_payload(
     model: ACTModel, stats: NormStats, step: int, val_loss: float, precision: str = "fp32"
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """A policy file's contents (also written for models trained outside a TrainState)."""
     return {
         "precision": precision,

@@ -135,7 +135,7 @@ class ACTConfig:
     def replace(self, **changes: Any) -> ACTConfig:
         return dataclasses.replace(self, **changes)
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
 
     @classmethod

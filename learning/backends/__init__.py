@@ -8,7 +8,7 @@ backend's ``run``, so the local backend works without it.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from gelloforce.learning.backends.local import LocalBackend
 from gelloforce.learning.backends.ray_backend import ExperimentError, RayBackend
@@ -22,7 +22,7 @@ BACKENDS: dict[str, Callable[..., Backend]] = {"local": LocalBackend, "ray": Ray
 __all__ = ["BACKENDS", "ExperimentError", "LocalBackend", "RayBackend", "make_backend"]
 
 
-def make_backend(name: str, **options: Any) -> Backend:
+def make_backend(name: str, **options: object) -> Backend:
     """The backend called ``name``, built with ``options``.
 
     Raises:

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 if TYPE_CHECKING:
     from gelloforce.learning.stages import Stage
@@ -25,6 +25,44 @@ STAGES_FILE = "experiment_stages.json"
 #: stage it depends on failed, so it never ran.
 STATES = ("pending", "running", "done", "reused", "failed", "blocked", "cancelled")
 FINAL_STATES = STATES[2:]
+
+
+class StatusRecord(TypedDict):
+    """A :class:`StageStatus` as the snapshot holds it (its fields, by name)."""
+
+    key: str
+    kind: str
+    cell: str
+    state: str
+    node: str | None
+    node_id: str | None
+    attempt: int
+    step: int | None
+    total: int | None
+    started_at: float | None
+    ready_at: float | None
+    finished_at: float | None
+    run_s: float | None
+    error: str | None
+
+
+class EtaRecord(TypedDict):
+    """The local backend's estimate of the time left (:mod:`learning.backends.eta`)."""
+
+    eta_s: float | None
+    text: str
+    stages_done: int
+    stages_total: int
+    running: list[str]
+
+
+class BoardSnapshot(TypedDict):
+    """The board as ``experiment_stages.json`` holds it."""
+
+    backend: str
+    updated_at: float
+    stages: list[StatusRecord]
+    eta: NotRequired[EtaRecord]
 
 
 @dataclass
@@ -51,6 +89,26 @@ class StageStatus:
     run_s: float | None = None
     """Seconds the stage's own work took inside the task (no transfers, no queueing)."""
     error: str | None = None
+
+
+def _record(status: StageStatus) -> StatusRecord:
+    """The fields by name, as ``dataclasses.asdict`` gives them (all are scalars)."""
+    return {
+        "key": status.key,
+        "kind": status.kind,
+        "cell": status.cell,
+        "state": status.state,
+        "node": status.node,
+        "node_id": status.node_id,
+        "attempt": status.attempt,
+        "step": status.step,
+        "total": status.total,
+        "started_at": status.started_at,
+        "ready_at": status.ready_at,
+        "finished_at": status.finished_at,
+        "run_s": status.run_s,
+        "error": status.error,
+    }
 
 
 class StageBoard:
@@ -94,20 +152,20 @@ class StageBoard:
     def status(self, key: str) -> StageStatus:
         return self._stages[key]
 
-    def mirror(self, snapshot: dict[str, Any]) -> None:
+    def mirror(self, snapshot: BoardSnapshot) -> None:
         """Take every stage's status from another board's snapshot (the Ray actor's)."""
         for fields in snapshot["stages"]:
             self._stages[fields["key"]] = StageStatus(**fields)
         self._version += 1
 
-    def snapshot(self) -> dict[str, Any]:
+    def snapshot(self) -> BoardSnapshot:
         return {
             "backend": self.backend,
             "updated_at": time.time(),
-            "stages": [asdict(s) for s in self._stages.values()],
+            "stages": [_record(s) for s in self._stages.values()],
         }
 
 
-def write_snapshot(storage: Storage, snapshot: dict[str, Any]) -> None:
+def write_snapshot(storage: Storage, snapshot: BoardSnapshot) -> None:
     """Replace the status file in one move (the web app reads it while it changes)."""
     storage.write_text(STAGES_FILE, json.dumps(snapshot, indent=1))

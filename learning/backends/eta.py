@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,7 +58,7 @@ class EtaEstimator:
         self._first: dict[str, tuple[float, int]] = {}
         self._rate: dict[str, float] = {}
 
-    def update(self, stages: list[dict[str, Any]], now: float | None = None) -> Estimate:
+    def update(self, stages: Sequence[Mapping[str, Any]], now: float | None = None) -> Estimate:
         now = time.time() if now is None else now
         totals: dict[str, list[int]] = {}
         for s in stages:

@@ -14,7 +14,7 @@ import os
 import socket
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from gelloforce.learning.backends.board import StageBoard, write_snapshot
 from gelloforce.learning.stages import (
@@ -29,8 +29,10 @@ from gelloforce.learning.stages import (
 )
 
 if TYPE_CHECKING:
+    from gelloforce.learning.evaluate import StoredEvaluation
     from gelloforce.learning.experiment import ExperimentConfig
-    from gelloforce.learning.stages import ProgressFn
+    from gelloforce.learning.progress import ProgressBar
+    from gelloforce.learning.stages import ProgressFn, StageOutcome
     from gelloforce.learning.storage import Storage
 
 
@@ -46,7 +48,7 @@ class LocalBackend:
         storage: Storage,
         board: StageBoard,
         progress: bool,
-    ) -> dict[str, dict[str, Any]]:
+    ) -> dict[str, StageOutcome]:
         """Every stage's outcome by key; stages finished earlier are checked, not redone."""
         if not storage.is_local:
             raise ValueError(
@@ -56,7 +58,7 @@ class LocalBackend:
         out = storage.local_path()
         status = _StatusWriter(storage, board, parallel=config.parallel_runs, bar=progress)
         node = socket.gethostname()
-        outcomes: dict[str, dict[str, Any]] = {}
+        outcomes: dict[str, StageOutcome] = {}
         for stage in (s for s in stages if s.kind == "record"):
             board.started(stage.key, node)
             status.flush()
@@ -91,7 +93,7 @@ class _StatusWriter:
         self.storage, self.board = storage, board
         self._written_at = 0.0
         self.estimator = EtaEstimator(parallel)
-        self._bar: Any = None
+        self._bar: ProgressBar | None = None
         if bar:
             from tqdm import tqdm
 
@@ -135,7 +137,7 @@ class _StatusWriter:
 
 def _run_legs(
     legs: list[Leg], config: ExperimentConfig, out: Path, progress: bool, status: _StatusWriter
-) -> dict[Leg, tuple[dict[str, Any], dict[str, float]]]:
+) -> dict[Leg, tuple[StoredEvaluation, dict[str, float]]]:
     """Every leg's evaluation and stage timings, ``config.parallel_runs`` legs at a time."""
     if config.parallel_runs <= 1 or len(legs) <= 1:
         return {leg: _leg_here(leg, config, out, progress, status) for leg in legs}
@@ -144,7 +146,7 @@ def _run_legs(
 
     workers = min(config.parallel_runs, len(legs))
     threads = max(1, (os.cpu_count() or 1) // workers)
-    outcomes: dict[Leg, tuple[dict[str, Any], dict[str, float]]] = {}
+    outcomes: dict[Leg, tuple[StoredEvaluation, dict[str, float]]] = {}
     context = multiprocessing.get_context("spawn")
     node = socket.gethostname()
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
@@ -198,7 +200,7 @@ class _LegWatcher(_Poller):
 
 def _leg_here(
     leg: Leg, config: ExperimentConfig, out: Path, progress: bool, status: _StatusWriter
-) -> tuple[dict[str, Any], dict[str, float]]:
+) -> tuple[StoredEvaluation, dict[str, float]]:
     node = socket.gethostname()
     timings: dict[str, float] = {}
     for kind, stage_fn in (("train", train_stage), ("eval", eval_stage)):
@@ -213,7 +215,7 @@ def _leg_here(
 
 def run_leg(
     leg: Leg, config: ExperimentConfig, out: Path, progress: bool, threads: int | None = None
-) -> tuple[dict[str, Any], dict[str, float]]:
+) -> tuple[StoredEvaluation, dict[str, float]]:
     """Train (or resume), choose and evaluate one leg; a finished stage is not redone.
 
     Returns the evaluation (as stored in ``eval/``) and the wall time of each stage this

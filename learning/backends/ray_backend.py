@@ -20,13 +20,19 @@ import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from gelloforce.learning.backends.board import FINAL_STATES, StageBoard, write_snapshot
 from gelloforce.learning.stages import Stage, is_done, stored_outcome
 
 if TYPE_CHECKING:
+    from types import ModuleType
+
+    from ray import ObjectRef
+
     from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.learning.progress import ProgressBar
+    from gelloforce.learning.stages import StageOutcome
     from gelloforce.learning.storage import Storage
 
 #: Environment the workers need that a driver may have set (offscreen MuJoCo rendering).
@@ -68,7 +74,7 @@ class RayBackend:
         storage: Storage,
         board: StageBoard,
         progress: bool,
-    ) -> dict[str, dict[str, Any]]:
+    ) -> dict[str, StageOutcome]:
         """Every stage's outcome by key; finished stages are read back, not rerun."""
         ray = _import_ray()
         connected_here = _connect(ray, self.address)
@@ -79,7 +85,7 @@ class RayBackend:
             if connected_here:
                 ray.shutdown()
 
-    def options(self, ray: Any, stage: Stage) -> dict[str, Any]:
+    def options(self, ray: ModuleType, stage: Stage) -> dict[str, object]:
         """The Ray task options of ``stage``: its resources and retry policy."""
         gpus = 0.0
         if stage.kind == "train" and self.train_gpus is not None:
@@ -100,7 +106,7 @@ class _Run:
 
     def __init__(
         self,
-        ray: Any,
+        ray: ModuleType,
         backend: RayBackend,
         stages: list[Stage],
         config: ExperimentConfig,
@@ -113,7 +119,7 @@ class _Run:
         from gelloforce.learning.backends.ray_stage import execute
 
         self.ray, self.storage, self.board = ray, storage, board
-        self.outcomes: dict[str, dict[str, Any]] = {}
+        self.outcomes: dict[str, StageOutcome] = {}
         self.failures: dict[str, str] = {}
         here = ray.get_runtime_context().get_node_id()
         # On the driver's node: the board lives and dies with the experiment's driver.
@@ -128,8 +134,8 @@ class _Run:
         task = ray.remote(execute)
         # Workers may see a different cwd: give them the root as an absolute path.
         url = str(storage.local_path().resolve()) if storage.is_local else storage.url
-        self.pending: dict[Any, Stage] = {}
-        self.refs: dict[str, Any] = {}
+        self.pending: dict[ObjectRef[StageOutcome], Stage] = {}
+        self.refs: dict[str, ObjectRef[StageOutcome]] = {}
         self.dependents: dict[str, list[str]] = {}
         submitted_at = time.time()
         for stage in stages:
@@ -151,7 +157,7 @@ class _Run:
         self._bar = _bar(len(self.pending), progress)
         self._written = -1
 
-    def wait(self) -> dict[str, dict[str, Any]]:
+    def wait(self) -> dict[str, StageOutcome]:
         try:
             while self.pending:
                 ready, _ = self.ray.wait(list(self.pending), num_returns=1, timeout=1.0)
@@ -181,7 +187,7 @@ class _Run:
             self.ray.wait(list(self.pending), num_returns=len(self.pending), timeout=30.0)
         self._sync(final=True)
 
-    def _collect(self, ref: Any) -> None:
+    def _collect(self, ref: ObjectRef[StageOutcome]) -> None:
         from ray.exceptions import RayError, RayTaskError
 
         from gelloforce.learning.backends.ray_stage import StageFailed
@@ -244,13 +250,13 @@ def _sigterm_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _bar(total: int, progress: bool) -> Any:
+def _bar(total: int, progress: bool) -> ProgressBar:
     from tqdm import tqdm
 
     return tqdm(total=total, desc="experiment stages", unit="stage", disable=not progress)
 
 
-def _import_ray() -> Any:
+def _import_ray() -> ModuleType:
     try:
         import ray
     except ImportError:
@@ -260,12 +266,12 @@ def _import_ray() -> Any:
     return ray
 
 
-def _connect(ray: Any, address: str | None) -> bool:
+def _connect(ray: ModuleType, address: str | None) -> bool:
     """Join the cluster; False when this process already had (its caller's) connection."""
     if ray.is_initialized():
         return False
     env = {name: os.environ[name] for name in PASSED_ENV if name in os.environ}
-    kwargs: dict[str, Any] = {
+    kwargs: dict[str, object] = {
         "address": address,
         "runtime_env": {"env_vars": env} if env else None,
         "logging_level": "WARNING",

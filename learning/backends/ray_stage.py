@@ -23,13 +23,18 @@ import time
 import traceback
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, Protocol, TextIO
 
 from gelloforce.learning.stages import Stage, is_done, run_stage, stored_outcome
 from gelloforce.learning.storage import Storage
 
 if TYPE_CHECKING:
+    from types import ModuleType
+
+    from ray import ObjectRef
+
     from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.learning.stages import StageOutcome
 
 #: Lines of a failed stage's log quoted in its error.
 LOG_TAIL_LINES = 30
@@ -47,13 +52,28 @@ class StageFailed(RuntimeError):
         return f"stage {self.key} failed on {self.node}: {self.error}\n{self.log_tail}"
 
 
+class _RemoteMethod(Protocol):
+    """A Ray actor's method: called through ``.remote``, it returns an object reference."""
+
+    def remote(self, *args: object, **kwargs: object) -> ObjectRef[object]: ...
+
+
+class BoardHandle(Protocol):
+    """The :class:`~gelloforce.learning.backends.board.StageBoard` actor, as a stage
+    task calls it (ray ships no types for actor handles)."""
+
+    started: _RemoteMethod
+    update: _RemoteMethod
+    progress: _RemoteMethod
+
+
 def log_name(stage: Stage) -> str:
     return f"logs/{stage.key.replace('/', '__')}.log"
 
 
 def execute(
-    stage: Stage, config: ExperimentConfig, storage_url: str, board: Any, *_upstream: object
-) -> dict[str, Any]:
+    stage: Stage, config: ExperimentConfig, storage_url: str, board: BoardHandle, *_upstream: object
+) -> StageOutcome:
     """Run ``stage`` on this worker and publish its outputs; returns its outcome.
 
     ``_upstream`` are the outcomes of the stage it depends on: passed as object
@@ -109,7 +129,7 @@ def execute(
     return outcome
 
 
-def _node_address(ray: Any, node_id: str) -> str:
+def _node_address(ray: ModuleType, node_id: str) -> str:
     """The address this node joined the cluster with (``ray start --node-ip-address``)."""
     for node in ray.nodes():
         if node.get("NodeID") == node_id:

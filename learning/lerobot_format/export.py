@@ -17,7 +17,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import NotRequired, TypedDict
 
 import numpy as np
 import pyarrow as pa
@@ -86,14 +86,24 @@ class _Layout:
         )
 
 
-def _features(layout: _Layout) -> dict[str, dict[str, Any]]:
+class _Feature(TypedDict):
+    """One entry of info.json's ``features``: the column's dtype, shape and names, and
+    for a video the encoding (:meth:`VideoWriter.info`)."""
+
+    dtype: str
+    shape: list[int]
+    names: list[str] | None
+    info: NotRequired[dict[str, int | str | bool | None]]
+
+
+def _features(layout: _Layout) -> dict[str, _Feature]:
     joints = schema.joint_names(layout.dof, gripper=True)
     torques = schema.joint_names(layout.effort_dof, gripper=False)
 
-    def vector(width: int, names: list[str] | None) -> dict[str, Any]:
+    def vector(width: int, names: list[str] | None) -> _Feature:
         return {"dtype": "float32", "shape": [width], "names": names}
 
-    features: dict[str, dict[str, Any]] = {
+    features: dict[str, _Feature] = {
         schema.STATE: vector(layout.dof, joints),
         schema.ACTION: vector(layout.dof, joints),
         schema.EFFORT: vector(layout.effort_dof, torques),
@@ -161,7 +171,7 @@ def _frame_columns(
     return columns
 
 
-def _table(columns: dict[str, np.ndarray], features: dict[str, dict[str, Any]]) -> pa.Table:
+def _table(columns: dict[str, np.ndarray], features: dict[str, _Feature]) -> pa.Table:
     arrays = {}
     for key in features:
         if features[key]["dtype"] == "video":
@@ -240,13 +250,13 @@ def _export(
     paths: list[Path], root: Path, *, pix_fmt: str, crf: int
 ) -> tuple[int, int, int, tuple[str, ...], tuple[str, ...]]:
     first: _Layout | None = None
-    features: dict[str, dict[str, Any]] = {}
+    features: dict[str, _Feature] = {}
     writer: pq.ParquetWriter | None = None
     videos: dict[str, VideoWriter] = {}
     histograms: dict[str, ImageHistogram] = {}
     numeric: dict[str, list[np.ndarray]] = {}
     instructions: list[str] = []
-    rows: list[dict[str, Any]] = []
+    rows: list[dict[str, object]] = []
     frames = 0
     robot_type = "panda"
     try:
@@ -287,7 +297,7 @@ def _export(
             }
             for key in episode_stats:
                 numeric.setdefault(key, []).append(columns[key])
-            row: dict[str, Any] = {
+            row: dict[str, object] = {
                 "episode_index": episode_index,
                 "tasks": [instruction],
                 "length": episode.num_steps,

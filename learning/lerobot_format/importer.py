@@ -331,11 +331,11 @@ def _import_episode(dataset: _Dataset, row: dict[str, Any], root: Path) -> int:
 
 def _metadata(
     dataset: _Dataset, row: dict[str, Any], filled: list[str], effort_recorded: bool
-) -> tuple[dict[str, Any], bool, str]:
+) -> tuple[dict[str, object], bool, str]:
     """(metadata, success, episode file stem) of one imported episode."""
     source = {"format": f"lerobot {schema.CODEBASE_VERSION}", "episode_index": row["episode_index"]}
     stored = row.get(schema.EP_METADATA_JSON)
-    metadata: dict[str, Any]
+    metadata: dict[str, object]
     if stored:
         try:
             metadata = json.loads(stored)

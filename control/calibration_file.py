@@ -11,8 +11,9 @@ got 0`` — the dotted key, the index, the rule and the value.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeGuard
+from typing import TypedDict, TypeGuard
 
 #: Largest |angle| accepted for offsets and gripper angles: two servo turns.
 MAX_ANGLE_RAD = 4 * math.pi
@@ -43,6 +44,20 @@ def _is_number(value: object) -> TypeGuard[int | float]:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
+class CalibrationFields(TypedDict):
+    """``GelloCalibration``'s keyword arguments, as the file gives them."""
+
+    gravity_parameters: tuple[float, ...] | None
+    joint_ids: tuple[int, ...]
+    joint_signs: tuple[int, ...]
+    joint_offsets_rad: tuple[float, ...]
+    gripper_id: int
+    gripper_open_rad: float
+    gripper_closed_rad: float
+    torque_constants_nm_per_a: tuple[float, ...] | None
+    notes: str
+
+
 class _Checker:
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -53,7 +68,7 @@ class _Checker:
     def missing(self, key: str) -> CalibrationFileError:
         return CalibrationFileError(f"calibration file {self.path} lacks the key {key!r}")
 
-    def table(self, doc: dict[str, Any], key: str, allowed: set[str]) -> dict[str, Any]:
+    def table(self, doc: Mapping[str, object], key: str, allowed: set[str]) -> dict[str, object]:
         if key not in doc:
             raise self.missing(key)
         value = doc[key]
@@ -79,7 +94,9 @@ class _Checker:
             raise self.fail(key, f"must be a servo ID, an integer 0..{MAX_SERVO_ID}, got {value!r}")
         return int(value)
 
-    def array(self, table: dict[str, Any], key: str, name: str, length: int | None) -> list[object]:
+    def array(
+        self, table: Mapping[str, object], key: str, name: str, length: int | None
+    ) -> list[object]:
         if key not in table:
             raise self.missing(name)
         value = table[key]
@@ -92,7 +109,7 @@ class _Checker:
         return value
 
 
-def parse_calibration(doc: dict[str, Any], path: Path) -> dict[str, Any]:
+def parse_calibration(doc: Mapping[str, object], path: Path) -> CalibrationFields:
     """Check a parsed TOML document; return ``GelloCalibration`` keyword arguments."""
     check = _Checker(path)
     unknown = sorted(set(doc) - _TOP_KEYS)
@@ -158,7 +175,7 @@ def parse_calibration(doc: dict[str, Any], path: Path) -> dict[str, Any]:
     }
 
 
-def _parse_dynamics(check: _Checker, table: dict[str, Any], n: int) -> tuple[float, ...]:
+def _parse_dynamics(check: _Checker, table: Mapping[str, object], n: int) -> tuple[float, ...]:
     """``[dynamics]`` -> gravity parameters, per link ``[m, m c_x, m c_y, m c_z]``."""
     masses = []
     for i, v in enumerate(check.array(table, "link_masses_kg", "dynamics.link_masses_kg", n)):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from gelloforce.control.threaded_leader import ThreadedLeader
 if TYPE_CHECKING:
     from gelloforce.control.cameras import CameraSet
     from gelloforce.control.dynamics import PandaDynamics
+    from gelloforce.control.follower.franka_common import FrankaSettings
     from gelloforce.control.rig import Advanceable
 
 #: Where the GELLO's bus can run (``build_hardware_rig``'s ``leader_bus``).
@@ -98,7 +99,7 @@ def build_hardware_rig(
     robot_address: str,
     baud_rate: int = 4_000_000,
     camera_sources: Mapping[str, str] | None = None,
-    follower_options: Mapping[str, Any] | None = None,
+    follower_options: FrankaSettings | None = None,
     leader_bus: str = "tick",
     bus_priority: int | None = None,
 ) -> HardwareRig:

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import msgpack
 import numpy as np
@@ -105,11 +105,11 @@ def _plain(value: object) -> object:
     return value
 
 
-def pack(message: dict[str, Any]) -> bytes:
+def pack(message: Mapping[str, object]) -> bytes:
     return msgpack.packb(_plain(message), use_bin_type=True)
 
 
-def unpack(data: bytes) -> dict[str, Any]:
+def unpack(data: bytes) -> dict[str, object]:
     message = msgpack.unpackb(data, raw=False, strict_map_key=True)
     if not isinstance(message, dict):
         raise ValueError("message is not a map")
@@ -133,7 +133,7 @@ class CommandServer:
     def __init__(
         self,
         endpoint: str,
-        handler: Callable[[Command[Any]], Reply | ControlStatus],
+        handler: Callable[[Command[object]], Reply | ControlStatus],
         context: zmq.Context[zmq.Socket[bytes]] | None = None,
         keys_dir: str | None = None,
         max_rate_hz: float = MAX_COMMAND_RATE_HZ,
@@ -329,7 +329,7 @@ class ControlClient:
             self._socket = sock
         return self._socket
 
-    def reply_timeout_s(self, command: Command[Any]) -> float:
+    def reply_timeout_s(self, command: Command[object]) -> float:
         """How long to wait for ``command``'s reply: this client's timeout, or longer where
         the command itself may take longer (its :attr:`Command.timeout_s`, as the control
         process allows it, plus a margin for the reply's way back)."""
@@ -403,7 +403,9 @@ class ControlClient:
     def reset_task(self, seed: int | None = None) -> TaskReset:
         return self.request(ResetTask(seed=seed))
 
-    def start_episode(self, out_dir: str, metadata: dict[str, Any] | None = None) -> EpisodeOpened:
+    def start_episode(
+        self, out_dir: str, metadata: dict[str, object] | None = None
+    ) -> EpisodeOpened:
         return self.request(StartEpisode(out_dir=str(out_dir), metadata=metadata or {}))
 
     def stop_episode(self, success: bool | None = None) -> EpisodeWritten:

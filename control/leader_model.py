@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 
@@ -92,8 +92,19 @@ def _fmt(values: np.ndarray) -> str:
     return " ".join(f"{v:.9g}" for v in values)
 
 
-def _inertia_xml(parent: ET.Element, inertia: Any) -> None:
-    """``<inertial>`` of a ``pinocchio.Inertia`` (untyped: pinocchio ships no stubs)."""
+class _Inertia(Protocol):
+    """What ``_inertia_xml`` reads of a ``pinocchio.Inertia`` (pinocchio ships no stubs)."""
+
+    @property
+    def lever(self) -> np.ndarray: ...
+    @property
+    def mass(self) -> float: ...
+    @property
+    def inertia(self) -> np.ndarray: ...
+
+
+def _inertia_xml(parent: ET.Element, inertia: _Inertia) -> None:
+    """``<inertial>`` of a ``pinocchio.Inertia``."""
     node = ET.SubElement(parent, "inertial")
     ET.SubElement(node, "origin", xyz=_fmt(inertia.lever), rpy="0 0 0")
     ET.SubElement(node, "mass", value=f"{inertia.mass:.9g}")

@@ -42,8 +42,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -93,8 +94,9 @@ class BusProcessSettings:
     port: str
     baud_rate: int
     block_name: str
-    calibration: dict[str, Any]
+    calibration: dict[str, object]
     config: dict[str, Any] = field(default_factory=dict)
+    """``LeaderConfig``'s keyword arguments (checked by it)."""
     read_block_s: float | None = None
     wake_fd: int = -1  # the loop writes a byte here after each new request
     done_fd: int = -1  # the bus process writes a byte here after each cycle
@@ -108,20 +110,22 @@ class BusProcessSettings:
         return cls(**json.loads(text))
 
 
-def calibration_to_dict(calibration: GelloCalibration) -> dict[str, Any]:
+def calibration_to_dict(calibration: GelloCalibration) -> dict[str, object]:
     return asdict(calibration)
 
 
-def calibration_from_dict(raw: dict[str, Any]) -> GelloCalibration:
+def calibration_from_dict(raw: Mapping[str, object]) -> GelloCalibration:
+    # ``GelloCalibration``'s keyword arguments, as JSON gave them (it checks them).
     fields: dict[str, Any] = {
         key: tuple(value) if isinstance(value, list) else value
         for key, value in raw.items()
         if key != "extra"
     }
-    return GelloCalibration(**fields, extra=dict(raw.get("extra") or {}))
+    extra = cast("Mapping[str, object]", raw.get("extra") or {})
+    return GelloCalibration(**fields, extra=dict(extra))
 
 
-def _error_to_text(exc: DynamixelError, stats: dict[str, Any] | None = None) -> str:
+def _error_to_text(exc: DynamixelError, stats: Mapping[str, object] | None = None) -> str:
     """A bus failure as the loop's side rebuilds it, with the bus's counters then."""
     return json.dumps(
         {
@@ -150,9 +154,9 @@ class BusProcessStats:
     transactions: int = 0
     retries: int = 0
     failure_count: int = 0
-    detail: dict[str, Any] = field(default_factory=dict)
+    detail: dict[str, object] = field(default_factory=dict)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, object]:
         return {
             "transactions": self.transactions,
             "retries": self.retries,

@@ -23,7 +23,7 @@ import queue
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TypeVar, cast
 
 import numpy as np
 
@@ -117,8 +117,9 @@ class LoopSample:
 
 
 Listener = Callable[[LoopSample], None]
-#: Where a submitted command's result (ok, value or exception) comes back.
-_Reply = queue.SimpleQueue[tuple[bool, Any]]
+#: Where a submitted command's result (ok, value or exception) comes back: (True, what
+#: ``fn`` returned) or (False, the exception it raised).
+_Reply = queue.SimpleQueue[tuple[bool, object]]
 _T = TypeVar("_T")
 
 
@@ -152,7 +153,7 @@ class TeleopLoop:
         self.tick_count = 0
         self.bus_errors = 0
         self.last_sample: LoopSample | None = None
-        self._commands: queue.SimpleQueue[tuple[Callable[[], Any], _Reply]] = queue.SimpleQueue()
+        self._commands: queue.SimpleQueue[tuple[Callable[[], object], _Reply]] = queue.SimpleQueue()
         self._bias_samples: list[np.ndarray] = []
         self._bias_done = False
         self._last_leader: LeaderState | None = None
@@ -228,8 +229,8 @@ class TeleopLoop:
                 f"{timeout_s:g} s (it was not cancelled and may still complete)"
             ) from None
         if not ok:
-            raise value
-        return value
+            raise cast(Exception, value)
+        return cast(_T, value)  # what ``fn`` returned: see ``_drain_commands``
 
     def _drain_commands(self) -> None:
         while True:

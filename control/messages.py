@@ -16,7 +16,7 @@ pickle, which would let whoever reaches the socket run code in the robot's owner
 Decoding checks every field against its annotation: a missing, unknown or mistyped
 field is a :class:`MessageError` naming it. Only the shapes of the types used here are
 understood (``float``, ``int``, ``bool``, ``str``, ``list[float]``, ``dict[str, ...]``,
-``X | None``): a new field of another type fails the round-trip test in
+``X | None``, and ``object`` for a free-form value passed through): a new field of another type fails the round-trip test in
 ``tests/control/test_messages.py`` until this module learns it.
 """
 
@@ -26,7 +26,7 @@ import dataclasses
 import types
 import typing
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Generic, TypeVar, Union, cast, get_args, get_origin
+from typing import ClassVar, Generic, TypeVar, Union, cast, get_args, get_origin
 
 import numpy as np
 
@@ -38,7 +38,7 @@ class MessageError(ValueError):
 # -- checking plain values against annotations ----------------------------------------------
 
 
-def _check(value: Any, annotation: Any, where: str) -> Any:
+def _check(value: object, annotation: object, where: str) -> object:
     """``value`` converted to ``annotation``'s plain form, or MessageError naming ``where``."""
     origin, args = get_origin(annotation), get_args(annotation)
     if origin in (Union, types.UnionType):
@@ -48,7 +48,7 @@ def _check(value: Any, annotation: Any, where: str) -> Any:
         if len(inner) != 1:
             raise TypeError(f"{where}: only 'X | None' unions are supported")
         return _check(value, inner[0], where)
-    if annotation is Any:
+    if annotation is object:  # free-form (``dict[str, object]``): passed through as is
         return value
     if annotation is bool:
         if not isinstance(value, bool | np.bool_):
@@ -82,10 +82,10 @@ def _check(value: Any, annotation: Any, where: str) -> Any:
     raise TypeError(f"{where}: annotation {annotation!r} is not supported on the wire")
 
 
-_HINTS: dict[type, dict[str, Any]] = {}
+_HINTS: dict[type, dict[str, object]] = {}
 
 
-def _hints(cls: type) -> dict[str, Any]:
+def _hints(cls: type) -> dict[str, object]:
     """The resolved annotations of ``cls`` (cached: decoding runs for every sample)."""
     hints = _HINTS.get(cls)
     if hints is None:
@@ -96,7 +96,7 @@ def _hints(cls: type) -> dict[str, Any]:
 M = TypeVar("M")
 
 
-def _decode_fields(cls: type[M], data: Any, what: str) -> M:
+def _decode_fields(cls: type[M], data: object, what: str) -> M:
     """Build dataclass ``cls`` from map ``data``: every field present, none unknown."""
     if not isinstance(data, dict):
         raise MessageError(f"{what} must be a map, got {type(data).__name__}")
@@ -124,7 +124,7 @@ def _field_names(cls: type) -> tuple[str, ...]:
     return names
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: object) -> object:
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
@@ -132,7 +132,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def to_wire(message: Any) -> dict[str, Any]:
+def to_wire(message: object) -> dict[str, object]:
     """A message dataclass as a map of plain values.
 
     Not checked field by field: the sender's types are the type checker's business, and
@@ -171,7 +171,7 @@ class ControlStatus:
     sim: bool
     can_recover: bool
     """Whether the follower reports faults and ``recover`` exists for it."""
-    bus: dict[str, Any]
+    bus: dict[str, object]
     """The leader bus's counters (``control/dynamixel/bus.py`` ``BusStats``)."""
     compensation: bool = False
     """Whether leader compensation is on (issue 17)."""
@@ -185,10 +185,10 @@ class ControlStatus:
     (``control/realtime_setup.py``), e.g. "SCHED_FIFO 60; CPU wake-up latency held ..."."""
 
     @classmethod
-    def from_wire(cls, data: Any) -> ControlStatus:
+    def from_wire(cls, data: object) -> ControlStatus:
         return _decode_fields(cls, data, "status")
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> dict[str, object]:
         return to_wire(self)
 
 
@@ -199,7 +199,7 @@ class ControlStatus:
 class Reply:
     """What the control process answers a command with (besides ``ok``)."""
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> dict[str, object]:
         return to_wire(self)
 
 
@@ -275,7 +275,9 @@ class Stopping(Reply):
 
 # -- commands ---------------------------------------------------------------------------------
 
-R = TypeVar("R")
+#: Covariant: ``R`` is only ever returned (``decode_reply``), so every command is a
+#: ``Command[object]``, the type of "some command" in the registry and the handlers.
+R = TypeVar("R", covariant=True)
 
 
 @dataclass(frozen=True)
@@ -285,7 +287,7 @@ class Command(Generic[R]):
 
     command: ClassVar[str]
     #: The reply's dataclass: ``R`` of ``Command[R]`` (set by :func:`_command`).
-    reply_type: ClassVar[type[Any]]
+    reply_type: ClassVar[type[object]]
     #: How long carrying the command out may take, for a command that may take longer
     #: than a tick: the one figure the control process (how long it waits for the loop)
     #: and its clients (how long they wait for the reply) both use. None: applied at the
@@ -293,10 +295,10 @@ class Command(Generic[R]):
     #: loop's side, the client's own timeout on the other).
     timeout_s: ClassVar[float | None] = None
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> dict[str, object]:
         return {"command": self.command, "args": to_wire(self)}
 
-    def decode_reply(self, data: Any) -> R:
+    def decode_reply(self, data: object) -> R:
         """The control process's answer to this command as its typed reply."""
         decoded = _decode_fields(type(self).reply_type, data, f"reply to {self.command!r}")
         return cast(R, decoded)
@@ -307,16 +309,16 @@ class Command(Generic[R]):
 DEFAULT_COMMAND_TIMEOUT_S = 2.0
 
 
-def command_timeout_s(command: Command[Any] | type[Command[Any]]) -> float:
+def command_timeout_s(command: Command[object] | type[Command[object]]) -> float:
     """How long the control process gives ``command`` (:attr:`Command.timeout_s`)."""
     declared = command.timeout_s
     return DEFAULT_COMMAND_TIMEOUT_S if declared is None else float(declared)
 
 
 #: Every command, by its wire name (filled by :func:`_command`).
-COMMANDS: dict[str, type[Command[Any]]] = {}
+COMMANDS: dict[str, type[Command[object]]] = {}
 
-C = TypeVar("C", bound=type[Command[Any]])
+C = TypeVar("C", bound=type[Command[object]])
 
 
 def _command(cls: C) -> C:
@@ -431,7 +433,7 @@ class StartEpisode(Command[EpisodeOpened]):
 
     command: ClassVar[str] = "start_episode"
     out_dir: str
-    metadata: dict[str, Any] = field(default_factory=dict)
+    metadata: dict[str, object] = field(default_factory=dict)
 
 
 @_command
@@ -459,7 +461,7 @@ class Shutdown(Command[Stopping]):
     command: ClassVar[str] = "shutdown"
 
 
-def decode_command(message: Any) -> Command[Any]:
+def decode_command(message: object) -> Command[object]:
     """A request map (``{"command": name, "args": {...}}``) as its typed command."""
     if not isinstance(message, dict):
         raise MessageError("a request must be a map")
@@ -518,13 +520,13 @@ class Telemetry:
     )  # fmt: skip
 
     @classmethod
-    def from_wire(cls, data: Any) -> Telemetry:
+    def from_wire(cls, data: object) -> Telemetry:
         return _decode_fields(cls, data, "telemetry")
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> dict[str, object]:
         return to_wire(self)
 
-    def plot_view(self) -> dict[str, Any]:
+    def plot_view(self) -> dict[str, object]:
         """The fields of :attr:`PLOT_FIELDS`, as plain values for JSON."""
         wire = self.to_wire()
         return {name: wire[name] for name in self.PLOT_FIELDS}

@@ -33,7 +33,7 @@ from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Literal, TypeVar
 
 import numpy as np
 
@@ -46,7 +46,7 @@ from gelloforce.control.realtime_setup import LOOP_PRIORITY, CpuLatencyRequest, 
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.control.rig import Rig, SimulatedRig
 
-_Method = TypeVar("_Method", bound=Callable[..., Any])
+_Method = TypeVar("_Method", bound=Callable[..., object])
 
 #: Where a handler runs: at the loop's next tick boundary (state changes between ticks),
 #: or on the command thread itself (work that must not hold the loop: a robot recovery).
@@ -54,7 +54,7 @@ HandlerThread = Literal["loop", "command"]
 
 
 def handles(
-    command: type[msg.Command[Any]], thread: HandlerThread = "loop"
+    command: type[msg.Command[object]], thread: HandlerThread = "loop"
 ) -> Callable[[_Method], _Method]:
     """Mark a :class:`ControlProcess` method as the handler of ``command``.
 
@@ -69,9 +69,9 @@ def handles(
     return mark
 
 
-def _handler_table(cls: type) -> dict[type[msg.Command[Any]], tuple[str, HandlerThread]]:
+def _handler_table(cls: type) -> dict[type[msg.Command[object]], tuple[str, HandlerThread]]:
     """Every ``@handles`` method of ``cls`` by its command; each command exactly once."""
-    table: dict[type[msg.Command[Any]], tuple[str, HandlerThread]] = {}
+    table: dict[type[msg.Command[object]], tuple[str, HandlerThread]] = {}
     for name in dir(cls):
         marked = getattr(getattr(cls, name), "handles", None)
         if marked is None:
@@ -262,7 +262,7 @@ class ControlProcess:
             parts.append(self._latency.describe())
         return "; ".join(parts)
 
-    def _handle(self, command: msg.Command[Any]) -> msg.Reply | msg.ControlStatus:
+    def _handle(self, command: msg.Command[object]) -> msg.Reply | msg.ControlStatus:
         """On the command thread: run the command's handler there, or hand it to the loop
         (and wait for what the loop only started)."""
         name, thread = self._handlers[type(command)]

@@ -29,13 +29,18 @@ from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from gelloforce.control.frames import FrameSource, LiveFrames
 from gelloforce.control.loop import LoopSample
-from gelloforce.control.recording_worker import EpisodeJob, RecordingWorker, Row
+from gelloforce.control.recording_worker import (
+    EpisodeGone,
+    EpisodeJob,
+    EpisodeSaved,
+    RecordingWorker,
+    Row,
+)
 
 Renderer = Callable[[str, int, int], np.ndarray]
 
@@ -146,7 +151,7 @@ class EpisodeRecorder:
     def request_start(
         self,
         out_dir: str | Path,
-        metadata: Mapping[str, Any],
+        metadata: Mapping[str, object],
         episode: int | str | None = None,
         *,
         images: bool = True,
@@ -173,8 +178,8 @@ class EpisodeRecorder:
             return job.opened
 
     def request_stop(
-        self, success: bool | None, extra: Mapping[str, Any] | None = None
-    ) -> Future[dict[str, Any]]:
+        self, success: bool | None, extra: Mapping[str, object] | None = None
+    ) -> Future[EpisodeSaved]:
         """Stop taking rows now; the future gives ``{"path", "steps", "dropped"}`` once
         the writer has written the rest and published the file."""
         with self._lock:
@@ -185,7 +190,7 @@ class EpisodeRecorder:
             labels = dict(extra or {}, success_labelled=success is not None)
             return self._worker.submit_finish(job, bool(success), labels)
 
-    def request_discard(self) -> Future[dict[str, Any]]:
+    def request_discard(self) -> Future[EpisodeGone]:
         """Stop taking rows and delete the episode; the future resolves when it is gone."""
         with self._lock:
             return self._worker.submit_discard(self._detach())
@@ -209,7 +214,7 @@ class EpisodeRecorder:
     def start(
         self,
         out_dir: str | Path,
-        metadata: Mapping[str, Any],
+        metadata: Mapping[str, object],
         episode: int | str | None = None,
         *,
         images: bool = True,
@@ -221,13 +226,13 @@ class EpisodeRecorder:
     def stop(
         self,
         success: bool | None,
-        extra: Mapping[str, Any] | None = None,
+        extra: Mapping[str, object] | None = None,
         timeout_s: float = 60.0,
-    ) -> dict[str, Any]:
+    ) -> EpisodeSaved:
         """:meth:`request_stop` and wait for the published file."""
         return self.request_stop(success, extra).result(timeout_s)
 
-    def discard(self, timeout_s: float = 30.0) -> dict[str, Any]:
+    def discard(self, timeout_s: float = 30.0) -> EpisodeGone:
         """:meth:`request_discard` and wait until the file is gone."""
         return self.request_discard().result(timeout_s)
 

@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypedDict, cast
 
 import numpy as np
 
@@ -36,6 +36,26 @@ if TYPE_CHECKING:
     from gelloforce.episode import EpisodeWriter
 
 
+class EpisodeSaved(TypedDict):
+    """What finishing an episode reports (the fields of ``messages.EpisodeWritten``)."""
+
+    path: str
+    steps: int
+    """Rows written."""
+    dropped: int
+    """Rows the tick dropped because the writer thread was too far behind."""
+
+
+class EpisodeGone(TypedDict):
+    """What discarding an episode reports."""
+
+    discarded: bool
+
+
+#: The payload of a ``finish`` job: success, the extra metadata, the caller's future.
+_Finish = tuple[bool, dict[str, object], "Future[EpisodeSaved]"]
+
+
 @dataclass
 class EpisodeJob:
     """One episode as both threads see it."""
@@ -43,7 +63,7 @@ class EpisodeJob:
     out_dir: Path
     index: int | str | None
     cameras: dict[str, tuple[int, int]]
-    metadata: dict[str, Any]
+    metadata: dict[str, object]
     opened: Future[Path] = field(default_factory=Future)
     """The published file's path once the writer has opened the episode."""
     failed: str | None = None
@@ -76,7 +96,9 @@ class RecordingWorker:
     def __init__(self, frames: FrameSource | None, max_backlog: int) -> None:
         self.frames = frames
         self.max_backlog = max_backlog
-        self._jobs: queue.SimpleQueue[tuple[str, EpisodeJob | None, Any]] = queue.SimpleQueue()
+        #: (kind, job, payload): a ``row`` carries a Row, ``finish`` a _Finish, ``discard``
+        #: the caller's future, ``open`` and ``close`` nothing.
+        self._jobs: queue.SimpleQueue[tuple[str, EpisodeJob | None, object]] = queue.SimpleQueue()
         self._backlog = 0
         self._room = threading.Condition()
         self._thread: threading.Thread | None = None
@@ -103,14 +125,14 @@ class RecordingWorker:
         return True
 
     def submit_finish(
-        self, job: EpisodeJob, success: bool, extra: Mapping[str, Any]
-    ) -> Future[dict[str, Any]]:
-        done: Future[dict[str, Any]] = Future()
+        self, job: EpisodeJob, success: bool, extra: Mapping[str, object]
+    ) -> Future[EpisodeSaved]:
+        done: Future[EpisodeSaved] = Future()
         self._put("finish", job, (success, dict(extra), done))
         return done
 
-    def submit_discard(self, job: EpisodeJob) -> Future[dict[str, Any]]:
-        done: Future[dict[str, Any]] = Future()
+    def submit_discard(self, job: EpisodeJob) -> Future[EpisodeGone]:
+        done: Future[EpisodeGone] = Future()
         self._put("discard", job, done)
         return done
 
@@ -140,7 +162,7 @@ class RecordingWorker:
                     return
                 if kind == "row":
                     try:
-                        self._write_row(job, payload)
+                        self._write_row(job, cast(Row, payload))
                     finally:
                         with self._room:
                             self._backlog -= 1
@@ -148,9 +170,9 @@ class RecordingWorker:
                 elif kind == "open":
                     self._open(job)
                 elif kind == "finish":
-                    self._finish(job, *payload)
+                    self._finish(job, *cast(_Finish, payload))
                 elif kind == "discard":
-                    self._discard(job, payload)
+                    self._discard(job, cast("Future[EpisodeGone]", payload))
         finally:
             if self.frames is not None:
                 self.frames.release_render_thread()
@@ -201,7 +223,7 @@ class RecordingWorker:
                 writer.discard()
 
     def _finish(
-        self, job: EpisodeJob, success: bool, extra: dict[str, Any], done: Future[dict[str, Any]]
+        self, job: EpisodeJob, success: bool, extra: dict[str, object], done: Future[EpisodeSaved]
     ) -> None:
         if job.failed is not None or job.writer is None:
             done.set_exception(RuntimeError(job.failed or "the episode was not opened"))
@@ -219,7 +241,7 @@ class RecordingWorker:
             return
         done.set_result({"path": str(path), "steps": job.written, "dropped": job.dropped})
 
-    def _discard(self, job: EpisodeJob, done: Future[dict[str, Any]]) -> None:
+    def _discard(self, job: EpisodeJob, done: Future[EpisodeGone]) -> None:
         writer, job.writer = job.writer, None
         if writer is not None:
             try:

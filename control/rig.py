@@ -15,7 +15,7 @@ the simulated one lives in a higher layer (``sim/``) that ``control/`` may not i
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -38,7 +38,7 @@ class Advanceable(Protocol):
 class BusHealth(Protocol):
     """The bus's counters as the status reports them (``BusStats`` and its process twin)."""
 
-    def as_dict(self) -> dict[str, Any]: ...
+    def as_dict(self) -> dict[str, object]: ...
 
 
 class LeaderBus(Protocol):

@@ -6,7 +6,6 @@ import os
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
 
 import h5py
 import numpy as np
@@ -83,7 +82,7 @@ class DatasetInfo:
     missed_rate: list[str] = field(default_factory=list)
     """Episodes whose rows came more than 5 % slower than their ``rate_hz``."""
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, object]:
         return asdict(self)
 
     def format(self) -> str:

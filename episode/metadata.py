@@ -7,7 +7,6 @@ import math
 from collections.abc import Mapping
 from datetime import UTC, datetime
 from importlib import metadata as importlib_metadata
-from typing import Any
 
 import numpy as np
 
@@ -32,7 +31,7 @@ def _to_json_value(value: object) -> object:
     raise TypeError(f"metadata value of type {type(value).__name__} is not JSON-serialisable")
 
 
-def to_json(metadata: Mapping[str, Any]) -> str:
+def to_json(metadata: Mapping[str, object]) -> str:
     """Serialise metadata, failing early (before recording) on values JSON cannot hold."""
     for key in metadata:
         if not isinstance(key, str):
@@ -41,17 +40,17 @@ def to_json(metadata: Mapping[str, Any]) -> str:
 
 
 def with_defaults(
-    metadata: Mapping[str, Any],
+    metadata: Mapping[str, object],
     *,
     dof: int,
     effort_dof: int,
     cameras: Mapping[str, tuple[int, int]],
-) -> dict[str, Any]:
+) -> dict[str, object]:
     """Return a copy of ``metadata`` with the fields every episode records filled in."""
     clash = RESERVED_KEYS.intersection(metadata)
     if clash:
         raise ValueError(f"metadata keys {sorted(clash)} are set by the writer, do not pass them")
-    merged: dict[str, Any] = {
+    merged: dict[str, object] = {
         "software_version": software_version(),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         # ACT's loader reads this attribute: a real recording's actions are taken one
@@ -70,7 +69,7 @@ def with_defaults(
     return json.loads(to_json(merged))
 
 
-def scalar_attrs(metadata: Mapping[str, Any]) -> dict[str, str | int | float | bool]:
+def scalar_attrs(metadata: Mapping[str, object]) -> dict[str, str | int | float | bool]:
     """The scalar entries, written as plain HDF5 attributes so h5ls/h5dump show them."""
     return {
         key: value

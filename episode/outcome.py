@@ -15,8 +15,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import h5py
 
@@ -27,8 +27,8 @@ from gelloforce.episode.reader import check_complete
 
 
 def set_outcome(
-    path: str | os.PathLike[str], success: bool, extra: dict[str, Any] | None = None
-) -> dict[str, Any]:
+    path: str | os.PathLike[str], success: bool, extra: Mapping[str, object] | None = None
+) -> dict[str, object]:
     """Set a finished episode's ``success`` (and ``extra`` metadata); returns the new metadata.
 
     Raises:
@@ -43,7 +43,7 @@ def set_outcome(
     try:
         with h5py.File(tmp, "r+") as file:
             check_complete(file, path)
-            metadata = json.loads(file.attrs[layout.ATTR_METADATA_JSON])
+            metadata: dict[str, object] = json.loads(file.attrs[layout.ATTR_METADATA_JSON])
             metadata.setdefault("success_recorded", metadata.get("success"))
             metadata.update(extra or {})
             metadata["success"] = success

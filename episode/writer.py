@@ -112,7 +112,7 @@ class EpisodeWriter:
         episode: int | str,
         cameras: Mapping[str, tuple[int, int]],
         dof: int,
-        metadata: Mapping[str, Any],
+        metadata: Mapping[str, object],
         *,
         effort_dof: int | None = None,
         image_compression: str | None = None,
@@ -223,7 +223,7 @@ class EpisodeWriter:
         file.flush()
         self._flushed_rows = self._num_steps
 
-    def finish(self, success: bool, extra_metadata: Mapping[str, Any] | None = None) -> Path:
+    def finish(self, success: bool, extra_metadata: Mapping[str, object] | None = None) -> Path:
         """Publish the episode: trim, write metadata, fsync, mark complete, rename.
 
         Returns:
@@ -246,10 +246,11 @@ class EpisodeWriter:
         timestamps = self._ds[layout.TIMESTAMP]
         metadata["success"] = bool(success)
         metadata["num_steps"] = self._num_steps
-        metadata["duration_s"] = float(timestamps[self._num_steps - 1] - timestamps[0])
+        duration_s = float(timestamps[self._num_steps - 1] - timestamps[0])
+        metadata["duration_s"] = duration_s
         # The rate the rows really have, from their timestamps: a loop that missed its
         # rate (a busy machine) records fewer rows per second than ``rate_hz`` asked for.
-        metadata["measured_rate_hz"] = measured_rate_hz(self._num_steps, metadata["duration_s"])
+        metadata["measured_rate_hz"] = measured_rate_hz(self._num_steps, duration_s)
         self._resize(self._num_steps)
         for key, value in scalar_attrs(metadata).items():
             file.attrs[key] = value

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypedDict
 
 from gelloforce.control.clock import CLOCKS
 from gelloforce.control.loop import LoopConfig, TeleopLoop
@@ -169,6 +169,20 @@ class _Station:
             self.rig.close()
 
 
+class DemonstrationSummary(TypedDict):
+    """What :func:`record_demonstrations` returns (and writes to ``SUMMARY_NAME``)."""
+
+    settings: dict[str, object]
+    episodes: int
+    successes: int
+    success_rate: float
+    seeds: list[int]
+    outcomes: list[bool]
+    """Per seed of ``seeds``: whether its episode (new or already there) succeeded."""
+    new_episodes: list[dict[str, object]]
+    """The :class:`EpisodeResult` of each episode recorded by this call."""
+
+
 _WORKER_STATION: _Station | None = None
 
 
@@ -185,7 +199,7 @@ def record_demonstrations(
     out_dir: str | Path,
     progress: bool = True,
     workers: int = 1,
-) -> dict[str, Any]:
+) -> DemonstrationSummary:
     """Record ``settings.episodes`` scripted episodes into ``out_dir``; returns the summary.
 
     Episodes already present (a previous, interrupted call) are kept and counted: the
@@ -259,7 +273,7 @@ def record_demonstrations(
         bar.close()
     results.sort(key=lambda r: r.seed)
     outcomes = [done[s] for s in seeds]
-    summary = {
+    summary: DemonstrationSummary = {
         "settings": asdict(settings),
         "episodes": len(seeds),
         "successes": int(sum(outcomes)),

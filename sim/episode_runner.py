@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 import numpy as np
 
@@ -98,7 +98,7 @@ def run_episode(
     seed: int,
     recorder: EpisodeRecorder | None = None,
     out_dir: str | Path | None = None,
-    metadata: dict[str, Any] | None = None,
+    metadata: Mapping[str, object] | None = None,
     engage_ticks: int = 25,
     linger_s: float = 0.5,
     on_tick: Callable[[LoopSample, _Action], None] | None = None,
@@ -157,7 +157,7 @@ def run_episode(
     path = None
     steps = 0
     if recorder is not None:
-        extra: dict[str, Any] = {"metrics": metrics, "phases": dict(phases), "fault": fault}
+        extra: dict[str, object] = {"metrics": metrics, "phases": dict(phases), "fault": fault}
         if failure is not None:
             extra["failure"] = failure
         expert_log = _expert_log_metadata(operator)
@@ -192,7 +192,7 @@ def describe_failure(
     return None if describe is None else str(describe(model, data))
 
 
-def _expert_log_metadata(operator: object) -> dict[str, Any] | None:
+def _expert_log_metadata(operator: object) -> dict[str, bool | int] | None:
     """What a scripted expert's log says about the episode, for its metadata: whether the
     first grasp was a planted miss, how many recoveries followed, whether it gave up. A
     dataset can then be split by recoveries, which the recorded signals alone only show

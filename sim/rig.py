@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from gelloforce.control.rig import Advanceable
     from gelloforce.sim.leader_dynamics import LeaderDynamicsConfig
     from gelloforce.sim.panda_scene import SceneExtra
-    from gelloforce.sim.sim_follower import SimPandaFollower
+    from gelloforce.sim.sim_follower import SimFollowerOptions, SimPandaFollower
     from gelloforce.sim.transports import InProcessPort
     from gelloforce.sim.virtual_gello import VirtualGello
 
@@ -50,6 +50,10 @@ def default_hand() -> OperatorHandConfig:
     )
 
 
+def _no_options() -> SimFollowerOptions:
+    return {}
+
+
 @dataclass
 class SimRigConfig:
     """What to simulate."""
@@ -58,7 +62,7 @@ class SimRigConfig:
     seed: int = 0
     #: Emulated bus speed; the in-process port has no wire, this only sets the register.
     baud_rate_bps: int = 4_000_000
-    follower: dict[str, Any] = field(default_factory=dict)
+    follower: SimFollowerOptions = field(default_factory=_no_options)
     #: Extra scene builders (``spec -> None``), e.g. a fixed block for contact tests.
     scene_extras: tuple[SceneExtra, ...] = ()
     #: The simulated operator's hand (sim.operator_hand.OperatorHandConfig). The default

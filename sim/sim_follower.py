@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 import mujoco
 import numpy as np
@@ -122,6 +123,22 @@ class SimFollowerConfig:
         values: dict[str, object] = {"model_error": None, "noise": EstimateNoise.none()}
         values.update(overrides)
         return cls(**values)  # type: ignore[arg-type]
+
+
+class SimFollowerOptions(TypedDict, total=False):
+    """:class:`SimFollowerConfig`'s fields but the scene's, as keyword settings (each
+    optional): what ``sim.rig.SimRigConfig.follower`` may set."""
+
+    stiffness_nm_rad: tuple[float, ...]
+    damping_nms_rad: tuple[float, ...]
+    max_step_rad: float
+    joint_limit_margin_rad: float
+    observer_gain_per_s: float
+    model_error: ModelError | None
+    noise: EstimateNoise
+    home_q_rad: tuple[float, ...]
+    joint_armature_kgm2: float
+    joint_damping_nms_rad: float
 
 
 class SimPandaFollower:

@@ -16,7 +16,7 @@ import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol, TypeVar
+from typing import Protocol, TypeVar
 
 import numpy as np
 from dynamixel_sdk import (
@@ -91,7 +91,7 @@ class BusStats:
     retries_by_id: Counter[int] = field(default_factory=Counter)
     failures_by_id: Counter[int] = field(default_factory=Counter)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, object]:
         return {
             "transactions": self.transactions,
             "retries": self.retries,

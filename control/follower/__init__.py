@@ -12,7 +12,7 @@ imports it; the code that assembles a simulated rig (``gelloforce.sim.rig``) bui
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Unpack
 
 from gelloforce.control.follower.base import (
     Follower,
@@ -23,17 +23,20 @@ from gelloforce.control.follower.base import (
     SimulatedFollower,
 )
 
+if TYPE_CHECKING:
+    from gelloforce.control.follower.franka_common import FrankaOptions
+
 FollowerFactory = Callable[..., Follower]
 
 
-def _make_panda(**config: Any) -> Follower:
+def _make_panda(**config: Unpack[FrankaOptions]) -> Follower:
     from gelloforce.control.follower.franka_common import FrankaConfig
     from gelloforce.control.follower.panda_py_follower import PandaPyFollower
 
     return PandaPyFollower(FrankaConfig(**config))
 
 
-def _make_fr3(**config: Any) -> Follower:
+def _make_fr3(**config: Unpack[FrankaOptions]) -> Follower:
     from gelloforce.control.follower.franka_common import FrankaConfig
     from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower
 
@@ -49,7 +52,7 @@ FOLLOWERS: dict[str, FollowerFactory] = {
 }
 
 
-def make_follower(kind: str, **config: Any) -> Follower:
+def make_follower(kind: str, **config: Unpack[FrankaOptions]) -> Follower:
     """Build (not connect) a follower of ``kind`` with keyword settings of its config.
 
     Raises:

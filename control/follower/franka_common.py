@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Protocol
+from typing import Protocol, TypedDict
 
 import numpy as np
 
@@ -38,6 +38,28 @@ def import_optional(module: str, extra: str, package: str) -> ModuleType:
             f"the {package!r} package is not installed (needed to drive this robot); "
             f"install it with: pip install 'gelloforce[{extra}]'"
         ) from exc
+
+
+class FrankaSettings(TypedDict, total=False):
+    """:class:`FrankaConfig`'s fields but the robot's address, each optional: what
+    ``build_hardware_rig`` takes beside the address (``follower_options``)."""
+
+    stiffness_nm_rad: tuple[float, ...]
+    damping_nms_rad: tuple[float, ...]
+    max_step_rad: float
+    joint_limit_margin_rad: float
+    use_gripper: bool
+    gripper_speed_m_s: float
+    gripper_force_n: float
+    gripper_close_threshold: float
+    gripper_hysteresis: float
+    state_timeout_s: float | None
+
+
+class FrankaOptions(FrankaSettings, total=False):
+    """:class:`FrankaConfig`'s fields as keyword settings (``make_follower``), each optional."""
+
+    hostname: str
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypedDict
 
 import numpy as np
 
-from gelloforce.sim.experts.ik import DlsIk, IkConfig
+from gelloforce.sim.experts.ik import DlsIk, IkConfig, IkResult
 from gelloforce.sim.experts.tracking import JointTracker, TrackingConfig
 from gelloforce.sim.experts.trajectory import ArcPath, JointMotion, LinePath, Motion, Pose
 
@@ -130,6 +130,14 @@ class ExpertLog:
 
 
 Handler = Callable[["LoopSample", "SimRig"], None]
+
+
+class ExpertParts(TypedDict, total=False):
+    """:class:`ScriptedExpert`'s settings besides ``config``, which a task's expert passes
+    on as keywords."""
+
+    ik_config: IkConfig | None
+    tracking: TrackingConfig | None
 
 
 class ScriptedExpert:
@@ -286,13 +294,12 @@ class ScriptedExpert:
         """Posture the IK's nullspace pulls toward (keeps the solver on one branch)."""
         self._ik.q_rest_rad = np.asarray(q_rad, dtype=float).copy()
 
-    def solve_ik(self, pose: Pose, q_seed_rad: np.ndarray, rounds: int = 1) -> Any:
+    def solve_ik(self, pose: Pose, q_seed_rad: np.ndarray, rounds: int = 1) -> IkResult:
         """IK of a world-frame pose; ``rounds`` > 1 walks further from a distant seed."""
         q = np.asarray(q_seed_rad, dtype=float)
-        result = None
-        for _ in range(max(1, rounds)):
-            result = self._ik.solve(pose.as_matrix(self._base_pos), q)
-            q = result.q_rad
+        result = self._ik.solve(pose.as_matrix(self._base_pos), q)
+        for _ in range(max(1, rounds) - 1):
+            result = self._ik.solve(pose.as_matrix(self._base_pos), result.q_rad)
         return result
 
     def motion_finished(self) -> bool:

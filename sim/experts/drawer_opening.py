@@ -16,11 +16,11 @@ grasp to a camera but feels no resistance on the pull (``ExpertLog.planted_miss`
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar, Unpack
 
 import numpy as np
 
-from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
+from gelloforce.sim.experts.base import ExpertConfig, ExpertParts, ScriptedExpert
 from gelloforce.sim.experts.trajectory import Pose
 
 if TYPE_CHECKING:
@@ -61,7 +61,7 @@ class DrawerOpeningExpert(ScriptedExpert):
     task_name: ClassVar[str] = "drawer_opening"
     first_phase: ClassVar[str] = "start"
 
-    def __init__(self, config: ExpertConfig | None = None, **kwargs: Any) -> None:
+    def __init__(self, config: ExpertConfig | None = None, **kwargs: Unpack[ExpertParts]) -> None:
         super().__init__(config or ExpertConfig(max_duration_s=40.0), **kwargs)
 
     def plan(self, rig: SimRig) -> None:

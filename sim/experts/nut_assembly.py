@@ -14,11 +14,11 @@ follower's joints; it acts only through the hand target it returns.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar, Unpack
 
 import numpy as np
 
-from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
+from gelloforce.sim.experts.base import ExpertConfig, ExpertParts, ScriptedExpert
 from gelloforce.sim.experts.trajectory import Pose, axis_rotation
 
 if TYPE_CHECKING:
@@ -48,7 +48,7 @@ class NutAssemblyExpert(ScriptedExpert):
     task_name: ClassVar[str] = "nut_assembly"
     first_phase: ClassVar[str] = "start"
 
-    def __init__(self, config: ExpertConfig | None = None, **kwargs: Any) -> None:
+    def __init__(self, config: ExpertConfig | None = None, **kwargs: Unpack[ExpertParts]) -> None:
         super().__init__(config or ExpertConfig(max_duration_s=45.0), **kwargs)
 
     def plan(self, rig: SimRig) -> None:

@@ -22,12 +22,12 @@ the cameras, erases nothing, and feels like nothing (``ExpertLog.planted_miss``)
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar, Unpack
 
 import numpy as np
 
 from gelloforce.control.follower.panda_constants import FINGER_OPEN_M
-from gelloforce.sim.experts.base import ExpertConfig, ScriptedExpert
+from gelloforce.sim.experts.base import ExpertConfig, ExpertParts, ScriptedExpert
 from gelloforce.sim.experts.press import PressConfig, PressLoop, PressPath, tcp_wrench
 from gelloforce.sim.experts.trajectory import LinePath, Motion, Pose
 
@@ -62,7 +62,10 @@ class WhiteboardErasingExpert(ScriptedExpert):
     first_phase: ClassVar[str] = "start"
 
     def __init__(
-        self, config: ExpertConfig | None = None, press: PressConfig | None = None, **kwargs: Any
+        self,
+        config: ExpertConfig | None = None,
+        press: PressConfig | None = None,
+        **kwargs: Unpack[ExpertParts],
     ) -> None:
         super().__init__(config or ExpertConfig(max_duration_s=60.0), **kwargs)
         self.press = PressLoop(press)

@@ -16,8 +16,9 @@ pickle, which would let whoever reaches the socket run code in the robot's owner
 Decoding checks every field against its annotation: a missing, unknown or mistyped
 field is a :class:`MessageError` naming it. Only the shapes of the types used here are
 understood (``float``, ``int``, ``bool``, ``str``, ``list[float]``, ``dict[str, ...]``,
-``X | None``, and ``object`` for a free-form value passed through): a new field of another type fails the round-trip test in
-``tests/control/test_messages.py`` until this module learns it.
+``X | None``, and ``object``: a free-form value, passed through): a new field of another
+type fails the round-trip test in ``tests/control/test_messages.py`` until this module
+learns it.
 """
 
 from __future__ import annotations

@@ -10,19 +10,14 @@ from typing import TYPE_CHECKING
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
-    CPU_LATENCY_HELP,
-    LEADER_BUS_CHOICES,
-    LEADER_BUS_HELP,
-    REALTIME_SETUP_CHOICES,
-    REALTIME_SETUP_HELP,
     add_endpoint_arguments,
     add_follower_argument,
+    add_loop_arguments,
+    add_realtime_arguments,
     hardware_rig_from_args,
     parse_cameras,
     use_realtime_setup,
 )
-from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
-from gelloforce.control.feedback.registry import law_names, laws_help
 
 if TYPE_CHECKING:
     from gelloforce.control.rig import Rig
@@ -136,10 +131,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--sim", action="store_true", help="virtual GELLO + MuJoCo Panda")
     p.add_argument("--task", default="nut_assembly", help="task scene (sim) or label (real)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rate-hz", type=float, default=50.0, help="control rate (default 50)")
+    add_loop_arguments(p)
     p.add_argument("--clock", choices=["realtime", "stepped"], default="realtime")
-    p.add_argument("--controller", default="fp", choices=law_names(), help=laws_help())
-    p.add_argument("--k-f", type=float, default=DEFAULT_K_F, help="force feedback gain")
     p.add_argument("--no-passivity-guard", action="store_true")
     p.add_argument(
         "--compensation",
@@ -173,13 +166,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "for franka-sim on a loaded machine)",
     )
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
-    p.add_argument("--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP)
-    p.add_argument(
-        "--realtime-setup", choices=REALTIME_SETUP_CHOICES, default="auto", help=REALTIME_SETUP_HELP
-    )
-    p.add_argument(
-        "--cpu-latency", choices=("auto", "hold", "free"), default="auto", help=CPU_LATENCY_HELP
-    )
+    add_realtime_arguments(p)
     p.add_argument("--max-ticks", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 

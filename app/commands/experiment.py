@@ -9,8 +9,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
-from gelloforce.app.commands.options import CAMERA_SOURCE_HELP, add_follower_argument
-from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+from gelloforce.app.commands.options import (
+    CAMERA_SOURCE_HELP,
+    add_follower_argument,
+    add_loop_arguments,
+)
 
 if TYPE_CHECKING:
     from gelloforce.learning.robot_eval import RobotRollout
@@ -267,8 +270,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--run", required=True, help="training run directory")
     p.add_argument("--task", required=True)
     p.add_argument("--rollouts", type=int, default=15)
-    p.add_argument("--controller", default="fp")
-    p.add_argument("--k-f", type=float, default=DEFAULT_K_F)
+    add_loop_arguments(p, rate=False)
     _execution_options(p)
     p.add_argument("--video", help="save the first rollout as an animated GIF")
     p.add_argument("--max-seconds", type=float, default=25.0, help="time limit of a rollout (s)")

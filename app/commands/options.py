@@ -169,3 +169,56 @@ def add_endpoint_arguments(parser: argparse.ArgumentParser) -> None:
         default=defaults.telemetry,
         help=f"telemetry socket (PUB) to bind (default {defaults.telemetry})",
     )
+
+
+def _loop_default(name: str) -> object:
+    """The default of one :class:`~gelloforce.control.loop.LoopConfig` field."""
+    from dataclasses import MISSING, fields
+
+    from gelloforce.control.loop import LoopConfig
+
+    field = next(f for f in fields(LoopConfig) if f.name == name)
+    assert field.default is not MISSING, name
+    return field.default
+
+
+def add_loop_arguments(parser: argparse.ArgumentParser, rate: bool = True) -> None:
+    """``--controller``, ``--k-f`` (and ``--rate-hz``): choices from the law registry
+    (``control.feedback.registry``), defaults from :class:`~gelloforce.control.loop.LoopConfig`,
+    so that each is written once, where the loop reads it."""
+    from gelloforce.control.feedback.registry import law_names, laws_help
+
+    controller = _loop_default("controller")
+    parser.add_argument(
+        "--controller",
+        default=controller,
+        choices=law_names(),
+        help=f"{laws_help()} (default {controller})",
+    )
+    k_f = _loop_default("k_f")
+    parser.add_argument(
+        "--k-f", type=float, default=k_f, help=f"force feedback gain (default {k_f})"
+    )
+    if rate:
+        rate_hz = _loop_default("rate_hz")
+        parser.add_argument(
+            "--rate-hz", type=float, default=rate_hz, help=f"control rate (default {rate_hz:g})"
+        )
+
+
+#: ``--cpu-latency`` values.
+CPU_LATENCY_CHOICES = ("auto", "hold", "free")
+
+
+def add_realtime_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--leader-bus``, ``--realtime-setup``, ``--cpu-latency``: the real rig's
+    scheduling, the same for `control` and `record`."""
+    parser.add_argument(
+        "--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP
+    )
+    parser.add_argument(
+        "--realtime-setup", choices=REALTIME_SETUP_CHOICES, default="auto", help=REALTIME_SETUP_HELP
+    )
+    parser.add_argument(
+        "--cpu-latency", choices=CPU_LATENCY_CHOICES, default="auto", help=CPU_LATENCY_HELP
+    )

@@ -16,18 +16,13 @@ from typing import TYPE_CHECKING, TypeVar
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
-    CPU_LATENCY_HELP,
-    LEADER_BUS_CHOICES,
-    LEADER_BUS_HELP,
-    REALTIME_SETUP_CHOICES,
-    REALTIME_SETUP_HELP,
     add_follower_argument,
+    add_loop_arguments,
+    add_realtime_arguments,
     hardware_rig_from_args,
     parse_cameras,
     use_realtime_setup,
 )
-from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
-from gelloforce.control.feedback.registry import law_names, laws_help
 
 if TYPE_CHECKING:
     from gelloforce.control.loop import TeleopLoop
@@ -347,9 +342,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--task", required=True)
     p.add_argument("--episodes", type=int, default=25)
     p.add_argument("--operator", choices=["scripted", "human"], default="scripted")
-    p.add_argument("--controller", default="fp", choices=law_names(), help=laws_help())
-    p.add_argument("--k-f", type=float, default=DEFAULT_K_F)
-    p.add_argument("--rate-hz", type=float, default=50.0)
+    add_loop_arguments(p)
     p.add_argument(
         "--clock", choices=["stepped", "realtime"], default="stepped", help="scripted only"
     )
@@ -386,13 +379,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_follower_argument(p)
     p.add_argument("--robot", help="robot address (real rig)")
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
-    p.add_argument("--leader-bus", choices=LEADER_BUS_CHOICES, default="auto", help=LEADER_BUS_HELP)
-    p.add_argument(
-        "--realtime-setup", choices=REALTIME_SETUP_CHOICES, default="auto", help=REALTIME_SETUP_HELP
-    )
-    p.add_argument(
-        "--cpu-latency", choices=("auto", "hold", "free"), default="auto", help=CPU_LATENCY_HELP
-    )
+    add_realtime_arguments(p)
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--yes", action="store_true", help=argparse.SUPPRESS)
     p.set_defaults(func=record)

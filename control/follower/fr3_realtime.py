@@ -54,14 +54,10 @@ Q, DQ, TAU_EXT, Q_D, TAU_CMD = (4 + i * DOF for i in range(5))
 STATE_SIZE = 4 + 5 * DOF
 LAYOUT = Layout(state=STATE_SIZE, target=DOF)
 
-# int64 words. STATUS, PID: written by the robot process; STOP, PROVOKE: by control.
-STATUS, PID, STOP, PROVOKE = 0, 1, 2, 3
+# int64 words. STATUS, PID: written by the robot process; STOP: by control.
+STATUS, PID, STOP = 0, 1, 2
 STARTING, RUNNING, FAULT, STOPPED = 0, 1, 2, 3
 STATUS_NAMES = {STARTING: "starting", RUNNING: "running", FAULT: "fault", STOPPED: "stopped"}
-
-#: Torque step sent once when PROVOKE is set (tests only): 5 Nm in 1 ms is 5000 Nm/s,
-#: five times the FCI's torque-rate limit, which the robot answers with a reflex.
-PROVOKE_STEP_NM = 5.0
 
 
 @dataclass(frozen=True)
@@ -74,7 +70,6 @@ class RealtimeSettings:
     damping_nms_rad: tuple[float, ...]
     recover: bool = False
     """Run libfranka's automatic error recovery before starting (after a reflex)."""
-    allow_provoke: bool = False
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -93,11 +88,34 @@ def command_line(settings: RealtimeSettings) -> list[str]:
     return [sys.executable, "-m", "gelloforce.control.follower.fr3_realtime", settings.to_json()]
 
 
+class ImpedanceCycle:
+    """What one 1 kHz cycle computes, and nothing else (libfranka's rule: the callback
+    only computes): the set-point moved towards the target within the FR3's limits,
+    joint impedance plus Coriolis, the torque's rate and range limited.
+
+    A class so that the cycle is one unit to read and to test; :func:`run` takes the
+    class, which is how a test's robot process (``tests/control/follower/``) adds what
+    only a test does without a flag for it here."""
+
+    def __init__(self, settings: RealtimeSettings, q: np.ndarray) -> None:
+        self.setpoint = SetpointLimiter(q)
+        self.limiter = TorqueRateLimiter()
+        self.k = np.asarray(settings.stiffness_nm_rad, dtype=float)
+        self.d = np.asarray(settings.damping_nms_rad, dtype=float)
+
+    def torque(
+        self, target: np.ndarray, q: np.ndarray, dq: np.ndarray, coriolis: np.ndarray, dt_s: float
+    ) -> np.ndarray:
+        """The torque to send this cycle; :attr:`setpoint` holds the set-point it used."""
+        q_d = self.setpoint.step(target, dt_s)
+        return self.limiter.step(self.k * (q_d - q) - self.d * dq + coriolis)
+
+
 def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}".strip()
 
 
-def run(settings: RealtimeSettings) -> None:
+def run(settings: RealtimeSettings, cycle: type[ImpedanceCycle] = ImpedanceCycle) -> None:
     """Process entry point: connect, run the torque loop until STOP or a fault."""
     import os
 
@@ -105,7 +123,7 @@ def run(settings: RealtimeSettings) -> None:
     block.words[PID] = os.getpid()
     reason = None
     try:
-        reason = _connect_and_run(settings, block)
+        reason = _connect_and_run(settings, block, cycle)
     except BaseException as exc:  # everything becomes the fault's text
         reason = _describe(exc)
         del exc  # the traceback holds libfranka's objects, and with them the connection
@@ -143,7 +161,9 @@ def _raise_priority() -> str:
         return "default scheduling"
 
 
-def _connect_and_run(settings: RealtimeSettings, block: SharedBlock) -> str | None:
+def _connect_and_run(
+    settings: RealtimeSettings, block: SharedBlock, cycle_type: type[ImpedanceCycle]
+) -> str | None:
     import pylibfranka as franka
 
     _raise_priority()
@@ -157,12 +177,9 @@ def _connect_and_run(settings: RealtimeSettings, block: SharedBlock) -> str | No
     model = robot.load_model()
     state = robot.read_once()
     q = np.asarray(state.q, dtype=float)
-    setpoint = SetpointLimiter(q)
-    torque = TorqueRateLimiter()
+    cycle = cycle_type(settings, q)
     out = np.zeros(STATE_SIZE)
-    _publish(block, out, state, 0, setpoint.q, torque.tau)
-    k = np.asarray(settings.stiffness_nm_rad, dtype=float)
-    d = np.asarray(settings.damping_nms_rad, dtype=float)
+    _publish(block, out, state, 0, cycle.setpoint.q, cycle.limiter.tau)
     # Targets written before this process started (a previous connection's) are stale:
     # hold the measured pose until the control process writes a new one.
     stale_seq = block.target.sequence
@@ -183,20 +200,15 @@ def _connect_and_run(settings: RealtimeSettings, block: SharedBlock) -> str | No
                     target = latest[0]
             q = np.asarray(state.q, dtype=float)
             dq = np.asarray(state.dq, dtype=float)
-            q_d = setpoint.step(target, period.to_sec() or 1e-3)
             coriolis = np.asarray(model.coriolis(state), dtype=float)
-            tau = torque.step(k * (q_d - q) - d * dq + coriolis)
-            if settings.allow_provoke and block.words[PROVOKE]:
-                block.words[PROVOKE] = 0
-                tau = tau.copy()
-                tau[0] += PROVOKE_STEP_NM
+            tau = cycle.torque(target, q, dq, coriolis, period.to_sec() or 1e-3)
             command = franka.Torques(tau.tolist())
             # A control process that died without saying so must not leave the arm
             # following its last target: end the motion (checked every 50 ms).
             stop = bool(block.words[STOP]) or (ticks % 50 == 0 and os.getppid() != parent)
             command.motion_finished = stop
             control.writeOnce(command)
-            _publish(block, out, state, ticks, q_d, tau)
+            _publish(block, out, state, ticks, cycle.setpoint.q, tau)
             if stop:
                 return None
     finally:

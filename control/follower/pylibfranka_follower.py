@@ -60,7 +60,6 @@ class PylibfrankaFollower:
         self,
         config: FrankaConfig | None = None,
         stale_after_s: float | None = None,
-        allow_provoke: bool = False,
     ) -> None:
         self.config = config or FrankaConfig()
         #: The state-age watchdog: the argument, else the config's, else STALE_AFTER_S.
@@ -69,7 +68,6 @@ class PylibfrankaFollower:
             if stale_after_s is not None
             else self.config.state_timeout_s or STALE_AFTER_S
         )
-        self._allow_provoke = allow_provoke
         self._block: SharedBlock | None = None
         self._process: subprocess.Popen[bytes] | None = None
         self._gripper: GripperWorker | None = None
@@ -99,12 +97,16 @@ class PylibfrankaFollower:
                 raise FollowerError(f"the FR3's gripper at {host} did not answer: {exc}") from exc
         self._t0 = time.monotonic()
 
+    def _robot_process_command(self, settings: rt.RealtimeSettings) -> list[str]:
+        """The robot process's command line (:mod:`~control.follower.fr3_realtime`)."""
+        return rt.command_line(settings)
+
     def _start_robot_process(self, recover: bool) -> None:
         """Spawn the 1 kHz process and wait until it controls the robot (or says why not)."""
         assert self._block is not None
         host = self.config.hostname
         block = self._block
-        for word in (rt.STATUS, rt.PID, rt.STOP, rt.PROVOKE):
+        for word in (rt.STATUS, rt.PID, rt.STOP):
             block.words[word] = 0
         block.write_text("")
         settings = rt.RealtimeSettings(
@@ -113,11 +115,10 @@ class PylibfrankaFollower:
             stiffness_nm_rad=tuple(self.config.stiffness_nm_rad),
             damping_nms_rad=tuple(self.config.damping_nms_rad),
             recover=recover,
-            allow_provoke=self._allow_provoke,
         )
         # A fresh interpreter, not fork: the control process has threads (IPC, gripper,
         # cameras), and nothing of it is needed there.
-        process = subprocess.Popen(rt.command_line(settings), stdin=subprocess.DEVNULL)
+        process = subprocess.Popen(self._robot_process_command(settings), stdin=subprocess.DEVNULL)
         self._process = process
         deadline = time.monotonic() + CONNECT_TIMEOUT_S
         while block.words[rt.STATUS] == rt.STARTING:

@@ -1,6 +1,8 @@
-"""Issue 29 item 2, the rest: the CLI's follower kinds and the control endpoints come from
-one place each (``control.follower.FOLLOWERS``, ``control.ipc.ControlEndpoints``), so a
-new robot kind or another default port is one edit, seen by every command and by serve."""
+"""Issue 29 item 2, the rest: the CLI's follower kinds, the control endpoints, the
+loop's defaults and the real rig's scheduling options come from one place each
+(``control.follower.FOLLOWERS``, ``control.ipc.ControlEndpoints``, ``control.loop.LoopConfig``,
+``app.commands.options``), so a new robot kind, another default port or gain is one edit,
+seen by every command and by serve."""
 
 from __future__ import annotations
 
@@ -45,3 +47,44 @@ def test_the_control_endpoints_have_one_default() -> None:
         defaults.command,
         defaults.telemetry,
     )
+
+
+LOOP_COMMANDS = ("control", "record", "eval")
+
+
+def test_the_loop_defaults_are_loop_configs_in_every_command() -> None:
+    from gelloforce.control.feedback.registry import law_names
+    from gelloforce.control.loop import LoopConfig
+
+    defaults = LoopConfig()
+    parser = build_parser()
+    for command in LOOP_COMMANDS:
+        assert _action(parser, command, "controller").default == defaults.controller, command
+        assert tuple(_action(parser, command, "controller").choices) == law_names(), command
+        assert _action(parser, command, "k_f").default == defaults.k_f, command
+    for command in ("control", "record"):
+        assert _action(parser, command, "rate_hz").default == defaults.rate_hz, command
+
+
+def test_a_changed_loop_default_reaches_every_command(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The one edit: LoopConfig's field default; no command restates it."""
+    from gelloforce.control.loop import LoopConfig
+
+    monkeypatch.setattr(LoopConfig.__dataclass_fields__["k_f"], "default", 0.011)
+    monkeypatch.setattr(LoopConfig.__dataclass_fields__["rate_hz"], "default", 100.0)
+    parser = build_parser()
+    for command in LOOP_COMMANDS:
+        assert _action(parser, command, "k_f").default == 0.011, command
+    assert parser.parse_args(["control"]).rate_hz == 100.0
+    assert "default 0.011" in _action(parser, "record", "k_f").help
+
+
+def test_the_real_rig_scheduling_options_are_the_same_in_control_and_record() -> None:
+    parser = build_parser()
+    for dest in ("leader_bus", "realtime_setup", "cpu_latency"):
+        control, record = (_action(parser, c, dest) for c in ("control", "record"))
+        assert (control.choices, control.default, control.help) == (
+            record.choices,
+            record.default,
+            record.help,
+        ), dest

@@ -9,7 +9,11 @@ MuJoCo (test_teleop_contact.py); it tests connection, control, limits, faults, r
 
 from __future__ import annotations
 
+import os
+import signal
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,6 +37,8 @@ OFFSET = np.array([0.0, 0.78, 0.0, 0.78, 0.0, 0.0, 0.0])
 #: goes 50 ms, the adapter's default, without a state). A dead server is still seen at
 #: once, through its closed connection.
 STALE_AFTER_S = "0.5"
+#: The robot process the reflex test runs (see its docstring).
+PROVOKING_PROCESS = Path(__file__).with_name("provoking_realtime.py")
 
 
 @pytest.fixture(scope="module")
@@ -42,14 +48,16 @@ def franka_sim(fsim_python, tmp_path_factory):
 
 
 class ProvokingFollower(PylibfrankaFollower):
-    """The FR3 adapter with the one thing only a test does: make the robot process send
-    one torque step above the FCI's torque-rate limit, so that the fault path is
-    exercised by a real reflex of the (simulated) robot. The robot process honours it
-    only when started with ``allow_provoke``."""
+    """The FR3 adapter with the one thing only a test does: its robot process is
+    ``provoking_realtime.py`` (the production loop plus a torque step on SIGUSR1), so
+    that the fault path is exercised by a real reflex of the (simulated) robot."""
+
+    def _robot_process_command(self, settings: rt.RealtimeSettings) -> list[str]:
+        return [sys.executable, str(PROVOKING_PROCESS), settings.to_json()]
 
     def provoke_reflex(self) -> None:
-        assert self._allow_provoke and self._block is not None
-        self._block.words[rt.PROVOKE] = 1
+        assert self._process is not None and self._process.poll() is None
+        os.kill(self._process.pid, signal.SIGUSR1)
 
 
 @pytest.fixture
@@ -57,7 +65,6 @@ def follower(franka_sim):
     f = ProvokingFollower(
         FrankaConfig(hostname=HOST, use_gripper=False),
         stale_after_s=float(STALE_AFTER_S),
-        allow_provoke=True,
     )
     f.connect()
     yield f

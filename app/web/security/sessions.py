@@ -58,6 +58,14 @@ def session_user(db: Session, raw: object) -> User | None:
     return db.get(User, row.user_id)
 
 
+def session_id_hash(raw: object) -> str | None:
+    """The stored form of a session id from the cookie (what the 3D view's passes are
+    bound to), or None for no id; the same hash as the session's row key."""
+    if not isinstance(raw, str) or not raw or len(raw) > 200:
+        return None
+    return hash_api_token(raw)
+
+
 def session_hash_live(db: Session, id_hash: str) -> bool:
     """Whether the session whose id hashes to ``id_hash`` is live (the 3D view's passes
     hold the hash, never the id itself)."""

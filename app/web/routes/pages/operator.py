@@ -8,8 +8,7 @@ from fastapi.responses import Response
 from gelloforce.app.web.deps import CurrentUser, State
 from gelloforce.app.web.routes.api.control import OPERATOR_DATASET
 from gelloforce.app.web.routes.pages.common import render
-from gelloforce.app.web.security.sessions import SESSION_ID_KEY
-from gelloforce.app.web.security.tokens import hash_api_token
+from gelloforce.app.web.security.sessions import SESSION_ID_KEY, session_id_hash
 
 router = APIRouter(include_in_schema=False)
 
@@ -20,9 +19,7 @@ def operator_page(request: Request, user: CurrentUser, state: State) -> Response
     viser_url = None
     if state.viewer is not None:
         host = request.url.hostname or settings.host
-        raw = request.session.get(SESSION_ID_KEY)
-        session_hash = hash_api_token(raw) if isinstance(raw, str) and raw else None
-        viser_url = state.viewer.url(host, session_hash)
+        viser_url = state.viewer.url(host, session_id_hash(request.session.get(SESSION_ID_KEY)))
     context = {
         "viser_url": viser_url,
         "health": state.rig.health(),

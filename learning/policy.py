@@ -113,6 +113,8 @@ class ACTPolicy(_Scheduled):
         # and channels-last convolutions. Autocast would cast all 51 M weights again at
         # every query (most of a 50 Hz tick at the paper's size); the copy casts once.
         self._runner = model if self.precision == "fp32" else _bf16_inference_copy(model)
+        if self.precision == "fp32":
+            _channels_last_for_folded_norms(model)
         self._dtype = next(self._runner.parameters()).dtype
 
     @classmethod
@@ -290,6 +292,18 @@ class PolicySlot(_Scheduled):
         env_state: np.ndarray | None = None,
     ) -> np.ndarray:
         return self.policy.predict_chunk(qpos, images, effort, env_state)
+
+
+def _channels_last_for_folded_norms(model: ACTModel) -> None:
+    """A frozen-batch-norm backbone (its norms folded into the convolutions) runs its
+    queries in channels-last, in place: the same weights and function, in the layout
+    oneDNN's float32 convolutions are fastest in. At the paper's size on the AVX2 EPYC a
+    query went 167 -> 130 ms with the fold and this layout together, the layout alone
+    helping little (docs/benchmarks.md). A GroupNorm backbone is left as it is: there it
+    was measured no faster (0.99-1.03x in training at 24x32)."""
+    backbone = model.backbone
+    if backbone is not None and backbone.norm == "frozen_bn":
+        backbone.to(memory_format=torch.channels_last)
 
 
 def _bf16_inference_copy(model: ACTModel) -> ACTModel:

@@ -4,7 +4,8 @@ Nothing is ever downloaded: we look for the file torchvision would have cached
 (``$TORCH_HOME/hub/checkpoints/resnet18-*.pth``) or for an explicit path, and otherwise
 start from random weights with a warning, so a training run on an offline machine works
 and says what it did. Batch norm is frozen (DETR/ACT do the same): statistics do not
-depend on the batch, so training and deployment compute the same features.
+depend on the batch, so training and deployment compute the same features; each frozen
+norm is folded into the convolution before it (``frozen_bn.py``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import torch
 from torch import nn
 from torchvision.models import resnet18
 from torchvision.ops.misc import FrozenBatchNorm2d
+
+from gelloforce.learning.act.frozen_bn import fold_frozen_batch_norms
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +91,10 @@ class ResNet18Backbone(nn.Module):
             net.load_state_dict(state)
             log.info("backbone: ImageNet weights from %s", found)
         self.weights_path: str | None = str(found) if found else None
+        if norm == "frozen_bn":
+            # Each frozen norm applied by its convolution: the same function and state
+            # dict, without a pass over every feature map (learning/act/frozen_bn.py).
+            fold_frozen_batch_norms(net)
         layers = [net.layer1, net.layer2, net.layer3, net.layer4][:stages]
         self.body = nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, *layers)
         self.num_channels = STAGE_CHANNELS[stages - 1]

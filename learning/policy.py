@@ -297,10 +297,10 @@ class PolicySlot(_Scheduled):
 def _channels_last_for_folded_norms(model: ACTModel) -> None:
     """A frozen-batch-norm backbone (its norms folded into the convolutions) runs its
     queries in channels-last, in place: the same weights and function, in the layout
-    oneDNN's float32 convolutions are fastest in. At the paper's size on the AVX2 EPYC a
-    query went 167 -> 130 ms with the fold and this layout together, the layout alone
-    helping little (docs/benchmarks.md). A GroupNorm backbone is left as it is: there it
-    was measured no faster (0.99-1.03x in training at 24x32)."""
+    oneDNN's float32 convolutions are fastest in: with the fold, 0.92x (0.83-0.99) of the
+    unfolded query's latency at the paper's size on the AVX2 EPYC, interleaved in one
+    process (``benchmarks/frozen_bn_fold.py``, docs/benchmarks.md). A GroupNorm backbone
+    is left as it is: there it was measured no faster (0.99-1.03x in training at 24x32)."""
     backbone = model.backbone
     if backbone is not None and backbone.norm == "frozen_bn":
         backbone.to(memory_format=torch.channels_last)

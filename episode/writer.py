@@ -157,6 +157,8 @@ class EpisodeWriter:
             )
         self._file: h5py.File | None = h5py.File(self.partial_path, "x")
         self._num_steps = 0
+        self._written_rows = 0  # rows in HDF5; the rest are in _pending
+        self._pending: dict[str, list[np.ndarray]] = {}  # dataset -> rows since the checkpoint
         self._capacity = 0
         self._last_timestamp_s = -math.inf
         self._has_true_tau: bool | None = None
@@ -197,28 +199,24 @@ class EpisodeWriter:
         images = self._validated_images(step.images)
         self._h5()
         self._require_space()
-        if self._num_steps == self._capacity:
-            self._grow()
-        i = self._num_steps
-        ds = self._ds
         for path, row in rows.items():
-            ds[path][i] = row
-            self._digests.update(path, row, _STATE_DTYPE)
+            self._pending.setdefault(path, []).append(row)
         for cam, image in images.items():
-            path = f"{layout.IMAGES_GROUP}/{cam}"
-            ds[path][i] = image
-            self._digests.update(path, image, np.uint8)
-        ds[layout.TIMESTAMP][i] = step.timestamp_s
-        self._digests.update(layout.TIMESTAMP, np.asarray(step.timestamp_s, np.float64), np.float64)
+            self._pending.setdefault(f"{layout.IMAGES_GROUP}/{cam}", []).append(image)
+        self._pending.setdefault(layout.TIMESTAMP, []).append(
+            np.asarray(step.timestamp_s, np.float64)
+        )
         self._last_timestamp_s = float(step.timestamp_s)
         self._num_steps += 1
         if self._num_steps - self._flushed_rows >= self._checkpoint_rows:
             self.checkpoint()
 
     def checkpoint(self) -> None:
-        """Flush what is written and record the row count (no fsync: a killed process's
-        writes are in the page cache; a power loss may still lose the last second)."""
+        """Write the rows held since the last checkpoint, flush, and record the row count
+        (no fsync: a killed process's writes are in the page cache; a power loss may
+        still lose the last second)."""
         file = self._h5()
+        self._write_pending()
         file.attrs[layout.ATTR_ROWS_FLUSHED] = self._num_steps
         file.flush()
         self._flushed_rows = self._num_steps
@@ -237,6 +235,7 @@ class EpisodeWriter:
         if self._num_steps == 0:
             raise ValueError("cannot finish an episode with no steps; append or discard")
         file = self._h5()
+        self._write_pending()
         metadata = with_defaults(
             {**self._metadata, **(extra_metadata or {})},
             dof=self.dof,
@@ -370,6 +369,31 @@ class EpisodeWriter:
     def _datasets(self) -> list[h5py.Dataset]:
         self._h5()
         return list(self._ds.values())
+
+    def _write_pending(self) -> None:
+        """The rows appended since the last checkpoint, one slab per dataset.
+
+        Why rows wait in memory until the checkpoint (every ``checkpoint_rows``, one second
+        at 50 Hz) instead of going to HDF5 one by one: each h5py write and digest update is
+        a Python call that holds the GIL, and a recorder writes on a thread beside the
+        control loop. Row by row that was about a dozen calls per tick, which the loop's
+        thread waited for every time it gave the GIL up for MuJoCo or BLAS (in a stepped
+        recording ``mj_step`` took 152 instead of 44 us). A slab of 50 rows costs about
+        what one row did. Nothing is less safe: the rows written before were in HDF5's
+        cache until the checkpoint's flush as well, and the digests see the same bytes
+        (SHA-256 is fed the rows in order either way)."""
+        if not self._pending:
+            return
+        start = self._written_rows
+        count = self._num_steps - start
+        while self._capacity < start + count:
+            self._grow()
+        for path, rows in self._pending.items():
+            block = np.stack(rows)
+            self._ds[path][start : start + count] = block
+            self._digests.update(path, block, block.dtype)
+        self._pending = {}
+        self._written_rows = start + count
 
     def _resize(self, rows: int) -> None:
         for dataset in self._datasets():

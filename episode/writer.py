@@ -86,6 +86,8 @@ class EpisodeWriter:
         checkpoint_rows: Every this many rows the file is flushed and says how many rows
             it holds, so a killed recorder leaves a ``.partial`` whose steps
             :mod:`gelloforce.episode.salvage` can keep (50: one second at 50 Hz).
+        block_rows: Rows held in memory and written to HDF5 together (and at every
+            checkpoint): see :meth:`_write_pending`.
         reserve_bytes: Free space the episode leaves on its file system. ``append``
             refuses a row with ``OSError(ENOSPC)`` when fewer bytes than this, plus the
             rows not yet flushed and two more, are free: the episode ends while its
@@ -119,6 +121,7 @@ class EpisodeWriter:
         growth_rows: int = 64,
         checkpoint_rows: int = 50,
         reserve_bytes: int = 0,
+        block_rows: int = 10,
     ) -> None:
         reserve_bytes = max(int(reserve_bytes), MIN_FREE_BYTES)
         if dof < 1:
@@ -166,6 +169,7 @@ class EpisodeWriter:
         self._env_state_width: int | None = None  # None: not decided yet, 0: none
         self._state = "open"
         self._checkpoint_rows = max(int(checkpoint_rows), 1)
+        self._block_rows = max(int(block_rows), 1)
         self._flushed_rows = 0
         self._reserve_bytes = reserve_bytes
         self._row_bytes = 8 * (dof * (len(_VECTOR_FIELDS) + 2) + 1) + sum(
@@ -210,6 +214,8 @@ class EpisodeWriter:
         self._num_steps += 1
         if self._num_steps - self._flushed_rows >= self._checkpoint_rows:
             self.checkpoint()
+        elif self._num_steps - self._written_rows >= self._block_rows:
+            self._write_pending()
 
     def checkpoint(self) -> None:
         """Write the rows held since the last checkpoint, flush, and record the row count
@@ -371,17 +377,18 @@ class EpisodeWriter:
         return list(self._ds.values())
 
     def _write_pending(self) -> None:
-        """The rows appended since the last checkpoint, one slab per dataset.
+        """The rows appended since the last write, one slab per dataset.
 
-        Why rows wait in memory until the checkpoint (every ``checkpoint_rows``, one second
-        at 50 Hz) instead of going to HDF5 one by one: each h5py write and digest update is
-        a Python call that holds the GIL, and a recorder writes on a thread beside the
-        control loop. Row by row that was about a dozen calls per tick, which the loop's
-        thread waited for every time it gave the GIL up for MuJoCo or BLAS (in a stepped
-        recording ``mj_step`` took 152 instead of 44 us). A slab of 50 rows costs about
-        what one row did. Nothing is less safe: the rows written before were in HDF5's
-        cache until the checkpoint's flush as well, and the digests see the same bytes
-        (SHA-256 is fed the rows in order either way)."""
+        Why rows wait in memory for ``block_rows`` (0.2 s at 50 Hz) instead of going to
+        HDF5 one by one: each h5py write and digest update is a Python call that holds the
+        GIL, and a recorder writes on a thread beside the control loop. Row by row that was
+        about a dozen calls per tick, which the loop's thread waited for every time it gave
+        the GIL up for MuJoCo or BLAS (in a stepped recording ``mj_step`` took 152 instead
+        of 44 us). A slab of 10 rows costs about what one row did; a larger one (50) made
+        the real-time tick's p99 wait for its write. Nothing is less safe: rows written
+        before were in HDF5's cache until the checkpoint's flush as well, the checkpoint
+        writes what is held first, and the digests see the same bytes (SHA-256 is fed the
+        rows in order either way)."""
         if not self._pending:
             return
         start = self._written_rows

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -22,6 +23,7 @@ from gelloforce.episode import (
     list_partial_episodes,
     load_episode,
 )
+from gelloforce.episode.checksum import ATTR_CHECKSUMS, METADATA_KEY
 
 CAMERAS = {"wrist": (12, 16), "scene": (10, 14)}
 DOF = 8
@@ -203,3 +205,32 @@ def test_sigkill_leaves_only_a_partial_file_the_reader_refuses(tmp_path: Path) -
     with pytest.raises((IncompleteEpisodeError, OSError)):
         load_episode(renamed)
     assert dataset_info(tmp_path).invalid_files == ["episode_0.hdf5"]
+
+
+@pytest.mark.parametrize("block_rows", [1, 7, 64])
+def test_rows_written_in_blocks_give_the_row_by_rows_file(tmp_path: Path, block_rows: int) -> None:
+    """Rows held in memory and written as slabs (episode/writer.py ``_write_pending``):
+    the same datasets and the same digests as one row at a time, for a block that
+    divides neither the checkpoint (50) nor the growth (4), and one larger than both."""
+    files = {}
+    for rows in sorted({1, block_rows}):
+        out = tmp_path / f"block{rows}"
+        with EpisodeWriter(
+            out, 0, CAMERAS, DOF, METADATA, growth_rows=4, block_rows=rows
+        ) as writer:
+            for i in range(123):
+                writer.append(make_step(i, true_tau=True))
+                assert writer.num_steps == i + 1
+            files[rows] = writer.finish(True)
+    with h5py.File(files[1], "r") as one, h5py.File(files[block_rows], "r") as block:
+        names: list[str] = []
+        one.visit(lambda name: names.append(name) if isinstance(one[name], h5py.Dataset) else None)
+        assert "observations/images/wrist" in names
+        for name in names:
+            np.testing.assert_array_equal(block[name][()], one[name][()], err_msg=name)
+        digests = [json.loads(f.attrs[ATTR_CHECKSUMS]) for f in (one, block)]
+    # Every dataset's digest is the same; the metadata's holds each file's creation time.
+    for d in digests:
+        d.pop(METADATA_KEY)
+    assert digests[0] == digests[1] and "observations/images/wrist" in str(digests[0])
+    assert load_episode(files[block_rows]).num_steps == 123  # the reader verifies the digests

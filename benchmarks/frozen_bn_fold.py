@@ -15,8 +15,6 @@ from __future__ import annotations
 import argparse
 import copy
 import logging
-import platform
-import subprocess
 import time
 from collections.abc import Callable
 
@@ -25,6 +23,7 @@ import torch
 from torch import nn
 from torchvision.ops.misc import FrozenBatchNorm2d
 
+from _common import cpu_model
 from gelloforce.learning.act.config import preset
 from gelloforce.learning.act.frozen_bn import ConvFrozenBN, FoldedFrozenBatchNorm2d
 from gelloforce.learning.act.model import ACTModel, act_loss
@@ -42,16 +41,6 @@ def _unfolded(model: ACTModel) -> ACTModel:
         elif isinstance(module, FoldedFrozenBatchNorm2d):
             module.__class__ = FrozenBatchNorm2d
     return plain
-
-
-def _cpu_name() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        return next(
-            line.split(":", 1)[1].strip() for line in out.splitlines() if "Model name" in line
-        )
-    except (OSError, subprocess.CalledProcessError, StopIteration):
-        return platform.processor() or "unknown CPU"
 
 
 def _median_ms(fn: Callable[[], object], calls: int) -> float:
@@ -116,7 +105,7 @@ def main() -> None:
         with torch.inference_mode():
             model(q1, i1, e1)
 
-    print(f"CPU: {_cpu_name()}, torch {torch.__version__}, {args.threads} threads")
+    print(f"CPU: {cpu_model()}, torch {torch.__version__}, {args.threads} threads")
     print(
         f"paper ACT, 2 cameras {args.size}, fp32; folded vs unfolded query output "
         f"deviates by {deviation:.1e} of its scale"

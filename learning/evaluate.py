@@ -24,7 +24,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, TypedDict
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 import numpy as np
 
@@ -153,6 +153,9 @@ class StoredEvaluation(EvaluationRecord):
     that was rolled out (``last``, ``best`` or ``step<N>``)."""
 
     policy: str
+    timings_s: NotRequired[dict[str, float]]
+    """Seconds of the leg's selection and report rollouts (``learning.stage_times``);
+    absent from evaluations stored before they were kept."""
 
 
 @dataclass

@@ -38,6 +38,14 @@ from gelloforce.learning.seed_ranges import (
     range_differences,
     seed_ranges_of,
 )
+from gelloforce.learning.stage_times import (
+    Sitting,
+    close_previous_sitting,
+    describe_cost,
+    experiment_seconds,
+    record_sitting,
+    sittings,
+)
 from gelloforce.learning.stages import DIAGNOSTIC, Leg, env_state_width
 from gelloforce.learning.table_stats import (
     Cell,
@@ -82,7 +90,12 @@ class ExperimentReport(TypedDict):
     results: dict[str, dict[str, list[float]]]
     timings_s: dict[str, float]
     wall_s: float
+    """This call's wall time."""
     legs_wall_s: list[float]
+    """The wall time of every call that reported (a killed sitting did not)."""
+    sittings: list[Sitting]
+    """Every call, killed ones included, from the status file each left."""
+    total_wall_s: float
     stages_run: list[str]
     backend: str
     stage_overhead_s: dict[str, float]
@@ -233,11 +246,12 @@ def run_experiment(
     print(f"Table I design: {describe_power(power)}", flush=True)
     t0 = time.perf_counter()
     stages = plan(config)
+    close_previous_sitting(storage)  # before this sitting's board replaces its status
     board = StageBoard(stages, backend.name)
     outcomes = backend.run(stages, config, storage, board, progress)
-    timings: dict[str, float] = {}
+    ran: set[str] = set()  # the parts this sitting ran (the rest was reused from disk)
     for outcome in outcomes.values():
-        timings.update(outcome["timings_s"])
+        ran.update(outcome["timings_s"])
     results: dict[str, dict[str, list[float]]] = {}
     # task -> label -> (successes, rollouts) of each training seed, in seed order
     seed_counts: dict[str, dict[str, list[tuple[int, int]]]] = {}
@@ -249,30 +263,30 @@ def run_experiment(
         seed_counts.setdefault(leg.task, {}).setdefault(leg.label, [])
         seed_counts[leg.task][leg.label].append((successes, len(evaluation["rollouts"])))
     statistics = table_statistics(seed_counts, config.inputs)
+    wall_s = time.perf_counter() - t0
+    record_sitting(storage, board.started_at, board.started_at + wall_s, finished=True)
+    every_sitting = sittings(storage)
+    # Read back from the stages' own outputs, so a resumed experiment reports the cost
+    # of every sitting, killed ones included (learning.stage_times).
+    seconds = experiment_seconds(stages, storage)
     with _report_dir(storage) as report_dir:
         table = write_table(statistics, config, report_dir, power)
-        # Keep the timings of stages finished by earlier (interrupted) calls: a resumed
-        # experiment reports the cost of the whole experiment, not only of its last leg.
+        # Beside the table, not in it: the table is the same on every backend and machine.
+        (report_dir / COST_NAME).write_text(describe_cost(seconds, every_sitting))
         results_name = "experiment_results.json"
         previous = (
             json.loads(storage.read_text(results_name)) if storage.exists(results_name) else {}
         )
-        calls = [*previous.get("legs_wall_s", []), time.perf_counter() - t0]
+        calls = [*previous.get("legs_wall_s", []), wall_s]
         report: ExperimentReport = {
             "results": results,
-            # A resumed leg's record/<task> entry only checked the data; keep the real cost.
-            "timings_s": {
-                **previous.get("timings_s", {}),
-                **{
-                    k: v
-                    for k, v in timings.items()
-                    if not (k.startswith("record/") and k in previous.get("timings_s", {}))
-                },
-            },
-            "wall_s": calls[-1],
+            "timings_s": seconds,
+            "wall_s": wall_s,
             "legs_wall_s": calls,
+            "sittings": every_sitting,
+            "total_wall_s": sum(s["wall_s"] for s in every_sitting),
             #: The stages this call actually ran (the rest was reused from disk).
-            "stages_run": sorted(timings),
+            "stages_run": sorted(ran),
             "backend": backend.name,
             "stage_overhead_s": _overheads(board.snapshot()),
             "table": table,
@@ -296,6 +310,8 @@ def run_experiment(
 
 
 CONFIG_NAME = "experiment_config.json"
+#: What the experiment cost, over all its sittings (:func:`stage_times.describe_cost`).
+COST_NAME = "experiment_cost.md"
 
 
 def _check_resume(storage: Storage, config: ExperimentConfig, out_dir: str | Path) -> None:

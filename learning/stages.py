@@ -11,6 +11,7 @@ stages" is one check for both.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -248,8 +249,14 @@ def record_stage(
     finally:
         if watcher is not None:
             watcher.stop()
+    from gelloforce.learning.stage_times import add_recording_seconds
+
+    seconds = time.perf_counter() - start
     print(f"{task}: demonstrations {summary['successes']}/{summary['episodes']} successful")
-    return {"timings_s": {f"record/{task}": time.perf_counter() - start}, "summary": summary}
+    if not summary.get("new_episodes"):  # it only checked data an earlier call recorded
+        return {"timings_s": {}, "summary": summary}
+    add_recording_seconds(data_dir, seconds)  # kept with the data, for later reports
+    return {"timings_s": {f"record/{task}": seconds}, "summary": summary}
 
 
 def train_stage(
@@ -271,6 +278,12 @@ def train_stage(
     progress_file = run_dir / RUN_PROGRESS
     if progress_file.exists() and training_done(progress_file.read_text()):
         return {"timings_s": {}}
+    checkpoint = run_dir / "checkpoint_last.pt"
+    if run_dir.exists() and not checkpoint.exists():
+        # Killed before its first checkpoint: nothing to resume from, and train() would
+        # refuse the folder as another run's. Its few steps are started again.
+        print(f"{leg.tag}: the earlier training left no checkpoint; starting it again")
+        shutil.rmtree(run_dir)
     start = time.perf_counter()
     chosen = preset(config.preset)
     overrides = chosen.overrides_for(config.steps)
@@ -303,7 +316,7 @@ def train_stage(
     train(
         train_cfg,
         model_cfg,
-        resume=(run_dir / "checkpoint_last.pt").exists(),
+        resume=checkpoint.exists(),
         on_progress=report if on_progress else None,
     )
     return {"timings_s": {f"train/{leg.tag}": time.perf_counter() - start}}
@@ -354,12 +367,14 @@ def eval_stage(
         finally:
             if watcher is not None:
                 watcher.stop()
-        evaluation = {**result.to_dict(), "policy": which}
+        timings[f"eval/{leg.tag}"] = time.perf_counter() - start
+        # The seconds go into the stored evaluation: the report of a later sitting (this
+        # one may be killed before it reports) still knows what the leg cost.
+        evaluation = {**result.to_dict(), "policy": which, "timings_s": timings}
         eval_path.parent.mkdir(parents=True, exist_ok=True)
         tmp = eval_path.with_suffix(".tmp")
         tmp.write_text(json.dumps(evaluation, indent=2, default=str))
         tmp.replace(eval_path)
-        timings[f"eval/{leg.tag}"] = time.perf_counter() - start
     print(f"{leg.tag}: success {100 * evaluation['success_rate']:.0f}%", flush=True)
     return {"timings_s": timings, "evaluation": evaluation}
 

@@ -234,7 +234,9 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     print(report["table"])
     print(
-        f"wall time {report['wall_s'] / 60:.1f} min; results in {args.out}/table1.md, "
+        f"wall time {report['wall_s'] / 60:.1f} min this sitting, "
+        f"{report['total_wall_s'] / 3600:.2f} h over {len(report['sittings'])} sitting(s); "
+        f"results in {args.out}/table1.md, "
         "table1.csv, table1.png"
     )
     return 0

@@ -61,6 +61,8 @@ class BoardSnapshot(TypedDict):
 
     backend: str
     updated_at: float
+    sitting_started_at: NotRequired[float]
+    """When this call of the experiment began (``learning.stage_times``: its wall time)."""
     stages: list[StatusRecord]
     eta: NotRequired[EtaRecord]
 
@@ -116,6 +118,7 @@ class StageBoard:
 
     def __init__(self, stages: list[Stage], backend: str) -> None:
         self.backend = backend
+        self.started_at = time.time()
         self._stages = {s.key: StageStatus(s.key, s.kind, s.cell) for s in stages}
         self._version = 0
 
@@ -162,6 +165,7 @@ class StageBoard:
         return {
             "backend": self.backend,
             "updated_at": time.time(),
+            "sitting_started_at": self.started_at,
             "stages": [_record(s) for s in self._stages.values()],
         }
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -57,6 +58,26 @@ class LocalBackend:
             )
         out = storage.local_path()
         status = _StatusWriter(storage, board, parallel=config.parallel_runs, bar=progress)
+        # The status file's time is the sitting's heartbeat (its wall time if it is
+        # killed: learning.stage_times); stages that report nothing must not stop it.
+        heartbeat = _Poller(status.flush)
+        try:
+            outcomes = self._run(stages, config, out, board, status, progress)
+        finally:
+            heartbeat.stop()
+        status.flush(force=True)
+        status.close()
+        return outcomes
+
+    def _run(
+        self,
+        stages: list[Stage],
+        config: ExperimentConfig,
+        out: Path,
+        board: StageBoard,
+        status: _StatusWriter,
+        progress: bool,
+    ) -> dict[str, StageOutcome]:
         node = socket.gethostname()
         outcomes: dict[str, StageOutcome] = {}
         for stage in (s for s in stages if s.kind == "record"):
@@ -75,8 +96,6 @@ class LocalBackend:
         for leg, (evaluation, timings) in _run_legs(legs, config, out, progress, status).items():
             outcomes[f"train/{leg.tag}"] = {"timings_s": {}}
             outcomes[f"eval/{leg.tag}"] = {"timings_s": timings, "evaluation": evaluation}
-        status.flush(force=True)
-        status.close()
         return outcomes
 
 
@@ -92,6 +111,8 @@ class _StatusWriter:
 
         self.storage, self.board = storage, board
         self._written_at = 0.0
+        # Flushed from the main thread, the leg watcher's and the heartbeat's.
+        self._lock = threading.Lock()
         self.estimator = EtaEstimator(parallel)
         self._bar: ProgressBar | None = None
         if bar:
@@ -106,6 +127,10 @@ class _StatusWriter:
             )
 
     def flush(self, force: bool = False) -> None:
+        with self._lock:
+            self._flush(force)
+
+    def _flush(self, force: bool) -> None:
         if force or time.monotonic() - self._written_at >= 1.0:
             snapshot = self.board.snapshot()
             estimate = self.estimator.update(snapshot["stages"])

@@ -37,6 +37,8 @@ if TYPE_CHECKING:
 
 #: Environment the workers need that a driver may have set (offscreen MuJoCo rendering).
 PASSED_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "LP_NUM_THREADS")
+#: Seconds between rewrites of an unchanged status file (storage may be remote).
+HEARTBEAT_S = 10.0
 
 
 class ExperimentError(RuntimeError):
@@ -156,6 +158,7 @@ class _Run:
             self.pending[ref] = stage
         self._bar = _bar(len(self.pending), progress)
         self._written = -1
+        self._due = 0.0
 
     def wait(self) -> dict[str, StageOutcome]:
         try:
@@ -220,7 +223,9 @@ class _Run:
             self.ray.get(self.actor.version.remote())
         snapshot = self.ray.get(self.actor.snapshot.remote())
         version = self.ray.get(self.actor.version.remote())
-        if version == self._written and not final:
+        # Unchanged boards are still rewritten now and then: the snapshot's time is the
+        # sitting's heartbeat, its wall time if it is killed (learning.stage_times).
+        if version == self._written and not final and time.monotonic() < self._due:
             return
         self.board.mirror(snapshot)
         if final:
@@ -229,6 +234,7 @@ class _Run:
                     self.board.update(status["key"], state="cancelled")
         write_snapshot(self.storage, self.board.snapshot())
         self._written = version
+        self._due = time.monotonic() + HEARTBEAT_S
 
 
 @contextlib.contextmanager

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,10 @@ LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")
 
 #: Fields that may differ between a run and its resumption (they do not change the maths).
 RESUMABLE_CHANGES = frozenset({"steps", "progress_bar", "log_every_steps", "snapshot_every_steps"})
+#: Fields that name folders: the same folder reached another way (a link, a relative
+#: path from elsewhere) is the same run (the checkpoint keeps the episodes' paths, which
+#: resolve to the same files).
+PATH_FIELDS = frozenset({"data_dir", "out_dir"})
 
 
 @dataclass(frozen=True)
@@ -125,4 +130,10 @@ class TrainConfig:
     def differences(self, other: TrainConfig) -> list[str]:
         """Fields that differ from ``other`` and would make a resumed run a different run."""
         mine, theirs = self.to_dict(), other.to_dict()
-        return [k for k in mine if k not in RESUMABLE_CHANGES and mine[k] != theirs[k]]
+        return [
+            k
+            for k in mine
+            if k not in RESUMABLE_CHANGES
+            and mine[k] != theirs[k]
+            and not (k in PATH_FIELDS and os.path.realpath(mine[k]) == os.path.realpath(theirs[k]))
+        ]

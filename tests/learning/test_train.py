@@ -104,5 +104,13 @@ def test_run_files_progress_and_refusals(synthetic_dataset: Path, tmp_path: Path
         )
     with pytest.raises(FileNotFoundError):
         train(config(synthetic_dataset, tmp_path / "none"), MODEL, resume=True)
+    # The same folders through a link are the same run (an experiment run from a frozen
+    # checkout whose runs/ links to the original); another folder is not.
+    (tmp_path / "data_link").symlink_to(synthetic_dataset, target_is_directory=True)
+    (tmp_path / "run_link").symlink_to(run, target_is_directory=True)
+    linked = config(tmp_path / "data_link", tmp_path / "run_link", steps=6)
+    assert train(linked, MODEL, resume=True).step == 6
+    with pytest.raises(ValueError, match="data_dir"):
+        train(config(tmp_path / "cam", run, steps=7), MODEL, resume=True)
     with pytest.raises(ValueError, match="missing cameras"):
         train(config(synthetic_dataset, tmp_path / "cam"), MODEL.replace(camera_names=("wrist",)))

@@ -9,6 +9,8 @@ import os
 import signal
 import subprocess
 import sys
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
@@ -69,7 +71,9 @@ def test_training_seconds_adds_every_segment_and_skips_a_torn_line():
     assert training_seconds("") == 0.0
 
 
-def _kill_when(cmd: list[str], env: dict[str, str], log_path, ready, what: str) -> None:
+def _kill_when(
+    cmd: list[str], env: dict[str, str], log_path: Path, ready: Callable[[], bool], what: str
+) -> None:
     """Start a sitting of ``cmd`` and SIGKILL its process group once ``ready()`` holds."""
     with log_path.open("w") as log:
         sitting = subprocess.Popen(
@@ -105,21 +109,7 @@ def test_a_killed_sitting_is_counted_and_every_stage_keeps_its_seconds(tmp_path)
 
     # Killed at step 10 of 120, before the checkpoint of step 100: nothing to resume
     # from, so the next sitting starts the training again instead of refusing its folder.
-    log = tmp_path / "killed.log"
-    with log.open("w") as stream:
-        killed = subprocess.Popen(
-            cmd, stdout=stream, stderr=subprocess.STDOUT, env=env, start_new_session=True
-        )
-
-        def training() -> bool:
-            assert killed.poll() is None, log.read_text()[-3000:]
-            return under_way()
-
-        try:
-            wait_for(training, 600, "the training to be under way")
-        finally:
-            os.killpg(killed.pid, signal.SIGKILL)
-            killed.wait(timeout=60)
+    _kill_when(cmd, env, tmp_path / "killed.log", under_way, "the training to be under way")
     assert not (run_dir / "checkpoint_last.pt").exists()
     assert not (out / SITTINGS_FILE).exists()  # a killed sitting writes nothing on its way out
 

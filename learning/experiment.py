@@ -56,6 +56,7 @@ from gelloforce.learning.table_stats import (
     design_power,
     table_statistics,
 )
+from gelloforce.sim.task_names import TABLE_I_TASKS
 
 if TYPE_CHECKING:
     from gelloforce.learning.backends.board import BoardSnapshot, StageBoard
@@ -109,7 +110,7 @@ class ExperimentReport(TypedDict):
 
 @dataclass
 class ExperimentConfig:
-    tasks: tuple[str, ...] = ("nut_assembly", "door_opening")
+    tasks: tuple[str, ...] = TABLE_I_TASKS
     inputs: tuple[str, ...] = ("position", "position+force")
     seeds: int = 3
     rollouts: int = 15

@@ -10,10 +10,12 @@ reader of the table knows what "paper protocol" does and does not mean.
 
 from __future__ import annotations
 
+from gelloforce.sim.task_names import TABLE_I_TASKS
+
 #: Experiment option -> the paper's value (option names as ``gelloforce experiment`` has them).
 PAPER_SETTINGS: dict[str, object] = {
-    # Table I's four columns, all simulated here (docs/tasks.md).
-    "tasks": "nut_assembly,door_opening,drawer_opening,whiteboard_erasing",
+    # Table I's four columns, all simulated here (docs/tasks.md); also the default.
+    "tasks": ",".join(TABLE_I_TASKS),
     "episodes": 25,
     "seeds": 3,
     "rollouts": 15,

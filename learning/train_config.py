@@ -135,5 +135,9 @@ class TrainConfig:
             for k in mine
             if k not in RESUMABLE_CHANGES
             and mine[k] != theirs[k]
-            and not (k in PATH_FIELDS and os.path.realpath(mine[k]) == os.path.realpath(theirs[k]))
+            and not (k in PATH_FIELDS and _same_folder(str(mine[k]), str(theirs[k])))
         ]
+
+
+def _same_folder(a: str, b: str) -> bool:
+    return os.path.realpath(a) == os.path.realpath(b)

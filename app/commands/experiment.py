@@ -14,6 +14,7 @@ from gelloforce.app.commands.options import (
     add_follower_argument,
     add_loop_arguments,
 )
+from gelloforce.sim.task_names import TABLE_I_TASKS
 
 if TYPE_CHECKING:
     from gelloforce.learning.robot_eval import RobotRollout
@@ -290,7 +291,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         epilog=EXPERIMENT_EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--tasks", default="nut_assembly,door_opening")
+    p.add_argument(
+        "--tasks",
+        default=",".join(TABLE_I_TASKS),
+        help="comma-separated (default: Table I's four, all simulated)",
+    )
     p.add_argument("--inputs", default="position,position+force")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--rollouts", type=int, default=15)

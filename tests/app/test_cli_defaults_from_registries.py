@@ -88,3 +88,17 @@ def test_the_real_rig_scheduling_options_are_the_same_in_control_and_record() ->
             record.default,
             record.help,
         ), dest
+
+
+def test_an_experiment_runs_table_is_four_tasks_by_default_everywhere() -> None:
+    """The CLI, the web job form and the runner's config all default to Table I's four
+    simulated tasks (once they defaulted to the two that were simulated first)."""
+    from gelloforce.app.web.jobs.kinds import ExperimentParams
+    from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.learning.paper_protocol import PAPER_SETTINGS
+    from gelloforce.sim.task_names import TABLE_I_TASKS
+
+    assert ExperimentConfig().tasks == TABLE_I_TASKS
+    default = ",".join(TABLE_I_TASKS)
+    assert _action(build_parser(), "experiment", "tasks").default == default
+    assert ExperimentParams().tasks == default == PAPER_SETTINGS["tasks"]

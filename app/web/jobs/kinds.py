@@ -18,6 +18,7 @@ from pydantic.config import JsonDict
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+from gelloforce.sim.task_names import TABLE_I_TASKS
 
 #: What a job's outputs folder is called inside data_dir/jobs/<id>/.
 RUN_DIR_NAME = "run"
@@ -84,7 +85,7 @@ class ExperimentParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    tasks: str = Field(default="nut_assembly,door_opening", pattern=_NAME_LIST)
+    tasks: str = Field(default=",".join(TABLE_I_TASKS), pattern=_NAME_LIST)
     inputs: str = Field(
         default="position,position+force", pattern=r"^(position(\+force)?)(,position(\+force)?)*$"
     )

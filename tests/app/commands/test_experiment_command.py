@@ -42,7 +42,8 @@ def test_paper_protocol_sets_the_papers_settings_and_says_what_still_differs(
     from gelloforce.learning.paper_protocol import PAPER_SETTINGS, apply_paper_settings
 
     out = tmp_path / "x"
-    argv = ["experiment", "--paper-protocol", "--episodes", "50", "--seeds", "1"]
+    argv = ["experiment", "--paper-protocol", "--tasks", "nut_assembly", "--episodes", "50"]
+    argv += ["--seeds", "1"]
     # 25 demonstrations from seed 0 and report seeds from 10: refused after the changes.
     assert main([*argv, "--report-seed-start", "10", "--out", str(out)]) == 2
     printed = capsys.readouterr()
@@ -50,7 +51,7 @@ def test_paper_protocol_sets_the_papers_settings_and_says_what_still_differs(
     assert "--paper-protocol: seeds: 1 -> 3" in printed.out
     assert "--paper-protocol: preset: small -> paper" in printed.out
     assert (
-        "tasks: nut_assembly,door_opening -> nut_assembly,door_opening,drawer_opening,"
+        "tasks: nut_assembly -> nut_assembly,door_opening,drawer_opening,whiteboard_erasing"
         in printed.out
     )
     assert "still differs: " in printed.out and "scripted expert" in printed.out

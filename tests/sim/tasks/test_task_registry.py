@@ -26,6 +26,14 @@ def test_make_task_returns_a_fresh_instance_with_that_name(name: str) -> None:
     assert isinstance(task, SimTask if task.simulated else RealTask)
 
 
+def test_table_i_tasks_are_the_simulated_ones_in_the_registrys_order() -> None:
+    """The light list the CLI and the web form default to is the registry's."""
+    from gelloforce.sim.task_names import TABLE_I_TASKS
+
+    assert tuple(n for n in TASKS if n in simulated_task_names()) == TABLE_I_TASKS
+    assert sorted(TABLE_I_TASKS) == simulated_task_names()
+
+
 def test_unknown_name_lists_valid_ones() -> None:
     with pytest.raises(UnknownTaskError) as err:
         make_task("peg_in_hole")

@@ -228,7 +228,7 @@ def run_experiment(
     (default: :class:`~gelloforce.learning.backends.local.LocalBackend`); the stages,
     the report, Table I and its plot are the same whichever ran them.
     """
-    from gelloforce.learning.backends.board import StageBoard
+    from gelloforce.learning.backends.board import StageBoard, write_snapshot
     from gelloforce.learning.backends.local import LocalBackend
     from gelloforce.learning.stages import legs as all_legs
     from gelloforce.learning.stages import plan
@@ -249,6 +249,7 @@ def run_experiment(
     stages = plan(config)
     close_previous_sitting(storage)  # before this sitting's board replaces its status
     board = StageBoard(stages, backend.name)
+    write_snapshot(storage, board.snapshot())  # this sitting's start, before any stage
     outcomes = backend.run(stages, config, storage, board, progress)
     ran: set[str] = set()  # the parts this sitting ran (the rest was reused from disk)
     for outcome in outcomes.values():
@@ -265,19 +266,18 @@ def run_experiment(
         seed_counts[leg.task][leg.label].append((successes, len(evaluation["rollouts"])))
     statistics = table_statistics(seed_counts, config.inputs)
     wall_s = time.perf_counter() - t0
-    record_sitting(storage, board.started_at, board.started_at + wall_s, finished=True)
+    record_sitting(storage, board.started_at, time.time(), finished=True)
     every_sitting = sittings(storage)
+    results_name = "experiment_results.json"
+    previous = json.loads(storage.read_text(results_name)) if storage.exists(results_name) else {}
     # Read back from the stages' own outputs, so a resumed experiment reports the cost
-    # of every sitting, killed ones included (learning.stage_times).
-    seconds = experiment_seconds(stages, storage)
+    # of every sitting, killed ones included (learning.stage_times); what an earlier
+    # report knew and no output keeps (a folder begun before they kept it) stays.
+    seconds = {**previous.get("timings_s", {}), **experiment_seconds(stages, storage)}
     with _report_dir(storage) as report_dir:
         table = write_table(statistics, config, report_dir, power)
         # Beside the table, not in it: the table is the same on every backend and machine.
         (report_dir / COST_NAME).write_text(describe_cost(seconds, every_sitting))
-        results_name = "experiment_results.json"
-        previous = (
-            json.loads(storage.read_text(results_name)) if storage.exists(results_name) else {}
-        )
         calls = [*previous.get("legs_wall_s", []), wall_s]
         report: ExperimentReport = {
             "results": results,

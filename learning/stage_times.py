@@ -6,12 +6,15 @@ to the driver, so a report that only adds up what the driver was told knows the 
 of the last sitting, not of the experiment. The seconds are therefore kept where the
 work itself is, and are published and reused with it by any backend:
 
-- a recording appends each call's seconds to ``data/<task>/stage_times.jsonl``
-  (a recording killed part-way keeps its episodes but not their seconds);
+- a recording call that recorded new episodes appends its seconds to
+  ``data/<task>/stage_times.jsonl`` (one killed part-way keeps its episodes, locally,
+  but not their seconds);
 - a training's ``progress.jsonl`` already holds every segment's ``elapsed_s`` (a
   segment starts at each ``start`` record; a resumed training adds one);
-- an evaluation's ``eval/<leg>.json`` holds the seconds of its selection and of its
-  report rollouts (``timings_s``).
+- an evaluation's ``eval/<leg>.json`` holds the seconds of its report rollouts and of
+  its selection (``timings_s``; the selection's only when it ran whole in that call: a
+  resumed one knows only its last part). Rollouts killed part-way are run again; their
+  first, lost part is not counted.
 
 The sittings themselves: the stage board's snapshot says when its sitting started
 (``sitting_started_at``) and is rewritten even when nothing moved (``updated_at``:
@@ -51,7 +54,7 @@ class Sitting(TypedDict):
     last_seen: float
     wall_s: float
     finished: bool
-    """Whether it returned (its report was written), not killed."""
+    """Whether it reached its report; False: it was killed, or ended on an error."""
 
 
 def training_seconds(progress_text: str) -> float:
@@ -85,11 +88,12 @@ def stored_seconds(stage: Stage, storage: Storage) -> dict[str, float]:
         path = f"data/{stage.task}/{RECORD_TIMES}"
         if not storage.exists(path):
             return {}
-        seconds = [
-            float(json.loads(line)["seconds"])
-            for line in storage.read_text(path).splitlines()
-            if line.strip()
-        ]
+        seconds = []
+        for line in storage.read_text(path).splitlines():
+            try:
+                seconds.append(float(json.loads(line)["seconds"]))
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                continue  # a line cut short by a kill, or blank
         return {stage.key: sum(seconds)} if seconds else {}
     if stage.kind == "train":
         path = f"runs/{stage.leg.tag}/{RUN_PROGRESS}"
@@ -173,9 +177,10 @@ def describe_cost(seconds: dict[str, float], every_sitting: list[Sitting]) -> st
             )
     return (
         f"Cost: {total_h:.2f} h of wall time over {len(every_sitting)} sitting(s)"
-        + (f" ({killed} killed and resumed)" if killed else "")
+        + (f" ({killed} ended early and resumed)" if killed else "")
         + ". Stage times summed (stages running side by side add up to more than the "
         "wall time; a stage whose time was not kept is left out): "
         + ("; ".join(parts) or "none kept")
-        + ". All wall-clock, including any time the processes were stopped.\n"
+        + ". All wall-clock, including any time the processes were stopped (SIGSTOP); "
+        "sittings of a folder begun before these records existed are not counted.\n"
     )

@@ -278,12 +278,19 @@ def train_stage(
     progress_file = run_dir / RUN_PROGRESS
     if progress_file.exists() and training_done(progress_file.read_text()):
         return {"timings_s": {}}
-    checkpoint = run_dir / "checkpoint_last.pt"
+    from gelloforce.learning.checkpoint import CHECKPOINT_NAME
+
+    checkpoint = run_dir / CHECKPOINT_NAME
     if run_dir.exists() and not checkpoint.exists():
         # Killed before its first checkpoint: nothing to resume from, and train() would
-        # refuse the folder as another run's. Its few steps are started again.
+        # refuse the folder as another run's. Its few steps are started again. (No
+        # worker of a killed sitting still writes here: local.py's _die_with_driver.)
         print(f"{leg.tag}: the earlier training left no checkpoint; starting it again")
-        shutil.rmtree(run_dir)
+        for child in run_dir.iterdir():  # the folder itself may be a link: keep it
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
     start = time.perf_counter()
     chosen = preset(config.preset)
     overrides = chosen.overrides_for(config.steps)
@@ -340,10 +347,11 @@ def eval_stage(
     which = config.policy
     if config.select_rollouts and not eval_path.exists():
         start = time.perf_counter()
-        which = select_policy(
-            run_dir, leg.task, config, out / "selection" / eval_path.name, progress
-        )
-        timings[f"select/{leg.tag}"] = time.perf_counter() - start
+        record = out / "selection" / eval_path.name
+        resumed = record.exists()
+        which = select_policy(run_dir, leg.task, config, record, progress)
+        if not resumed:  # a selection resumed part-way knows only its own part's time
+            timings[f"select/{leg.tag}"] = time.perf_counter() - start
     evaluation: StoredEvaluation
     if eval_path.exists():
         evaluation = json.loads(eval_path.read_text())

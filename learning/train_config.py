@@ -17,9 +17,9 @@ LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")
 
 #: Fields that may differ between a run and its resumption (they do not change the maths).
 RESUMABLE_CHANGES = frozenset({"steps", "progress_bar", "log_every_steps", "snapshot_every_steps"})
-#: Fields that name folders: the same folder reached another way (a link, a relative
-#: path from elsewhere) is the same run (the checkpoint keeps the episodes' paths, which
-#: resolve to the same files).
+#: Fields that name folders: the same folder reached another way (through a link) is
+#: the same run (the checkpoint keeps the episodes' paths, which resolve to the same
+#: files). A relative path resolves against today's working directory.
 PATH_FIELDS = frozenset({"data_dir", "out_dir"})
 
 

@@ -11,7 +11,9 @@ forked: torch and MuJoCo hold threads) and write every artefact themselves.
 from __future__ import annotations
 
 import os
+import signal
 import socket
+import sys
 import threading
 import time
 from pathlib import Path
@@ -62,12 +64,11 @@ class LocalBackend:
         # killed: learning.stage_times); stages that report nothing must not stop it.
         heartbeat = _Poller(status.flush)
         try:
-            outcomes = self._run(stages, config, out, board, status, progress)
+            return self._run(stages, config, out, board, status, progress)
         finally:
             heartbeat.stop()
-        status.flush(force=True)
-        status.close()
-        return outcomes
+            status.flush(force=True)
+            status.close()
 
     def _run(
         self,
@@ -174,7 +175,7 @@ def _run_legs(
     outcomes: dict[Leg, tuple[StoredEvaluation, dict[str, float]]] = {}
     context = multiprocessing.get_context("spawn")
     node = socket.gethostname()
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_die_with_driver) as pool:
         futures = {pool.submit(run_leg, leg, config, out, False, threads): leg for leg in legs}
         status.flush(force=True)
         # A pool says nothing about which leg started: each stage is "running" once its
@@ -221,6 +222,20 @@ class _LegWatcher(_Poller):
             status.flush()
 
         super().__init__(probe)
+
+
+def _die_with_driver() -> None:
+    """In a pool worker: SIGKILL when the experiment's process dies, however it dies. A
+    worker outliving a killed driver would go on writing into a leg's folder that the
+    next sitting removes or resumes (Linux; elsewhere nothing)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    if os.getppid() == 1:  # the driver died before the call: nothing would signal
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def _leg_here(

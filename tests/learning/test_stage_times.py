@@ -4,6 +4,7 @@ finishes gives every stage's seconds, not only those of the stages it ran itself
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -87,7 +88,8 @@ def _kill_when(
         try:
             wait_for(under_way, 600, what)
         finally:
-            os.killpg(sitting.pid, signal.SIGKILL)
+            with contextlib.suppress(ProcessLookupError):  # it may have ended: say why above
+                os.killpg(sitting.pid, signal.SIGKILL)
             sitting.wait(timeout=60)
 
 
@@ -110,12 +112,16 @@ def test_a_killed_sitting_is_counted_and_every_stage_keeps_its_seconds(tmp_path)
     # Killed at step 10 of 120, before the checkpoint of step 100: nothing to resume
     # from, so the next sitting starts the training again instead of refusing its folder.
     _kill_when(cmd, env, tmp_path / "killed.log", under_way, "the training to be under way")
-    assert not (run_dir / "checkpoint_last.pt").exists()
+    # 90 steps of margin; should a machine still pass the checkpoint first, the next
+    # sitting resumes from it instead (the other path, checked as such below).
+    restarted = not (run_dir / "checkpoint_last.pt").exists()
     assert not (out / SITTINGS_FILE).exists()  # a killed sitting writes nothing on its way out
 
     second = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
-    assert "the earlier training left no checkpoint; starting it again" in second.stdout
+    assert restarted == (
+        "the earlier training left no checkpoint; starting it again" in second.stdout
+    )
     assert "over 2 sitting(s)" in second.stdout
 
     report = json.loads((out / "experiment_results.json").read_text())
@@ -135,7 +141,8 @@ def test_a_killed_sitting_is_counted_and_every_stage_keeps_its_seconds(tmp_path)
     assert report["timings_s"]["record/nut_assembly"] == recorded[0]["seconds"]
     tag = "nut_assembly/position/seed0"
     records = [json.loads(line) for line in progress.read_text().splitlines()]
-    assert [r["event"] for r in records].count("start") == 1 and records[-1]["event"] == "done"
+    starts = [r["event"] for r in records].count("start")
+    assert starts == (1 if restarted else 2) and records[-1]["event"] == "done"
     assert report["timings_s"][f"train/{tag}"] == training_seconds(progress.read_text()) > 0
     assert report["timings_s"][f"eval/{tag}"] > 0 and report["timings_s"][f"select/{tag}"] > 0
     stored = json.loads((out / "eval" / "nut_assembly__position__seed0.json").read_text())
@@ -150,7 +157,7 @@ def test_a_killed_sitting_is_counted_and_every_stage_keeps_its_seconds(tmp_path)
     assert again["stages_run"] == [] and again["timings_s"] == report["timings_s"]
     assert again["sittings"][:2] == report["sittings"] and len(again["sittings"]) == 3
     cost = (out / "experiment_cost.md").read_text()
-    assert cost.startswith("Cost: ") and "over 3 sitting(s) (1 killed and resumed)" in cost
+    assert cost.startswith("Cost: ") and "over 3 sitting(s) (1 ended early and resumed)" in cost
     assert "training" in cost and "report rollouts" in cost
 
 
@@ -167,7 +174,9 @@ def test_cost_paragraph_names_each_kind_and_the_killed_sittings():
             {"started_at": 8000.0, "last_seen": 9800.0, "wall_s": 1800.0, "finished": True},
         ],
     )
-    assert text.startswith("Cost: 2.50 h of wall time over 2 sitting(s) (1 killed and resumed)")
+    assert text.startswith(
+        "Cost: 2.50 h of wall time over 2 sitting(s) (1 ended early and resumed)"
+    )
     assert "training 1.50 h over 2 (median 45.0 min)" in text
     assert "recording 0.02 h over 1" in text and "report rollouts" in text
     assert "selection" not in text

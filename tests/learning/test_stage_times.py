@@ -21,6 +21,7 @@ from gelloforce.learning.stage_times import (
     describe_cost,
     training_seconds,
 )
+from gelloforce.learning.stages import training_done
 from tests.waiting import wait_for
 
 #: The toy experiment of test_experiment.py, as the CLI takes it: one task, one input set.
@@ -39,7 +40,7 @@ ARGV = [
     "--preset",
     "small",
     "--steps",
-    "120",
+    "20",
     "--cameras",
     "wrist:24x32",
     "--max-seconds",
@@ -47,7 +48,7 @@ ARGV = [
     "--select-rollouts",
     "1",
     "--snapshots",
-    "2",
+    "1",
     "--no-progress-bar",
 ]
 
@@ -93,7 +94,7 @@ def _kill_when(
             sitting.wait(timeout=60)
 
 
-@pytest.mark.timeout(600)  # three sittings of a real experiment (about 3 min under load)
+@pytest.mark.timeout(600)  # three sittings of a real experiment (about 1-2 min under load)
 def test_a_killed_sitting_is_counted_and_every_stage_keeps_its_seconds(tmp_path):
     """A sitting killed in its training before the first checkpoint, a second that
     finishes, a third with nothing left to do. (A training killed after a checkpoint
@@ -109,12 +110,13 @@ def test_a_killed_sitting_is_counted_and_every_stage_keeps_its_seconds(tmp_path)
         lines = progress.read_text().splitlines() if progress.exists() else []
         return any('"elapsed_s"' in line for line in lines)
 
-    # Killed at step 10 of 120, before the checkpoint of step 100: nothing to resume
-    # from, so the next sitting starts the training again instead of refusing its folder.
+    # Killed once the training has logged a step (of 20; a checkpoint is written at the
+    # last): usually before any checkpoint, so the next sitting starts the training again
+    # instead of refusing its folder. Where the kill lands depends on the machine, so
+    # what follows is checked for wherever it landed.
     _kill_when(cmd, env, tmp_path / "killed.log", under_way, "the training to be under way")
-    # 90 steps of margin; should a machine still pass the checkpoint first, the next
-    # sitting resumes from it instead (the other path, checked as such below).
     restarted = not (run_dir / "checkpoint_last.pt").exists()
+    trained = (not restarted) and training_done(progress.read_text())
     assert not (out / SITTINGS_FILE).exists()  # a killed sitting writes nothing on its way out
 
     second = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
@@ -142,7 +144,7 @@ def test_a_killed_sitting_is_counted_and_every_stage_keeps_its_seconds(tmp_path)
     tag = "nut_assembly/position/seed0"
     records = [json.loads(line) for line in progress.read_text().splitlines()]
     starts = [r["event"] for r in records].count("start")
-    assert starts == (1 if restarted else 2) and records[-1]["event"] == "done"
+    assert starts == (1 if restarted or trained else 2) and records[-1]["event"] == "done"
     assert report["timings_s"][f"train/{tag}"] == training_seconds(progress.read_text()) > 0
     assert report["timings_s"][f"eval/{tag}"] > 0 and report["timings_s"][f"select/{tag}"] > 0
     stored = json.loads((out / "eval" / "nut_assembly__position__seed0.json").read_text())

@@ -34,11 +34,12 @@ import time
 from typing import TYPE_CHECKING, TypedDict
 
 from gelloforce.learning.backends.board import STAGES_FILE
-from gelloforce.learning.stages import RUN_PROGRESS, Stage
+from gelloforce.learning.stages import RUN_PROGRESS
 
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from gelloforce.learning.stages import Stage
     from gelloforce.learning.storage import Storage
 
 #: Per recording task: one JSON line per call that finished, ``{"seconds", "finished_at"}``.
@@ -119,8 +120,12 @@ def sittings(storage: Storage) -> list[Sitting]:
     """The sittings recorded so far, oldest first."""
     if not storage.exists(SITTINGS_FILE):
         return []
+    return _parse_sittings(storage.read_text(SITTINGS_FILE))
+
+
+def _parse_sittings(text: str) -> list[Sitting]:
     found: dict[float, Sitting] = {}
-    for line in storage.read_text(SITTINGS_FILE).splitlines():
+    for line in text.splitlines():
         if line.strip():
             sitting: Sitting = json.loads(line)
             # The same start twice: a killed sitting seen again is the same sitting; keep
@@ -131,7 +136,8 @@ def sittings(storage: Storage) -> list[Sitting]:
 
 def record_sitting(storage: Storage, started_at: float, last_seen: float, finished: bool) -> None:
     """Add one sitting to :data:`SITTINGS_FILE` (unless it is there, finished, already)."""
-    known = {s["started_at"]: s for s in sittings(storage)}
+    text = storage.read_text(SITTINGS_FILE) if storage.exists(SITTINGS_FILE) else ""
+    known = {s["started_at"]: s for s in _parse_sittings(text)}
     if started_at in known and known[started_at]["finished"]:
         return
     sitting: Sitting = {
@@ -140,7 +146,6 @@ def record_sitting(storage: Storage, started_at: float, last_seen: float, finish
         "wall_s": max(0.0, last_seen - started_at),
         "finished": finished,
     }
-    text = storage.read_text(SITTINGS_FILE) if storage.exists(SITTINGS_FILE) else ""
     storage.write_text(SITTINGS_FILE, text + json.dumps(sitting) + "\n")
 
 

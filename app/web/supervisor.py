@@ -10,7 +10,6 @@ go through a REQ socket with a timeout, and telemetry arrives on a PUB socket.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import logging
 import shutil
 import signal
@@ -25,6 +24,7 @@ from typing import IO, TypedDict, TypeVar
 
 from gelloforce.control.ipc import ControlClient
 from gelloforce.control.messages import Command, ControlStatus, Status
+from gelloforce.control.parent_death import die_with_parent
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +33,6 @@ R = TypeVar("R")
 READY_LINE = "control ready"
 #: How a failed status poll reads in ``last_error`` (cleared by the next answer).
 STATUS_ERROR_PREFIX = "status: "
-_PR_SET_PDEATHSIG = 1
 
 
 class RigHealth(TypedDict):
@@ -99,8 +98,7 @@ class SupervisorConfig:
 
 def _die_with_parent() -> None:
     """In the child before exec: get SIGTERM when the web process dies, so no orphan holds the ports."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    die_with_parent(signal.SIGTERM)
 
 
 class ControlSupervisor:

@@ -13,12 +13,12 @@ from __future__ import annotations
 import os
 import signal
 import socket
-import sys
 import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from gelloforce.control.parent_death import die_with_parent
 from gelloforce.learning.backends.board import StageBoard, write_snapshot
 from gelloforce.learning.stages import (
     Leg,
@@ -227,15 +227,8 @@ class _LegWatcher(_Poller):
 def _die_with_driver() -> None:
     """In a pool worker: SIGKILL when the experiment's process dies, however it dies. A
     worker outliving a killed driver would go on writing into a leg's folder that the
-    next sitting removes or resumes (Linux; elsewhere nothing)."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-
-    pr_set_pdeathsig = 1
-    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
-    if os.getppid() == 1:  # the driver died before the call: nothing would signal
-        os.kill(os.getpid(), signal.SIGKILL)
+    next sitting removes or resumes."""
+    die_with_parent(signal.SIGKILL)
 
 
 def _leg_here(

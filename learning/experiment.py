@@ -21,9 +21,9 @@ import json
 import tempfile
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol, TypedDict
+from typing import TYPE_CHECKING, Any, Protocol, TypedDict
 
 from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
 
@@ -212,6 +212,20 @@ class ExperimentConfig:
     def seed_ranges(self) -> tuple[SeedRange, SeedRange, SeedRange]:
         """The scene seeds of the demonstrations, of policy selection and of the report."""
         return seed_ranges_of(asdict(self))
+
+
+def config_default(name: str) -> Any:
+    """:class:`ExperimentConfig`'s default for field ``name``: the one source of the
+    experiment's defaults, read by ``gelloforce experiment``'s options and by the web
+    app's experiment form, so a changed default is one edit seen by all three."""
+    found = next((f for f in fields(ExperimentConfig) if f.name == name), None)
+    if found is None:
+        raise KeyError(f"ExperimentConfig has no field {name!r}")
+    if found.default is not MISSING:
+        return found.default
+    if found.default_factory is not MISSING:
+        return found.default_factory()
+    raise KeyError(f"ExperimentConfig.{name} has no default")
 
 
 def run_experiment(

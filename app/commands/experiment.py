@@ -14,7 +14,6 @@ from gelloforce.app.commands.options import (
     add_follower_argument,
     add_loop_arguments,
 )
-from gelloforce.sim.task_names import TABLE_I_TASKS
 
 if TYPE_CHECKING:
     from gelloforce.learning.robot_eval import RobotRollout
@@ -285,6 +284,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--record-dir", help="robot: keep every rollout as an episode here")
     p.set_defaults(func=run_eval)
 
+    from gelloforce.learning.experiment import config_default as d
+
     p = sub.add_parser(
         "experiment",
         help="record, train and evaluate every task x inputs x seed; write Table I",
@@ -293,19 +294,32 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--tasks",
-        default=",".join(TABLE_I_TASKS),
+        default=",".join(d("tasks")),
         help="comma-separated (default: Table I's four, all simulated)",
     )
-    p.add_argument("--inputs", default="position,position+force")
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--rollouts", type=int, default=15)
-    p.add_argument("--episodes", type=int, default=25)
-    p.add_argument("--preset", default="small", help="ACT preset (small: CPU minutes; paper: GPU)")
-    p.add_argument("--steps", type=int, help="training steps (default: the preset's)")
-    p.add_argument("--cameras", default="wrist:48x64,scene:48x64")
-    p.add_argument("--max-seconds", type=float, default=25.0, help="time limit of a rollout (s)")
+    p.add_argument("--inputs", default=",".join(d("inputs")))
+    p.add_argument("--seeds", type=int, default=d("seeds"))
+    p.add_argument("--rollouts", type=int, default=d("rollouts"))
+    p.add_argument("--episodes", type=int, default=d("episodes"))
     p.add_argument(
-        "--dart", type=float, default=0.0, metavar="FRACTION", help="demos with DART noise"
+        "--preset", default=d("preset"), help="ACT preset (small: CPU minutes; paper: GPU)"
+    )
+    p.add_argument("--steps", type=int, help="training steps (default: the preset's)")
+    p.add_argument(
+        "--cameras", default=",".join(f"{n}:{h}x{w}" for n, (h, w) in d("cameras").items())
+    )
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=d("rollout_seconds"),
+        help="time limit of a rollout (s)",
+    )
+    p.add_argument(
+        "--dart",
+        type=float,
+        default=d("dart_fraction"),
+        metavar="FRACTION",
+        help="demos with DART noise",
     )
     p.add_argument("--expert-variation", action="store_true", help="operator-like experts")
     p.add_argument(
@@ -329,17 +343,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--parallel-runs",
         type=int,
-        default=1,
+        default=d("parallel_runs"),
         help="legs (train + evaluate one policy) at once, one process each, the cores "
         "shared among them (2 on a 2-core CPU with the small/cpu presets: about 2x)",
     )
     p.add_argument(
         "--select-rollouts",
         type=int,
-        default=0,
+        default=d("select_rollouts"),
         help="choose each run's policy among --snapshots by this many rollouts (0: --policy)",
     )
-    p.add_argument("--snapshots", type=int, default=4, help="policies kept per run for it")
+    p.add_argument(
+        "--snapshots", type=int, default=d("snapshots"), help="policies kept per run for it"
+    )
     _seed_range_options(p)
     p.add_argument(
         "--paper-protocol",
@@ -372,7 +388,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="results folder; with --backend ray also a shared path or an fsspec URL",
     )
     p.add_argument("--no-progress-bar", action="store_true")
-    p.set_defaults(func=run_experiment_cmd, policy="last")
+    # The options shared with `eval` default to the experiment's own values here.
+    p.set_defaults(
+        func=run_experiment_cmd,
+        policy=d("policy"),
+        execution=d("execution"),
+        ensemble_decay=d("ensemble_decay"),
+        rollout_mode=d("rollout_mode"),
+    )
 
 
 def _rate_pair(text: str) -> tuple[float, float]:
@@ -388,35 +411,31 @@ def _rate_pair(text: str) -> tuple[float, float]:
 
 def _seed_range_options(p: argparse.ArgumentParser) -> None:
     """The scene-seed protocol (learning/seed_ranges.py) and the stated power's rates."""
-    from gelloforce.learning.seed_ranges import (
-        DEMO_SEED_START,
-        REPORT_SEED_START,
-        SELECTION_SEED_START,
-    )
+    from gelloforce.learning.experiment import config_default as d
 
     p.add_argument(
         "--demo-seed-start",
         type=int,
-        default=DEMO_SEED_START,
+        default=d("demo_seed_start"),
         help="first demonstration seed (the next --episodes are recorded)",
     )
     p.add_argument(
         "--selection-seed-start",
         type=int,
-        default=SELECTION_SEED_START,
+        default=d("selection_seed_start"),
         help="first seed of the --select-rollouts rollouts that choose a policy",
     )
     p.add_argument(
         "--report-seed-start",
         type=int,
-        default=REPORT_SEED_START,
+        default=d("report_seed_start"),
         help="first seed of Table I's --rollouts (default 2000: 1000-1019 are development "
         "seeds); the three ranges must be disjoint",
     )
     p.add_argument(
         "--power-rates",
         type=_rate_pair,
-        default=(0.62, 0.93),
+        default=d("power_rates"),
         metavar="A,B",
         help="success rates whose detection power is stated before the run (default: the "
         "paper's drawer, 0.62,0.93)",
@@ -424,7 +443,7 @@ def _seed_range_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--power-seed-sd",
         type=float,
-        default=0.0,
+        default=d("power_seed_sd"),
         help="between-seed spread (logit scale) assumed for that power (default 0)",
     )
 

@@ -6,6 +6,8 @@ seen by every command and by serve."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from gelloforce.app.cli import build_parser
@@ -102,3 +104,117 @@ def test_an_experiment_runs_table_is_four_tasks_by_default_everywhere() -> None:
     default = ",".join(TABLE_I_TASKS)
     assert _action(build_parser(), "experiment", "tasks").default == default
     assert ExperimentParams().tasks == default == PAPER_SETTINGS["tasks"]
+
+
+#: ``gelloforce experiment``'s option dests and the ExperimentConfig field each sets.
+EXPERIMENT_CLI_FIELDS = {
+    "seeds": "seeds",
+    "rollouts": "rollouts",
+    "episodes": "episodes",
+    "preset": "preset",
+    "max_seconds": "rollout_seconds",
+    "dart": "dart_fraction",
+    "miss_fraction": "miss_fraction",
+    "parallel_runs": "parallel_runs",
+    "select_rollouts": "select_rollouts",
+    "snapshots": "snapshots",
+    "execution": "execution",
+    "ensemble_decay": "ensemble_decay",
+    "rollout_mode": "rollout_mode",
+    "policy": "policy",
+    "demo_seed_start": "demo_seed_start",
+    "selection_seed_start": "selection_seed_start",
+    "report_seed_start": "report_seed_start",
+    "power_rates": "power_rates",
+    "power_seed_sd": "power_seed_sd",
+}
+#: The web form's experiment fields and the ExperimentConfig field each sets.
+EXPERIMENT_WEB_FIELDS = {
+    "seeds": "seeds",
+    "rollouts": "rollouts",
+    "episodes": "episodes",
+    "preset": "preset",
+    "dart": "dart_fraction",
+    "miss_fraction": "miss_fraction",
+    "diagnostic": "diagnostic",
+    "select_rollouts": "select_rollouts",
+    "snapshots": "snapshots",
+    "ensemble_decay": "ensemble_decay",
+    "parallel_runs": "parallel_runs",
+}
+
+
+def test_the_experiments_defaults_are_experiment_configs_in_the_cli_and_the_form() -> None:
+    """One truth: no option of `gelloforce experiment` and no field of the web form
+    restates a default of ExperimentConfig (they once were literals beside it)."""
+    from gelloforce.app.web.jobs.kinds import ExperimentParams
+    from gelloforce.learning.experiment import ExperimentConfig
+
+    config = ExperimentConfig()
+    args = build_parser().parse_args(["experiment", "--out", "unused"])
+    for dest, name in EXPERIMENT_CLI_FIELDS.items():
+        assert getattr(args, dest) == getattr(config, name), dest
+    assert args.diagnostic == config.diagnostic and not args.expert_variation
+    assert args.tasks == ",".join(config.tasks) and args.inputs == ",".join(config.inputs)
+    cameras = ",".join(f"{n}:{h}x{w}" for n, (h, w) in config.cameras.items())
+    assert args.cameras == cameras
+    form = ExperimentParams()
+    for field, name in EXPERIMENT_WEB_FIELDS.items():
+        assert getattr(form, field) == getattr(config, name), field
+    assert form.tasks == args.tasks and form.inputs == args.inputs
+
+
+def test_a_changed_experiment_default_reaches_the_cli(monkeypatch: pytest.MonkeyPatch) -> None:
+    from gelloforce.learning.experiment import ExperimentConfig
+
+    monkeypatch.setattr(ExperimentConfig.__dataclass_fields__["select_rollouts"], "default", 7)
+    monkeypatch.setattr(ExperimentConfig.__dataclass_fields__["ensemble_decay"], "default", 0.2)
+    args = build_parser().parse_args(["experiment", "--out", "unused"])
+    assert (args.select_rollouts, args.ensemble_decay) == (7, 0.2)
+
+
+def test_the_web_form_launches_the_design_of_table1_cpu_v5(tmp_path) -> None:
+    """Filled in as results/table1_cpu_v5's command, the form's job runs that command:
+    its argv parses to the same options as the command typed in a shell."""
+    from gelloforce.app.web.jobs.kinds import build_argv
+
+    v5 = {
+        "tasks": "nut_assembly,door_opening,drawer_opening,whiteboard_erasing",
+        "preset": "cpu",
+        "episodes": "200",
+        "dart": "0.5",
+        "miss_fraction": "0.2",
+        "diagnostic": "true",
+        "ensemble_decay": "0.1",
+        "seeds": "3",
+        "rollouts": "15",
+        "select_rollouts": "10",
+        "snapshots": "4",
+        "parallel_runs": "2",
+    }
+    argv = build_argv("experiment", v5, tmp_path / "run")
+    assert argv[1:3] == ["-m", "gelloforce.app.cli"]
+    from_form = build_parser().parse_args(argv[3:])
+    typed = build_parser().parse_args(
+        "experiment --tasks nut_assembly,door_opening,drawer_opening,whiteboard_erasing "
+        "--inputs position,position+force --preset cpu --episodes 200 --dart 0.5 "
+        "--miss-fraction 0.2 --diagnostic --ensemble-decay 0.1 --seeds 3 --rollouts 15 "
+        f"--select-rollouts 10 --snapshots 4 --parallel-runs 2 --out {tmp_path / 'run'} "
+        "--no-progress-bar".split()
+    )
+    ignored = {"workers", "func"}  # workers: the CPU count on both sides
+    assert {k: v for k, v in vars(from_form).items() if k not in ignored} == {
+        k: v for k, v in vars(typed).items() if k not in ignored
+    }
+
+
+def test_the_eval_forms_rollout_modes_are_the_registrys() -> None:
+    from typing import get_args
+
+    from gelloforce.app.web.jobs.kinds import EvalParams, build_argv
+    from gelloforce.learning.rollout_modes import ROLLOUT_MODES
+
+    modes = get_args(EvalParams.model_fields["rollout_mode"].annotation)
+    assert modes == ROLLOUT_MODES and EvalParams(run="r").rollout_mode == ROLLOUT_MODES[0]
+    argv = build_argv("eval", {"run": "r", "rollout_mode": "operator_hand"}, Path("out"))
+    assert build_parser().parse_args(argv[3:]).rollout_mode == "operator_hand"

@@ -18,7 +18,7 @@ from pydantic.config import JsonDict
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
-from gelloforce.sim.task_names import TABLE_I_TASKS
+from gelloforce.learning.experiment import config_default as _experiment_default
 
 #: What a job's outputs folder is called inside data_dir/jobs/<id>/.
 RUN_DIR_NAME = "run"
@@ -53,50 +53,89 @@ class JobParamsError(ValueError):
 class TrainParams(BaseModel):
     """``gelloforce train``: ACT on a folder of episodes."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
 
     data: str = _PATH_FIELD
     """Folder of episode files."""
     inputs: Literal["position", "position+force"] = "position+force"
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     preset: PresetName = "cpu"
-    """Model/optimiser preset of learning.act.config.PRESETS; ``cpu`` is the recipe this
-    project trains with on a CPU (docs/learning.md), ``paper`` ACT's own (hours here)."""
+    """Model and optimiser preset: cpu is the recipe this project trains with on a CPU
+    (docs/learning.md), paper ACT's own (hours here)."""
     steps: int | None = Field(default=None, ge=1, le=10_000_000)
-    """Optimiser steps; None uses the preset's."""
+    """Optimiser steps; empty: the preset's."""
 
 
 class EvalParams(BaseModel):
-    """``gelloforce eval``: roll a trained policy out in simulation through the FP loop."""
+    """``gelloforce eval``: roll a trained policy out in a simulated task."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
 
     run: str = _PATH_FIELD
     """Training run folder (holds config.json and the policy)."""
     task: str = Field(default="nut_assembly", pattern=_NAME)
     rollouts: int = Field(default=15, ge=1, le=1000)
+    rollout_mode: Literal["leader", "operator_hand"] = "leader"
+    """leader: the policy's targets replace the leader, as deployed (no feedback);
+    operator_hand: they move the simulated hand on the virtual GELLO (earlier results)."""
     controller: FeedbackLawName = "fp"
+    """Feedback law on the virtual GELLO (operator_hand rollouts only)."""
     k_f: Gain = DEFAULT_K_F
+    """Its gain (operator_hand rollouts only)."""
     execution: Literal["temporal_ensembling", "chunk"] = "temporal_ensembling"
 
 
 class ExperimentParams(BaseModel):
-    """``gelloforce experiment``: tasks x inputs x seeds -> train -> rollouts -> Table I."""
+    """``gelloforce experiment``: tasks x inputs x seeds -> train -> rollouts -> Table I.
 
-    model_config = ConfigDict(extra="forbid")
+    Every default is :class:`~gelloforce.learning.experiment.ExperimentConfig`'s (read
+    through ``config_default``), the same the CLI shows, so the form launches what
+    ``gelloforce experiment`` with no options would, and the design of
+    ``results/table1_cpu_v5`` is a matter of filling it in (docs/learning.md)."""
 
-    tasks: str = Field(default=",".join(TABLE_I_TASKS), pattern=_NAME_LIST)
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
+
+    tasks: str = Field(default=",".join(_experiment_default("tasks")), pattern=_NAME_LIST)
+    """Comma-separated tasks (default: Table I's four)."""
     inputs: str = Field(
-        default="position,position+force", pattern=r"^(position(\+force)?)(,position(\+force)?)*$"
+        default=",".join(_experiment_default("inputs")),
+        pattern=r"^(position(\+force)?)(,position(\+force)?)*$",
     )
-    seeds: int = Field(default=3, ge=1, le=20)
-    rollouts: int = Field(default=15, ge=1, le=1000)
-    episodes: int = Field(default=25, ge=1, le=10_000)
-    preset: PresetName = "small"
+    """Comma-separated input sets, each a column pair of the table."""
+    seeds: int = Field(default=_experiment_default("seeds"), ge=1, le=20)
+    """Training seeds per cell: the unit of replication."""
+    rollouts: int = Field(default=_experiment_default("rollouts"), ge=1, le=1000)
+    """Report rollouts per trained policy, on the report seeds."""
+    episodes: int = Field(default=_experiment_default("episodes"), ge=2, le=10_000)
+    """Demonstrations recorded per task."""
+    preset: PresetName = _experiment_default("preset")
+    """ACT preset (cpu: this project's CPU recipe; paper: ACT's own)."""
     steps: int | None = Field(default=None, ge=1, le=10_000_000)
+    """Training steps; empty: the preset's."""
+    dart: float = Field(default=_experiment_default("dart_fraction"), ge=0.0, le=1.0)
+    """Share of demonstrations recorded with DART noise (0: clean only)."""
+    miss_fraction: float | None = Field(
+        default=_experiment_default("miss_fraction"),
+        ge=0.0,
+        le=1.0,
+        json_schema_extra={"placeholder": "the expert's own (0)"},
+    )
+    """Share of demonstrations whose first grasp is missed on purpose and recovered."""
+    diagnostic: bool = _experiment_default("diagnostic")
+    """Also train the learner that reads objects' poses instead of images."""
+    select_rollouts: int = Field(default=_experiment_default("select_rollouts"), ge=0, le=1000)
+    """Rollouts on the selection seeds that choose each run's snapshot (0: the last)."""
+    snapshots: int = Field(default=_experiment_default("snapshots"), ge=1, le=50)
+    """Policies kept per run for that choice."""
+    ensemble_decay: float = Field(default=_experiment_default("ensemble_decay"), gt=0.0, le=10.0)
+    """Temporal ensembling's m (ACT: 0.01)."""
+    parallel_runs: int = Field(default=_experiment_default("parallel_runs"), ge=1, le=64)
+    """Legs trained and rolled out at once, the cores shared among them."""
+    paper_protocol: bool = False
+    """The paper's settings in place of these (printed in the log with what still differs)."""
     backend: Literal["local", "ray"] = "local"
     """Where the stages run: the web server's machine, or the Ray cluster of the
-    server's ``ray_address`` setting (docs/cluster.md)."""
+    server's ray_address setting (docs/cluster.md)."""
 
 
 def _train_argv(p: TrainParams, out_dir: Path) -> list[str]:
@@ -108,13 +147,21 @@ def _train_argv(p: TrainParams, out_dir: Path) -> list[str]:
 def _eval_argv(p: EvalParams, out_dir: Path) -> list[str]:
     argv = ["eval", "--run", p.run, "--task", p.task, "--rollouts", str(p.rollouts)]
     argv += ["--controller", p.controller, "--k-f", repr(p.k_f), "--execution", p.execution]
+    argv += ["--rollout-mode", p.rollout_mode]
     return argv + ["--out", str(out_dir / "eval.json"), "--no-progress-bar"]
 
 
 def _experiment_argv(p: ExperimentParams, out_dir: Path) -> list[str]:
     argv = ["experiment", "--tasks", p.tasks, "--inputs", p.inputs, "--seeds", str(p.seeds)]
     argv += ["--rollouts", str(p.rollouts), "--episodes", str(p.episodes), "--preset", p.preset]
+    argv += ["--dart", repr(p.dart), "--ensemble-decay", repr(p.ensemble_decay)]
+    argv += ["--select-rollouts", str(p.select_rollouts), "--snapshots", str(p.snapshots)]
+    argv += ["--parallel-runs", str(p.parallel_runs)]
     argv += ["--out", str(out_dir), "--no-progress-bar", "--backend", p.backend]
+    if p.miss_fraction is not None:
+        argv += ["--miss-fraction", repr(p.miss_fraction)]
+    argv += ["--diagnostic"] if p.diagnostic else []
+    argv += ["--paper-protocol"] if p.paper_protocol else []
     return argv + (["--steps", str(p.steps)] if p.steps is not None else [])
 
 

@@ -143,7 +143,8 @@ def test_page_forms_never_answer_5xx(tmp_path: Path) -> None:
             (f"/participants/{pid}/session/feedback", ("feedback", "restart")),
             (f"/participants/{pid}/session/start_practice", ("restart",)),
             ("/jobs", ("kind", "train.data", "train.seed", "train.steps", "eval.run")
-             + ("eval.k_f", "eval.rollouts", "experiment.seeds")),
+             + ("eval.k_f", "eval.rollouts", "eval.rollout_mode", "experiment.seeds")
+             + ("experiment.dart", "experiment.miss_fraction", "experiment.diagnostic")),
         ]  # fmt: skip
 
         def form_check(path: str, fields: tuple[str, ...]) -> Any:

@@ -80,3 +80,35 @@ def test_training_on_one_episode_is_refused_before_it_launches(
     assert "1 successful episode(s) in one" in resp.json()["detail"]
     assert "at least 2" in resp.json()["detail"]
     assert authed.get("/api/jobs").json() == []
+
+
+def test_the_experiment_form_carries_table_i_v5s_options(authed: TestClient) -> None:
+    """The form offers what results/table1_cpu_v5 was run with (flags as checkboxes, a
+    hint under each field) and its job is queued with them; nothing is launched here
+    (no tick), the queued job is cancelled."""
+    page = authed.get("/jobs")
+    for name in ("dart", "miss_fraction", "select_rollouts", "ensemble_decay", "parallel_runs"):
+        assert f'name="experiment.{name}"' in page.text, name
+    for flag in ("diagnostic", "paper_protocol"):
+        assert re.search(rf'type="checkbox" name="experiment.{flag}" value="true"', page.text)
+    assert "the expert&#39;s own (0)" in page.text  # the placeholder of an unset option
+    assert "the unit of replication" in page.text  # a field's hint
+    csrf = re.search(r'name="csrf_token" value="([^"]+)"', page.text).group(1)
+    form = {
+        "csrf_token": csrf,
+        "kind": "experiment",
+        "experiment.dart": "0.5",
+        "experiment.miss_fraction": "0.2",
+        "experiment.select_rollouts": "10",
+        "experiment.ensemble_decay": "0.1",
+        # A ticked box sends its hidden "false" and then "true"; an unticked one "false".
+        "experiment.diagnostic": ["false", "true"],
+        "experiment.paper_protocol": "false",
+    }
+    resp = authed.post("/jobs", data=form, follow_redirects=False)
+    assert resp.status_code == 303, resp.text
+    job_id = int(resp.headers["location"].rsplit("/", 1)[1])
+    params = authed.get(f"/api/jobs/{job_id}").json()["params"]
+    assert (params["dart"], params["miss_fraction"], params["select_rollouts"]) == (0.5, 0.2, 10)
+    assert params["diagnostic"] is True and params["paper_protocol"] is False
+    assert authed.post(f"/api/jobs/{job_id}/cancel").status_code == 200

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -406,6 +407,27 @@ class DoorOpening(SimTask):
             "latched": float(latched),
             "open_fraction": min(hinge / self.config.success_hinge_rad, 1.0),
         }
+
+    def describe_failure(self, model: mujoco.MjModel, data: mujoco.MjData) -> str:
+        """Why an episode that ended here failed, in words for a report."""
+        return self.failure_from_metrics(self.metrics(model, data))
+
+    def failure_from_metrics(self, metrics: Mapping[str, float]) -> str:
+        """The words of :meth:`describe_failure` from a stored :meth:`metrics` dict, so a
+        result file written before the words existed can be described the same way."""
+        turned = 100 * max(metrics["handle_turn_fraction"], 0.0)
+        opened = 100 * max(metrics["open_fraction"], 0.0)
+        if metrics["open_fraction"] >= 1.0:
+            return "not a failure: the door is open"
+        if metrics["latched"]:
+            if turned < 50:
+                return (
+                    f"the handle was hardly turned ({turned:.0f} % of the release): still latched"
+                )
+            if turned >= 95:
+                return f"the handle stopped just short of release ({turned:.1f} %): still latched"
+            return f"the handle was turned {turned:.0f} % of the way to release: still latched"
+        return f"unlatched, but the door swung only {opened:.0f} % of the angle needed"
 
     env_state_names: ClassVar[tuple[str, ...]] = (
         "handle_x_m",

@@ -264,3 +264,23 @@ def test_bad_config_is_rejected(kwargs: dict, message: str) -> None:
 def test_bad_geometry_is_rejected(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         DoorGeometry(**kwargs)
+
+
+def test_a_failed_end_state_is_described_in_words(scene) -> None:
+    """Per-rollout failure descriptions (issue 26): latched with the handle untouched,
+    turned short of release, or unlatched but not swung far enough."""
+    task, model, data = scene
+    xy, yaw = task.sample_pose(0)
+    release = task.config.geometry.latch_release_rad
+    task.place_door(model, data, xy, yaw, hinge_rad=0.0, handle_rad=0.0)
+    assert "hardly turned (0 % of the release): still latched" in task.describe_failure(model, data)
+    task.place_door(model, data, xy, yaw, hinge_rad=0.0, handle_rad=0.6 * release)
+    assert task.describe_failure(model, data) == (
+        "the handle was turned 60 % of the way to release: still latched"
+    )
+    task.place_door(model, data, xy, yaw, hinge_rad=0.15, handle_rad=0.0)
+    words = task.describe_failure(model, data)
+    assert words == "unlatched, but the door swung only 50 % of the angle needed"
+    assert task.failure_from_metrics(task.metrics(model, data)) == words
+    task.place_door(model, data, xy, yaw, hinge_rad=0.31, handle_rad=0.0)
+    assert task.describe_failure(model, data) == "not a failure: the door is open"

@@ -263,3 +263,25 @@ def test_negative_seed_is_rejected(scene) -> None:
     task, model, data = scene
     with pytest.raises(ValueError, match="non-negative"):
         task.reset(model, data, -1)
+
+
+def test_a_failed_end_state_is_described_in_words(scene) -> None:
+    """Per-rollout failure descriptions (issue 26): what the end state shows, the same
+    words from a live scene and from a stored metrics dict."""
+    task, model, data = scene
+    beside = _peg_xy(task) + np.array([0.0, -0.12])
+    task.place_nut(model, data, np.array([*beside, TABLE_Z + 0.01]), yaw_rad=0.0)
+    words = task.describe_failure(model, data)
+    assert words == "the nut ends on the table, 12.0 cm from the peg"
+    assert task.failure_from_metrics(task.metrics(model, data)) == words
+    task.place_nut(model, data, np.array([*_peg_xy(task), TABLE_Z + 0.01]), yaw_rad=0.3)
+    assert task.describe_failure(model, data).startswith("not a failure")
+    in_hand = task.metrics(model, data) | {
+        "on_peg": 0.0, "nut_touched": 1.0, "nut_height_above_table_m": 0.12,
+        "nut_peg_xy_dist_m": 0.05,
+    }  # fmt: skip
+    assert (
+        task.failure_from_metrics(in_hand) == "the nut is still in the gripper, 5.0 cm from the peg"
+    )
+    jammed = in_hand | {"nut_touched": 0.0, "nut_peg_xy_dist_m": 0.015, "nut_tilt_rad": 0.8}
+    assert task.failure_from_metrics(jammed).startswith("the nut is jammed on the peg's top")

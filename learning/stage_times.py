@@ -59,8 +59,12 @@ class Sitting(TypedDict):
 
 
 def training_seconds(progress_text: str) -> float:
-    """Sum over a training's segments of the last ``elapsed_s`` each reported."""
-    total, segment = 0.0, 0.0
+    """What a training cost over all its segments (one per call, each opened by a
+    ``start`` record): a segment that ended (``done`` / ``interrupted``) counts its
+    ``wall_s``; one killed part-way counts its ``setup_s`` plus its last step's
+    ``elapsed_s``. Files written before ``setup_s`` / ``wall_s`` existed count the
+    loop's ``elapsed_s`` only."""
+    total, segment, setup = 0.0, 0.0, 0.0
     for line in progress_text.splitlines():
         if not line.strip():
             continue
@@ -69,10 +73,17 @@ def training_seconds(progress_text: str) -> float:
         except json.JSONDecodeError:
             continue  # a line cut short by a kill
         if record.get("event") == "start":
-            total, segment = total + segment, 0.0
-        elif isinstance(record.get("elapsed_s"), int | float):
+            total, segment = total + setup + segment, 0.0
+            setup = float(record["setup_s"]) if _is_number(record.get("setup_s")) else 0.0
+        elif _is_number(record.get("wall_s")):
+            setup, segment = 0.0, float(record["wall_s"])
+        elif _is_number(record.get("elapsed_s")):
             segment = float(record["elapsed_s"])
-    return total + segment
+    return total + setup + segment
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def add_recording_seconds(data_dir: Path, seconds: float) -> None:

@@ -127,6 +127,7 @@ def train(
         FileNotFoundError: no data, or ``resume`` without a checkpoint.
         ValueError: incompatible data or a resume with different settings.
     """
+    called_at = time.monotonic()  # the cost of this call includes loading the data
     run_dir = Path(train_cfg.out_dir)
     checkpoint_file = run_dir / ckpt.CHECKPOINT_NAME
     payload: dict[str, Any] | None = None
@@ -179,6 +180,7 @@ def train(
                 split,
                 device,
                 on_progress,
+                called_at,
             )
         finally:
             train_data.close()
@@ -195,8 +197,15 @@ def _run(
     split: dict[str, list[str]],
     device: torch.device,
     on_progress: ProgressCallback | None,
+    called_at: float,
 ) -> TrainResult:
-    """The training loop: steps, validation, logs and files (the state is a TrainState)."""
+    """The training loop: steps, validation, logs and files (the state is a TrainState).
+
+    Seconds in progress.jsonl: ``setup_s`` on ``start`` (loading and preloading the data,
+    building the model, before the first step), ``elapsed_s`` on each step (the loop),
+    ``wall_s`` on ``done`` / ``interrupted`` (the whole call, final save included), so
+    ``learning.stage_times.training_seconds`` counts what the stage cost, not the loop
+    alone."""
     run_dir = Path(train_cfg.out_dir)
     state = TrainState.new(model_cfg, train_cfg, device)
     base_lrs = [group["lr"] for group in state.optimizer.param_groups]
@@ -249,6 +258,7 @@ def _run(
         val_episodes=len(val_data.paths),
         train_samples=len(train_data),
         backbone_weights=state.model.backbone_weights_path,
+        setup_s=time.monotonic() - called_at,
     )
     from tqdm import tqdm
 
@@ -310,10 +320,16 @@ def _run(
         )
         ckpt.save_atomic(state.policy(stats, last_val, precision), run_dir / ckpt.LAST_POLICY_NAME)
         policy = ckpt.policy_path(run_dir)
-        emit("done", step=state.step, best_val_loss=state.best_val_loss, policy=str(policy))
+        emit(
+            "done",
+            step=state.step,
+            best_val_loss=state.best_val_loss,
+            policy=str(policy),
+            wall_s=time.monotonic() - called_at,
+        )
     except KeyboardInterrupt:
         save_checkpoint()
-        emit("interrupted", step=state.step)
+        emit("interrupted", step=state.step, wall_s=time.monotonic() - called_at)
         raise
     finally:
         bar.close()

@@ -73,6 +73,21 @@ def test_training_seconds_adds_every_segment_and_skips_a_torn_line():
     assert training_seconds("") == 0.0
 
 
+def test_training_seconds_count_setup_and_the_final_save_where_recorded():
+    """A segment that ended counts its whole call (``wall_s``: data loading and the
+    final save included); one killed counts its setup and its last step."""
+    progress = _records(
+        [
+            {"event": "start", "step": 0, "setup_s": 30.0},
+            {"event": "step", "step": 10, "elapsed_s": 4.0},  # killed here: 30 + 4
+            {"event": "start", "step": 0, "resumed": True, "setup_s": 20.0},
+            {"event": "step", "step": 30, "elapsed_s": 10.0},
+            {"event": "done", "step": 30, "wall_s": 33.0},  # not 20 + 10: the save too
+        ]
+    )
+    assert training_seconds(progress) == 34.0 + 33.0
+
+
 def _kill_when(
     cmd: list[str], env: dict[str, str], log_path: Path, ready: Callable[[], bool], what: str
 ) -> None:

@@ -84,6 +84,9 @@ def test_run_files_progress_and_refusals(synthetic_dataset: Path, tmp_path: Path
     last_step = [r for r in records if r["event"] == "step"][-1]
     assert last_step["step"] == 4 and last_step["val_loss"] is not None
     assert last_step["eta_s"] == 0.0 and last_step["loss"] > 0
+    # The stage's cost: setup before the loop, and the whole call at the end.
+    assert records[0]["setup_s"] > 0
+    assert records[-1]["wall_s"] >= records[0]["setup_s"] + last_step["elapsed_s"]
     split = json.loads((run / "config.json").read_text())["split"]
     # Episode 4 of the synthetic set is labelled unsuccessful: it is not trained on.
     assert (len(split["train"]), len(split["val"])) == (3, 1)

@@ -16,14 +16,20 @@ import signal
 import sys
 
 _PR_SET_PDEATHSIG = 1
+# Loaded here, in the parent: a dlopen inside a forked child of a threaded process can
+# deadlock on a lock another thread held at the fork.
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
 
 
-def die_with_parent(sig: signal.Signals = signal.SIGTERM) -> None:
-    """In the child (a ``preexec_fn`` or a pool ``initializer``): receive ``sig`` when the
-    parent dies. A parent already gone before the call would never signal, so the child
-    sends ``sig`` to itself at once. Elsewhere than Linux: nothing."""
-    if not sys.platform.startswith("linux"):
+def die_with_parent(sig: signal.Signals, parent_pid: int) -> None:
+    """In the child (a ``preexec_fn`` or a pool ``initializer``): receive ``sig`` when
+    the parent, ``parent_pid`` (its pid, taken in the parent before the child starts),
+    dies. A parent gone before the call would never signal, so the child then exits at
+    once, with ``os._exit`` rather than a signal to itself: a forked child still has its
+    parent's Python signal handlers (uvicorn's SIGTERM handler would swallow it). Nothing
+    elsewhere than Linux."""
+    if _LIBC is None:
         return
-    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, sig)
-    if os.getppid() == 1:
-        os.kill(os.getpid(), sig)
+    _LIBC.prctl(_PR_SET_PDEATHSIG, int(sig))
+    if os.getppid() != parent_pid:
+        os._exit(128 + int(sig))

@@ -203,6 +203,8 @@ class ExperimentConfig:
             raise ValueError("ACT needs at least one camera")
         if self.select_rollouts < 0:
             raise ValueError(f"select_rollouts must be >= 0, got {self.select_rollouts}")
+        if self.snapshots < 1:
+            raise ValueError(f"snapshots must be >= 1, got {self.snapshots}")
         if len(self.power_rates) != 2 or not all(0 <= r <= 1 for r in self.power_rates):
             raise ValueError(f"power_rates must be two rates in [0, 1], got {self.power_rates}")
         if self.power_seed_sd < 0:

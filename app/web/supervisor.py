@@ -10,7 +10,9 @@ go through a REQ socket with a timeout, and telemetry arrives on a PUB socket.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
+import os
 import shutil
 import signal
 import subprocess
@@ -94,11 +96,6 @@ class SupervisorConfig:
             "--telemetry", self.telemetry_endpoint,
             "--data-dir", str(self.data_dir),
         ] + (["--cameras", self.cameras] if self.cameras else [])  # fmt: skip
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: get SIGTERM when the web process dies, so no orphan holds the ports."""
-    die_with_parent(signal.SIGTERM)
 
 
 class ControlSupervisor:
@@ -241,7 +238,8 @@ class ControlSupervisor:
                 stderr=subprocess.STDOUT,
                 text=True,
                 env=env,
-                preexec_fn=_die_with_parent,
+                # SIGTERM when the web process dies, so no orphan holds the ports.
+                preexec_fn=functools.partial(die_with_parent, signal.SIGTERM, os.getpid()),
             )
         except OSError as exc:
             self.last_error = f"could not start control process: {exc}"

@@ -175,7 +175,9 @@ def _run_legs(
     outcomes: dict[Leg, tuple[StoredEvaluation, dict[str, float]]] = {}
     context = multiprocessing.get_context("spawn")
     node = socket.gethostname()
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_die_with_driver) as pool:
+    with ProcessPoolExecutor(
+        workers, mp_context=context, initializer=_die_with_driver, initargs=(os.getpid(),)
+    ) as pool:
         futures = {pool.submit(run_leg, leg, config, out, False, threads): leg for leg in legs}
         status.flush(force=True)
         # A pool says nothing about which leg started: each stage is "running" once its
@@ -224,11 +226,11 @@ class _LegWatcher(_Poller):
         super().__init__(probe)
 
 
-def _die_with_driver() -> None:
+def _die_with_driver(driver_pid: int) -> None:
     """In a pool worker: SIGKILL when the experiment's process dies, however it dies. A
     worker outliving a killed driver would go on writing into a leg's folder that the
     next sitting removes or resumes."""
-    die_with_parent(signal.SIGKILL)
+    die_with_parent(signal.SIGKILL, driver_pid)
 
 
 def _leg_here(

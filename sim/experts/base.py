@@ -30,6 +30,15 @@ if TYPE_CHECKING:
     from gelloforce.sim.rig import SimRig
 
 
+#: The expert's own random stream, apart from the scene's. Tasks draw the scene from
+#: ``default_rng(seed)``; an expert drawing from that same stream made its first draw
+#: (whether to plant a missed grasp) the scene's first coordinate, so in
+#: results/table1_cpu_v5 every planted miss fell where the object stood in the nearest
+#: fifth of its x range, and a camera could tell which demonstrations would miss. DART
+#: keeps its own stream the same way (``sim.dart``).
+EXPERT_STREAM = 0xE1
+
+
 @dataclass(frozen=True)
 class ExpertAction:
     """What the simulated hand should do until the next tick."""
@@ -173,7 +182,7 @@ class ScriptedExpert:
 
         if seed is None:
             seed = self.default_seed if self.default_seed is not None else int(rig.seed)
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng([int(seed), EXPERT_STREAM])
         self._base_pos = np.asarray(ROBOT_BASE_POS, dtype=float)
         self._ik = DlsIk(rig.follower.nominal_dynamics, config=self._ik_config)
         self._tracker.reset()

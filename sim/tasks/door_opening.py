@@ -415,19 +415,20 @@ class DoorOpening(SimTask):
     def failure_from_metrics(self, metrics: Mapping[str, float]) -> str:
         """The words of :meth:`describe_failure` from a stored :meth:`metrics` dict, so a
         result file written before the words existed can be described the same way."""
-        turned = 100 * max(metrics["handle_turn_fraction"], 0.0)
-        opened = 100 * max(metrics["open_fraction"], 0.0)
+        # Rounded down: 49.6 % is not "50 %", nor 99.96 % short of release "100.0 %".
+        turned = math.floor(1000 * max(metrics["handle_turn_fraction"], 0.0)) / 10
+        opened = math.floor(100 * max(metrics["open_fraction"], 0.0))
         if metrics["open_fraction"] >= 1.0:
             return "not a failure: the door is open"
         if metrics["latched"]:
             if turned < 50:
                 return (
-                    f"the handle was hardly turned ({turned:.0f} % of the release): still latched"
+                    f"the handle was hardly turned ({int(turned)} % of the release): still latched"
                 )
             if turned >= 95:
                 return f"the handle stopped just short of release ({turned:.1f} %): still latched"
-            return f"the handle was turned {turned:.0f} % of the way to release: still latched"
-        return f"unlatched, but the door swung only {opened:.0f} % of the angle needed"
+            return f"the handle was turned {int(turned)} % of the way to release: still latched"
+        return f"unlatched, but the door swung only {opened} % of the angle needed"
 
     env_state_names: ClassVar[tuple[str, ...]] = (
         "handle_x_m",

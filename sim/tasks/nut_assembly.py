@@ -340,22 +340,25 @@ class NutAssembly(SimTask):
         return self.failure_from_metrics(self._state(model, data))
 
     def failure_from_metrics(self, metrics: Mapping[str, float]) -> str:
-        """The words of :meth:`describe_failure` from a stored :meth:`metrics` dict, so a
-        result file written before the words existed can be described the same way."""
+        """The words of :meth:`describe_failure` (for an episode that failed) from a
+        stored :meth:`metrics` dict, so a result file written before the words existed
+        can be described the same way."""
         dist_cm = 100 * metrics["nut_peg_xy_dist_m"]
         lifted = metrics["nut_height_above_table_m"] > 0.01
         held = bool(metrics["nut_touched"])
         if metrics["on_peg"]:
+            # Untouched on the peg fails only when the gripper was still commanded
+            # closed (success() with gripper_open=False), which the metrics do not hold.
             return (
                 "the nut is on the peg but still held (not let go)"
                 if held
-                else "not a failure: the nut is seated on the peg"
+                else "the nut is on the peg, but the gripper had not opened"
             )
+        if lifted and held:
+            return f"the nut is still in the gripper, {dist_cm:.1f} cm from the peg"
         if lifted and dist_cm < 3.0 and metrics["nut_tilt_rad"] > self.config.max_tilt_rad:
             tilt = math.degrees(metrics["nut_tilt_rad"])
             return f"the nut is jammed on the peg's top, tilted {tilt:.0f} deg"
-        if lifted and held:
-            return f"the nut is still in the gripper, {dist_cm:.1f} cm from the peg"
         if not lifted:  # the end state cannot tell "never lifted" from "put back down"
             touching = ", touched by the robot" if held else ""
             return f"the nut ends on the table{touching}, {dist_cm:.1f} cm from the peg"

@@ -191,6 +191,7 @@ def test_the_web_form_launches_the_design_of_table1_cpu_v5(tmp_path) -> None:
         "select_rollouts": "10",
         "snapshots": "4",
         "parallel_runs": "2",
+        "workers": "2",
     }
     argv = build_argv("experiment", v5, tmp_path / "run")
     assert argv[1:3] == ["-m", "gelloforce.app.cli"]
@@ -199,13 +200,10 @@ def test_the_web_form_launches_the_design_of_table1_cpu_v5(tmp_path) -> None:
         "experiment --tasks nut_assembly,door_opening,drawer_opening,whiteboard_erasing "
         "--inputs position,position+force --preset cpu --episodes 200 --dart 0.5 "
         "--miss-fraction 0.2 --diagnostic --ensemble-decay 0.1 --seeds 3 --rollouts 15 "
-        f"--select-rollouts 10 --snapshots 4 --parallel-runs 2 --out {tmp_path / 'run'} "
+        f"--select-rollouts 10 --snapshots 4 --parallel-runs 2 --workers 2 --out {tmp_path / 'run'} "
         "--no-progress-bar".split()
     )
-    ignored = {"workers", "func"}  # workers: the CPU count on both sides
-    assert {k: v for k, v in vars(from_form).items() if k not in ignored} == {
-        k: v for k, v in vars(typed).items() if k not in ignored
-    }
+    assert vars(from_form) == vars(typed)
 
 
 def test_the_eval_forms_rollout_modes_are_the_registrys() -> None:

@@ -218,3 +218,9 @@ def test_a_report_on_development_seeds_says_it_is_not_held_out(tmp_path: Path) -
     statistics = table_statistics({"door_opening": {"position": [(18, 20)]}}, INPUTS)
     markdown = write_table(statistics, config, tmp_path)
     assert "not held out" in markdown and "rollout-level" in markdown
+
+
+def test_a_selection_needs_at_least_one_snapshot() -> None:
+    """Refused up front (it divided by zero when the training stage spaced them)."""
+    with pytest.raises(ValueError, match="snapshots must be >= 1"):
+        ExperimentConfig(select_rollouts=10, snapshots=0)

@@ -131,6 +131,11 @@ class ExperimentParams(BaseModel):
     """Temporal ensembling's m (ACT: 0.01)."""
     parallel_runs: int = Field(default=_experiment_default("parallel_runs"), ge=1, le=64)
     """Legs trained and rolled out at once, the cores shared among them."""
+    workers: int | None = Field(
+        default=None, ge=1, le=64, json_schema_extra={"placeholder": "the CPU count"}
+    )
+    """Processes recording demonstrations at once (empty: the CLI's default, the CPU
+    count; the runner's own default, one, is for library callers)."""
     paper_protocol: bool = False
     """The paper's settings in place of these (printed in the log with what still differs)."""
     backend: Literal["local", "ray"] = "local"
@@ -158,6 +163,8 @@ def _experiment_argv(p: ExperimentParams, out_dir: Path) -> list[str]:
     argv += ["--select-rollouts", str(p.select_rollouts), "--snapshots", str(p.snapshots)]
     argv += ["--parallel-runs", str(p.parallel_runs)]
     argv += ["--out", str(out_dir), "--no-progress-bar", "--backend", p.backend]
+    if p.workers is not None:
+        argv += ["--workers", str(p.workers)]
     if p.miss_fraction is not None:
         argv += ["--miss-fraction", repr(p.miss_fraction)]
     argv += ["--diagnostic"] if p.diagnostic else []

@@ -29,7 +29,7 @@ DRIVER = textwrap.dedent(
 
     if __name__ == "__main__":
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(1, mp_context=context, initializer=_die_with_driver) as pool:
+        with ProcessPoolExecutor(1, mp_context=context, initializer=_die_with_driver, initargs=(os.getpid(),)) as pool:
             pool.submit(work, sys.argv[1]).result()
     """
 )

@@ -278,6 +278,12 @@ def test_a_failed_end_state_is_described_in_words(scene) -> None:
     assert task.describe_failure(model, data) == (
         "the handle was turned 60 % of the way to release: still latched"
     )
+    stored = task.metrics(model, data) | {"latched": 1.0}
+    just_short = task.failure_from_metrics(stored | {"handle_turn_fraction": 0.9996})
+    assert just_short == "the handle stopped just short of release (99.9 %): still latched"
+    assert "hardly turned (49 %" in task.failure_from_metrics(
+        stored | {"handle_turn_fraction": 0.496}
+    )
     task.place_door(model, data, xy, yaw, hinge_rad=0.15, handle_rad=0.0)
     words = task.describe_failure(model, data)
     assert words == "unlatched, but the door swung only 50 % of the angle needed"

@@ -274,8 +274,13 @@ def test_a_failed_end_state_is_described_in_words(scene) -> None:
     words = task.describe_failure(model, data)
     assert words == "the nut ends on the table, 12.0 cm from the peg"
     assert task.failure_from_metrics(task.metrics(model, data)) == words
+    # Seated and untouched fails only with the gripper still commanded closed.
     task.place_nut(model, data, np.array([*_peg_xy(task), TABLE_Z + 0.01]), yaw_rad=0.3)
-    assert task.describe_failure(model, data).startswith("not a failure")
+    assert not task.success(model, data, gripper_open=False)
+    assert (
+        task.describe_failure(model, data)
+        == "the nut is on the peg, but the gripper had not opened"
+    )
     in_hand = task.metrics(model, data) | {
         "on_peg": 0.0, "nut_touched": 1.0, "nut_height_above_table_m": 0.12,
         "nut_peg_xy_dist_m": 0.05,
@@ -285,3 +290,5 @@ def test_a_failed_end_state_is_described_in_words(scene) -> None:
     )
     jammed = in_hand | {"nut_touched": 0.0, "nut_peg_xy_dist_m": 0.015, "nut_tilt_rad": 0.8}
     assert task.failure_from_metrics(jammed).startswith("the nut is jammed on the peg's top")
+    tilted_in_hand = jammed | {"nut_touched": 1.0}
+    assert task.failure_from_metrics(tilted_in_hand).startswith("the nut is still in the gripper")

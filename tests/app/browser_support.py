@@ -130,6 +130,21 @@ def log_in(page: Any, password: str, lands_on: str) -> None:
 
 
 @contextmanager
+def logged_in_page(pw: Any, base: str, password: str, path: str) -> Iterator[Any]:
+    """Headless Chromium on ``base`` + ``path``, logged in as admin (the login form the
+    page sends to brings it back there); the browser closes when the block ends."""
+    browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    try:
+        page = browser.new_page(base_url=base)
+        page.set_default_timeout(30_000)
+        page.goto(path)
+        log_in(page, password, re.escape(path) + "$")
+        yield page
+    finally:
+        browser.close()
+
+
+@contextmanager
 def operator_page(
     pw: Any, profile_dir: Path, base: str, password: str, ready_timeout_ms: int = 90_000
 ) -> Iterator[Any]:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, log_in, serve
+from tests.app.browser_support import CHROMIUM, logged_in_page, serve
 
 pytestmark = [
     pytest.mark.browser,
@@ -26,37 +26,33 @@ def test_a_refused_experiment_keeps_its_options_and_ticks(tmp_path: Path) -> Non
     from playwright.sync_api import sync_playwright
 
     data = tmp_path / "data"
-    with serve(data, PASSWORD, control=False) as base, sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(base_url=base)
-            page.set_default_timeout(30_000)
-            page.goto("/jobs")
-            log_in(page, PASSWORD, r"/jobs$")
-            form = page.locator("#launch-experiment")
-            diagnostic = form.locator('input[type="checkbox"][name="experiment.diagnostic"]')
-            assert not diagnostic.is_checked()
-            miss = form.locator('input[name="experiment.miss_fraction"]')
-            assert miss.get_attribute("placeholder") == "the expert's own (0)"
-            form.locator('input[name="experiment.dart"]').fill("0.5")
-            miss.fill("0.2")
-            form.locator('input[name="experiment.select_rollouts"]').fill("10")
-            diagnostic.check()
-            form.locator('input[name="experiment.episodes"]').fill("1")  # refused: >= 2
-            form.locator('button[type="submit"]').click()
-            flash = page.locator("p.flash.error")
-            flash.wait_for()
-            assert "episodes" in (flash.text_content() or "")
-            assert "No jobs yet." in (page.locator("#jobs").text_content() or "")
-            form = page.locator("#launch-experiment")
-            assert form.locator('input[name="experiment.dart"]').input_value() == "0.5"
-            assert form.locator('input[name="experiment.miss_fraction"]').input_value() == "0.2"
-            assert form.locator('input[name="experiment.select_rollouts"]').input_value() == "10"
-            assert form.locator('input[type="checkbox"][name="experiment.diagnostic"]').is_checked()
-            paper = form.locator('input[type="checkbox"][name="experiment.paper_protocol"]')
-            assert not paper.is_checked()
-            shots = os.environ.get("GELLOFORCE_SCREENSHOTS")
-            if shots:
-                page.screenshot(path=str(Path(shots) / "experiment_refused.png"), full_page=True)
-        finally:
-            browser.close()
+    with (
+        serve(data, PASSWORD, control=False) as base,
+        sync_playwright() as pw,
+        logged_in_page(pw, base, PASSWORD, "/jobs") as page,
+    ):
+        form = page.locator("#launch-experiment")
+        diagnostic = form.locator('input[type="checkbox"][name="experiment.diagnostic"]')
+        assert not diagnostic.is_checked()
+        miss = form.locator('input[name="experiment.miss_fraction"]')
+        assert miss.get_attribute("placeholder") == "the expert's own (0)"
+        form.locator('input[name="experiment.dart"]').fill("0.5")
+        miss.fill("0.2")
+        form.locator('input[name="experiment.select_rollouts"]').fill("10")
+        diagnostic.check()
+        form.locator('input[name="experiment.episodes"]').fill("1")  # refused: >= 2
+        form.locator('button[type="submit"]').click()
+        flash = page.locator("p.flash.error")
+        flash.wait_for()
+        assert "episodes" in (flash.text_content() or "")
+        assert "No jobs yet." in (page.locator("#jobs").text_content() or "")
+        form = page.locator("#launch-experiment")
+        assert form.locator('input[name="experiment.dart"]').input_value() == "0.5"
+        assert form.locator('input[name="experiment.miss_fraction"]').input_value() == "0.2"
+        assert form.locator('input[name="experiment.select_rollouts"]').input_value() == "10"
+        assert form.locator('input[type="checkbox"][name="experiment.diagnostic"]').is_checked()
+        paper = form.locator('input[type="checkbox"][name="experiment.paper_protocol"]')
+        assert not paper.is_checked()
+        shots = os.environ.get("GELLOFORCE_SCREENSHOTS")
+        if shots:
+            page.screenshot(path=str(Path(shots) / "experiment_refused.png"), full_page=True)

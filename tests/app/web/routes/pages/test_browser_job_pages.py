@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from gelloforce.episode.synthetic import write_synthetic_dataset
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, log_in, serve
+from tests.app.browser_support import CHROMIUM, logged_in_page, serve
 
 pytestmark = [
     pytest.mark.browser,
@@ -60,74 +60,65 @@ def test_finished_running_and_eval_job_pages(tmp_path: Path) -> None:
         data / "episodes" / "synthetic", 4, num_steps=30, cameras=("wrist", "scene")
     )
     shots = os.environ.get("GELLOFORCE_SCREENSHOTS")
-    with serve(data, PASSWORD, control=False) as base, sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(base_url=base)
-            page.set_default_timeout(30_000)
-            page.goto("/jobs")
-            log_in(page, PASSWORD, r"/jobs$")
+    with (
+        serve(data, PASSWORD, control=False) as base,
+        sync_playwright() as pw,
+        logged_in_page(pw, base, PASSWORD, "/jobs") as page,
+    ):
+        # A short training: the banner says it launched, then goes once it succeeded.
+        train_id = _launch(
+            page,
+            "train",
+            {"data": "episodes/synthetic", "preset": "small", "steps": "20"},
+        )
+        assert f"job {train_id} (train) launched" in page.locator(".flash").inner_text()
+        page.wait_for_function(DONE, timeout=240_000)
+        assert page.locator("#job-status").inner_text() == "succeeded"
+        page.wait_for_function("document.querySelectorAll('.flash').length === 0")
+        cancel = page.locator("#cancel")
+        assert cancel.is_disabled()
+        assert float(cancel.evaluate("el => getComputedStyle(el).opacity")) < 0.6
+        page.wait_for_function("document.querySelector('#p-loss').textContent !== '—'")
+        assert _legend_drawn(page)
+        if shots:
+            page.screenshot(path=str(Path(shots) / "job_train.png"), full_page=True)
 
-            # A short training: the banner says it launched, then goes once it succeeded.
-            train_id = _launch(
-                page,
-                "train",
-                {"data": "episodes/synthetic", "preset": "small", "steps": "20"},
-            )
-            assert f"job {train_id} (train) launched" in page.locator(".flash").inner_text()
-            page.wait_for_function(DONE, timeout=240_000)
-            assert page.locator("#job-status").inner_text() == "succeeded"
-            page.wait_for_function("document.querySelectorAll('.flash').length === 0")
-            cancel = page.locator("#cancel")
-            assert cancel.is_disabled()
-            assert float(cancel.evaluate("el => getComputedStyle(el).opacity")) < 0.6
-            page.wait_for_function("document.querySelector('#p-loss').textContent !== '—'")
-            assert _legend_drawn(page)
-            if shots:
-                page.screenshot(path=str(Path(shots) / "job_train.png"), full_page=True)
+        # A long one: Cancel asks; dismissing keeps it running, accepting cancels it.
+        long_id = _launch(
+            page, "train", {"data": "episodes/synthetic", "preset": "small", "steps": "1000000"}
+        )
+        page.wait_for_function("document.querySelector('#job-status').textContent === 'running'")
+        asked: list[str] = []
 
-            # A long one: Cancel asks; dismissing keeps it running, accepting cancels it.
-            long_id = _launch(
-                page, "train", {"data": "episodes/synthetic", "preset": "small", "steps": "1000000"}
-            )
-            page.wait_for_function(
-                "document.querySelector('#job-status').textContent === 'running'"
-            )
-            asked: list[str] = []
+        def dismiss(dialog) -> None:
+            asked.append(dialog.message)
+            dialog.dismiss()
 
-            def dismiss(dialog) -> None:
-                asked.append(dialog.message)
-                dialog.dismiss()
+        page.once("dialog", dismiss)
+        page.locator("#cancel").click()
+        assert asked and f"Cancel job {long_id} (train)?" in asked[0]
+        assert "checkpoint" in asked[0]
+        assert page.url.endswith(f"/jobs/{long_id}")
+        assert page.locator("#job-status").inner_text() == "running"
+        page.once("dialog", lambda dialog: dialog.accept())
+        page.locator("#cancel").click()
+        page.wait_for_function(DONE, timeout=60_000)
+        assert page.locator("#job-status").inner_text() == "cancelled"
 
-            page.once("dialog", dismiss)
-            page.locator("#cancel").click()
-            assert asked and f"Cancel job {long_id} (train)?" in asked[0]
-            assert "checkpoint" in asked[0]
-            assert page.url.endswith(f"/jobs/{long_id}")
-            assert page.locator("#job-status").inner_text() == "running"
-            page.once("dialog", lambda dialog: dialog.accept())
-            page.locator("#cancel").click()
-            page.wait_for_function(DONE, timeout=60_000)
-            assert page.locator("#job-status").inner_text() == "cancelled"
-
-            # An evaluation of the short run: rollouts and successes, no loss plot.
-            eval_id = _launch(
-                page,
-                "eval",
-                {"run": f"jobs/{train_id}/run", "task": "nut_assembly", "rollouts": "1"},
-            )
-            assert page.locator("#loss-plot").count() == 0
-            assert page.locator("#p-loss").count() == 0
-            page.wait_for_function(DONE, timeout=400_000)
-            assert page.locator("#job-status").inner_text() == "succeeded", page.locator(
-                "#log"
-            ).inner_text()[-2000:]
-            page.wait_for_function("document.querySelector('#p-rollouts').textContent === '1 / 1'")
-            assert re.fullmatch(
-                r"[01] of 1 \((0|100) %\)", page.locator("#p-successes").inner_text()
-            )
-            assert eval_id > long_id
-            if shots:
-                page.screenshot(path=str(Path(shots) / "job_eval.png"), full_page=True)
-        finally:
-            browser.close()
+        # An evaluation of the short run: rollouts and successes, no loss plot.
+        eval_id = _launch(
+            page,
+            "eval",
+            {"run": f"jobs/{train_id}/run", "task": "nut_assembly", "rollouts": "1"},
+        )
+        assert page.locator("#loss-plot").count() == 0
+        assert page.locator("#p-loss").count() == 0
+        page.wait_for_function(DONE, timeout=400_000)
+        assert page.locator("#job-status").inner_text() == "succeeded", page.locator(
+            "#log"
+        ).inner_text()[-2000:]
+        page.wait_for_function("document.querySelector('#p-rollouts').textContent === '1 / 1'")
+        assert re.fullmatch(r"[01] of 1 \((0|100) %\)", page.locator("#p-successes").inner_text())
+        assert eval_id > long_id
+        if shots:
+            page.screenshot(path=str(Path(shots) / "job_eval.png"), full_page=True)

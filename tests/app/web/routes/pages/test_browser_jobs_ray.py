@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, log_in, serve
+from tests.app.browser_support import CHROMIUM, logged_in_page, serve
 
 pytest.importorskip("ray")
 
@@ -60,64 +60,57 @@ def test_the_job_page_shows_ray_stages_and_cancels_them(tmp_path: Path, ray_clus
     with (
         serve(tmp_path / "data", PASSWORD, control=False, env_extra=env) as base,
         sync_playwright() as pw,
+        logged_in_page(pw, base, PASSWORD, "/jobs") as page,
     ):
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(base_url=base)
-            page.set_default_timeout(30_000)
-            page.goto("/jobs")
-            log_in(page, PASSWORD, r"/jobs$")
-            form = page.locator("#launch-experiment")
-            for name, value in {
-                "tasks": "nut_assembly",
-                "inputs": "position,position+force",
-                "seeds": "1",
-                "rollouts": "1",
-                "episodes": "2",
-                "steps": str(STEPS),
-            }.items():
-                form.locator(f'input[name="experiment.{name}"]').fill(value)
-            form.locator('select[name="experiment.backend"]').select_option("ray")
-            form.locator('button[type="submit"]').click()
-            page.wait_for_url(re.compile(r"/jobs/\d+$"))
+        form = page.locator("#launch-experiment")
+        for name, value in {
+            "tasks": "nut_assembly",
+            "inputs": "position,position+force",
+            "seeds": "1",
+            "rollouts": "1",
+            "episodes": "2",
+            "steps": str(STEPS),
+        }.items():
+            form.locator(f'input[name="experiment.{name}"]').fill(value)
+        form.locator('select[name="experiment.backend"]').select_option("ray")
+        form.locator('button[type="submit"]').click()
+        page.wait_for_url(re.compile(r"/jobs/\d+$"))
 
-            def training() -> list[list[str]]:
-                return [
-                    row
-                    for key, row in _rows(page).items()
-                    if key.startswith("train/") and row[2] == "running" and "/" in row[5]
-                ]
+        def training() -> list[list[str]]:
+            return [
+                row
+                for key, row in _rows(page).items()
+                if key.startswith("train/") and row[2] == "running" and "/" in row[5]
+            ]
 
-            running = _until(training, "a training stage with progress on the page")
-            assert page.locator("#job-status").inner_text() == "running"
-            assert "(ray backend)" in page.locator("#stages-backend").inner_text()
-            rows = _rows(page)
-            assert len(rows) == 1 + 2 * 2  # record the task, train + eval each input set
-            cell, kind, _, node, attempt, progress = running[0]
-            assert kind == "train" and cell.startswith("nut_assembly/position")
-            # The node's address (Ray advertises this machine's own for 127.0.0.1) and the
-            # start of its Ray id (nodes of one machine share the address).
-            assert re.fullmatch(r"\d+\.\d+\.\d+\.\d+ \([0-9a-f]{8}\)", node), node
-            assert attempt == "1" and progress.endswith(f"/ {STEPS}"), progress
-            assert rows["record/nut_assembly"][2] == "done"
-            assert ray_cluster.stage_processes()
+        running = _until(training, "a training stage with progress on the page")
+        assert page.locator("#job-status").inner_text() == "running"
+        assert "(ray backend)" in page.locator("#stages-backend").inner_text()
+        rows = _rows(page)
+        assert len(rows) == 1 + 2 * 2  # record the task, train + eval each input set
+        cell, kind, _, node, attempt, progress = running[0]
+        assert kind == "train" and cell.startswith("nut_assembly/position")
+        # The node's address (Ray advertises this machine's own for 127.0.0.1) and the
+        # start of its Ray id (nodes of one machine share the address).
+        assert re.fullmatch(r"\d+\.\d+\.\d+\.\d+ \([0-9a-f]{8}\)", node), node
+        assert attempt == "1" and progress.endswith(f"/ {STEPS}"), progress
+        assert rows["record/nut_assembly"][2] == "done"
+        assert ray_cluster.stage_processes()
 
-            page.once("dialog", lambda dialog: dialog.accept())  # Cancel asks first
-            page.click("#cancel")
-            _until(
-                lambda: page.locator("#job-status").inner_text() == "cancelled",
-                "the job to be cancelled",
-                300,
-            )
+        page.once("dialog", lambda dialog: dialog.accept())  # Cancel asks first
+        page.click("#cancel")
+        _until(
+            lambda: page.locator("#job-status").inner_text() == "cancelled",
+            "the job to be cancelled",
+            300,
+        )
 
-            def final_states() -> dict[str, str]:
-                # The page reads the stages after the status: the table follows a tick later.
-                states = {key: row[2] for key, row in _rows(page).items()}
-                return states if "running" not in states.values() else {}
+        def final_states() -> dict[str, str]:
+            # The page reads the stages after the status: the table follows a tick later.
+            states = {key: row[2] for key, row in _rows(page).items()}
+            return states if "running" not in states.values() else {}
 
-            states = _until(final_states, "the stage table's final states", 60)
-        finally:
-            browser.close()
+        states = _until(final_states, "the stage table's final states", 60)
     assert states.pop("record/nut_assembly") == "done"
     assert set(states.values()) == {"cancelled"}, states
     _until(lambda: not ray_cluster.stage_processes(), "the stage processes to end", 300)

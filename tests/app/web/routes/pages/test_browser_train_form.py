@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from gelloforce.episode.synthetic import write_synthetic_dataset
-from tests.app.browser_support import CHROMIUM, CHROMIUM_ARGS, log_in, serve
+from tests.app.browser_support import CHROMIUM, logged_in_page, serve
 
 pytestmark = [
     pytest.mark.browser,
@@ -31,36 +31,32 @@ def test_one_episode_is_refused_before_launch_and_the_form_keeps_its_values(
 
     data = tmp_path / "data"
     write_synthetic_dataset(data / "episodes" / "one", 1, num_steps=20, image_hw=(8, 8))
-    with serve(data, PASSWORD, control=False) as base, sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(base_url=base)
-            page.set_default_timeout(30_000)
-            page.goto("/jobs")
-            log_in(page, PASSWORD, r"/jobs$")
-            # As the operator page's "Train a policy on these demonstrations" link opens it.
-            page.goto("/jobs?kind=train&train.data=episodes/one#launch-train")
-            form = page.locator("#launch-train")
-            assert form.locator('input[name="train.data"]').input_value() == "episodes/one"
-            form.locator('select[name="train.preset"]').select_option("small")
-            form.locator('input[name="train.seed"]').fill("3")
-            form.locator('input[name="train.steps"]').fill("50")
-            form.locator('button[type="submit"]').click()
-            flash = page.locator("p.flash.error")
-            flash.wait_for()
-            text = flash.text_content() or ""
-            assert "1 successful episode(s)" in text and "at least 2" in text, text
-            # Nothing launched: the list is empty and no job folder was made.
-            assert "No jobs yet." in (page.locator("#jobs").text_content() or "")
-            assert not (data / "jobs").exists() or not any((data / "jobs").iterdir())
-            # The form is as it was filled in.
-            form = page.locator("#launch-train")
-            assert form.locator('input[name="train.data"]').input_value() == "episodes/one"
-            assert form.locator('select[name="train.preset"]').input_value() == "small"
-            assert form.locator('input[name="train.seed"]').input_value() == "3"
-            assert form.locator('input[name="train.steps"]').input_value() == "50"
-            shots = os.environ.get("GELLOFORCE_SCREENSHOTS")
-            if shots:
-                page.screenshot(path=str(Path(shots) / "train_refused.png"), full_page=True)
-        finally:
-            browser.close()
+    with (
+        serve(data, PASSWORD, control=False) as base,
+        sync_playwright() as pw,
+        logged_in_page(pw, base, PASSWORD, "/jobs") as page,
+    ):
+        # As the operator page's "Train a policy on these demonstrations" link opens it.
+        page.goto("/jobs?kind=train&train.data=episodes/one#launch-train")
+        form = page.locator("#launch-train")
+        assert form.locator('input[name="train.data"]').input_value() == "episodes/one"
+        form.locator('select[name="train.preset"]').select_option("small")
+        form.locator('input[name="train.seed"]').fill("3")
+        form.locator('input[name="train.steps"]').fill("50")
+        form.locator('button[type="submit"]').click()
+        flash = page.locator("p.flash.error")
+        flash.wait_for()
+        text = flash.text_content() or ""
+        assert "1 successful episode(s)" in text and "at least 2" in text, text
+        # Nothing launched: the list is empty and no job folder was made.
+        assert "No jobs yet." in (page.locator("#jobs").text_content() or "")
+        assert not (data / "jobs").exists() or not any((data / "jobs").iterdir())
+        # The form is as it was filled in.
+        form = page.locator("#launch-train")
+        assert form.locator('input[name="train.data"]').input_value() == "episodes/one"
+        assert form.locator('select[name="train.preset"]').input_value() == "small"
+        assert form.locator('input[name="train.seed"]').input_value() == "3"
+        assert form.locator('input[name="train.steps"]').input_value() == "50"
+        shots = os.environ.get("GELLOFORCE_SCREENSHOTS")
+        if shots:
+            page.screenshot(path=str(Path(shots) / "train_refused.png"), full_page=True)

@@ -28,7 +28,13 @@ from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 import numpy as np
 
-from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
+from gelloforce.learning.rollout_modes import (
+    DEFAULT_ROLLOUT_BATCH,
+    DEFAULT_ROLLOUT_SECONDS,
+    DEFAULT_ROLLOUTS,
+)
 from gelloforce.learning.sim_rollout import (
     ROLLOUT_MODES,
     LeaderRollout,
@@ -264,15 +270,15 @@ def _filming(
 def evaluate(
     run_dir: str | Path,
     task: str,
-    rollouts: int = 15,
+    rollouts: int = DEFAULT_ROLLOUTS,
     controller: str = "fp",
-    k_f: float = 0.015,
+    k_f: float = DEFAULT_K_F,
     seed_offset: int = EVAL_SEED_OFFSET,
     execution: str = "temporal_ensembling",
     video_path: str | Path | None = None,
     progress: bool = True,
-    max_duration_s: float = 25.0,
-    ensemble_decay: float = 0.01,
+    max_duration_s: float = DEFAULT_ROLLOUT_SECONDS,
+    ensemble_decay: float = ACT_ENSEMBLE_DECAY,
     query_period: int | None = None,
     which: str = "best",
     progress_dir: str | Path | None = None,

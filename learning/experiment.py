@@ -25,7 +25,14 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypedDict
 
-from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
+from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
+from gelloforce.learning.rollout_modes import (
+    DEFAULT_ROLLOUT_BATCH,
+    DEFAULT_ROLLOUT_SECONDS,
+    DEFAULT_ROLLOUTS,
+    ROLLOUT_MODES,
+)
 
 # Re-exported: the names the experiment's users import from here.
 from gelloforce.learning.seed_ranges import (
@@ -113,7 +120,7 @@ class ExperimentConfig:
     tasks: tuple[str, ...] = TABLE_I_TASKS
     inputs: tuple[str, ...] = ("position", "position+force")
     seeds: int = 3
-    rollouts: int = 15
+    rollouts: int = DEFAULT_ROLLOUTS
     episodes: int = 25
     preset: str = "small"
     steps: int | None = None
@@ -121,9 +128,9 @@ class ExperimentConfig:
         default_factory=lambda: {"wrist": (48, 64), "scene": (48, 64)}
     )
     controller: str = "fp"
-    k_f: float = 0.015
+    k_f: float = DEFAULT_K_F
     #: Time limit of one rollout (simulated seconds).
-    rollout_seconds: float = 25.0
+    rollout_seconds: float = DEFAULT_ROLLOUT_SECONDS
     #: Share of demonstrations recorded with DART noise (sim.dart); 0 = clean only.
     dart_fraction: float = 0.0
     #: Operator-like randomness in the experts (speed, pauses, misses); off = deterministic.
@@ -137,7 +144,7 @@ class ExperimentConfig:
     #: position inputs) per task and seed: it separates "cannot see" from "cannot act".
     diagnostic: bool = False
     execution: str = "temporal_ensembling"
-    ensemble_decay: float = 0.01
+    ensemble_decay: float = ACT_ENSEMBLE_DECAY
     #: Where a rollout's targets go (:mod:`gelloforce.learning.evaluate`): ``leader``,
     #: the paper's deployment (the policy replaces the leader, no feedback anywhere), or
     #: ``operator_hand`` (the simulated hand on the virtual GELLO, FP feedback on; what

@@ -17,7 +17,7 @@ import torch
 
 from gelloforce.learning import checkpoint as ckpt
 from gelloforce.learning.act.config import ACTConfig
-from gelloforce.learning.act.ensembling import ActionScheduler, make_scheduler
+from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY, ActionScheduler, make_scheduler
 from gelloforce.learning.act.model import ACTModel
 from gelloforce.learning.act.normalization import NormStats
 from gelloforce.learning.act.precision import fast_bf16, resolve_precision
@@ -97,7 +97,7 @@ class ACTPolicy(_Scheduled):
         stats: NormStats,
         *,
         execution: str = "temporal_ensembling",
-        ensemble_decay: float = 0.01,
+        ensemble_decay: float = ACT_ENSEMBLE_DECAY,
         query_period: int | None = None,
         precision: str = "fp32",
     ) -> None:
@@ -125,7 +125,7 @@ class ACTPolicy(_Scheduled):
         which: str = "best",
         device: str = "cpu",
         execution: str = "temporal_ensembling",
-        ensemble_decay: float = 0.01,
+        ensemble_decay: float = ACT_ENSEMBLE_DECAY,
         query_period: int | None = None,
         precision: str | None = None,
     ) -> ACTPolicy:

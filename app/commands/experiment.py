@@ -263,6 +263,8 @@ def _eval_progress_dir(out: str | None) -> Path | None:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_SECONDS, DEFAULT_ROLLOUTS
+
     p = sub.add_parser(
         "eval",
         help="roll a trained policy out: in a simulated task through the FP loop, or on a robot",
@@ -271,11 +273,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--run", required=True, help="training run directory")
     p.add_argument("--task", required=True)
-    p.add_argument("--rollouts", type=int, default=15)
+    p.add_argument("--rollouts", type=int, default=DEFAULT_ROLLOUTS)
     add_loop_arguments(p, rate=False)
     _execution_options(p)
     p.add_argument("--video", help="save the first rollout as an animated GIF")
-    p.add_argument("--max-seconds", type=float, default=25.0, help="time limit of a rollout (s)")
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=DEFAULT_ROLLOUT_SECONDS,
+        help="time limit of a rollout (s)",
+    )
     p.add_argument("--out", help="write per-rollout results as JSON")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--robot", help="robot address: roll out on the real robot (interactive)")
@@ -449,7 +456,7 @@ def _seed_range_options(p: argparse.ArgumentParser) -> None:
 
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
-    from gelloforce.learning.act.ensembling import SCHEDULERS
+    from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY, SCHEDULERS
     from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
 
     p.add_argument(
@@ -459,7 +466,10 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
         help="; ".join(f"{k}: {v}" for k, v in SCHEDULERS.items()),
     )
     p.add_argument(
-        "--ensemble-decay", type=float, default=0.01, help="temporal ensembling's m (ACT: 0.01)"
+        "--ensemble-decay",
+        type=float,
+        default=ACT_ENSEMBLE_DECAY,
+        help=f"temporal ensembling's m (ACT: {ACT_ENSEMBLE_DECAY})",
     )
     p.add_argument("--query-period", type=int, help="receding horizon's n (default k // 5)")
     p.add_argument(

@@ -17,6 +17,10 @@ from typing import Protocol
 
 import numpy as np
 
+#: Temporal ensembling's m in ACT (older predictions weigh ``exp(-m i)``): the default
+#: everywhere a policy is rolled out.
+ACT_ENSEMBLE_DECAY = 0.01
+
 
 class ActionScheduler(Protocol):
     """Turns chunk predictions into one action per step."""
@@ -50,7 +54,7 @@ class TemporalEnsembler:
     covering chunk and takes their weighted mean, oldest first as in ACT.
     """
 
-    def __init__(self, chunk_size: int, decay: float = 0.01) -> None:
+    def __init__(self, chunk_size: int, decay: float = ACT_ENSEMBLE_DECAY) -> None:
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         if decay < 0:
@@ -128,7 +132,11 @@ class ChunkExecutor:
 
 
 def make_scheduler(
-    execution: str, chunk_size: int, *, decay: float = 0.01, query_period: int | None = None
+    execution: str,
+    chunk_size: int,
+    *,
+    decay: float = ACT_ENSEMBLE_DECAY,
+    query_period: int | None = None,
 ) -> ActionScheduler:
     """The scheduler for an execution mode (see :data:`SCHEDULERS`).
 

@@ -216,3 +216,32 @@ def test_the_eval_forms_rollout_modes_are_the_registrys() -> None:
     assert modes == ROLLOUT_MODES and EvalParams(run="r").rollout_mode == ROLLOUT_MODES[0]
     argv = build_argv("eval", {"run": "r", "rollout_mode": "operator_hand"}, Path("out"))
     assert build_parser().parse_args(argv[3:]).rollout_mode == "operator_hand"
+
+
+def test_the_rollout_defaults_have_one_source() -> None:
+    """Rollouts per policy, their time limit, ACT's ensembling m and k_f: one constant
+    each, read by evaluate(), ExperimentConfig, `gelloforce eval` and the web form."""
+    import inspect
+
+    from gelloforce.app.web.jobs.kinds import EvalParams
+    from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+    from gelloforce.learning import evaluate as evaluate_module
+    from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
+    from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_SECONDS, DEFAULT_ROLLOUTS
+
+    signature = inspect.signature(evaluate_module.evaluate).parameters
+    expected = {
+        "rollouts": DEFAULT_ROLLOUTS,
+        "max_duration_s": DEFAULT_ROLLOUT_SECONDS,
+        "ensemble_decay": ACT_ENSEMBLE_DECAY,
+        "k_f": DEFAULT_K_F,
+    }
+    assert {k: signature[k].default for k in expected} == expected
+    config = ExperimentConfig()
+    assert (config.rollouts, config.rollout_seconds) == (DEFAULT_ROLLOUTS, DEFAULT_ROLLOUT_SECONDS)
+    assert (config.ensemble_decay, config.k_f) == (ACT_ENSEMBLE_DECAY, DEFAULT_K_F)
+    args = build_parser().parse_args(["eval", "--run", "r", "--task", "nut_assembly"])
+    assert (args.rollouts, args.max_seconds) == (DEFAULT_ROLLOUTS, DEFAULT_ROLLOUT_SECONDS)
+    assert args.ensemble_decay == ACT_ENSEMBLE_DECAY
+    assert EvalParams(run="r").rollouts == DEFAULT_ROLLOUTS

@@ -19,6 +19,7 @@ from pydantic.config import JsonDict
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.learning.experiment import config_default as _experiment_default
+from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUTS
 
 #: What a job's outputs folder is called inside data_dir/jobs/<id>/.
 RUN_DIR_NAME = "run"
@@ -74,7 +75,7 @@ class EvalParams(BaseModel):
     run: str = _PATH_FIELD
     """Training run folder (holds config.json and the policy)."""
     task: str = Field(default="nut_assembly", pattern=_NAME)
-    rollouts: int = Field(default=15, ge=1, le=1000)
+    rollouts: int = Field(default=DEFAULT_ROLLOUTS, ge=1, le=1000)
     rollout_mode: Literal["leader", "operator_hand"] = "leader"
     """leader: the policy's targets replace the leader, as deployed (no feedback);
     operator_hand: they move the simulated hand on the virtual GELLO (earlier results)."""

@@ -21,7 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gelloforce.app.commands.control",  # control
     "gelloforce.app.commands.record",  # record, replay, dataset
     "gelloforce.app.commands.learn",  # train
-    "gelloforce.app.commands.experiment",  # eval, experiment
+    "gelloforce.app.commands.experiment",  # eval, experiment, experiment-record
     "gelloforce.app.commands.figure",  # figure
     "gelloforce.app.commands.study",  # study ...
     "gelloforce.app.commands.serve",  # serve

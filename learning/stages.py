@@ -149,8 +149,13 @@ def plan(config: ExperimentConfig) -> list[Stage]:
 
 
 def is_done(stage: Stage, storage: Storage, config: ExperimentConfig) -> bool:
-    """Whether ``stage``'s outputs are committed in ``storage`` (so resuming skips it)."""
+    """Whether ``stage``'s outputs are committed in ``storage``, or no longer needed, so
+    that resuming skips it: a leg with an evaluation needs no training, a task whose legs
+    are all evaluated no demonstrations (a folder restored from an experiment's record
+    on another machine has the evaluations without either: learning.experiment_record)."""
     if stage.leg is None:
+        if task_evaluated(stage.task, storage, config):
+            return True
         path = f"data/{stage.task}/{SUMMARY_NAME}"
         if not storage.exists(path):
             return False
@@ -159,10 +164,22 @@ def is_done(stage: Stage, storage: Storage, config: ExperimentConfig) -> bool:
         return summary.get("seeds", []) == list(
             range(demonstrations.start, demonstrations.stop)
         ) and (summary.get("settings", {}).get("task") == stage.task)
+    if leg_evaluated(stage.leg, storage):
+        return True
     if stage.kind == "train":
         path = f"runs/{stage.leg.tag}/{RUN_PROGRESS}"
         return storage.exists(path) and training_done(storage.read_text(path))
-    return storage.exists(f"eval/{stage.leg.file_name}.json")
+    return False
+
+
+def leg_evaluated(leg: Leg, storage: Storage) -> bool:
+    """The leg's report evaluation is stored (its cell is final)."""
+    return storage.exists(f"eval/{leg.file_name}.json")
+
+
+def task_evaluated(task: str, storage: Storage, config: ExperimentConfig) -> bool:
+    """Every leg of ``task`` is evaluated: nothing will read its demonstrations again."""
+    return all(leg_evaluated(leg, storage) for leg in legs(config) if leg.task == task)
 
 
 def stored_outcome(stage: Stage, storage: Storage) -> StageOutcome:
@@ -219,7 +236,13 @@ def record_stage(
     workers: int = 1,
     on_progress: ProgressFn | None = None,
 ) -> StageOutcome:
-    """Record (or complete) a task's demonstrations in ``out/data/<task>``."""
+    """Record (or complete) a task's demonstrations in ``out/data/<task>``; nothing when
+    every leg of the task is evaluated already (see :func:`is_done`)."""
+    from gelloforce.learning.storage import Storage
+
+    if task_evaluated(task, Storage(out), config):
+        print(f"{task}: every leg is evaluated; its demonstrations are not needed")
+        return {"timings_s": {}}
     # Import the training stack (torchvision -> torch._dynamo -> triton's bundled LLVM)
     # before the recorder opens MuJoCo's EGL context (Mesa's llvmpipe, another LLVM):
     # loaded in the other order, the two LLVMs collide and the process segfaults.
@@ -268,8 +291,10 @@ def train_stage(
     device: str = "cpu",
     on_progress: ProgressFn | None = None,
 ) -> StageOutcome:
-    """Train (or resume) one leg's policy in ``out/runs/<tag>``; nothing if it is done."""
+    """Train (or resume) one leg's policy in ``out/runs/<tag>``; nothing if it is done,
+    or if the leg is evaluated already (see :func:`is_done`)."""
     from gelloforce.learning.act.config import preset
+    from gelloforce.learning.storage import Storage
     from gelloforce.learning.train import train
     from gelloforce.learning.train_config import TrainConfig
 
@@ -277,6 +302,8 @@ def train_stage(
     run_dir = out / "runs" / leg.tag
     progress_file = run_dir / RUN_PROGRESS
     if progress_file.exists() and training_done(progress_file.read_text()):
+        return {"timings_s": {}}
+    if leg_evaluated(leg, Storage(out)):
         return {"timings_s": {}}
     from gelloforce.learning.checkpoint import CHECKPOINT_NAME
 

@@ -195,6 +195,8 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
 
     if args.paper_protocol:
         _apply_paper_protocol(args)
+    if args.restore_from:
+        _restore(args.restore_from, args.out)
     try:
         config = ExperimentConfig(
             tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
@@ -239,6 +241,30 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
         f"results in {args.out}/table1.md, "
         "table1.csv, table1.png"
     )
+    return 0
+
+
+def _restore(src: str, out: str) -> None:
+    from gelloforce.learning.experiment_record import RecordError, restore_record
+
+    try:
+        written = restore_record(src, out)
+    except (RecordError, FileNotFoundError) as exc:
+        raise CommandError(str(exc)) from None
+    legs = sum(rel.startswith("eval/") for rel in written)
+    print(f"restored {len(written)} file(s) from {src} into {out}: {legs} evaluated leg(s)")
+
+
+def run_experiment_record(args: argparse.Namespace) -> int:
+    from gelloforce.learning.experiment_record import RecordError, save_record
+
+    try:
+        written = save_record(args.out, args.to)
+    except (RecordError, FileNotFoundError) as exc:
+        raise CommandError(str(exc)) from None
+    for rel in written:
+        print(rel)
+    print(f"{len(written)} file(s) of {args.out}'s record written to {args.to}")
     return 0
 
 
@@ -395,6 +421,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="results folder; with --backend ray also a shared path or an fsspec URL",
     )
     p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument(
+        "--restore-from",
+        metavar="DIR",
+        help="first bring an experiment record saved with `experiment-record` into "
+        "--out (a fresh machine: evaluated legs are not redone)",
+    )
     # The options shared with `eval` default to the experiment's own values here.
     p.set_defaults(
         func=run_experiment_cmd,
@@ -403,6 +435,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         ensemble_decay=d("ensemble_decay"),
         rollout_mode=d("rollout_mode"),
     )
+
+    p = sub.add_parser(
+        "experiment-record",
+        help="keep an experiment's record (evaluations, costs, report) where it outlives "
+        "the machine",
+        description="Copy the small files that hold an experiment's answer and cost "
+        "(eval/, selection/, the trainings' progress, the recordings' seconds, the "
+        "sittings, the report) from its folder into DIR. `gelloforce experiment "
+        "--restore-from DIR` brings them back on a fresh machine.",
+    )
+    p.add_argument("--out", required=True, help="the experiment's folder")
+    p.add_argument("--to", required=True, metavar="DIR", help="where to keep its record")
+    p.set_defaults(func=run_experiment_record)
 
 
 def _rate_pair(text: str) -> tuple[float, float]:

@@ -92,7 +92,9 @@ class LocalBackend:
                 workers=config.record_workers,
                 on_progress=status.progress(stage.key),
             )
-            board.update(stage.key, state="done", finished_at=time.time())
+            # "reused": every leg of the task was evaluated, nothing was recorded.
+            state = "done" if "summary" in outcomes[stage.key] else "reused"
+            board.update(stage.key, state=state, finished_at=time.time())
         legs = [s.leg for s in stages if s.kind == "train" and s.leg is not None]
         for leg, (evaluation, timings) in _run_legs(legs, config, out, progress, status).items():
             outcomes[f"train/{leg.tag}"] = {"timings_s": {}}

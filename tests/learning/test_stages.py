@@ -35,3 +35,24 @@ def test_plan_orders_stages_and_is_done_reads_commit_files(tmp_path) -> None:
         Stage("deploy", "nut_assembly")
     with pytest.raises(ValueError, match="no leg"):
         Stage("record", "nut_assembly", Leg("nut_assembly", "position", "position", 0))
+
+
+def test_evaluated_legs_need_neither_training_nor_demonstrations(tmp_path) -> None:
+    """A folder restored from an experiment's record (another machine) has evaluations
+    but no checkpoints or episodes: what only fed those evaluations counts as done."""
+    from gelloforce.learning.experiment import ExperimentConfig
+
+    config = ExperimentConfig(tasks=("nut_assembly", "door_opening"), seeds=1, episodes=2)
+    stages = {s.key: s for s in plan(config)}
+    storage = Storage(tmp_path)
+    nut_legs = [s.leg for s in stages.values() if s.kind == "eval" and s.task == "nut_assembly"]
+    storage.write_text(f"eval/{nut_legs[0].file_name}.json", "{}")
+    first = nut_legs[0].tag
+    assert is_done(stages[f"train/{first}"], storage, config)
+    assert is_done(stages[f"eval/{first}"], storage, config)
+    # One nut leg still to train: its demonstrations are still needed.
+    assert not is_done(stages["record/nut_assembly"], storage, config)
+    assert not is_done(stages[f"train/{nut_legs[1].tag}"], storage, config)
+    storage.write_text(f"eval/{nut_legs[1].file_name}.json", "{}")
+    assert is_done(stages["record/nut_assembly"], storage, config)
+    assert not is_done(stages["record/door_opening"], storage, config)

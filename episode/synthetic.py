@@ -41,18 +41,20 @@ def write_synthetic_episode(
     image_hw: tuple[int, int] = (48, 64),
     seed: int = 0,
     success: bool = True,
+    rate_hz: float = RATE_HZ,
 ) -> Path:
-    """Write one synthetic episode with the real writer and return its path."""
+    """Write one synthetic episode, recorded at ``rate_hz``, with the real writer and
+    return its path."""
     rng = np.random.default_rng(seed)
     phase0 = rng.uniform(0, 2 * np.pi)
     amplitude = rng.uniform(0.3, 0.6, size=DOF)
     freq_hz = rng.uniform(0.3, 0.5)
-    dt = 1.0 / RATE_HZ
+    dt = 1.0 / rate_hz
     metadata = {
         "task": "synthetic",
         "controller": "fp",
         "k_f": 0.5,
-        "rate_hz": RATE_HZ,
+        "rate_hz": rate_hz,
         "seed": seed,
         "sim": True,
         "calibration": {"joint_offsets_rad": [0.0] * DOF, "joint_signs": [1] * DOF},

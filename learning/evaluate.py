@@ -61,6 +61,35 @@ if TYPE_CHECKING:
 EVAL_SEED_OFFSET = 1000
 
 
+def trained_rate_hz(run_dir: str | Path) -> float:
+    """The loop rate the policy's actions were recorded at, which its rollouts must run
+    at (a chunk of 50 steps is one second at 50 Hz, half of one at 100 Hz): as the run
+    recorded it, or (runs trained before it did) from its training data's metadata, or,
+    with neither, the loop's default, at which every earlier recording ran unless
+    ``record --rate-hz`` said otherwise."""
+    import warnings
+
+    from gelloforce.control.loop import LoopConfig
+    from gelloforce.episode import list_episodes
+    from gelloforce.learning.train import recorded_rate_hz
+
+    config = json.loads((Path(run_dir) / "config.json").read_text())
+    rate = config.get("rate_hz")
+    if isinstance(rate, int | float) and rate > 0:
+        return float(rate)
+    data_dir = config.get("train", {}).get("data_dir") or config.get("data_dir")
+    episodes = list_episodes(data_dir) if data_dir and Path(data_dir).is_dir() else []
+    rate = recorded_rate_hz(episodes[:1]) if episodes else None
+    if rate is None:
+        rate = LoopConfig.rate_hz
+        warnings.warn(
+            f"{run_dir} does not say the rate of its training data; rolling out at the "
+            f"loop's default {rate:g} Hz",
+            stacklevel=2,
+        )
+    return float(rate)
+
+
 def camera_sizes(run_dir: str | Path) -> dict[str, tuple[int, int]]:
     """Camera name -> (H, W) the policy was trained on: as the run recorded them, or
     (runs trained before they did) from its training data."""
@@ -330,7 +359,8 @@ def evaluate(
     if batch > 1 and rollout_mode != "leader":
         raise ValueError("batch > 1 needs rollout_mode 'leader' (the hand mode runs one rig)")
     batch = min(batch, rollouts)
-    ticks_per_rollout = max(1, int(max_duration_s * 50.0))
+    rate_hz = trained_rate_hz(run_dir)
+    ticks_per_rollout = max(1, int(max_duration_s * rate_hz))
     result = EvaluationResult(run_dir=str(run_dir), task=task)
     bar = tqdm(
         total=rollouts,
@@ -372,7 +402,10 @@ def evaluate(
     seeds = [seed_offset + i for i in range(rollouts)]
     try:
         if rollout_mode == "leader":
-            slots = [(rig, leader_place_loop(rig, PolicySlot(policy), cameras)) for rig in rigs]
+            slots = [
+                (rig, leader_place_loop(rig, PolicySlot(policy), cameras, rate_hz=rate_hz))
+                for rig in rigs
+            ]
             rig_of: dict[int, SimRig] = {}
 
             def started(index: int, rollout: LeaderRollout) -> None:
@@ -393,7 +426,8 @@ def evaluate(
             )
         else:
             rig = rigs[0]
-            loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=50.0, controller=controller, k_f=k_f))
+            settings = LoopConfig(rate_hz=rate_hz, controller=controller, k_f=k_f)
+            loop = TeleopLoop.for_rig(rig, settings)
             for index, seed in enumerate(seeds):
                 counter.start_rollout(index)
                 operator = PolicyOperator(

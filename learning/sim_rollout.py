@@ -54,9 +54,13 @@ def _open(target: np.ndarray | None) -> bool | None:
 
 
 def leader_place_loop(
-    rig: SimRig, policy: ACTPolicy | PolicySlot, cameras: dict[str, tuple[int, int]]
+    rig: SimRig,
+    policy: ACTPolicy | PolicySlot,
+    cameras: dict[str, tuple[int, int]],
+    rate_hz: float = LoopConfig.rate_hz,
 ) -> TeleopLoop:
-    """The 50 Hz loop with ``policy`` as its leader on the simulated rig's follower; the
+    """The loop with ``policy`` as its leader on the simulated rig's follower, at the rate
+    its training data were recorded at (``learning.evaluate.trained_rate_hz``); the
     virtual GELLO is not stepped (nobody holds it) and no feedback law runs."""
     env_state = None
     if policy.config.env_state_dim:  # the diagnostic learner reads the objects' poses
@@ -68,7 +72,7 @@ def leader_place_loop(
     return TeleopLoop(
         leader,
         rig.follower,
-        LoopConfig(rate_hz=50.0, controller="none", k_f=0.0),
+        LoopConfig(rate_hz=rate_hz, controller="none", k_f=0.0),
         simulated=[rig.follower],
     )
 

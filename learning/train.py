@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from gelloforce.episode.reader import list_episodes
+from gelloforce.episode.reader import list_episodes, load_metadata
 from gelloforce.learning import checkpoint as ckpt
 from gelloforce.learning.act.backbone import resolve_norm
 from gelloforce.learning.act.config import ACTConfig
@@ -93,6 +93,24 @@ def _recorded_cameras(paths: list[str]) -> dict[str, list[int]]:
     return {name: [int(hw[0]), int(hw[1])] for name, hw in cameras.items()}
 
 
+def recorded_rate_hz(paths: list[str] | list[Path]) -> float | None:
+    """The rate of the episodes' rows: their metadata's ``record_hz`` (what the loop's
+    recorder kept, control.recorder), else ``rate_hz`` (the loop's, for writers that
+    keep every tick); None when none says. A chunk of ACT actions is that many steps per
+    second, so the policy must be rolled out at the same rate; episodes recorded at
+    different rates are refused, since one chunk cannot mean two durations."""
+    rates: dict[float, str] = {}
+    for path in paths:
+        metadata = load_metadata(path)
+        rate = metadata.get("record_hz", metadata.get("rate_hz"))
+        if isinstance(rate, int | float) and not isinstance(rate, bool):
+            rates.setdefault(float(rate), Path(path).name)
+    if len(rates) > 1:
+        named = ", ".join(f"{rate:g} Hz ({name})" for rate, name in sorted(rates.items()))
+        raise ValueError(f"the episodes were recorded at different rates: {named}")
+    return next(iter(rates), None)
+
+
 def _check_resume(payload: dict[str, Any], train_cfg: TrainConfig, model_cfg: ACTConfig) -> None:
     saved_model = ACTConfig.from_dict(payload["model_config"])
     if saved_model != model_cfg:
@@ -154,11 +172,13 @@ def train(
                 ", ".join(p.name for p in left_out[:5]),
             )
         train_paths, val_paths = split_episodes(episodes, train_cfg.seed, train_cfg.val_fraction)
+        rate_hz = recorded_rate_hz(train_paths + val_paths)  # before any work: may refuse
         stats = compute_stats(train_paths, model_cfg)
     else:
         train_paths = [Path(p) for p in payload["split"]["train"]]
         val_paths = [Path(p) for p in payload["split"]["val"]]
         stats = NormStats.from_dict(payload["norm_stats"])
+        rate_hz = None  # the run's config.json, written when it began, has it
     train_data = ChunkDataset(
         train_paths, model_cfg, stats, max_preload_bytes=train_cfg.max_preload_bytes
     )
@@ -178,6 +198,7 @@ def train(
                 train_data,
                 val_data,
                 split,
+                rate_hz,
                 device,
                 on_progress,
                 called_at,
@@ -195,6 +216,7 @@ def _run(
     train_data: ChunkDataset,
     val_data: ChunkDataset,
     split: dict[str, list[str]],
+    rate_hz: float | None,
     device: torch.device,
     on_progress: ProgressCallback | None,
     called_at: float,
@@ -226,6 +248,9 @@ def _run(
                     # The run says what it was trained on, so it can be rolled out where
                     # its training data is not (another node of a cluster, a robot).
                     "cameras": _recorded_cameras(split["train"] + split["val"]),
+                    # ...and at which rate its action chunks were recorded, so that
+                    # rollouts run their loop at it (learning.evaluate.trained_rate_hz).
+                    "rate_hz": rate_hz,
                 },
                 indent=2,
             )

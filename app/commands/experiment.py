@@ -89,7 +89,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     from gelloforce.control.loop import LoopConfig, TeleopLoop
     from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
     from gelloforce.control.safety import EngageRefused
-    from gelloforce.learning.evaluate import camera_sizes
+    from gelloforce.learning.evaluate import camera_sizes, trained_rate_hz
     from gelloforce.learning.policy import ACTPolicy
     from gelloforce.learning.policy_leader import PolicyLeader
     from gelloforce.learning.robot_eval import evaluate_on_robot
@@ -106,6 +106,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
             precision=getattr(args, "precision", None),
         )
         sizes = {name: camera_sizes(args.run)[name] for name in policy.camera_names}
+        rate_hz = trained_rate_hz(args.run)
     except (FileNotFoundError, KeyError, ValueError) as exc:
         raise CommandError(str(exc)) from None
     sources = real_camera_sources(sizes, args.camera_source)
@@ -120,12 +121,17 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     leader = PolicyLeader(policy, follower, cameras.render, sizes)
     # No GELLO in the loop: no feedback law. Limits, ramp-in and collision guard stay on.
+    # At the rate the policy's actions were recorded at, as in simulation.
     loop = TeleopLoop(
-        leader, follower, LoopConfig(rate_hz=50.0, controller="none"), clock=RealTimeClock(50.0)
+        leader,
+        follower,
+        LoopConfig(rate_hz=rate_hz, controller="none"),
+        clock=RealTimeClock(rate_hz),
     )
     recorder = None
     if args.record_dir:
-        recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=sizes), cameras)
+        recording = RecordingConfig(cameras=sizes, record_hz=rate_hz)
+        recorder = EpisodeRecorder(rate_hz, recording, cameras)
         loop.listeners.append(recorder.on_sample)
     stop = threading.Event()
 

@@ -20,7 +20,12 @@ from gelloforce.learning import checkpoint as ckpt
 from gelloforce.learning.act.config import preset
 from gelloforce.learning.act.model import ACTModel
 from gelloforce.learning.act.normalization import MIN_STD, NormStats
-from gelloforce.learning.evaluate import LEGACY_OFFSAMPLES, evaluate, training_offsamples
+from gelloforce.learning.evaluate import (
+    LEGACY_OFFSAMPLES,
+    evaluate,
+    trained_rate_hz,
+    training_offsamples,
+)
 from gelloforce.learning.observation import Observation
 from gelloforce.learning.policy import ACTPolicy, PolicySlot
 from gelloforce.learning.sim_rollout import (
@@ -167,7 +172,7 @@ def test_evaluate_with_a_batch_gives_the_outcomes_of_one_at_a_time(policy_parts,
         },
         run / ckpt.LAST_POLICY_NAME,
     )
-    (run / "config.json").write_text(json.dumps({"cameras": CAMERAS}))
+    (run / "config.json").write_text(json.dumps({"cameras": CAMERAS, "rate_hz": 50.0}))
     kwargs = dict(seed_offset=SEEDS[0], progress=False, max_duration_s=SECONDS, which="last")
     one = evaluate(run, TASK, 3, batch=1, **kwargs)
     (tmp_path / "progress").mkdir()
@@ -184,6 +189,33 @@ def test_evaluate_with_a_batch_gives_the_outcomes_of_one_at_a_time(policy_parts,
     assert len(ends) == 3 and ends[-1]["step"] == ends[-1]["total_steps"] == 3 * int(SECONDS * 50)
     with pytest.raises(ValueError, match="leader"):
         evaluate(run, TASK, 2, batch=2, rollout_mode="operator_hand", **kwargs)
+
+    # Demonstrations recorded at 25 Hz: the loop runs at 25 Hz, half the ticks in the
+    # same time limit, in both rollout modes.
+    (run / "config.json").write_text(json.dumps({"cameras": CAMERAS, "rate_hz": 25.0}))
+    for mode in ("leader", "operator_hand"):
+        (tmp_path / mode).mkdir()
+        slow = evaluate(run, TASK, 1, rollout_mode=mode, progress_dir=tmp_path / mode, **kwargs)
+        last = json.loads((tmp_path / mode / "progress.jsonl").read_text().splitlines()[-1])
+        assert last["total_steps"] == int(SECONDS * 25), mode
+        assert slow.rollouts[0]["sim_duration_s"] == pytest.approx(
+            one.rollouts[0]["sim_duration_s"], abs=0.5
+        ), mode
+
+
+def test_the_rollout_rate_of_a_run_that_does_not_say_it(tmp_path):
+    """Runs trained before config.json said the rate: their data's, else the loop's."""
+    from gelloforce.episode.synthetic import write_synthetic_episode
+
+    data = tmp_path / "data"
+    write_synthetic_episode(data, 0, num_steps=5, cameras=("scene",), rate_hz=30.0)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"train": {"data_dir": str(data)}}))
+    assert trained_rate_hz(run) == 30.0
+    (run / "config.json").write_text(json.dumps({"train": {"data_dir": str(tmp_path / "x")}}))
+    with pytest.warns(UserWarning, match="does not say the rate"):
+        assert trained_rate_hz(run) == 50.0
 
 
 def test_rollouts_render_as_the_training_data_was_rendered(tmp_path):

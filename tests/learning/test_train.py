@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -87,7 +88,9 @@ def test_run_files_progress_and_refusals(synthetic_dataset: Path, tmp_path: Path
     # The stage's cost: setup before the loop, and the whole call at the end.
     assert records[0]["setup_s"] > 0
     assert records[-1]["wall_s"] >= records[0]["setup_s"] + last_step["elapsed_s"]
-    split = json.loads((run / "config.json").read_text())["split"]
+    saved_config = json.loads((run / "config.json").read_text())
+    assert saved_config["rate_hz"] == 50.0  # the rate its rollouts will run at
+    split = saved_config["split"]
     # Episode 4 of the synthetic set is labelled unsuccessful: it is not trained on.
     assert (len(split["train"]), len(split["val"])) == (3, 1)
     assert not any(p.endswith("episode_4.hdf5") for p in split["train"] + split["val"])
@@ -117,3 +120,20 @@ def test_run_files_progress_and_refusals(synthetic_dataset: Path, tmp_path: Path
         train(config(tmp_path / "cam", run, steps=7), MODEL, resume=True)
     with pytest.raises(ValueError, match="missing cameras"):
         train(config(synthetic_dataset, tmp_path / "cam"), MODEL.replace(camera_names=("wrist",)))
+
+
+def test_episodes_recorded_at_different_rates_are_refused(
+    synthetic_dataset: Path, tmp_path: Path
+) -> None:
+    """A chunk of actions means a duration only at one rate: training on a mix would
+    teach motions no rollout rate can replay."""
+    from gelloforce.episode.synthetic import write_synthetic_episode
+
+    mixed = tmp_path / "mixed"
+    shutil.copytree(synthetic_dataset, mixed)
+    write_synthetic_episode(
+        mixed, 9, num_steps=40, cameras=("top",), image_hw=(24, 32), rate_hz=25.0
+    )
+    with pytest.raises(ValueError, match="different rates: 25 Hz .*50 Hz"):
+        train(config(mixed, tmp_path / "run"), MODEL)
+    assert not (tmp_path / "run").exists()  # refused before anything was written

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 
 from gelloforce.episode import checksum, layout
-from gelloforce.episode.metadata import measured_rate_hz
+from gelloforce.episode.metadata import measured_rate_hz, rows_rate_hz
 from gelloforce.episode.reader import (
     DamagedEpisodeError,
     IncompleteEpisodeError,
@@ -35,7 +35,8 @@ class EpisodeSummary:
     controller: str | None
     k_f: float | None
     rate_hz: float | None = None
-    """The rate the recording asked for (its metadata's ``rate_hz``)."""
+    """The rate the recording asked its rows to come at (``record_hz``, else the loop's
+    ``rate_hz``: ``episode.metadata.rows_rate_hz``)."""
     measured_rate_hz: float | None = None
     """Rows per second by the timestamps (older files: from steps and duration)."""
 
@@ -152,7 +153,7 @@ def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], object
         num_steps = int(file[layout.QPOS].shape[0])
     k_f = metadata.get("k_f")
     duration_s = float(metadata.get("duration_s", 0.0))
-    rate = metadata.get("rate_hz")
+    rate = rows_rate_hz(metadata)  # not the loop's rate_hz: it may keep one tick in ten
     measured = metadata.get("measured_rate_hz")
     if not isinstance(measured, int | float):  # written before the field
         measured = measured_rate_hz(num_steps, duration_s)
@@ -164,10 +165,10 @@ def _summarise(path: Path) -> tuple[EpisodeSummary, dict[str, list[int]], object
         task=metadata.get("task"),
         controller=metadata.get("controller"),
         k_f=float(k_f) if isinstance(k_f, int | float) else None,
-        rate_hz=float(rate) if isinstance(rate, int | float) else None,
+        rate_hz=rate,
         measured_rate_hz=None if measured is None else float(measured),
     )
-    return summary, cameras, metadata.get("rate_hz")
+    return summary, cameras, rate
 
 
 def dataset_info(directory: str | os.PathLike[str], *, verify: bool = False) -> DatasetInfo:

@@ -14,6 +14,20 @@ import numpy as np
 RESERVED_KEYS = frozenset({"success", "num_steps", "duration_s", "measured_rate_hz", "complete"})
 
 
+def rows_rate_hz(metadata: Mapping[str, object]) -> float | None:
+    """The rate of an episode's rows: ``record_hz`` where the loop's recorder kept one
+    tick in several (control.recorder: a 500 Hz loop recording at 50 Hz), else
+    ``rate_hz`` (writers that keep every tick, at the loop's rate), else None. What turns
+    rows into time (training's rollout rate, replay, exports, the rate check) reads this."""
+    for key in ("record_hz", "rate_hz"):
+        value = metadata.get(key)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        if math.isfinite(value) and value > 0:
+            return float(value)
+    return None
+
+
 def software_version() -> str:
     """The installed gelloforce version, or ``"unknown"`` when run from a bare checkout."""
     try:

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from gelloforce.episode.metadata import rows_rate_hz
 from gelloforce.episode.reader import list_episodes, load_metadata
 from gelloforce.learning import checkpoint as ckpt
 from gelloforce.learning.act.backbone import resolve_norm
@@ -94,17 +95,15 @@ def _recorded_cameras(paths: list[str]) -> dict[str, list[int]]:
 
 
 def recorded_rate_hz(paths: list[str] | list[Path]) -> float | None:
-    """The rate of the episodes' rows: their metadata's ``record_hz`` (what the loop's
-    recorder kept, control.recorder), else ``rate_hz`` (the loop's, for writers that
-    keep every tick); None when none says. A chunk of ACT actions is that many steps per
+    """The rate of the episodes' rows (``episode.metadata.rows_rate_hz``); None when
+    none says. A chunk of ACT actions is that many steps per
     second, so the policy must be rolled out at the same rate; episodes recorded at
     different rates are refused, since one chunk cannot mean two durations."""
     rates: dict[float, str] = {}
     for path in paths:
-        metadata = load_metadata(path)
-        rate = metadata.get("record_hz", metadata.get("rate_hz"))
-        if isinstance(rate, int | float) and not isinstance(rate, bool):
-            rates.setdefault(float(rate), Path(path).name)
+        rate = rows_rate_hz(load_metadata(path))
+        if rate is not None:
+            rates.setdefault(rate, Path(path).name)
     if len(rates) > 1:
         named = ", ".join(f"{rate:g} Hz ({name})" for rate, name in sorted(rates.items()))
         raise ValueError(f"the episodes were recorded at different rates: {named}")

@@ -225,9 +225,10 @@ def replay(args: argparse.Namespace) -> int:
 def _replay_into_follower(rig: SimRig, episode: Episode) -> bool | None:
     import numpy as np
 
-    meta = episode.metadata
-    rate = float(meta.get("record_hz") or meta.get("rate_hz") or 50.0)
-    dt = 1.0 / rate
+    from gelloforce.control.loop import LoopConfig
+    from gelloforce.episode.metadata import rows_rate_hz
+
+    dt = 1.0 / (rows_rate_hz(episode.metadata) or LoopConfig.rate_hz)
     errors = []
     for k, action in enumerate(episode.action):
         rig.follower.command(action[:7], float(action[7]))

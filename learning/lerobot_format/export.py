@@ -23,7 +23,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from gelloforce.episode.metadata import software_version, to_json
+from gelloforce.control.loop import LoopConfig
+from gelloforce.episode.metadata import rows_rate_hz, software_version, to_json
 from gelloforce.episode.reader import Episode, list_episodes, load_episode
 from gelloforce.learning.lerobot_format import schema
 from gelloforce.learning.lerobot_format.common import (
@@ -69,10 +70,12 @@ class _Layout:
     @classmethod
     def of(cls, episode: Episode) -> _Layout:
         meta = episode.metadata
-        rate = float(meta.get("rate_hz") or 50.0)
+        # The rows' rate, not the loop's: a 500 Hz loop recording at 50 Hz is 50 fps.
+        rate = rows_rate_hz(meta) or LoopConfig.rate_hz
         if not math.isclose(rate, round(rate)) or rate < 1:
             raise LeRobotFormatError(
-                f"{episode.path}: rate_hz {rate} is not a whole number; LeRobot needs integer fps"
+                f"{episode.path}: its rows' rate {rate} Hz is not a whole number; LeRobot "
+                "needs integer fps"
             )
         cameras = {name: (int(h), int(w)) for name, (h, w) in meta.get("cameras", {}).items()}
         return cls(

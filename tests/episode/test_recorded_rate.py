@@ -76,6 +76,29 @@ def test_a_stepped_recording_has_exactly_its_rate(rig, tmp_path):
     )
 
 
+def test_a_loop_faster_than_its_recording_is_read_at_the_rows_rate(rig, tmp_path):
+    """A 100 Hz loop keeping every second tick: its rows come at 50 Hz, and what turns
+    rows into time (the rate check, training's rollout rate, the LeRobot export's fps)
+    reads 50, not the loop's 100."""
+    from gelloforce.learning.lerobot_format.export import _Layout
+    from gelloforce.learning.train import recorded_rate_hz
+
+    loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=100.0), clock=SteppedClock(100.0))
+    recorder = EpisodeRecorder(100.0, RecordingConfig(cameras={}, record_hz=50.0), None)
+    loop.listeners.append(recorder.on_sample)
+    recorder.start(tmp_path, {"task": "rate", "rate_hz": 100.0})
+    loop.run(lambda: False, max_ticks=60)
+    path = recorder.stop(True)["path"]
+    recorder.close()
+    episode = load_episode(path, load_images=False)
+    assert (episode.metadata["rate_hz"], episode.metadata["record_hz"]) == (100.0, 50.0)
+    info = dataset_info(tmp_path)
+    assert info.rate_hz == [50.0] and info.missed_rate == []
+    assert info.measured_rate_hz[1] == pytest.approx(50.0)
+    assert recorded_rate_hz([path]) == 50.0
+    assert _Layout.of(episode).fps == 50
+
+
 def test_the_console_says_when_the_loop_misses_its_rate(rig, tmp_path):
     """A real control process whose loop is slowed by the same 30 ms listener: its status,
     over the command socket, makes the consoles' health list the slow loop."""

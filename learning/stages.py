@@ -331,7 +331,7 @@ def train_stage(
         )
     if config.select_rollouts:
         overrides["snapshot_every_steps"] = max(
-            1, int(overrides.get("steps", 300)) // config.snapshots
+            1, int(overrides.get("steps", TrainConfig.steps)) // config.snapshots
         )
     train_cfg = TrainConfig(
         data_dir=str(data_dir),

@@ -20,6 +20,7 @@ loss_curve.png.
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from gelloforce.learning.act.config import FORCE_MODES, INPUTS, PRESETS
+    from gelloforce.learning.train_config import TrainConfig
 
     parser = subparsers.add_parser(
         "train",
@@ -67,8 +68,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--backbone-weights",
         help="ImageNet resnet18 .pth (default: torchvision's cache if present)",
     )
-    parser.add_argument("--val-every", type=int, default=50, help="steps between validations")
-    parser.add_argument("--checkpoint-every", type=int, default=100)
+    parser.add_argument(
+        "--val-every",
+        type=int,
+        default=TrainConfig.val_every_steps,
+        help="steps between validations",
+    )
+    parser.add_argument("--checkpoint-every", type=int, default=TrainConfig.checkpoint_every_steps)
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     parser.add_argument("--no-progress-bar", action="store_true")
     parser.set_defaults(func=run_train)

@@ -245,3 +245,12 @@ def test_the_rollout_defaults_have_one_source() -> None:
     assert (args.rollouts, args.max_seconds) == (DEFAULT_ROLLOUTS, DEFAULT_ROLLOUT_SECONDS)
     assert args.ensemble_decay == ACT_ENSEMBLE_DECAY
     assert EvalParams(run="r").rollouts == DEFAULT_ROLLOUTS
+
+
+def test_the_train_commands_schedule_defaults_are_train_configs() -> None:
+    """Validation and checkpoint intervals: TrainConfig's, not restated by the CLI."""
+    from gelloforce.learning.train_config import TrainConfig
+
+    args = build_parser().parse_args(["train", "--data", "d", "--out", "o"])
+    assert args.val_every == TrainConfig.val_every_steps
+    assert args.checkpoint_every == TrainConfig.checkpoint_every_steps

@@ -23,6 +23,22 @@ IDS = tuple(range(1, 9))
 XL = control_table(1200)
 
 
+#: Extra time a pty reply may take (ms). The SDK allows 2 x its 16 ms USB latency timer
+#: + 2 ms, enough for a servo that answers in microseconds; here the servo is a Python
+#: thread of this process, which a loaded two-core machine can keep off a core longer
+#: (a first ping timed out at that limit in a CI run beside two trainings).
+PTY_PATIENCE_MS = 250.0
+
+
+class PatientPortHandler(sdk.PortHandler):
+    """The SDK's port, unchanged but for a longer reply deadline (the protocol code and
+    the packets are the SDK's own)."""
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        super().setPacketTimeout(packet_length)
+        self.packet_timeout += PTY_PATIENCE_MS
+
+
 @dataclass
 class Link:
     gello: VirtualGello
@@ -40,7 +56,7 @@ def link(request: pytest.FixtureRequest) -> Iterator[Link]:
         yield Link(gello, port, ph)
         return
     with PtyTransport(gello, realtime_physics=False) as transport:
-        port = sdk.PortHandler(transport.device_path)
+        port = PatientPortHandler(transport.device_path)
         assert port.openPort()
         assert port.setBaudRate(57600)  # a standard termios speed works on a pty ...
         assert port.setBaudRate(BAUD)  # ... and so does 4 Mbps (B4000000), no custom ioctl

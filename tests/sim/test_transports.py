@@ -13,6 +13,7 @@ from gelloforce.control.dynamixel.constants import ALERT_BIT, StatusError
 from gelloforce.control.dynamixel.control_table import Reg, control_table
 from gelloforce.sim.transports import InProcessPort, PtyTransport
 from gelloforce.sim.virtual_gello import VirtualGello, VirtualGelloConfig
+from tests.sim.sdk_port import PatientPortHandler
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -21,22 +22,6 @@ BAUD = 4_000_000
 MODELS = (1200, 1200, 1200, 1200, 1200, 1200, 1020, 1190)
 IDS = tuple(range(1, 9))
 XL = control_table(1200)
-
-
-#: Extra time a pty reply may take (ms). The SDK allows 2 x its 16 ms USB latency timer
-#: + 2 ms, enough for a servo that answers in microseconds; here the servo is a Python
-#: thread of this process, which a loaded two-core machine can keep off a core longer
-#: (a first ping timed out at that limit in a CI run beside two trainings).
-PTY_PATIENCE_MS = 250.0
-
-
-class PatientPortHandler(sdk.PortHandler):
-    """The SDK's port, unchanged but for a longer reply deadline (the protocol code and
-    the packets are the SDK's own)."""
-
-    def setPacketTimeout(self, packet_length: int) -> None:
-        super().setPacketTimeout(packet_length)
-        self.packet_timeout += PTY_PATIENCE_MS
 
 
 @dataclass
@@ -230,7 +215,7 @@ def test_pty_realtime_physics_moves_the_arm() -> None:
     target[0] += 0.3
     gello.hand.set_target(target)
     with PtyTransport(gello, realtime_physics=True) as transport:
-        port = sdk.PortHandler(transport.device_path)
+        port = PatientPortHandler(transport.device_path)
         port.openPort()
         port.setBaudRate(BAUD)
         ph = sdk.PacketHandler(2.0)
@@ -261,7 +246,7 @@ def test_pty_reply_first_steps_after_a_read_and_before_a_write(reply_first: bool
     gello.step = recording_step  # type: ignore[method-assign]
     # Only the responder steps (the background thread's period is longer than the test).
     with PtyTransport(gello, physics_period_s=60.0, reply_first=reply_first) as transport:
-        port = sdk.PortHandler(transport.device_path)
+        port = PatientPortHandler(transport.device_path)
         assert port.openPort() and port.setBaudRate(BAUD)
         ph = sdk.PacketHandler(2.0)
         time.sleep(0.01)  # more than one physics step of time to catch up on

@@ -25,6 +25,7 @@ from gelloforce.sim.leader_physics import DriveCommand, LeaderPhysics
 from gelloforce.sim.operator_hand import OperatorHandConfig
 from gelloforce.sim.transports import InProcessPort
 from gelloforce.sim.virtual_gello import FaultKind, FaultSpec, VirtualGello, VirtualGelloConfig
+from tests.sim.sdk_port import PatientPortHandler
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -303,7 +304,7 @@ def test_cli_smoke(stop_signal: signal.Signals) -> None:
         assert line.startswith("virtual GELLO on /dev/pts/"), line
         assert "(8 servos, IDs 1-8" in line
         path = line.split()[3]
-        port = sdk.PortHandler(path)
+        port = PatientPortHandler(path)
         assert port.openPort() and port.setBaudRate(1_000_000)
         assert sdk.PacketHandler(2.0).ping(port, 1) == (1200, sdk.COMM_SUCCESS, 0)
         port.closePort()
@@ -348,7 +349,7 @@ def test_cli_priority_and_step_before_reply() -> None:
     try:
         line = proc.stdout.readline() if proc.stdout else ""
         assert line.startswith("virtual GELLO on /dev/pts/"), line
-        port = sdk.PortHandler(line.split()[3])
+        port = PatientPortHandler(line.split()[3])
         assert port.openPort() and port.setBaudRate(1_000_000)
         assert sdk.PacketHandler(2.0).ping(port, 1) == (1200, sdk.COMM_SUCCESS, 0)
         port.closePort()

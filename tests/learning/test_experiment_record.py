@@ -11,19 +11,10 @@ import pytest
 
 from gelloforce.learning.experiment import ExperimentConfig, run_experiment
 from gelloforce.learning.experiment_record import RecordError, restore_record, save_record
+from tests.learning.test_experiment import TOY as EXPERIMENT_TOY
 
-#: As tests/learning/test_experiment.py's TOY: one task, both input sets, one seed.
-TOY = dict(
-    tasks=("nut_assembly",),
-    inputs=("position", "position+force"),
-    seeds=1,
-    rollouts=1,
-    episodes=2,
-    preset="small",
-    cameras={"wrist": (24, 32)},
-    steps=20,
-    rollout_seconds=1.0,
-)
+#: test_experiment.py's smallest complete experiment, trained and rolled out briefly.
+TOY = {**EXPERIMENT_TOY, "steps": 20, "rollout_seconds": 1.0}
 POSITION = "nut_assembly__position__seed0"
 FORCE = "nut_assembly__position_force__seed0"
 

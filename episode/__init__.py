@@ -10,6 +10,7 @@ from gelloforce.episode.reader import (
     list_partial_episodes,
     load_episode,
     next_episode_index,
+    recorded_rate_hz,
     verify_episode,
 )
 from gelloforce.episode.step import EpisodeStep
@@ -29,5 +30,6 @@ __all__ = [
     "list_partial_episodes",
     "load_episode",
     "next_episode_index",
+    "recorded_rate_hz",
     "verify_episode",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ import h5py
 import numpy as np
 
 from gelloforce.episode import checksum, layout
+from gelloforce.episode.metadata import rows_rate_hz
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +93,22 @@ def load_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     with h5py.File(path, "r") as file:
         check_complete(file, path)
         return read_metadata(file)
+
+
+def recorded_rate_hz(paths: Sequence[str | os.PathLike[str]]) -> float | None:
+    """The rate of the episodes' rows (:func:`~gelloforce.episode.metadata.rows_rate_hz`
+    of each); None when none says. A chunk of ACT actions is that many steps per second,
+    so a policy trained on them must be rolled out at that rate; episodes recorded at
+    different rates are refused, since one chunk cannot mean two durations."""
+    rates: dict[float, str] = {}
+    for path in paths:
+        rate = rows_rate_hz(load_metadata(path))
+        if rate is not None:
+            rates.setdefault(rate, Path(path).name)
+    if len(rates) > 1:
+        named = ", ".join(f"{rate:g} Hz ({name})" for rate, name in sorted(rates.items()))
+        raise ValueError(f"the episodes were recorded at different rates: {named}")
+    return next(iter(rates), None)
 
 
 def load_episode(path: str | os.PathLike[str], *, load_images: bool = True) -> Episode:

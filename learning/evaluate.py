@@ -70,8 +70,7 @@ def trained_rate_hz(run_dir: str | Path) -> float:
     import warnings
 
     from gelloforce.control.loop import LoopConfig
-    from gelloforce.episode import list_episodes
-    from gelloforce.learning.train import recorded_rate_hz
+    from gelloforce.episode import list_episodes, recorded_rate_hz
 
     config = json.loads((Path(run_dir) / "config.json").read_text())
     rate = config.get("rate_hz")

@@ -57,7 +57,8 @@ def leader_place_loop(
     rig: SimRig,
     policy: ACTPolicy | PolicySlot,
     cameras: dict[str, tuple[int, int]],
-    rate_hz: float = LoopConfig.rate_hz,
+    *,
+    rate_hz: float,
 ) -> TeleopLoop:
     """The loop with ``policy`` as its leader on the simulated rig's follower, at the rate
     its training data were recorded at (``learning.evaluate.trained_rate_hz``); the
@@ -98,7 +99,7 @@ class LeaderRollout:
         seed: int,
         max_duration_s: float,
         linger_s: float = 0.5,
-        settle_ticks: int = 25,
+        settle_ticks: int | None = None,
         on_tick: Callable[[LoopSample, np.ndarray], None] | None = None,
     ) -> None:
         if not isinstance(loop.leader, PolicyLeader):
@@ -110,7 +111,11 @@ class LeaderRollout:
         self.rate = loop.config.rate_hz
         self.max_ticks = int(max_duration_s * self.rate)
         self.linger_ticks = int(linger_s * self.rate)
-        self.settle_ticks = settle_ticks
+        # As the demonstrations engaged (sim.experts.runner): after the loop's bias
+        # calibration's length of holding, so a policy starts from a scene like theirs.
+        self.settle_ticks = (
+            loop.config.bias_calibration_ticks if settle_ticks is None else settle_ticks
+        )
         self.on_tick = on_tick
         self.ticks = 0
         self.fault: str | None = None
@@ -190,7 +195,7 @@ def run_leader_rollout(
     seed: int,
     max_duration_s: float,
     linger_s: float = 0.5,
-    settle_ticks: int = 25,
+    settle_ticks: int | None = None,
     on_tick: Callable[[LoopSample, np.ndarray], None] | None = None,
 ) -> EpisodeResult:
     """One rollout on its own (:class:`LeaderRollout` says how it runs and is judged)."""

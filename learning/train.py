@@ -19,8 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from gelloforce.episode.metadata import rows_rate_hz
-from gelloforce.episode.reader import list_episodes, load_metadata
+from gelloforce.episode.reader import list_episodes, recorded_rate_hz
 from gelloforce.learning import checkpoint as ckpt
 from gelloforce.learning.act.backbone import resolve_norm
 from gelloforce.learning.act.config import ACTConfig
@@ -92,22 +91,6 @@ def _recorded_cameras(paths: list[str]) -> dict[str, list[int]]:
         return {}
     cameras = load_episode(paths[0], load_images=False).metadata.get("cameras", {})
     return {name: [int(hw[0]), int(hw[1])] for name, hw in cameras.items()}
-
-
-def recorded_rate_hz(paths: list[str] | list[Path]) -> float | None:
-    """The rate of the episodes' rows (``episode.metadata.rows_rate_hz``); None when
-    none says. A chunk of ACT actions is that many steps per
-    second, so the policy must be rolled out at the same rate; episodes recorded at
-    different rates are refused, since one chunk cannot mean two durations."""
-    rates: dict[float, str] = {}
-    for path in paths:
-        rate = rows_rate_hz(load_metadata(path))
-        if rate is not None:
-            rates.setdefault(rate, Path(path).name)
-    if len(rates) > 1:
-        named = ", ".join(f"{rate:g} Hz ({name})" for rate, name in sorted(rates.items()))
-        raise ValueError(f"the episodes were recorded at different rates: {named}")
-    return next(iter(rates), None)
 
 
 def _check_resume(payload: dict[str, Any], train_cfg: TrainConfig, model_cfg: ACTConfig) -> None:

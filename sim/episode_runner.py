@@ -99,13 +99,15 @@ def run_episode(
     recorder: EpisodeRecorder | None = None,
     out_dir: str | Path | None = None,
     metadata: Mapping[str, object] | None = None,
-    engage_ticks: int = 25,
+    engage_ticks: int | None = None,
     linger_s: float = 0.5,
     on_tick: Callable[[LoopSample, _Action], None] | None = None,
     episode_index: int | str | None = None,
 ) -> EpisodeResult:
     """Reset the task to ``seed``, engage, let the operator act until done or time-out.
 
+    The loop holds for ``engage_ticks`` first (default: its bias calibration's length,
+    so every episode, demonstration or rollout, starts from a scene settled as long).
     The episode is recorded from the moment the loop is engaged. After the operator says
     it is done, the loop runs ``linger_s`` more so the success check sees a settled scene
     (0 stops at once). ``on_tick(sample, action)`` sees every engaged tick, for tests and
@@ -121,7 +123,9 @@ def run_episode(
     # that drove the arm into the door) was recorded in that episode's result; the scene
     # has been reset, so acknowledge it the way the operator would before engaging.
     loop.clear_estop()
-    sample = settle(loop, engage_ticks)
+    sample = settle(
+        loop, loop.config.bias_calibration_ticks if engage_ticks is None else engage_ticks
+    )
     loop.engage()
     if recorder is not None:
         if out_dir is None:

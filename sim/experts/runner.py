@@ -60,7 +60,6 @@ def run_episode(
         loop,
         expert,
         seed,
-        engage_ticks=loop.config.bias_calibration_ticks,
         linger_s=0.0,
         on_tick=on_tick,
     )

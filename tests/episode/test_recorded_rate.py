@@ -80,8 +80,8 @@ def test_a_loop_faster_than_its_recording_is_read_at_the_rows_rate(rig, tmp_path
     """A 100 Hz loop keeping every second tick: its rows come at 50 Hz, and what turns
     rows into time (the rate check, training's rollout rate, the LeRobot export's fps)
     reads 50, not the loop's 100."""
+    from gelloforce.episode import recorded_rate_hz
     from gelloforce.learning.lerobot_format.export import _Layout
-    from gelloforce.learning.train import recorded_rate_hz
 
     loop = TeleopLoop.for_rig(rig, LoopConfig(rate_hz=100.0), clock=SteppedClock(100.0))
     recorder = EpisodeRecorder(100.0, RecordingConfig(cameras={}, record_hz=50.0), None)

@@ -29,6 +29,7 @@ from gelloforce.learning.evaluate import (
 from gelloforce.learning.observation import Observation
 from gelloforce.learning.policy import ACTPolicy, PolicySlot
 from gelloforce.learning.sim_rollout import (
+    LeaderRollout,
     leader_place_loop,
     run_leader_rollout,
     run_leader_rollouts,
@@ -40,6 +41,7 @@ CAMERAS = {"scene": (48, 64), "wrist": (48, 64)}
 TASK = "nut_assembly"
 SEEDS = [2000, 2001, 2002]
 SECONDS = 0.6
+RATE_HZ = 50.0  # the rate the policy's (untrained) chunks are read at
 
 
 def _start_pose() -> np.ndarray:
@@ -109,7 +111,7 @@ def test_side_by_side_rollouts_are_the_rollouts_each_would_be_alone(policy_parts
     policy = ACTPolicy(model, stats)
 
     alone: dict[int, list[np.ndarray]] = {}
-    loop = leader_place_loop(rigs[0], PolicySlot(policy), CAMERAS)
+    loop = leader_place_loop(rigs[0], PolicySlot(policy), CAMERAS, rate_hz=RATE_HZ)
     expected = [
         run_leader_rollout(rigs[0], loop, seed, SECONDS, on_tick=_traces(alone, seed))
         for seed in SEEDS
@@ -125,7 +127,9 @@ def test_side_by_side_rollouts_are_the_rollouts_each_would_be_alone(policy_parts
             renders[0] += 1
             return _render(camera, width, height)
 
-        slots.append((rig, leader_place_loop(rig, PolicySlot(policy), {**CAMERAS})))
+        slots.append(
+            (rig, leader_place_loop(rig, PolicySlot(policy), {**CAMERAS}, rate_hz=RATE_HZ))
+        )
         slots[-1][1].leader.render = counted
     started: list[int] = []
 
@@ -234,3 +238,28 @@ def test_rollouts_render_as_the_training_data_was_rendered(tmp_path):
         assert rig.follower.model.vis.quality.offsamples == OFFSCREEN_SAMPLES
     finally:
         rig.close()
+
+
+@pytest.mark.parametrize("calibration_ticks", [25, 10])
+def test_a_rollout_holds_before_engaging_as_long_as_a_demonstration_did(
+    policy_parts, rigs, calibration_ticks
+):
+    """The scene a policy starts from is settled as long as its demonstrations' was
+    (sim.experts.runner engages after the loop's bias calibration): the hold before
+    engaging is the loop's calibration length, read from the loop, not a number of its
+    own, plus the one tick that asks the policy for its first target."""
+    model, stats = policy_parts
+    loop = leader_place_loop(rigs[0], PolicySlot(ACTPolicy(model, stats)), CAMERAS, rate_hz=RATE_HZ)
+    loop.config.bias_calibration_ticks = calibration_ticks
+    held = []
+    tick = loop.tick
+
+    def counted():
+        held.append(not loop.engaged)
+        return tick()
+
+    loop.tick = counted
+    rollout = LeaderRollout(rigs[0], loop, SEEDS[0], SECONDS)
+    rollout.begin()
+    assert rollout.fault is None and loop.engaged
+    assert held == [True] * (calibration_ticks + 1)

@@ -129,7 +129,7 @@ def test_a_simulated_rollout_in_the_leaders_place_sends_the_policys_targets(rig,
     from gelloforce.learning.sim_rollout import leader_place_loop, run_leader_rollout
 
     policy = ACTPolicy.load(run_dir, which="last")
-    loop = leader_place_loop(rig, policy, CAMERAS)
+    loop = leader_place_loop(rig, policy, CAMERAS, rate_hz=LoopConfig.rate_hz)
     seen: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     gello_time = rig.gello.time_s
     result = run_leader_rollout(

@@ -260,10 +260,15 @@ def run_experiment(
     check_disjoint(config.seed_ranges())  # the config may have been changed since made
     backend = backend if backend is not None else LocalBackend()
     storage = Storage(out_dir)
-    _check_resume(storage, config, out_dir)
+    saved = _check_resume(storage, config, out_dir)
     if storage.is_local:
         storage.local_path().mkdir(parents=True, exist_ok=True)
-    storage.write_text(CONFIG_NAME, json.dumps(asdict(config), indent=2))
+    written = asdict(config)
+    # The folder holds every task any call ran into it (an experiment may be run a task
+    # per sitting); the file says so, not only this call's tasks.
+    earlier = [str(task) for task in (saved or {}).get("tasks", [])]
+    written["tasks"] = earlier + [task for task in config.tasks if task not in earlier]
+    storage.write_text(CONFIG_NAME, json.dumps(written, indent=2))
     power = design_power(
         config.power_rates, config.seeds, config.rollouts, seed_sd=config.power_seed_sd
     )
@@ -338,13 +343,16 @@ CONFIG_NAME = "experiment_config.json"
 COST_NAME = "experiment_cost.md"
 
 
-def _check_resume(storage: Storage, config: ExperimentConfig, out_dir: str | Path) -> None:
+def _check_resume(
+    storage: Storage, config: ExperimentConfig, out_dir: str | Path
+) -> dict[str, Any] | None:
     """Refuse a folder whose artefacts were made with other seed ranges, as training
     refuses to resume a run with other settings: its recordings, choices and
     evaluations would be silently mixed with new ones (a folder saved before the ranges
-    were configurable used :data:`~gelloforce.learning.seed_ranges.LEGACY_SEED_STARTS`)."""
+    were configurable used :data:`~gelloforce.learning.seed_ranges.LEGACY_SEED_STARTS`).
+    Returns the folder's saved config (None for a new folder)."""
     if not storage.exists(CONFIG_NAME):
-        return
+        return None
     saved = json.loads(storage.read_text(CONFIG_NAME))
     differences = range_differences(seed_ranges_of(saved), config.seed_ranges())
     # Saved before the mode was a setting: every rollout then moved the operator's hand.
@@ -357,6 +365,7 @@ def _check_resume(storage: Storage, config: ExperimentConfig, out_dir: str | Pat
             f"experiment's ({'; '.join(differences)}); use another output folder, or the "
             "folder's settings"
         )
+    return saved
 
 
 def seed_protocol(config: ExperimentConfig) -> SeedProtocol:

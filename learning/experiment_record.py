@@ -123,9 +123,11 @@ def _check_same_experiment(kept: Path, other: Path) -> None:
 
 
 def _merge_config(source: Path, target: Path) -> bool:
-    """Replace the kept config by ``source``'s, its tasks joined to the kept ones: a
-    sitting's config names the tasks of that sitting's call only, and an experiment run
-    a task per sitting would otherwise keep only its last task's name."""
+    """Replace the kept config by ``source``'s, its tasks joined to the kept ones. Since
+    2026-12-25 ``run_experiment`` itself keeps every task of its folder in the config;
+    a folder written by earlier code names its last call's tasks only, and an experiment
+    run a task per sitting (table1_cpu_v6's frozen runner) would otherwise keep only its
+    last task's name."""
     kept, new = json.loads(target.read_text()), json.loads(source.read_text())
     tasks = list(kept.get("tasks", []))
     new["tasks"] = tasks + [t for t in new.get("tasks", []) if t not in tasks]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 
 from gelloforce.learning.experiment import ExperimentConfig, run_experiment
 
@@ -20,6 +21,9 @@ TOY = dict(
 
 def test_experiment_runs_end_to_end_and_resumes(tmp_path):
     config = ExperimentConfig(**TOY, steps=20, rollout_seconds=1.0)
+    # An earlier sitting ran another task into this folder, with the same seed ranges.
+    earlier = ExperimentConfig(**{**TOY, "tasks": ("door_opening",)}, steps=20)
+    (tmp_path / "experiment_config.json").write_text(json.dumps(asdict(earlier)))
     first = run_experiment(config, tmp_path, progress=False)
     assert set(first["results"]["nut_assembly"]) == {"position", "position+force"}
     assert any(k.startswith("train/") for k in first["timings_s"])
@@ -36,6 +40,8 @@ def test_experiment_runs_end_to_end_and_resumes(tmp_path):
     assert 0.0 <= first["power"]["power_cmh"] <= 1.0
     saved = json.loads((tmp_path / "experiment_config.json").read_text())
     assert (saved["demo_seed_start"], saved["report_seed_start"]) == (0, 2000)
+    assert saved["tasks"] == ["door_opening", "nut_assembly"]  # the folder's, not the call's
+    assert set(first["results"]) == {"nut_assembly"}  # the report is this call's
     evaluation = json.loads((tmp_path / "eval" / "nut_assembly__position__seed0.json").read_text())
     assert evaluation["rollouts"][0]["seed"] == 2000
     # The local backend keeps the same stage board as Ray's (the web job page's table).

@@ -19,7 +19,7 @@ loss_curve.png.
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from gelloforce.learning.act.config import FORCE_MODES, INPUTS, PRESETS
+    from gelloforce.learning.act.config import DEFAULT_PRESET, FORCE_MODES, INPUTS, PRESETS
     from gelloforce.learning.train_config import TrainConfig
 
     parser = subparsers.add_parser(
@@ -34,7 +34,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--out", required=True, help="run directory to create (or resume)")
     parser.add_argument("--inputs", choices=INPUTS, default="position+force")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    parser.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=DEFAULT_PRESET,
+        help="cpu: this project's CPU recipe; paper: ACT's own network, for a GPU "
+        "(default: %(default)s)",
+    )
     parser.add_argument("--steps", type=int, help="optimiser steps (default: the preset's)")
     parser.add_argument("--batch-size", type=int, help="default: the preset's")
     parser.add_argument("--lr", type=float, help="default: the preset's")

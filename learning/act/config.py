@@ -236,6 +236,12 @@ PRESETS["cpu"] = Preset(
 )
 
 
+#: What ``gelloforce train`` and the web app's train form use unless told: the recipe
+#: this project trains with where no GPU is (the machines it is developed and tested on,
+#: and a lab's laptop); ``paper`` is ACT's own network, for a GPU (hours on a CPU).
+DEFAULT_PRESET = "cpu"
+
+
 def preset(name: str) -> Preset:
     """Look a preset up by name with a clear error."""
     try:

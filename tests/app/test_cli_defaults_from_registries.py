@@ -254,3 +254,14 @@ def test_the_train_commands_schedule_defaults_are_train_configs() -> None:
     args = build_parser().parse_args(["train", "--data", "d", "--out", "o"])
     assert args.val_every == TrainConfig.val_every_steps
     assert args.checkpoint_every == TrainConfig.checkpoint_every_steps
+
+
+def test_train_has_one_default_preset_in_the_cli_and_the_form() -> None:
+    """`gelloforce train` and the web app's train job start the same recipe unless told
+    (the CLI said `paper`, ACT's GPU network, while the form said `cpu`)."""
+    from gelloforce.app.web.jobs.kinds import TrainParams
+    from gelloforce.learning.act.config import DEFAULT_PRESET, PRESETS
+
+    args = build_parser().parse_args(["train", "--data", "d", "--out", "o"])
+    assert args.preset == TrainParams(data="d").preset == DEFAULT_PRESET
+    assert DEFAULT_PRESET in PRESETS

@@ -18,6 +18,7 @@ from pydantic.config import JsonDict
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
+from gelloforce.learning.act.config import DEFAULT_PRESET
 from gelloforce.learning.experiment import config_default as _experiment_default
 from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUTS
 
@@ -60,7 +61,7 @@ class TrainParams(BaseModel):
     """Folder of episode files."""
     inputs: Literal["position", "position+force"] = "position+force"
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
-    preset: PresetName = "cpu"
+    preset: PresetName = DEFAULT_PRESET
     """Model and optimiser preset: cpu is the recipe this project trains with on a CPU
     (docs/learning.md), paper ACT's own (hours here)."""
     steps: int | None = Field(default=None, ge=1, le=10_000_000)

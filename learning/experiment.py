@@ -25,7 +25,6 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypedDict
 
-from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
 from gelloforce.learning.rollout_modes import (
     DEFAULT_ROLLOUT_BATCH,
@@ -63,6 +62,7 @@ from gelloforce.learning.table_stats import (
     design_power,
     table_statistics,
 )
+from gelloforce.sim.demonstration_settings import DemonstrationSettings
 from gelloforce.sim.task_names import TABLE_I_TASKS
 
 if TYPE_CHECKING:
@@ -121,18 +121,18 @@ class ExperimentConfig:
     inputs: tuple[str, ...] = ("position", "position+force")
     seeds: int = 3
     rollouts: int = DEFAULT_ROLLOUTS
-    episodes: int = 25
+    episodes: int = DemonstrationSettings.episodes
     preset: str = "small"
     steps: int | None = None
     cameras: dict[str, tuple[int, int]] = field(
         default_factory=lambda: {"wrist": (48, 64), "scene": (48, 64)}
     )
-    controller: str = "fp"
-    k_f: float = DEFAULT_K_F
+    controller: str = DemonstrationSettings.controller
+    k_f: float = DemonstrationSettings.k_f
     #: Time limit of one rollout (simulated seconds).
     rollout_seconds: float = DEFAULT_ROLLOUT_SECONDS
     #: Share of demonstrations recorded with DART noise (sim.dart); 0 = clean only.
-    dart_fraction: float = 0.0
+    dart_fraction: float = DemonstrationSettings.dart_fraction
     #: Operator-like randomness in the experts (speed, pauses, misses); off = deterministic.
     expert_variation: bool = False
     #: Share of demonstrations whose first grasp is missed on purpose and recovered

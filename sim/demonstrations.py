@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, TypedDict
 
@@ -11,6 +11,7 @@ from gelloforce.control.clock import CLOCKS
 from gelloforce.control.loop import LoopConfig, TeleopLoop
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.sim.dart import DartConfig, DartOperator
+from gelloforce.sim.demonstration_settings import DemonstrationSettings
 from gelloforce.sim.episode_runner import EpisodeResult, run_episode
 
 if TYPE_CHECKING:
@@ -22,50 +23,12 @@ if TYPE_CHECKING:
 SUMMARY_NAME = "recording_summary.json"
 
 
-@dataclass
-class DemonstrationSettings:
-    """How demonstrations are recorded (all of it ends up in each episode's metadata)."""
-
-    task: str
-    episodes: int = 25
-    controller: str = "fp"
-    k_f: float = 0.015
-    rate_hz: float = 50.0
-    clock: str = "stepped"
-    cameras: dict[str, tuple[int, int]] | None = None
-    seed_start: int = 0
-    expert_variation: bool = False
-    """Operator-like variation in the expert (random speed, pauses, missed first grasps);
-    off by default: randomness a policy cannot observe is label noise to it."""
-    miss_fraction: float | None = None
-    """Chance that an episode's first grasp is missed on purpose and recovered
-    (``ExpertConfig.miss_probability``; None: the expert's own, 0 or 0.15 with
-    ``expert_variation``). Each episode's metadata says whether it has one
-    (``planted_miss``)."""
-    dart_fraction: float = 0.0
-    """Share of episodes recorded with DART noise in free-space phases (:mod:`gelloforce.sim.dart`)."""
-    dart_sigma_rad: float = 0.03
-    env_state: bool = True
-    """Store the task objects' state with every step (for the diagnostic learner)."""
-
-    def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ValueError("episodes must be >= 1")
-        if not 0.0 <= self.dart_fraction <= 1.0:
-            raise ValueError(f"dart_fraction must be in [0, 1], got {self.dart_fraction}")
-        if self.miss_fraction is not None and not 0.0 <= self.miss_fraction <= 1.0:
-            raise ValueError(f"miss_fraction must be in [0, 1], got {self.miss_fraction}")
-        if self.clock not in CLOCKS:
-            raise ValueError(f"clock must be one of {sorted(CLOCKS)}")
-        self.cameras = dict(self.cameras or {})
-
-
 def make_loop(
     rig: Rig,
-    controller: str = "fp",
-    k_f: float = 0.015,
-    rate_hz: float = 50.0,
-    clock: str = "stepped",
+    controller: str = LoopConfig.controller,
+    k_f: float = LoopConfig.k_f,
+    rate_hz: float = LoopConfig.rate_hz,
+    clock: str = DemonstrationSettings.clock,
 ) -> TeleopLoop:
     """The FP loop as `gelloforce record` runs it, on the sim rig or a real one (stepped
     clock by default)."""

@@ -9,6 +9,12 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
+# The training stack's LLVM (torchvision -> torch._dynamo -> triton) before Mesa's, which
+# MuJoCo's EGL context loads: in the other order the two collide and the process
+# segfaults (learning/stages.py, where the recording stage does the same). A test process
+# may run a recording test and then a training one, e.g. tests/app/commands/
+# test_record_commands.py then test_learn_command.py in one process did.
+import gelloforce.learning.train  # noqa: F401
 
 #: The session's Ray cluster while it runs (stopped early: see pytest_runtest_teardown).
 _RAY: dict[str, object] = {}

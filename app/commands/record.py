@@ -333,7 +333,21 @@ def dataset_import_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _recipe_default(name: str) -> object:
+    """The default of one :class:`~gelloforce.sim.demonstration_settings.DemonstrationSettings`
+    field, which the experiment's recording stage fills too: written once, there."""
+    from dataclasses import MISSING, fields
+
+    from gelloforce.sim.demonstration_settings import DemonstrationSettings
+
+    field = next(f for f in fields(DemonstrationSettings) if f.name == name)
+    assert field.default is not MISSING, name
+    return field.default
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from gelloforce.control.clock import CLOCKS
+
     p = sub.add_parser(
         "record",
         help="record demonstrations (scripted expert or a person) at 50 Hz with force",
@@ -341,20 +355,27 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--task", required=True)
-    p.add_argument("--episodes", type=int, default=25)
+    recipe = _recipe_default
+    p.add_argument("--episodes", type=int, default=recipe("episodes"), help="(default %(default)s)")
     p.add_argument("--operator", choices=["scripted", "human"], default="scripted")
     add_loop_arguments(p)
     p.add_argument(
-        "--clock", choices=["stepped", "realtime"], default="stepped", help="scripted only"
+        "--clock",
+        choices=sorted(CLOCKS),
+        default=recipe("clock"),
+        help="scripted only (default %(default)s)",
     )
     p.add_argument("--cameras", help="e.g. wrist:96x128,scene:96x128 (default: none)")
-    p.add_argument("--seed-start", type=int, default=0)
+    p.add_argument(
+        "--seed-start", type=int, default=recipe("seed_start"), help="(default %(default)s)"
+    )
     p.add_argument(
         "--dart",
         type=float,
-        default=0.0,
+        default=recipe("dart_fraction"),
         metavar="FRACTION",
-        help="scripted: share of episodes with DART noise in free-space phases, labels clean",
+        help="scripted: share of episodes with DART noise in free-space phases, labels clean "
+        "(default %(default)s)",
     )
     p.add_argument(
         "--expert-variation",

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from gelloforce.control.loop import LoopConfig
 from gelloforce.sim.demonstrations import make_loop  # the loop `gelloforce record` uses
 from gelloforce.sim.episode_runner import run_episode as run_shared_episode
 from gelloforce.sim.experts.base import Expert, ExpertAction
@@ -43,9 +44,9 @@ def run_episode(
     rig: SimRig,
     expert: Expert,
     seed: int,
-    controller: str = "fp",
-    k_f: float = 0.015,
-    rate_hz: float = 50.0,
+    controller: str = LoopConfig.controller,
+    k_f: float = LoopConfig.k_f,
+    rate_hz: float = LoopConfig.rate_hz,
     on_tick: Callable[[LoopSample, ExpertAction], None] | None = None,
 ) -> EpisodeOutcome:
     """Reset the rig to ``seed``, calibrate, engage and let the expert play one episode.

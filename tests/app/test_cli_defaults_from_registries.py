@@ -265,3 +265,35 @@ def test_train_has_one_default_preset_in_the_cli_and_the_form() -> None:
     args = build_parser().parse_args(["train", "--data", "d", "--out", "o"])
     assert args.preset == TrainParams(data="d").preset == DEFAULT_PRESET
     assert DEFAULT_PRESET in PRESETS
+
+
+def test_the_recording_defaults_are_the_demonstration_settings_everywhere() -> None:
+    """`gelloforce record`'s scripted recipe (episodes, first seed, DART share, clock),
+    the experiment's recording stage and the loop they record with start from one
+    definition each: DemonstrationSettings for the recipe, LoopConfig for the loop."""
+    from dataclasses import fields
+
+    from gelloforce.control.loop import LoopConfig
+    from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.sim.demonstration_settings import DemonstrationSettings
+
+    recipe = DemonstrationSettings(task="nut_assembly")
+    args = build_parser().parse_args(["record", "--task", "nut_assembly", "--out", "o"])
+    assert (args.episodes, args.seed_start, args.dart, args.clock) == (
+        recipe.episodes,
+        recipe.seed_start,
+        recipe.dart_fraction,
+        recipe.clock,
+    )
+    loop = {f.name: f.default for f in fields(LoopConfig)}
+    assert (recipe.controller, recipe.k_f, recipe.rate_hz) == (
+        loop["controller"],
+        loop["k_f"],
+        loop["rate_hz"],
+    )
+    experiment = ExperimentConfig()
+    assert (experiment.episodes, experiment.dart_fraction, experiment.k_f) == (
+        recipe.episodes,
+        recipe.dart_fraction,
+        recipe.k_f,
+    )

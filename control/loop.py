@@ -39,7 +39,7 @@ from gelloforce.control.feedback.gain_limits import DEFAULT_K_F, K_F_LIMITS, KfL
 from gelloforce.control.feedback.laws import FeedbackLaw
 from gelloforce.control.feedback.passivity import PassivityGuard
 from gelloforce.control.feedback.registry import LawInputs, law_spec
-from gelloforce.control.follower.base import FaultReporting, Follower
+from gelloforce.control.follower.base import FaultReporting, Follower, StatesJointLimits
 from gelloforce.control.leader import Leader, LeaderState
 from gelloforce.control.rig import Advanceable, Rig
 from gelloforce.control.safety import EngageRefused, SafetyConfig, SafetySupervisor
@@ -50,6 +50,21 @@ K_F_SAFE_MAX = K_F_LIMITS.stable_max
 
 #: How a follower's fault reads in the loop's ``fault`` (status, telemetry, the console).
 FOLLOWER_FAULT_PREFIX = "follower fault: "
+
+
+def _joint_limits(follower: Follower) -> tuple[np.ndarray, ...]:
+    """The range the safety clip holds targets to: the follower's, when it states one;
+    none stated leaves the supervisor's default, the Panda's."""
+    if isinstance(follower, StatesJointLimits):
+        q_min, q_max = (np.asarray(limit, dtype=float) for limit in follower.joint_limits_rad)
+        if (
+            q_min.shape != (follower.dof,)
+            or q_max.shape != (follower.dof,)
+            or np.any(q_min >= q_max)
+        ):
+            raise ValueError(f"{type(follower).__name__} states invalid joint limits")
+        return (q_min, q_max)
+    return ()
 
 
 @dataclass
@@ -143,7 +158,7 @@ class TeleopLoop:
         self.clock = clock or SteppedClock(self.config.rate_hz)
         self.simulated = list(simulated)
         self._jacobians = (follower_jacobian, leader_jacobian, leader_length_scale)
-        self.safety = SafetySupervisor(self.config.safety)
+        self.safety = SafetySupervisor(self.config.safety, *_joint_limits(follower))
         saturation = leader.max_torque_nm()
         self.conditioner = TorqueConditioner(self.config.conditioning, saturation_nm=saturation)
         self.guard = PassivityGuard()

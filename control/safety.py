@@ -2,8 +2,9 @@
 
 The rule is that every refusal and every fault carries a sentence saying why, because
 the person at the robot needs to know whether to move the leader, check a cable or
-reset the e-stop. Joint limits of the Panda (from Franka's datasheet) are enforced again
-here on the target, independently of the follower adapter, as defence in depth.
+reset the e-stop. The arm's joint limits are enforced again here on the target,
+independently of the follower adapter, as defence in depth: the follower's own
+(``StatesJointLimits``: the FR3's are not the Panda's), else the Panda's datasheet ones.
 """
 
 from __future__ import annotations
@@ -12,11 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Franka Emika Panda joint limits (datasheet, FER).
-PANDA_Q_MIN_RAD = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
-PANDA_Q_MAX_RAD = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
-PANDA_DQ_MAX_RAD_S = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
-PANDA_TAU_MAX_NM = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+from gelloforce.control.follower.panda_constants import Q_MAX_RAD, Q_MIN_RAD
 
 
 @dataclass
@@ -48,6 +45,10 @@ class SafetySupervisor:
     """Tracks alignment, the engage ramp, bus health and the e-stop latch."""
 
     config: SafetyConfig
+    #: The joint range targets are clipped to: the follower's (``TeleopLoop`` passes
+    #: it), the Panda's when nothing says otherwise.
+    q_min_rad: np.ndarray = field(default_factory=lambda: Q_MIN_RAD)
+    q_max_rad: np.ndarray = field(default_factory=lambda: Q_MAX_RAD)
     estopped: bool = field(default=False, init=False)
     fault: str | None = field(default=None, init=False)
     consecutive_bus_failures: int = field(default=0, init=False)
@@ -91,7 +92,7 @@ class SafetySupervisor:
         return target, w
 
     def clip_target(self, q_target: np.ndarray) -> np.ndarray:
-        return np.minimum(np.maximum(q_target, PANDA_Q_MIN_RAD), PANDA_Q_MAX_RAD)
+        return np.minimum(np.maximum(q_target, self.q_min_rad), self.q_max_rad)
 
     def bus_ok(self) -> None:
         self.consecutive_bus_failures = 0

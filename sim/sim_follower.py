@@ -145,6 +145,8 @@ class SimPandaFollower:
     """The Follower protocol on a MuJoCo Panda; time advances only through ``advance``."""
 
     dof = DOF
+    joint_limits_rad = (Q_MIN_RAD, Q_MAX_RAD)
+    """The Panda's (:class:`~gelloforce.control.follower.base.StatesJointLimits`)."""
 
     def __init__(self, config: SimFollowerConfig | None = None) -> None:
         self.config = config or SimFollowerConfig()

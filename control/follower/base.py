@@ -62,6 +62,18 @@ class SimulatedFollower(Follower, Protocol):
 
 
 @runtime_checkable
+class StatesJointLimits(Protocol):
+    """A follower that says its arm's joint range, which the loop's safety clip then
+    enforces (``control/safety.py``) instead of the Panda's: an FR3's joint 6 reaches
+    4.52 rad, a Panda's 3.75, so a Panda clip would cut an FR3's range short."""
+
+    @property
+    def joint_limits_rad(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q_min, q_max), each (dof,), from the arm's datasheet."""
+        ...
+
+
+@runtime_checkable
 class FaultReporting(Protocol):
     """A follower that can fault (a robot's reflex, a lost connection) and recover.
 

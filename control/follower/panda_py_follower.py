@@ -21,7 +21,7 @@ from gelloforce.control.follower.franka_common import (
     TargetClipper,
     import_optional,
 )
-from gelloforce.control.follower.panda_constants import DOF
+from gelloforce.control.follower.panda_constants import DOF, Q_MAX_RAD, Q_MIN_RAD
 
 #: What libfranka 0.9.2 says when the other end speaks another version of the protocol:
 #: a message of the wrong size (libfranka >= 0.10 servers: an FR3, franka-sim) or a
@@ -64,6 +64,8 @@ class PandaPyFollower:
     dof = DOF
     extra = "panda"
     package = "panda-python"
+    joint_limits_rad = (Q_MIN_RAD, Q_MAX_RAD)
+    """The Panda's (:class:`~gelloforce.control.follower.base.StatesJointLimits`)."""
 
     def __init__(self, config: FrankaConfig | None = None) -> None:
         self.config = config or FrankaConfig()

@@ -55,6 +55,9 @@ class PylibfrankaFollower:
     dof = DOF
     extra = "fr3"
     package = "pylibfranka"
+    joint_limits_rad = (fr3_limits.Q_MIN_RAD, fr3_limits.Q_MAX_RAD)
+    """The FR3's (:class:`~gelloforce.control.follower.base.StatesJointLimits`): wider
+    than the Panda's at joints 6 and 7."""
 
     def __init__(
         self,

@@ -97,7 +97,10 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
     loop = make_loop(rig, clock="realtime")
     # The file plays in real time from the moment it is opened: open it last, so a slow
     # (loaded) machine building the rig does not use up the frames before the first tick.
-    cameras = CameraSet({"wrist": str(video)}, CameraConfig(stale_after_s=0.3))
+    # The end of the file is seen at once (the stream says it ended), so the staleness
+    # limit only has to outlast a loaded machine keeping the grabber thread off a core:
+    # 0.3 s did not, with two trainings on both cores (a 0.4 s gap before the first tick).
+    cameras = CameraSet({"wrist": str(video)}, CameraConfig(stale_after_s=2.0))
     try:
         recorder = EpisodeRecorder(
             50.0, RecordingConfig(cameras={"wrist": (24, 32)}), cameras.render
@@ -115,8 +118,8 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
         # Then the file ends mid-episode: the loop keeps ticking, the episode is aborted.
         recorder.start(out, {"task": "camera test"})
         started = loop.tick_count
-        # Until the recorder gives up on the camera (within the file's 8 s and its 0.3 s
-        # staleness on any machine), and some ticks beyond: the loop goes on.
+        # Until the recorder gives up on the camera (the file's end, within its 8 s on any
+        # machine), and some ticks beyond: the loop goes on.
         loop.run(lambda: not recorder.recording, max_ticks=started + 50 * 30)
         loop.run(lambda: False, max_ticks=loop.tick_count + 20)
         assert loop.tick_count > started + 20 and loop.last_sample is not None

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from gelloforce.control.safety import PANDA_Q_MAX_RAD, EngageRefused, SafetyConfig, SafetySupervisor
+from gelloforce.control.follower.panda_constants import Q_MAX_RAD
+from gelloforce.control.safety import EngageRefused, SafetyConfig, SafetySupervisor
 
 
 def test_misaligned_start_is_refused_naming_the_joint():
@@ -44,6 +45,40 @@ def test_estop_latches_and_limits_clip():
     s.estop()
     with pytest.raises(EngageRefused, match="e-stop"):
         s.check_alignment(np.zeros(7), np.zeros(7))
-    assert np.all(s.clip_target(np.full(7, 10.0)) <= PANDA_Q_MAX_RAD)
+    assert np.all(s.clip_target(np.full(7, 10.0)) <= Q_MAX_RAD)
     assert s.check_contact(np.array([0, 0, 80.0, 0, 0, 0, 0]))
     assert "joint 3" in s.fault
+
+
+def test_the_loop_holds_targets_to_its_followers_own_joint_range(rig):
+    """The safety clip is the follower's range: an FR3 reaches joint 6 = 4.2 rad (its
+    limit is 4.52), which the Panda's 3.75 used to cut short for every follower."""
+    pytest.importorskip("pylibfranka")
+    from gelloforce.control.follower import fr3_limits
+    from gelloforce.control.follower.franka_common import FrankaConfig
+    from gelloforce.control.follower.pylibfranka_follower import PylibfrankaFollower
+    from gelloforce.control.loop import TeleopLoop
+
+    target = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 4.2, 3.0])
+    fr3 = PylibfrankaFollower(FrankaConfig(hostname="127.0.0.1"))  # built, not connected
+    fr3_loop = TeleopLoop(rig.leader, fr3)
+    np.testing.assert_array_equal(fr3_loop.safety.clip_target(target), target)
+    np.testing.assert_array_equal(fr3_loop.safety.q_max_rad, fr3_limits.Q_MAX_RAD)
+    # The simulated Panda states the Panda's range: the same target is held to it.
+    panda_loop = TeleopLoop(rig.leader, rig.follower)
+    clipped = panda_loop.safety.clip_target(target)
+    assert clipped[5] == Q_MAX_RAD[5] < 4.2 and clipped[6] == Q_MAX_RAD[6] < 3.0
+
+
+def test_a_follower_stating_a_wrong_shaped_range_is_refused(rig):
+    from gelloforce.control.loop import TeleopLoop
+
+    class OneJointShort:
+        dof = 7
+        joint_limits_rad = (np.zeros(6), np.ones(6))
+
+        def __getattr__(self, name):
+            return getattr(rig.follower, name)
+
+    with pytest.raises(ValueError, match="invalid joint limits"):
+        TeleopLoop(rig.leader, OneJointShort())

@@ -1,7 +1,8 @@
 """ZeroMQ + msgpack interface of the control process: commands in, telemetry out.
 
 Only the control process touches the hardware (docs/architecture.md, "The layers"). Others talk to it
-through two sockets: a REQ/REP command channel (one request, one reply, typed here) and
+through two sockets: a command channel (REQ clients, a ROUTER server: one reply per
+request, typed here; an e-stop is never queued behind a slow command) and
 a PUB telemetry stream at the control rate. What crosses them is typed in
 ``control/messages.py``; this module only moves it. msgpack carries plain lists and scalars —
 never pickle, which would let whoever reaches the socket run code in the robot's owner.
@@ -11,6 +12,7 @@ slow subscriber instead of waiting for it.
 
 from __future__ import annotations
 
+import queue
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -68,6 +70,11 @@ R = TypeVar("R")
 #: Commands answered per second at most (sustained / at once); more get an error reply.
 MAX_COMMAND_RATE_HZ = 200.0
 COMMAND_BURST = 50
+#: How long the command socket's thread waits for a request before it sends the replies
+#: the worker finished (the most a reply to a non-urgent command waits to leave).
+SERVE_POLL_MS = 10
+#: How long closing the command socket may take to deliver replies still queued.
+CLOSE_LINGER_MS = 200
 
 
 @dataclass(frozen=True)
@@ -117,12 +124,21 @@ def unpack(data: bytes) -> dict[str, object]:
 
 
 class CommandServer:
-    """REP socket served on its own thread; each request is answered by ``handler``.
+    """The command socket, served on threads of its own; each request is answered by
+    ``handler``.
 
     ``handler(command) -> reply`` gets the decoded :class:`~control.messages.Command`
-    and answers with its reply dataclass (``to_wire``'d here); it runs on this thread; the control process makes it
-    hand the work to the loop thread (``TeleopLoop.submit``), so state only changes
+    and answers with its reply dataclass (``to_wire``'d here); the control process makes
+    it hand the work to the loop thread (``TeleopLoop.submit``), so state only changes
     between ticks. Exceptions become ``{"ok": False, "error": str}`` replies.
+
+    Commands are carried out one at a time, in order, on a worker thread; an *urgent*
+    one (:attr:`Command.urgent`: the e-stop, disengage, status) is carried out at once
+    on the socket's thread, even while the worker waits on a slow one (an episode being
+    written out, up to ``StopEpisode.timeout_s``; a robot's error recovery). The socket
+    is a ROUTER, so that replies can leave in the order commands finish: each client
+    (a REQ socket) still gets one reply per request, and the e-stop of a client of its
+    own never queues behind another client's slow command.
 
     With ``keys_dir`` the socket is a CURVE server that admits only the client key kept
     there (``control/ipc_auth.py``); a peer without it never completes the handshake,
@@ -149,7 +165,7 @@ class CommandServer:
             self._auth = _start_authenticator(self._context, keys)
         else:
             self._context = context or zmq.Context.instance()
-        self._socket = self._context.socket(zmq.REP)
+        self._socket = self._context.socket(zmq.ROUTER)
         self._socket.setsockopt(zmq.LINGER, 0)
         if keys is not None:
             self._socket.curve_secretkey = keys.server_secret
@@ -158,34 +174,80 @@ class CommandServer:
         self._socket.bind(endpoint)
         self._limiter = _RateLimiter(max_rate_hz, burst)
         self._stop = threading.Event()
+        #: (envelope, command) for the worker; None wakes it to stop.
+        self._work: queue.SimpleQueue[tuple[list[bytes], Command[object]] | None] = (
+            queue.SimpleQueue()
+        )
+        #: (envelope, reply) the worker finished, sent by the socket's thread (a ZeroMQ
+        #: socket is used by one thread only).
+        self._done: queue.SimpleQueue[tuple[list[bytes], dict[str, object]]] = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._serve, name="control-commands", daemon=True)
+        self._worker = threading.Thread(
+            target=self._work_through, name="control-command-worker", daemon=True
+        )
 
     def start(self) -> None:
+        self._worker.start()
         self._thread.start()
+
+    def _answer(self, command: Command[object]) -> dict[str, object]:
+        try:
+            return {"ok": True, **self.handler(command).to_wire()}
+        except Exception as exc:  # every failure is answered, never raised here
+            return {"ok": False, "error": str(exc) or type(exc).__name__}
 
     def _serve(self) -> None:
         poller = zmq.Poller()
         poller.register(self._socket, zmq.POLLIN)
         while not self._stop.is_set():
-            if not poller.poll(100):
+            self._send_finished()
+            # Short: a reply the worker finishes waits at most this long to leave.
+            if not poller.poll(SERVE_POLL_MS):
                 continue
-            data = self._socket.recv()
+            *envelope, data = self._socket.recv_multipart()
             try:
                 if not self._limiter.allow():
                     raise RuntimeError(
                         f"too many commands: at most {self._limiter.rate_hz:g} per second"
                     )
                 command = decode_command(unpack(data))
-                reply = {"ok": True, **self.handler(command).to_wire()}
             except Exception as exc:  # every failure is answered, never raised here
-                reply = {"ok": False, "error": str(exc) or type(exc).__name__}
-            self._socket.send(pack(reply))
+                self._send(envelope, {"ok": False, "error": str(exc) or type(exc).__name__})
+                continue
+            if command.urgent:
+                self._send(envelope, self._answer(command))
+            else:
+                self._work.put((envelope, command))
+
+    def _work_through(self) -> None:
+        while (item := self._work.get()) is not None:
+            envelope, command = item
+            self._done.put((envelope, self._answer(command)))
+
+    def _send_finished(self) -> None:
+        while True:
+            try:
+                envelope, reply = self._done.get_nowait()
+            except queue.Empty:
+                return
+            self._send(envelope, reply)
+
+    def _send(self, envelope: list[bytes], reply: dict[str, object]) -> None:
+        # A client that went away takes its reply with it (ROUTER drops unroutable ones).
+        self._socket.send_multipart([*envelope, pack(reply)])
 
     def stop(self) -> None:
+        self._work.put(None)
+        if self._worker.is_alive():  # a command being finished (shutdown's own) gets...
+            self._worker.join(timeout=2)
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2)
-        self._socket.close(0)
+        if not self._thread.is_alive():  # ...its reply sent: the socket is this thread's now
+            self._send_finished()
+            self._socket.close(linger=CLOSE_LINGER_MS)
+        else:
+            self._socket.close(0)
         if self._auth is not None:
             self._auth.stop()
             self._context.term()
@@ -330,10 +392,15 @@ class ControlClient:
         return self._socket
 
     def reply_timeout_s(self, command: Command[object]) -> float:
-        """How long to wait for ``command``'s reply: this client's timeout, or longer where
-        the command itself may take longer (its :attr:`Command.timeout_s`, as the control
-        process allows it, plus a margin for the reply's way back)."""
-        if command.timeout_s is None:
+        """How long to wait for ``command``'s reply: as long as the control process may
+        take to carry it out (:func:`~gelloforce.control.messages.command_timeout_s`: its
+        own :attr:`Command.timeout_s`, else the 2 s it gives the loop) plus a margin for
+        the reply's way back, and never less than this client's timeout. Giving up
+        sooner would report a failure for a command that then succeeds (an episode
+        "not started" that is being recorded). An urgent command without a time of its
+        own (status, e-stop) waits this client's timeout only: a control process that
+        does not answer one is seen as not answering that quickly."""
+        if command.urgent and command.timeout_s is None:
             return self.timeout_s
         return max(self.timeout_s, command_timeout_s(command) + REPLY_MARGIN_S)
 

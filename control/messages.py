@@ -295,6 +295,11 @@ class Command(Generic[R]):
     #: next tick boundary, within milliseconds (:data:`DEFAULT_COMMAND_TIMEOUT_S` on the
     #: loop's side, the client's own timeout on the other).
     timeout_s: ClassVar[float | None] = None
+    #: Answered at once, even while a slow command (an episode being written out, a
+    #: robot's error recovery) is still being served: the e-stop, disengaging and the
+    #: status must never wait behind one (``control.ipc.CommandServer``; the web app
+    #: sends them over a connection of their own, ``app.web.supervisor``).
+    urgent: ClassVar[bool] = False
 
     def to_wire(self) -> dict[str, object]:
         return {"command": self.command, "args": to_wire(self)}
@@ -340,6 +345,7 @@ class Status(Command[ControlStatus]):
     """The loop's and the process's state (answered with a :class:`ControlStatus`)."""
 
     command: ClassVar[str] = "status"
+    urgent: ClassVar[bool] = True
 
 
 @_command
@@ -354,6 +360,7 @@ class Engage(Command[Engagement]):
 @dataclass(frozen=True)
 class Disengage(Command[Engagement]):
     command: ClassVar[str] = "disengage"
+    urgent: ClassVar[bool] = True
 
 
 @_command
@@ -362,6 +369,7 @@ class Estop(Command[EstopLatch]):
     """Latch the software e-stop: follower held, leader limp, until ``clear_estop``."""
 
     command: ClassVar[str] = "estop"
+    urgent: ClassVar[bool] = True
 
 
 @_command

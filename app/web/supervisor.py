@@ -99,15 +99,19 @@ class SupervisorConfig:
 
 
 class ControlSupervisor:
-    """Owner of the control child process and of the one command client that talks to it."""
+    """Owner of the control child process and of the command clients that talk to it:
+    one for every command, one more for the urgent ones (:attr:`Command.urgent`: the
+    e-stop, disengage, status), so that an e-stop pressed while an episode is being
+    written out is not queued behind that request (a REQ socket holds one at a time)."""
 
     def __init__(
         self, config: SupervisorConfig, client_factory: Callable[[], ControlClient] | None = None
     ) -> None:
         self.config = config
         self._client_factory = client_factory
-        self._client: ControlClient | None = None
-        self._client_lock = threading.Lock()
+        #: By urgency (Command.urgent): each client with the lock that serialises it.
+        self._clients: dict[bool, ControlClient | None] = {False: None, True: None}
+        self._client_locks = {False: threading.Lock(), True: threading.Lock()}
         self._proc: subprocess.Popen[str] | None = None
         self._stop = threading.Event()
         self._state = "stopped"
@@ -154,8 +158,7 @@ class ControlSupervisor:
         for thread in self._threads:
             thread.join(self.config.stop_timeout_s)
         self._threads.clear()
-        with self._client_lock:
-            self._close_client()
+        self._close_clients()
         self._state = "stopped"
 
     @property
@@ -198,8 +201,7 @@ class ControlSupervisor:
                     self.last_exit_code = proc.wait()
             if self._stop.is_set():
                 return
-            with self._client_lock:
-                self._close_client()
+            self._close_clients()
             self._state = "restarting"
             self.restarts += 1
             self._event(
@@ -307,15 +309,17 @@ class ControlSupervisor:
                     log_file.close()
 
     # -- commands -------------------------------------------------------------------------
-    def _close_client(self) -> None:
-        if self._client is not None:
-            with contextlib.suppress(Exception):  # best effort on a socket being dropped
-                self._client.close()
-            self._client = None
+    def _close_clients(self) -> None:
+        for urgent, lock in self._client_locks.items():
+            with lock:
+                client, self._clients[urgent] = self._clients[urgent], None
+                if client is not None:
+                    with contextlib.suppress(Exception):  # best effort on a dropped socket
+                        client.close()
 
     def call(self, command: Command[R], timeout_s: float | None = None) -> R:
-        """Send ``command`` and return its typed reply, one request at a time (REQ
-        sockets are strict).
+        """Send ``command`` and return its typed reply, one request at a time per client
+        (REQ sockets are strict); an urgent command goes over its own client.
 
         ``timeout_s`` replaces the client's timeout for this call; a command that may
         take longer declares it itself (``Command.timeout_s``), which the client honours.
@@ -327,10 +331,11 @@ class ControlSupervisor:
         restoring = self._state == "restoring" and threading.current_thread() is self._keeper
         if self._client_factory is None or not (self._state == "ready" or restoring):
             raise RigOffline(f"the rig is offline ({self.describe_state()})")
-        with self._client_lock:
-            if self._client is None:
-                self._client = self._client_factory()
-            client = self._client
+        urgent = type(command).urgent
+        with self._client_locks[urgent]:
+            client = self._clients[urgent]
+            if client is None:
+                client = self._clients[urgent] = self._client_factory()
             if timeout_s is None:
                 return client.request(command)
             saved, client.timeout_s = client.timeout_s, timeout_s

@@ -73,6 +73,7 @@ def test_a_command_that_may_take_long_declares_it_once_for_both_sides(rig):
     from gelloforce.control.messages import (
         DEFAULT_COMMAND_TIMEOUT_S,
         Recover,
+        StartEpisode,
         StopEpisode,
         command_timeout_s,
     )
@@ -84,9 +85,104 @@ def test_a_command_that_may_take_long_declares_it_once_for_both_sides(rig):
     assert client.reply_timeout_s(Status()) == 1.0  # a quick poll stays quick
     stop_s = command_timeout_s(StopEpisode)
     assert client.reply_timeout_s(StopEpisode()) == stop_s + REPLY_MARGIN_S
+    # A command without a time of its own gets what the control process gives the loop
+    # (StartEpisode waits for the file to open): the client never gives up first.
+    start = StartEpisode(out_dir="episodes", metadata={})
+    assert client.reply_timeout_s(start) == DEFAULT_COMMAND_TIMEOUT_S + REPLY_MARGIN_S
     assert command_timeout_s(Recover) > stop_s > DEFAULT_COMMAND_TIMEOUT_S
 
     loop = make_loop(rig)  # nobody ticks it: the command is never applied
     with pytest.raises(TimeoutError, match="did not carry out 'stop_episode' within 0.05 s"):
         loop.submit(lambda: None, 0.05, "'stop_episode'")
     loop.tick()  # the late command runs at the next tick boundary, harmlessly
+
+
+def _endpoint() -> str:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+def test_an_estop_is_answered_while_a_slow_command_is_still_being_carried_out():
+    """Finishing an episode may take up to StopEpisode.timeout_s (10 s) on a slow disk,
+    a robot's error recovery up to 30 s: an e-stop sent meanwhile, from a client of its
+    own, is carried out at once, not queued behind it. The slow command still gets its
+    reply, and commands that are not urgent keep their order."""
+    import threading
+
+    from gelloforce.control.messages import (
+        Engage,
+        EpisodeWritten,
+        Estop,
+        EstopLatch,
+        StopEpisode,
+    )
+
+    endpoint = _endpoint()
+    writing, written = threading.Event(), threading.Event()
+    carried_out: list[str] = []
+
+    def handler(command):
+        carried_out.append(command.command)
+        if isinstance(command, StopEpisode):
+            writing.set()
+            assert written.wait(20), "the test never let the episode finish"
+            return EpisodeWritten(path="episode_0.hdf5", steps=10, dropped=0)
+        if isinstance(command, Estop):
+            return EstopLatch(estop=True)
+        return Engagement(engaged=False)
+
+    server = CommandServer(endpoint, handler)
+    server.start()
+    replies: dict[str, object] = {}
+    recorder = ControlClient(ControlEndpoints(command=endpoint), timeout_s=2)
+    console = ControlClient(ControlEndpoints(command=endpoint), timeout_s=2)
+    other = ControlClient(ControlEndpoints(command=endpoint), timeout_s=30)
+    try:
+        stopping = threading.Thread(
+            target=lambda: replies.update(stop=recorder.request(StopEpisode(success=True)))
+        )
+        stopping.start()
+        assert writing.wait(10)
+        queued = threading.Thread(target=lambda: replies.update(engage=other.request(Engage())))
+        queued.start()
+        # The e-stop: answered while the episode is still being written.
+        assert console.request(Estop()) == EstopLatch(estop=True)
+        assert "stop" not in replies and stopping.is_alive()
+        assert carried_out == ["stop_episode", "estop"]  # engage waits its turn
+        written.set()
+        stopping.join(10)
+        queued.join(10)
+        assert replies["stop"] == EpisodeWritten(path="episode_0.hdf5", steps=10, dropped=0)
+        assert replies["engage"] == Engagement(engaged=False)
+        assert carried_out == ["stop_episode", "estop", "engage"]
+    finally:
+        written.set()
+        for client in (recorder, console, other):
+            client.close()
+        server.stop()
+
+
+def test_a_reply_finished_as_the_server_stops_still_reaches_its_client():
+    """Shutdown's reply is finished on the worker while the process is already stopping
+    the server (the loop sees the stop flag at its next tick): it is sent, not lost."""
+    import threading
+
+    from gelloforce.control.messages import Shutdown, Stopping
+
+    endpoint = _endpoint()
+    server = CommandServer(endpoint, lambda command: Stopping(stopping=True))
+
+    def handler(command):
+        threading.Thread(target=server.stop).start()  # as the control process does
+        return Stopping(stopping=True)
+
+    server.handler = handler
+    server.start()
+    client = ControlClient(ControlEndpoints(command=endpoint), timeout_s=3)
+    try:
+        assert client.request(Shutdown()) == Stopping(stopping=True)
+    finally:
+        client.close()

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gelloforce.control.feedback.registry import law_spec
+from gelloforce.control.loop import LoopConfig
 
 if TYPE_CHECKING:
     from gelloforce.sim.rig import SimRig
@@ -95,13 +96,13 @@ def _press_direction(rig: SimRig, home: np.ndarray) -> np.ndarray:
 def run_contact_episodes(
     controllers: Sequence[str] = ("none", "fp"),
     *,
-    k_f: float = 0.015,
-    rate_hz: float = 50.0,
+    k_f: float = LoopConfig.k_f,
+    rate_hz: float = LoopConfig.rate_hz,
     profile: ContactProfile | None = None,
 ) -> list[ContactTrace]:
     """Run the scenario once per controller on one simulated rig (reset between runs)."""
     from gelloforce.control.calibration import PANDA_HOME_RAD
-    from gelloforce.control.loop import LoopConfig, TeleopLoop
+    from gelloforce.control.loop import TeleopLoop
     from gelloforce.sim.panda_scene import add_fixed_block
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 

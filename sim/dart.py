@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gelloforce.control.loop import LoopConfig
+
 if TYPE_CHECKING:
     from gelloforce.control.loop import LoopSample
     from gelloforce.sim.experts.base import ExpertAction, ExpertLog, ScriptedExpert
@@ -70,7 +72,7 @@ class DartOperator:
         expert: ScriptedExpert,
         task: str,
         config: DartConfig | None = None,
-        rate_hz: float = 50.0,
+        rate_hz: float = LoopConfig.rate_hz,
     ) -> None:
         self.expert = expert
         self.config = config or DartConfig()

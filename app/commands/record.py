@@ -9,7 +9,7 @@ import json
 import os
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -242,6 +242,24 @@ def _replay_into_follower(rig: SimRig, episode: Episode) -> bool | None:
     return bool(rig.task.success(rig.follower.model, rig.follower.data)) if rig.task else None
 
 
+def _recorded_loop(meta: Mapping[str, object]) -> tuple[float, str, float]:
+    """(rate, controller, k_f) of the loop an episode was recorded with, as its metadata
+    says; the loop's defaults for what it does not say. A recorded k_f of 0 is kept
+    (it used to read as "not said" and become the default gain)."""
+    from gelloforce.control.loop import LoopConfig
+    from gelloforce.episode.metadata import rows_rate_hz
+
+    controller = meta.get("controller")
+    k_f = meta.get("k_f")
+    return (
+        rows_rate_hz(meta) or LoopConfig.rate_hz,
+        controller if isinstance(controller, str) and controller else LoopConfig.controller,
+        float(k_f)
+        if isinstance(k_f, int | float) and not isinstance(k_f, bool)
+        else LoopConfig.k_f,
+    )
+
+
 def _replay_through_loop(rig: SimRig, episode: Episode, seed: int) -> bool:
     from gelloforce.sim.demonstrations import make_loop
     from gelloforce.sim.episode_runner import run_episode
@@ -250,14 +268,14 @@ def _replay_through_loop(rig: SimRig, episode: Episode, seed: int) -> bool:
     if rig.task is None:
         raise CommandError("--through-loop needs an episode recorded in a simulated task")
     meta = episode.metadata
-    loop = make_loop(
-        rig,
-        controller=str(meta.get("controller") or "fp"),
-        k_f=float(meta.get("k_f") or 0.015),
-    )
-    operator = PlaybackOperator(episode.action, max_duration_s=len(episode.action) / 50.0 + 5)
+    rate_hz, controller, k_f = _recorded_loop(meta)
+    loop = make_loop(rig, controller=controller, k_f=k_f, rate_hz=rate_hz)
+    operator = PlaybackOperator(episode.action, max_duration_s=len(episode.action) / rate_hz + 5)
     result = run_episode(rig, loop, operator, seed)
-    print(f"through the loop: {result.steps} ticks, fault: {result.fault or 'none'}")
+    print(
+        f"through the loop ({controller}, k_f {k_f:g}, {rate_hz:g} Hz, as recorded): "
+        f"{result.steps} ticks, fault: {result.fault or 'none'}"
+    )
     return result.success
 
 

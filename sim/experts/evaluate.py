@@ -15,6 +15,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
+from gelloforce.control.loop import LoopConfig
 from gelloforce.sim.experts.runner import EpisodeOutcome
 
 
@@ -67,7 +68,10 @@ def summarize(outcomes: Sequence[EpisodeOutcome]) -> Summary:
 
 
 def iter_episodes(
-    task: str, seeds: Sequence[int], controller: str = "fp", k_f: float = 0.015
+    task: str,
+    seeds: Sequence[int],
+    controller: str = LoopConfig.controller,
+    k_f: float = LoopConfig.k_f,
 ) -> Iterator[EpisodeOutcome]:
     """One rig for the batch (reset per episode, as the recorder does), one episode per seed."""
     from gelloforce.sim.experts import make_expert
@@ -93,8 +97,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--task", required=True, choices=sorted(EXPERTS))
     parser.add_argument("--seeds", default="0-24", help="e.g. 0-24 or 1,4,9 (default 0-24)")
-    parser.add_argument("--controller", default="fp")
-    parser.add_argument("--k-f", type=float, default=0.015)
+    parser.add_argument("--controller", default=LoopConfig.controller)
+    parser.add_argument("--k-f", type=float, default=LoopConfig.k_f)
     parser.add_argument("--min-success-rate", type=float, default=0.0)
     args = parser.parse_args(argv)
     try:

@@ -48,6 +48,7 @@ def test_record_info_replay(tmp_path, capsys):
     assert main(["replay", "--through-loop", str(out / "episode_0.hdf5")]) == 0
     through = capsys.readouterr().out
     assert "fault: none" in through
+    assert "(fp, k_f 0.015, 50 Hz, as recorded)" in through
     assert "replay success: True" in through
 
     # Re-running finishes the dataset instead of starting over: seed 0 is kept.
@@ -77,3 +78,16 @@ def test_record_refuses_bad_input(tmp_path, capsys):
     )
     assert main(["replay", str(tmp_path / "missing.hdf5")]) == 2
     assert "missing.hdf5" in capsys.readouterr().err
+
+
+def test_replay_rebuilds_the_loop_its_episode_says_it_was_recorded_with():
+    """Rate, controller and gain from the episode's metadata; a recorded k_f of 0 stays 0
+    (it read as "not said" and became the default gain); what is not said is the loop's
+    default."""
+    from gelloforce.app.commands.record import _recorded_loop
+    from gelloforce.control.loop import LoopConfig
+
+    said = {"rate_hz": 500.0, "record_hz": 25.0, "controller": "fp", "k_f": 0.0}
+    assert _recorded_loop(said) == (25.0, "fp", 0.0)
+    defaults = LoopConfig()
+    assert _recorded_loop({}) == (defaults.rate_hz, defaults.controller, defaults.k_f)

@@ -29,6 +29,10 @@ from pathlib import Path
 
 ESTABLISHED = "01"
 _TCP_ESTABLISHED = 1
+#: Netlink lookups that fail in a row before the watch stops asking netlink for good:
+#: one failure (a reply later than the socket's 50 ms, on a loaded machine) is answered
+#: by one /proc scan, not by a scan on every tick for the rest of the session.
+NETLINK_FAILURES_TO_GIVE_UP = 3
 
 # linux/netlink.h, linux/sock_diag.h, linux/inet_diag.h
 _NETLINK_SOCK_DIAG = 4
@@ -166,6 +170,8 @@ class ConnectionWatch:
         ]
         self.inodes = {c.inode for c in self.connections}
         self._diag: SockDiag | None = None
+        #: Netlink lookups that failed in a row (see NETLINK_FAILURES_TO_GIVE_UP).
+        self.netlink_failures = 0
         if self.connections and sys.platform.startswith("linux"):
             try:
                 self._diag = SockDiag()
@@ -188,9 +194,14 @@ class ConnectionWatch:
             return False
         if self._diag is not None:
             try:
-                return any(self._diag.state(c) != _TCP_ESTABLISHED for c in self.connections)
-            except OSError:
-                self.close()
+                closed = any(self._diag.state(c) != _TCP_ESTABLISHED for c in self.connections)
+            except OSError:  # this check is answered by /proc; netlink is asked again next
+                self.netlink_failures += 1
+                if self.netlink_failures >= NETLINK_FAILURES_TO_GIVE_UP:
+                    self.close()
+            else:
+                self.netlink_failures = 0
+                return closed
         states = tcp_states(self.remote_port)
         return any(states.get(i) != ESTABLISHED for i in self.inodes)
 

@@ -91,3 +91,41 @@ def test_without_netlink_the_proc_scan_still_sees_the_loss(
 def test_a_process_without_a_connection_is_never_reported_closed() -> None:
     watch = ConnectionWatch(os.getpid(), 1)  # nothing here talks to port 1
     assert not watch.connections and not watch.closed()
+
+
+def test_one_late_netlink_reply_costs_one_proc_scan_not_every_later_tick(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A netlink reply later than its 50 ms (a loaded machine) used to switch the watch
+    to a /proc scan on every tick for good (2.7 ms each, twice per tick on the FR3):
+    now that check alone is a scan; only failures in a row give netlink up."""
+    client, robot_end, port = _connected_pair(socket.AF_INET, "127.0.0.1")
+    watch = ConnectionWatch(os.getpid(), port)
+    try:
+        assert watch.exact
+        diag = watch._diag
+        real_state = diag.state
+        late = {"left": 1}
+
+        def sometimes_late(connection):
+            if late["left"]:
+                late["left"] -= 1
+                raise TimeoutError("timed out")  # what a 50 ms socket timeout raises
+            return real_state(connection)
+
+        monkeypatch.setattr(diag, "state", sometimes_late)
+        scans = []
+        real_scan = tcp_watch.tcp_states
+        monkeypatch.setattr(tcp_watch, "tcp_states", lambda p: scans.append(p) or real_scan(p))
+        assert not watch.closed() and len(scans) == 1  # the late check: one scan
+        assert not watch.closed() and len(scans) == 1 and watch.exact  # netlink again
+        late["left"] = tcp_watch.NETLINK_FAILURES_TO_GIVE_UP
+        for _ in range(tcp_watch.NETLINK_FAILURES_TO_GIVE_UP):
+            assert not watch.closed()
+        assert not watch.exact  # failures in a row: netlink is given up, /proc it is
+        robot_end.close()
+        assert _wait_closed(watch)
+    finally:
+        client.close()
+        robot_end.close()
+        watch.close()

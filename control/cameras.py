@@ -25,6 +25,23 @@ from types import ModuleType
 
 import numpy as np
 
+#: The image size (H, W) recorded unless told: what Table I's policies were trained on
+#: (the cpu preset shrinks it to 24x32 inside the model), small enough to render and
+#: record two cameras at 50 Hz on a CPU-only machine.
+DEFAULT_CAMERA_HW: tuple[int, int] = (48, 64)
+#: The cameras recorded unless told: the wrist and scene views (the simulated scene's
+#: ``sim.panda_scene.CAMERAS``; a real rig names their devices with --camera-source).
+DEFAULT_CAMERA_NAMES: tuple[str, ...] = ("wrist", "scene")
+
+
+def camera_spec(cameras: Mapping[str, tuple[int, int]]) -> str:
+    """``{"wrist": (48, 64)}`` -> ``"wrist:48x64"``: the ``--cameras`` form."""
+    return ",".join(f"{name}:{h}x{w}" for name, (h, w) in cameras.items())
+
+
+#: ``--cameras`` of the default cameras at the default size.
+DEFAULT_CAMERA_SPEC = camera_spec({name: DEFAULT_CAMERA_HW for name in DEFAULT_CAMERA_NAMES})
+
 
 class CameraError(RuntimeError):
     """A camera could not be opened, or stopped delivering frames."""

@@ -25,6 +25,7 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypedDict
 
+from gelloforce.control.cameras import DEFAULT_CAMERA_HW, DEFAULT_CAMERA_NAMES
 from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
 from gelloforce.learning.rollout_modes import (
     DEFAULT_ROLLOUT_BATCH,
@@ -125,7 +126,7 @@ class ExperimentConfig:
     preset: str = "small"
     steps: int | None = None
     cameras: dict[str, tuple[int, int]] = field(
-        default_factory=lambda: {"wrist": (48, 64), "scene": (48, 64)}
+        default_factory=lambda: {name: DEFAULT_CAMERA_HW for name in DEFAULT_CAMERA_NAMES}
     )
     controller: str = DemonstrationSettings.controller
     k_f: float = DemonstrationSettings.k_f

@@ -122,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from gelloforce.control.cameras import DEFAULT_CAMERA_HW, DEFAULT_CAMERA_SPEC
+
     p = sub.add_parser(
         "control",
         help="run the force-feedback teleoperation loop (simulated or real rig)",
@@ -154,7 +156,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--telemetry-every", type=int, default=1, help="publish every N ticks")
     p.add_argument("--data-dir", default="data")
-    p.add_argument("--cameras", help="record cameras, e.g. wrist:96x128,scene:96x128")
+    p.add_argument(
+        "--cameras",
+        help=f"record cameras, e.g. {DEFAULT_CAMERA_SPEC} (a bare name: "
+        f"{DEFAULT_CAMERA_HW[0]}x{DEFAULT_CAMERA_HW[1]}; default: none)",
+    )
     p.add_argument("--leader-port", help="GELLO serial device (real rig)")
     p.add_argument("--calibration", help="GELLO calibration file (real rig)")
     add_follower_argument(p)

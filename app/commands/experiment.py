@@ -295,6 +295,7 @@ def _eval_progress_dir(out: str | None) -> Path | None:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from gelloforce.control.cameras import camera_spec
     from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_SECONDS, DEFAULT_ROLLOUTS
 
     p = sub.add_parser(
@@ -344,9 +345,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--preset", default=d("preset"), help="ACT preset (small: CPU minutes; paper: GPU)"
     )
     p.add_argument("--steps", type=int, help="training steps (default: the preset's)")
-    p.add_argument(
-        "--cameras", default=",".join(f"{n}:{h}x{w}" for n, (h, w) in d("cameras").items())
-    )
+    p.add_argument("--cameras", default=camera_spec(d("cameras")), help="(default %(default)s)")
     p.add_argument(
         "--max-seconds",
         type=float,

@@ -13,13 +13,17 @@ if TYPE_CHECKING:
 
 
 def parse_cameras(text: str | None) -> dict[str, tuple[int, int]]:
-    """``"wrist:96x128,scene:96x128"`` -> {"wrist": (96, 128), "scene": (96, 128)}."""
+    """``"wrist:96x128,scene:96x128"`` -> {"wrist": (96, 128), "scene": (96, 128)}; a
+    bare name is recorded at :data:`~gelloforce.control.cameras.DEFAULT_CAMERA_HW`."""
+    from gelloforce.control.cameras import DEFAULT_CAMERA_HW
+
     if not text:
         return {}
     cameras = {}
+    default = "x".join(str(n) for n in DEFAULT_CAMERA_HW)
     for item in text.split(","):
         name, _, size = item.partition(":")
-        h, _, w = (size or "96x128").partition("x")
+        h, _, w = (size or default).partition("x")
         try:
             cameras[name.strip()] = (int(h), int(w))
         except ValueError:

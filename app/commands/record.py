@@ -35,7 +35,7 @@ T = TypeVar("T")
 RECORD_EXAMPLE = """examples:
   # 25 scripted demonstrations of the nut task through the full FP loop, with two cameras:
   gelloforce record --task nut_assembly --episodes 25 --operator scripted --controller fp \\
-      --cameras wrist:96x128,scene:96x128 --out data/nut
+      --cameras wrist:48x64,scene:48x64 --out data/nut
   # a person on a real GELLO + Panda (Enter starts/stops each episode):
   gelloforce record --task drawer_opening --episodes 10 --operator human --controller fp \\
       --leader-port /dev/ttyUSB0 --calibration gello.toml --robot 172.16.0.2 --out data/drawer
@@ -364,6 +364,7 @@ def _recipe_default(name: str) -> object:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from gelloforce.control.cameras import DEFAULT_CAMERA_HW, DEFAULT_CAMERA_SPEC
     from gelloforce.control.clock import CLOCKS
 
     p = sub.add_parser(
@@ -383,7 +384,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=recipe("clock"),
         help="scripted only (default %(default)s)",
     )
-    p.add_argument("--cameras", help="e.g. wrist:96x128,scene:96x128 (default: none)")
+    p.add_argument(
+        "--cameras",
+        help=f"e.g. {DEFAULT_CAMERA_SPEC} (a bare name: {DEFAULT_CAMERA_HW[0]}x"
+        f"{DEFAULT_CAMERA_HW[1]}; default: none)",
+    )
     p.add_argument(
         "--seed-start", type=int, default=recipe("seed_start"), help="(default %(default)s)"
     )

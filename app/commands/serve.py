@@ -22,6 +22,8 @@ also be set as GELLOFORCE_<NAME> in the environment (see docs/web.md).
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from gelloforce.control.cameras import DEFAULT_CAMERA_SPEC
+
     parser = subparsers.add_parser(
         "serve",
         help="run the web app and the (simulated) control process",
@@ -38,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--cameras",
         help="cameras recorded from the operator view, e.g. wrist:96x128,scene:96x128 "
-        "(default wrist:48x64,scene:48x64; '' for none)",
+        f"(default {DEFAULT_CAMERA_SPEC}; '' for none)",
     )
     parser.add_argument(
         "--no-control", action="store_true", help="do not start the control process (rig offline)"

@@ -8,6 +8,7 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from gelloforce.control.cameras import DEFAULT_CAMERA_SPEC
 from gelloforce.control.ipc import ControlEndpoints
 
 #: The control process's endpoints by default: the ones it binds when started alone.
@@ -43,7 +44,7 @@ class Settings(BaseSettings):
     --robot 172.16.0.2 --leader-port /dev/ttyUSB0 --calibration gello.toml``; empty runs
     the simulated rig (``--sim``). The endpoints and the data directory are the app's."""
     control_task: str = "nut_assembly"
-    control_cameras: str = "wrist:48x64,scene:48x64"
+    control_cameras: str = DEFAULT_CAMERA_SPEC
     """Cameras the simulated rig records (``NAME:HxW,...`` as ``gelloforce record --cameras``;
     empty for none). Default: the scene's two cameras (``sim.panda_scene.CAMERAS``), so
     demonstrations recorded from the operator view can be trained on."""

@@ -297,3 +297,20 @@ def test_the_recording_defaults_are_the_demonstration_settings_everywhere() -> N
         recipe.dart_fraction,
         recipe.k_f,
     )
+
+
+def test_the_recorded_camera_size_has_one_default() -> None:
+    """A bare camera name on the command line, the operator view's recording (the web
+    app) and the experiment record the same cameras at the same size (a bare name used
+    to mean 96x128 while the rest recorded 48x64: such episodes cannot be trained on
+    together), and the names are the simulated scene's."""
+    from gelloforce.app.commands.options import parse_cameras
+    from gelloforce.control.cameras import DEFAULT_CAMERA_HW, DEFAULT_CAMERA_NAMES
+    from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.sim.panda_scene import CAMERAS
+
+    everywhere = {name: DEFAULT_CAMERA_HW for name in DEFAULT_CAMERA_NAMES}
+    assert parse_cameras(",".join(DEFAULT_CAMERA_NAMES)) == everywhere
+    assert parse_cameras(Settings(data_dir="unused").control_cameras) == everywhere
+    assert ExperimentConfig().cameras == everywhere
+    assert tuple(CAMERAS) == DEFAULT_CAMERA_NAMES

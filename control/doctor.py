@@ -14,12 +14,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gelloforce.control.dynamixel.bus import DynamixelBus
-from gelloforce.control.dynamixel.constants import BAUD_RATE_BPS, OperatingMode
+from gelloforce.control.dynamixel.constants import (
+    BAUD_RATE_BPS,
+    BAUD_RATE_VALUE,
+    GELLO_BAUD_BPS,
+    OperatingMode,
+)
 from gelloforce.control.dynamixel.control_table import Reg
 from gelloforce.control.dynamixel.errors import DynamixelError, decode_hardware_error
 from gelloforce.control.realtime_setup import cpu_latency_writable, fifo_allowed, host_advice
 
-RECOMMENDED_BAUD = 4_000_000
+RECOMMENDED_BAUD = GELLO_BAUD_BPS
 OPERATING_MODE_NAMES = {int(mode): mode.label for mode in OperatingMode}
 
 
@@ -126,8 +131,9 @@ def advise(report: DoctorReport) -> list[str]:
     slow = [s.servo_id for s in report.servos if s.baud_rate_bps != RECOMMENDED_BAUD]
     if slow:
         advice.append(
-            f"set Baud Rate to 4 Mbps (register value 6) on ID(s) {slow} with Dynamixel Wizard, "
-            "then open the bus at 4000000"
+            f"set Baud Rate to {RECOMMENDED_BAUD / 1e6:g} Mbps (register value "
+            f"{BAUD_RATE_VALUE[RECOMMENDED_BAUD]}) on ID(s) {slow} with Dynamixel Wizard, "
+            f"then open the bus at {RECOMMENDED_BAUD}"
         )
     delayed = [s.servo_id for s in report.servos if s.return_delay_us > 0]
     if delayed:

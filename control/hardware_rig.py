@@ -11,6 +11,7 @@ import numpy as np
 
 from gelloforce.control.calibration import GelloCalibration
 from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.dynamixel.constants import GELLO_BAUD_BPS
 from gelloforce.control.follower.base import Follower
 from gelloforce.control.leader import GelloLeader, LeaderConfig
 from gelloforce.control.leader_process import ProcessLeader
@@ -97,7 +98,7 @@ def build_hardware_rig(
     calibration_path: str | Path,
     follower_kind: str,
     robot_address: str,
-    baud_rate: int = 4_000_000,
+    baud_rate: int = GELLO_BAUD_BPS,
     camera_sources: Mapping[str, str] | None = None,
     follower_options: FrankaSettings | None = None,
     leader_bus: str = "tick",

@@ -50,6 +50,7 @@ import numpy as np
 
 from gelloforce.control.calibration import GelloCalibration
 from gelloforce.control.dynamixel.bus import BusStats
+from gelloforce.control.dynamixel.constants import GELLO_BAUD_BPS
 from gelloforce.control.dynamixel.errors import DynamixelError
 from gelloforce.control.follower.shm_channel import Layout, SharedBlock
 from gelloforce.control.leader import CurrentUnits, GelloLeader, LeaderConfig, LeaderState
@@ -183,7 +184,7 @@ class ProcessLeader:
         port: str,
         calibration: GelloCalibration,
         config: LeaderConfig | None = None,
-        baud_rate: int = 4_000_000,
+        baud_rate: int = GELLO_BAUD_BPS,
         read_block_s: float | None = None,
         wait_s: float = DEFAULT_WAIT_S,
         realtime_priority: int | None = None,

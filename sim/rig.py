@@ -19,6 +19,7 @@ import numpy as np
 
 from gelloforce.control.calibration import PANDA_HOME_RAD, GelloCalibration, solve_offsets
 from gelloforce.control.dynamixel.bus import DynamixelBus
+from gelloforce.control.dynamixel.constants import GELLO_BAUD_BPS
 from gelloforce.control.leader import GelloLeader, LeaderConfig
 from gelloforce.control.rig import GELLO_LENGTH_SCALE
 from gelloforce.sim.operator_hand import OperatorHandConfig
@@ -61,7 +62,7 @@ class SimRigConfig:
     task: str | None = "nut_assembly"
     seed: int = 0
     #: Emulated bus speed; the in-process port has no wire, this only sets the register.
-    baud_rate_bps: int = 4_000_000
+    baud_rate_bps: int = GELLO_BAUD_BPS
     follower: SimFollowerOptions = field(default_factory=_no_options)
     #: Extra scene builders (``spec -> None``), e.g. a fixed block for contact tests.
     scene_extras: tuple[SceneExtra, ...] = ()

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
+    add_baud_argument,
     add_endpoint_arguments,
     add_follower_argument,
     add_loop_arguments,
@@ -162,6 +163,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         f"{DEFAULT_CAMERA_HW[0]}x{DEFAULT_CAMERA_HW[1]}; default: none)",
     )
     p.add_argument("--leader-port", help="GELLO serial device (real rig)")
+    add_baud_argument(p, what="GELLO bus speed (real rig)")
     p.add_argument("--calibration", help="GELLO calibration file (real rig)")
     add_follower_argument(p)
     p.add_argument("--robot", help="robot address (real rig)")

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
+from gelloforce.app.commands.options import add_baud_argument
 
 if TYPE_CHECKING:
     from gelloforce.control.dynamixel.bus import DynamixelBus
@@ -199,9 +200,7 @@ def calibrate(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 or a pty")
-        p.add_argument(
-            "--baud", type=int, default=4_000_000, help="bus baud rate (default 4000000)"
-        )
+        add_baud_argument(p)
 
     p = sub.add_parser(
         "doctor",

@@ -112,33 +112,51 @@ def hardware_rig_from_args(
 ) -> HardwareRig:
     """The real rig from the shared flags (--leader-port, --calibration, --follower,
     --robot, --camera-source) of `record` and `control`."""
+    from gelloforce.control.dynamixel.constants import GELLO_BAUD_BPS
     from gelloforce.control.hardware_rig import build_hardware_rig
+    from gelloforce.control.loop import LoopConfig
     from gelloforce.control.realtime_setup import BUS_PROCESS_PRIORITY
 
+    rate_hz = float(getattr(args, "rate_hz", LoopConfig.rate_hz))
     return build_hardware_rig(
         args.leader_port,
         args.calibration,
         args.follower,
         args.robot,
+        baud_rate=getattr(args, "baud", GELLO_BAUD_BPS),
         camera_sources=real_camera_sources(cameras, args.camera_source),
         follower_options=(
             {"state_timeout_s": args.robot_timeout_s}
             if getattr(args, "robot_timeout_s", None) is not None
             else None
         ),
-        leader_bus=leader_bus_for(
-            getattr(args, "leader_bus", "auto"), float(getattr(args, "rate_hz", 50.0))
-        ),
+        leader_bus=leader_bus_for(getattr(args, "leader_bus", "auto"), rate_hz),
         bus_priority=(
             BUS_PROCESS_PRIORITY
             if getattr(args, "clock", "realtime") == "realtime"
             and use_realtime_setup(
                 getattr(args, "realtime_setup", "auto"),
-                float(getattr(args, "rate_hz", 50.0)),
+                rate_hz,
                 real_rig=True,
             )
             else None
         ),
+    )
+
+
+def add_baud_argument(parser: argparse.ArgumentParser, what: str = "GELLO bus speed") -> None:
+    """``--baud``: one of the Dynamixel X-series rates, default
+    :data:`~gelloforce.control.dynamixel.constants.GELLO_BAUD_BPS` (the same for the
+    leader tools, the virtual GELLO and the real rig of `control` and `record`)."""
+    from gelloforce.control.dynamixel.constants import BAUD_RATE_VALUE, GELLO_BAUD_BPS
+
+    parser.add_argument(
+        "--baud",
+        type=int,
+        default=GELLO_BAUD_BPS,
+        choices=sorted(BAUD_RATE_VALUE),
+        metavar="BPS",
+        help=f"{what} (default %(default)s)",
     )
 
 

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, TypeVar
 from gelloforce.app.cli import CommandError
 from gelloforce.app.commands.options import (
     CAMERA_SOURCE_HELP,
+    add_baud_argument,
     add_follower_argument,
     add_loop_arguments,
     add_realtime_arguments,
@@ -420,6 +421,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--out", required=True, help="dataset directory")
     p.add_argument("--leader-port", help="real GELLO (human operator)")
+    add_baud_argument(p, what="GELLO bus speed (real GELLO)")
     p.add_argument("--calibration", help="GELLO calibration file (real GELLO)")
     add_follower_argument(p)
     p.add_argument("--robot", help="robot address (real rig)")

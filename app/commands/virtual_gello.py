@@ -30,12 +30,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument(
-        "--baud",
-        type=int,
-        default=4_000_000,
-        help="Baud Rate the servos are set to (default 4000000)",
-    )
+    from gelloforce.app.commands.options import add_baud_argument
+
+    add_baud_argument(parser, what="Baud Rate the servos are set to")
     parser.add_argument(
         "--offsets",
         type=_floats,

@@ -28,7 +28,7 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
-from gelloforce.control.dynamixel.constants import ALERT_BIT
+from gelloforce.control.dynamixel.constants import ALERT_BIT, GELLO_BAUD_BPS
 from gelloforce.control.dynamixel.control_table import (
     SIGNED_REGISTERS,
     ControlTable,
@@ -146,7 +146,7 @@ class DynamixelBus:
     def open(
         cls,
         device: str,
-        baud_rate: int = 4_000_000,
+        baud_rate: int = GELLO_BAUD_BPS,
         retries: int = 2,
         read_block_s: float = READ_BLOCK_S,
     ) -> DynamixelBus:

@@ -58,6 +58,10 @@ BAUD_RATE_BPS: dict[int, int] = {
 }
 #: Bits per second -> Baud Rate register value.
 BAUD_RATE_VALUE: dict[int, int] = {bps: value for value, bps in BAUD_RATE_BPS.items()}
+#: The bus speed GELLO's servos are set to and opened at unless told (``gelloforce
+#: leader doctor`` recommends it; the servos leave the factory at 57 600). One read of
+#: eight servos' state then fits a fraction of a 20 ms tick.
+GELLO_BAUD_BPS = 4_000_000
 
 
 class StatusError(IntEnum):

@@ -314,3 +314,18 @@ def test_the_recorded_camera_size_has_one_default() -> None:
     assert parse_cameras(Settings(data_dir="unused").control_cameras) == everywhere
     assert ExperimentConfig().cameras == everywhere
     assert tuple(CAMERAS) == DEFAULT_CAMERA_NAMES
+
+
+def test_every_command_that_opens_a_gello_bus_offers_the_same_baud() -> None:
+    """`control` and `record` on a real rig could not change the bus speed at all, so a
+    GELLO that `leader doctor --baud 1000000` reached did not answer them."""
+    from gelloforce.control.dynamixel.constants import BAUD_RATE_VALUE, GELLO_BAUD_BPS
+
+    parser = build_parser()
+    for command in ("control", "record", "virtual-gello"):
+        action = _action(parser, command, "baud")
+        assert action.default == GELLO_BAUD_BPS and action.choices == sorted(BAUD_RATE_VALUE)
+    args = parser.parse_args(["control", "--leader-port", "/dev/ttyUSB0", "--baud", "1000000"])
+    assert args.baud == 1_000_000
+    with pytest.raises(SystemExit):
+        parser.parse_args(["control", "--baud", "12345"])  # not a Dynamixel rate

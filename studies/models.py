@@ -29,6 +29,7 @@ from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from gelloforce.studies.db import Base
 from gelloforce.studies.errors import NotFoundError
+from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S
 from gelloforce.studies.tlx import SUBSCALE_KEYS
 
 
@@ -68,7 +69,7 @@ class Study(Base):
     name: Mapped[str] = mapped_column(String(200), unique=True)
     protocol: Mapped[str] = mapped_column(Text, default="")
     task: Mapped[str] = mapped_column(String(100))
-    practice_duration_s: Mapped[float] = mapped_column(Float, default=120.0)
+    practice_duration_s: Mapped[float] = mapped_column(Float, default=DEFAULT_PRACTICE_DURATION_S)
     tlx_timing: Mapped[str] = mapped_column(String(20), default="per_condition")
     block_size: Mapped[int] = mapped_column(Integer, default=4)
     allocation_seed: Mapped[int] = mapped_column(BigInteger)

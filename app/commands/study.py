@@ -104,6 +104,8 @@ def _wrap(
 
 
 def _build_create(p: argparse.ArgumentParser) -> None:
+    from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S
+
     p.add_argument("name")
     p.add_argument("--task", required=True, help="task name, e.g. door_opening or nut_assembly")
     p.add_argument(
@@ -122,7 +124,8 @@ def _build_create(p: argparse.ArgumentParser) -> None:
         "--practice-s",
         type=float,
         default=None,
-        help="practice per condition, seconds, as on the web form (default 120)",
+        help="practice per condition, seconds, as on the web form "
+        f"(default {DEFAULT_PRACTICE_DURATION_S:g})",
     )
     # Older spelling in minutes, kept so existing scripts still run.
     practice.add_argument("--practice-min", type=float, default=None, help=argparse.SUPPRESS)
@@ -169,7 +172,7 @@ def _parse_condition(key: str, text: str) -> ConditionSpec:
 def _create(args: argparse.Namespace, session: Session) -> int:
     from gelloforce.app.web.rig_limits import default_limits
     from gelloforce.studies.errors import StudyValidationError
-    from gelloforce.studies.schemas import StudySpec
+    from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S, StudySpec
     from gelloforce.studies.service import create_study
 
     if len(args.condition) != 2:
@@ -190,7 +193,11 @@ def _create(args: argparse.Namespace, session: Session) -> int:
         practice_duration_s=(
             args.practice_s
             if args.practice_s is not None
-            else (args.practice_min * 60.0 if args.practice_min is not None else 120.0)
+            else (
+                args.practice_min * 60.0
+                if args.practice_min is not None
+                else DEFAULT_PRACTICE_DURATION_S
+            )
         ),
         tlx_timing=args.tlx_timing,
         block_size=args.block_size,

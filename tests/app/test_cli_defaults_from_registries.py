@@ -329,3 +329,18 @@ def test_every_command_that_opens_a_gello_bus_offers_the_same_baud() -> None:
     assert args.baud == 1_000_000
     with pytest.raises(SystemExit):
         parser.parse_args(["control", "--baud", "12345"])  # not a Dynamixel rate
+
+
+def test_the_practice_time_has_one_default() -> None:
+    """The practice per condition: the study spec's default, which the REST schema, the
+    database column, the console's form and `study create` read (each said 120)."""
+    from gelloforce.app.web.schemas.studies import StudyCreate
+    from gelloforce.studies.models import Study
+    from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S
+
+    assert StudyCreate.model_fields["practice_duration_s"].default == DEFAULT_PRACTICE_DURATION_S
+    assert Study.__table__.c.practice_duration_s.default.arg == DEFAULT_PRACTICE_DURATION_S
+    create = _subcommand(_subcommand(build_parser(), "study"), "create")
+    practice = next(a for a in create._actions if a.dest == "practice_s")
+    assert f"default {DEFAULT_PRACTICE_DURATION_S:g}" in practice.help
+    # The console's page: tests/app/web/routes/test_studies_routes.py.

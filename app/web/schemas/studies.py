@@ -8,6 +8,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
+from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S
 from gelloforce.studies.sessions import MAX_TASK_TIME_S
 
 Experience = Literal["none", "little", "moderate", "extensive"]
@@ -29,7 +30,9 @@ class StudyCreate(BaseModel):
     name: str = Field(min_length=1, max_length=200)
     task: str = Field(min_length=1, max_length=100)
     protocol: str = Field(default="", max_length=20000)
-    practice_duration_s: float = Field(default=120.0, ge=0, le=3600, allow_inf_nan=False)
+    practice_duration_s: float = Field(
+        default=DEFAULT_PRACTICE_DURATION_S, ge=0, le=3600, allow_inf_nan=False
+    )
     tlx_timing: Literal["per_condition", "end"] = "per_condition"
     block_size: int = Field(default=4, ge=2, le=100)
     allocation_seed: int | None = Field(default=None, ge=0, lt=2**63)

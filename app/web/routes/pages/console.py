@@ -27,6 +27,7 @@ from gelloforce.app.web.schemas.studies import (
     ParticipantCreate,
     StudyCreate,
 )
+from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
@@ -69,7 +70,12 @@ def _studies_page(
 ) -> Response:
     from gelloforce.studies import list_studies
 
-    context = {"studies": list_studies(db), "limits": rig_limits(state), "form": form}
+    context = {
+        "studies": list_studies(db),
+        "limits": rig_limits(state),
+        "form": form,
+        "practice_default_s": DEFAULT_PRACTICE_DURATION_S,
+    }
     return render(request, "studies.html", context, status_code=status_code)
 
 
@@ -93,7 +99,9 @@ def create_study_form(
                 "name": form_str(form, "name"),
                 "task": form_str(form, "task", "nut_assembly"),
                 "protocol": form_str(form, "protocol"),
-                "practice_duration_s": form_float(form, "practice_duration_s", 120.0),
+                "practice_duration_s": form_float(
+                    form, "practice_duration_s", DEFAULT_PRACTICE_DURATION_S
+                ),
                 "tlx_timing": form_str(form, "tlx_timing", "per_condition"),
                 "condition_a": ConditionCreate.model_validate(
                     {

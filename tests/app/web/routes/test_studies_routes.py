@@ -86,6 +86,13 @@ def test_conditions_are_checked_against_the_rig_limits(authed: TestClient) -> No
     page = authed.get("/studies").text
     assert 'name="b_kf" type="number" min="0" step="any" value="0.02"' in page
     assert "0 to 0.1" in page
+    # ... and the study spec's practice time (studies.schemas), not a number of its own.
+    from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S
+
+    assert (
+        f'name="practice_duration_s" type="number" min="0" max="3600" step="1" value="{DEFAULT_PRACTICE_DURATION_S:g}"'
+        in page
+    )
 
 
 def test_refused_study_form_keeps_what_was_typed(authed: TestClient) -> None:

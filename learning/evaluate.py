@@ -313,6 +313,7 @@ def evaluate(
     precision: str | None = None,
     rollout_mode: str = "leader",
     batch: int | None = None,
+    device: str = "cpu",
 ) -> EvaluationResult:
     """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes.
 
@@ -321,6 +322,7 @@ def evaluate(
     on the simulated hand with ``controller`` and ``k_f`` as in teleoperation.
     ``batch``: rollouts side by side with batched queries (leader mode only; default
     :data:`~learning.rollout_modes.DEFAULT_ROLLOUT_BATCH` there, 1 on the hand).
+    ``device``: where the policy runs (``cpu``, ``cuda``).
 
     Progress moves with the control ticks, not only per rollout (one rollout can take
     minutes on a CPU): a tick bar under the rollout bar, and with ``progress_dir`` a
@@ -341,6 +343,7 @@ def evaluate(
     policy = ACTPolicy.load(
         run_dir,
         which=which,
+        device=device,
         execution=execution,
         ensemble_decay=ensemble_decay,
         query_period=query_period,

@@ -19,6 +19,8 @@ force but the policy itself.
 
 from __future__ import annotations
 
+import statistics
+import time
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
@@ -152,3 +154,48 @@ class PolicyLeader:
 
     def disconnect(self) -> None:
         return None
+
+
+#: The share of a tick a policy query may take on a real-time loop: the tick must also
+#: read the follower, render the cameras' frames and command the robot, and a query
+#: that overruns makes the robot run slower than its demonstrations were recorded at.
+QUERY_SHARE_OF_TICK = 0.5
+
+
+class PolicyTooSlowError(ValueError):
+    """A policy query takes too long for the loop's rate (the message says by how much)."""
+
+
+def check_query_fits(
+    leader: PolicyLeader, rate_hz: float, queries: int = 5, share: float = QUERY_SHARE_OF_TICK
+) -> float:
+    """Time ``queries`` policy queries on what the robot sees now (the cameras, the
+    follower) and refuse to run when their median exceeds ``share`` of a tick at
+    ``rate_hz``: on the robot the query runs inside the loop's tick, with a real-time
+    clock that would otherwise fall behind, silently. The policy is left freshly reset
+    (its ensemble empty). Returns the median in seconds. The first query is not counted
+    (it warms the network up).
+
+    Raises:
+        PolicyTooSlowError: naming the query's time, the tick's and what to change.
+    """
+    if queries < 1 or rate_hz <= 0 or not 0 < share <= 1:
+        raise ValueError("need queries >= 1, rate_hz > 0 and 0 < share <= 1")
+    policy = leader.policy
+    times = []
+    for _ in range(queries + 1):
+        observation = leader._observe(leader.follower.state())
+        t0 = time.perf_counter()
+        policy.predict_chunk(*observation)
+        times.append(time.perf_counter() - t0)
+    policy.reset()
+    median = statistics.median(times[1:])
+    period = 1.0 / rate_hz
+    if median > share * period:
+        raise PolicyTooSlowError(
+            f"a policy query takes {median * 1e3:.0f} ms (median of {queries}) and the loop "
+            f"runs at {rate_hz:g} Hz, the rate the policy was trained at: a tick is "
+            f"{period * 1e3:.0f} ms and a query may take {share:.0%} of it. Run the "
+            "policy on a GPU (--device cuda), or train a smaller preset (cpu)"
+        )
+    return median

@@ -33,6 +33,15 @@ EXPERIMENT_EXAMPLE = """examples (the paper's Table I; resumes if interrupted):
 """
 
 
+def _eval_device(args: argparse.Namespace) -> str:
+    from gelloforce.learning.seeding import resolve_device
+
+    try:
+        return str(resolve_device(getattr(args, "device", "cpu")))
+    except (RuntimeError, ValueError) as exc:
+        raise CommandError(f"--device: {exc}") from None
+
+
 def run_eval(args: argparse.Namespace) -> int:
     from gelloforce.learning.evaluate import evaluate
 
@@ -60,6 +69,7 @@ def run_eval(args: argparse.Namespace) -> int:
             precision=getattr(args, "precision", None),
             rollout_mode=args.rollout_mode,
             batch=args.rollout_batch,
+            device=_eval_device(args),
         )
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise CommandError(str(exc)) from None
@@ -91,7 +101,11 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     from gelloforce.control.safety import EngageRefused
     from gelloforce.learning.evaluate import camera_sizes, trained_rate_hz
     from gelloforce.learning.policy import ACTPolicy
-    from gelloforce.learning.policy_leader import PolicyLeader
+    from gelloforce.learning.policy_leader import (
+        PolicyLeader,
+        PolicyTooSlowError,
+        check_query_fits,
+    )
     from gelloforce.learning.robot_eval import evaluate_on_robot
 
     if not sys.stdin.isatty():
@@ -104,6 +118,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
             ensemble_decay=args.ensemble_decay,
             query_period=args.query_period,
             precision=getattr(args, "precision", None),
+            device=_eval_device(args),
         )
         sizes = {name: camera_sizes(args.run)[name] for name in policy.camera_names}
         rate_hz = trained_rate_hz(args.run)
@@ -120,6 +135,15 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
             cameras.close()
         raise CommandError(str(exc)) from None
     leader = PolicyLeader(policy, follower, cameras.render, sizes)
+    try:  # the query runs inside the real-time tick: refuse one that cannot keep up
+        query_s = check_query_fits(leader, rate_hz)
+    except PolicyTooSlowError as exc:
+        follower.disconnect()
+        cameras.close()
+        raise CommandError(str(exc)) from None
+    print(
+        f"policy query {query_s * 1e3:.1f} ms on {policy.device} (a tick: {1e3 / rate_hz:.0f} ms)"
+    )
     # No GELLO in the loop: no feedback law. Limits, ramp-in and collision guard stay on.
     # At the rate the policy's actions were recorded at, as in simulation.
     loop = TeleopLoop(
@@ -542,6 +566,11 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
         choices=["fp32", "bf16", "auto"],
         help="precision of each model query (default: the one it was trained at, where "
         "this machine runs it fast)",
+    )
+    p.add_argument(
+        "--device",
+        default="auto",
+        help="where the policy runs: cpu, cuda or auto (default: cuda where present)",
     )
     p.add_argument(
         "--policy",

@@ -171,3 +171,25 @@ def test_evaluate_rolls_out_in_the_leaders_place_by_default_and_names_the_mode(r
     assert leader.rollouts[0]["steps"] == hand.rollouts[0]["steps"] == 30
     with pytest.raises(ValueError, match="rollout_mode must be one of"):
         evaluate(run_dir, "nut_assembly", 1, progress=False, rollout_mode="hand")
+
+
+def test_a_policy_too_slow_for_the_loops_rate_is_refused_before_it_moves_anything(rig, run_dir):
+    """On the robot a query runs inside the real-time tick: one that takes longer than
+    its share of a tick would make the robot run slower than the demonstrations, with
+    nothing said. `eval --robot` times queries on what the robot sees and refuses."""
+    from gelloforce.learning.policy_leader import (
+        QUERY_SHARE_OF_TICK,
+        PolicyTooSlowError,
+        check_query_fits,
+    )
+
+    policy = ACTPolicy.load(run_dir, which="last")
+    leader = PolicyLeader(policy, rig.follower, rig.render, CAMERAS)
+    median = check_query_fits(leader, 1.0)  # a one-second tick: any query fits
+    assert 0 < median < QUERY_SHARE_OF_TICK
+    assert policy.needs_query()  # left freshly reset: its first step needs a chunk
+    fast = 1.0 / (QUERY_SHARE_OF_TICK * median) * 100  # a tick 1/100 of what it needs
+    with pytest.raises(PolicyTooSlowError, match=r"a policy query takes .* ms .* Hz"):
+        check_query_fits(leader, fast)
+    q0 = rig.follower.state().q_rad.copy()
+    np.testing.assert_array_equal(rig.follower.state().q_rad, q0)  # nothing commanded

@@ -124,6 +124,9 @@ def run(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from gelloforce.control.cameras import DEFAULT_CAMERA_HW, DEFAULT_CAMERA_SPEC
+    from gelloforce.control.follower.pylibfranka_follower import (
+        STALE_AFTER_S as FR3_STALE_AFTER_S,
+    )
 
     p = sub.add_parser(
         "control",
@@ -170,8 +173,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--robot-timeout-s",
         type=float,
-        help="FR3: robot state older than this is a lost robot (default 0.05; longer only "
-        "for franka-sim on a loaded machine)",
+        help="FR3: robot state older than this is a lost robot (default "
+        f"{FR3_STALE_AFTER_S:g}; longer only for franka-sim on a loaded machine)",
     )
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
     add_realtime_arguments(p)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from gelloforce.app.cli import CommandError
+from gelloforce.control.realtime_setup import CPU_LATENCY_CHOICES  # checked there too
 
 if TYPE_CHECKING:
     import argparse
@@ -72,7 +73,8 @@ def leader_bus_for(choice: str, rate_hz: float) -> str:
 LEADER_BUS_HELP = (
     "real rig: where the GELLO's bus transactions run: in the loop's tick, on a thread, or "
     "in a process of its own (thread/process: overlapped with the loop's sleep, the leader "
-    "state up to one period older); auto: process above 100 Hz, else tick (default)"
+    "state up to one period older); auto: process above "
+    f"{FAST_LOOP_ABOVE_HZ:g} Hz, else tick (default)"
 )
 
 #: ``--realtime-setup`` values.
@@ -98,7 +100,7 @@ REALTIME_SETUP_HELP = (
     "with the real-time clock: SCHED_FIFO for the loop (and the bus process) and the CPUs "
     "kept out of deep idle (/dev/cpu_dma_latency) while it runs, as libfranka asks of its "
     "host; best effort (without the privilege a warning, normal scheduling); auto: on a "
-    "real rig or above 100 Hz (default)"
+    f"real rig or above {FAST_LOOP_ABOVE_HZ:g} Hz (default)"
 )
 
 CAMERA_SOURCE_HELP = (
@@ -226,10 +228,6 @@ def add_loop_arguments(parser: argparse.ArgumentParser, rate: bool = True) -> No
         parser.add_argument(
             "--rate-hz", type=float, default=rate_hz, help=f"control rate (default {rate_hz:g})"
         )
-
-
-#: ``--cpu-latency`` values.
-CPU_LATENCY_CHOICES = ("auto", "hold", "free")
 
 
 def add_realtime_arguments(parser: argparse.ArgumentParser) -> None:

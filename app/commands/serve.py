@@ -22,7 +22,10 @@ also be set as GELLOFORCE_<NAME> in the environment (see docs/web.md).
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from gelloforce.control.cameras import DEFAULT_CAMERA_SPEC
+    from gelloforce.app.web.settings import Settings
+
+    def default(name: str) -> object:
+        return Settings.model_fields[name].default
 
     parser = subparsers.add_parser(
         "serve",
@@ -32,15 +35,21 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--data-dir", help="SQLite file, episodes, job folders (default ./data)")
-    parser.add_argument("--host", help="bind address (default 127.0.0.1: this machine only)")
-    parser.add_argument("--port", type=int, help="web port (default 8000)")
-    parser.add_argument("--viser-port", type=int, help="3D viewer port (default 8080; 0 = off)")
-    parser.add_argument("--task", help="simulated task (default nut_assembly)")
+    parser.add_argument(
+        "--data-dir", help=f"SQLite file, episodes, job folders (default {default('data_dir')})"
+    )
+    parser.add_argument(
+        "--host", help=f"bind address (default {default('host')}: this machine only)"
+    )
+    parser.add_argument("--port", type=int, help=f"web port (default {default('port')})")
+    parser.add_argument(
+        "--viser-port", type=int, help=f"3D viewer port (default {default('viser_port')}; 0 = off)"
+    )
+    parser.add_argument("--task", help=f"simulated task (default {default('control_task')})")
     parser.add_argument(
         "--cameras",
         help="cameras recorded from the operator view, e.g. wrist:96x128,scene:96x128 "
-        f"(default {DEFAULT_CAMERA_SPEC}; '' for none)",
+        f"(default {default('control_cameras')}; '' for none)",
     )
     parser.add_argument(
         "--no-control", action="store_true", help="do not start the control process (rig offline)"

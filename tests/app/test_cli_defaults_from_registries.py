@@ -344,3 +344,17 @@ def test_the_practice_time_has_one_default() -> None:
     practice = next(a for a in create._actions if a.dest == "practice_s")
     assert f"default {DEFAULT_PRACTICE_DURATION_S:g}" in practice.help
     # The console's page: tests/app/web/routes/test_studies_routes.py.
+
+
+def test_serve_and_control_help_say_the_defaults_that_apply() -> None:
+    """Help strings are built from the settings they describe, not restated numbers."""
+    from gelloforce.control.follower.pylibfranka_follower import STALE_AFTER_S
+    from gelloforce.control.realtime_setup import CPU_LATENCY_CHOICES
+
+    parser = build_parser()
+    settings = Settings(data_dir="unused")
+    defaults = Settings.model_fields
+    assert f"default {defaults['port'].default}" in _action(parser, "serve", "port").help
+    assert f"default {settings.control_task}" in _action(parser, "serve", "task").help
+    assert f"default {STALE_AFTER_S:g}" in _action(parser, "control", "robot_timeout_s").help
+    assert tuple(_action(parser, "control", "cpu_latency").choices) == CPU_LATENCY_CHOICES

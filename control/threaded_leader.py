@@ -19,7 +19,11 @@ driver reads its servos from a background thread:
   and counted in ``stale_reads``, the loop keeps its deadline);
 * a bus failure in the thread (a servo that stops answering, a corrupt reply) is raised
   by the next ``read`` as the same :class:`DynamixelError`, so the loop's handling
-  (fault after repeated failures, zero current to whoever still hears) is unchanged.
+  (fault after repeated failures, zero current to whoever still hears) is unchanged;
+  any other failure there (the USB adapter pulled: an ``OSError``) ends the thread and
+  every later ``read`` raises it as a bus error, as does a thread that completed no
+  cycle for ``stale_after_s`` (as :class:`~gelloforce.control.leader_process.ProcessLeader`
+  does): the loop never goes on with a state that has stopped changing.
 
 The cost is age, not rate: the leader state a tick uses was read during the previous
 tick's sleep, up to one period older than a synchronous read (2 ms at 500 Hz). The goal
@@ -30,12 +34,14 @@ synchronous leader: their determinism is worth more than wall-clock time.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 
 from gelloforce.control.calibration import GelloCalibration
 from gelloforce.control.dynamixel.errors import DynamixelError
 from gelloforce.control.leader import GelloLeader, LeaderState
+from gelloforce.control.leader_process import DEFAULT_STALE_AFTER_S
 
 #: How long ``read`` waits for the bus thread's cycle to finish (s). The cycle was
 #: started right after the previous tick's feedback, so normally it finished during the
@@ -46,12 +52,18 @@ DEFAULT_WAIT_S = 0.0005
 class ThreadedLeader:
     """A :class:`GelloLeader` whose SYNC_WRITE + sync read run on a bus thread."""
 
-    def __init__(self, leader: GelloLeader, wait_s: float = DEFAULT_WAIT_S) -> None:
-        if wait_s < 0:
-            raise ValueError("wait_s must be >= 0")
+    def __init__(
+        self,
+        leader: GelloLeader,
+        wait_s: float = DEFAULT_WAIT_S,
+        stale_after_s: float = DEFAULT_STALE_AFTER_S,
+    ) -> None:
+        if wait_s < 0 or stale_after_s <= 0:
+            raise ValueError("wait_s must be >= 0 and stale_after_s > 0")
         self.leader = leader
         self.dof = leader.dof
         self.wait_s = wait_s
+        self.stale_after_s = stale_after_s
         #: Ticks whose ``read`` returned the previous state (the bus thread was not done).
         self.stale_reads = 0
         self._cond = threading.Condition()
@@ -59,7 +71,11 @@ class ThreadedLeader:
         self._requested = 0  # cycles asked for
         self._completed = 0  # cycles finished (successfully or not)
         self._latest: LeaderState | None = None
+        #: Since when the bus thread owes a cycle (monotonic): the first command it has
+        #: not finished was posted then.
+        self._owed_since = 0.0
         self._error: DynamixelError | None = None
+        self._died: DynamixelError | None = None  # the bus thread ended on this
         self._stop = False
         self._thread: threading.Thread | None = None
 
@@ -69,6 +85,7 @@ class ThreadedLeader:
         if not self.leader.connected:
             self.leader.connect()
         self._latest = self.leader.read()
+        self._died = None
         self._stop = False
         self._thread = threading.Thread(target=self._run, name="gello-bus", daemon=True)
         self._thread.start()
@@ -95,7 +112,17 @@ class ThreadedLeader:
             if self._error is not None:
                 error, self._error = self._error, None
                 raise error
+            if self._died is not None:
+                raise self._died
             if self._completed < self._requested:
+                age_s = time.monotonic() - self._owed_since
+                if age_s > self.stale_after_s:
+                    raise DynamixelError(
+                        None,
+                        "read",
+                        f"the GELLO's bus thread completed no cycle for {age_s * 1e3:.0f} ms "
+                        f"(limit {self.stale_after_s * 1e3:.0f} ms)",
+                    )
                 self.stale_reads += 1
             return self._latest
 
@@ -122,6 +149,8 @@ class ThreadedLeader:
         with self._cond:
             # The newest command replaces one not yet written: what counts is the latest.
             self._pending = raw
+            if self._completed >= self._requested:
+                self._owed_since = time.monotonic()
             self._requested += 1
             self._cond.notify_all()
 
@@ -146,6 +175,14 @@ class ThreadedLeader:
                 state = self.leader.read()
             except DynamixelError as exc:
                 error = exc
+            except Exception as exc:  # the thread cannot go on: every read says why
+                with self._cond:
+                    self._died = DynamixelError(
+                        None, "read", f"the GELLO's bus thread stopped: {exc!r}"
+                    )
+                    self._completed = started
+                    self._cond.notify_all()
+                return
             with self._cond:
                 if state is not None:
                     self._latest = state

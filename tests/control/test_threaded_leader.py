@@ -88,6 +88,58 @@ def test_a_slow_bus_gives_the_previous_state_and_counts_it(rig) -> None:
     assert leader.read().time_s > before.time_s
 
 
+def test_a_bus_thread_that_completes_no_cycle_for_too_long_is_a_bus_failure(rig) -> None:
+    """Stale reads are for a bus a little slow, not for one that stopped: past
+    ``stale_after_s`` without a cycle, ``read`` raises, so the loop's watchdog trips
+    (as the bus process's leader does); once the bus answers again, reads recover."""
+    import time
+
+    leader, gello = rig
+    leader.wait_s = 0.0
+    leader.stale_after_s = 0.05
+    release = threading.Event()
+    gate = leader.leader.read
+
+    def stuck_read():
+        release.wait(10.0)
+        return gate()
+
+    leader.leader.read = stuck_read  # type: ignore[method-assign]
+    leader.zero_torque()
+    deadline = time.monotonic() + 5.0
+    raised = None
+    while raised is None and time.monotonic() < deadline:
+        try:
+            leader.read()  # stale, then, past 50 ms, a failure
+        except DynamixelError as exc:
+            raised = exc
+        time.sleep(0.005)
+    assert raised is not None and "completed no cycle for" in str(raised)
+    assert "limit 50 ms" in str(raised)
+    release.set()
+    leader.leader.read = gate  # type: ignore[method-assign]
+    leader.wait_s = 1.0
+    leader.zero_torque()
+    assert np.isfinite(leader.read().q_rad).all()
+
+
+def test_a_bus_thread_that_dies_says_why_on_every_read(rig) -> None:
+    """Not a servo's error: the USB adapter pulled out under the bus thread (an OSError
+    from the port). The thread cannot go on; every read says so, none returns the last
+    state as if the operator held still."""
+    leader, gello = rig
+    leader.wait_s = 1.0
+
+    def unplugged():
+        raise OSError(5, "Input/output error")
+
+    leader.leader.read = unplugged  # type: ignore[method-assign]
+    leader.zero_torque()
+    for _ in range(2):
+        with pytest.raises(DynamixelError, match="bus thread stopped: OSError"):
+            leader.read()
+
+
 def test_the_fp_loop_at_500_hz_tracks_with_the_bus_on_its_thread() -> None:
     """The FP loop at 500 Hz real time, leader over the pty on its thread, engaged, moving."""
     from gelloforce.control.loop import LoopConfig, TeleopLoop

@@ -267,12 +267,13 @@ class ControlProcess:
         (and wait for what the loop only started)."""
         name, thread = self._handlers[type(command)]
         handler = getattr(self, name)
-        if thread == "command":
-            reply: msg.Reply | msg.ControlStatus = handler(command)
-            return reply
         timeout_s = msg.command_timeout_s(command)
         deadline = time.monotonic() + timeout_s
-        result = self.loop.submit(lambda: handler(command), timeout_s, repr(command.command))
+        result: msg.Reply | msg.ControlStatus | Future[msg.Reply]
+        if thread == "command":  # it hands what must happen at a tick to the loop itself
+            result = handler(command)
+        else:
+            result = self.loop.submit(lambda: handler(command), timeout_s, repr(command.command))
         if isinstance(result, Future):
             # The loop flipped the state at a tick boundary; the slow part (the writer
             # thread finishing a file) is waited for here, never on the loop's thread.
@@ -371,24 +372,35 @@ class ControlProcess:
             raise RuntimeError("disengage before resetting the task")
         return msg.TaskReset(seed=int(rig.reset(command.seed)))
 
-    @handles(msg.StartEpisode)
+    @handles(msg.StartEpisode, thread="command")
     def _cmd_start_episode(self, command: msg.StartEpisode) -> Future[msg.EpisodeOpened]:
+        """On the command thread: the out_dir's checks (filesystem calls: resolving
+        symlinks may wait on a slow or network disk) and the calibration's text; at a
+        tick boundary, on the loop's thread, only what the loop runs there and then."""
         metadata = dict(command.metadata)
         # ``record_images: false`` records this episode without the cameras.
         images = bool(metadata.pop("record_images", True))
-        meta = {
-            "task": self.task_name,
-            "rate_hz": self.config.loop.rate_hz,
-            "seed": self.rig.seed,
-            "calibration": self.rig.calibration.to_toml(),
-            **metadata,
-            # What the loop runs, never what a caller says it should run.
-            "sim": self.sim,
-            "controller": self.loop.controller,
-            "k_f": self.loop.k_f,
-            "compensation": self.loop.config.compensation,
-        }
-        opened = self.recorder.request_start(self._confined(command.out_dir), meta, images=images)
+        out_dir = self._confined(command.out_dir)
+        calibration = self.rig.calibration.to_toml()
+
+        def at_tick() -> Future[Path]:
+            meta = {
+                "task": self.task_name,
+                "rate_hz": self.config.loop.rate_hz,
+                "seed": self.rig.seed,
+                "calibration": calibration,
+                **metadata,
+                # What the loop runs, never what a caller says it should run.
+                "sim": self.sim,
+                "controller": self.loop.controller,
+                "k_f": self.loop.k_f,
+                "compensation": self.loop.config.compensation,
+            }
+            return self.recorder.request_start(out_dir, meta, images=images)
+
+        opened = self.loop.submit(
+            at_tick, msg.command_timeout_s(command), repr(command.command)
+        )
         return _mapped(opened, lambda path: msg.EpisodeOpened(path=str(path)))
 
     def _confined(self, out_dir: str) -> Path:

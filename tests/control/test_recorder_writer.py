@@ -219,3 +219,43 @@ def test_the_control_loop_ticks_on_while_a_stop_waits_for_a_stalled_writer(
         process.request_stop()
         runner.join(timeout=30)
         client.close()
+
+
+def test_starting_an_episode_checks_its_folder_off_the_loops_thread(rig, tmp_path):
+    """Resolving out_dir (symlinks: filesystem calls that can wait on a slow or network
+    disk) happens on the command thread; the loop's thread only flips the recorder on at
+    a tick boundary, with the metadata of what it runs then."""
+    endpoints = ControlEndpoints(f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}")
+    config = ControlProcessConfig(endpoints=endpoints, clock="realtime", data_dir=tmp_path)
+    process = ControlProcess(rig, config, "press", sim=True)
+    checked_on: list[str] = []
+    confined = process._confined
+
+    def recording_thread(out_dir):
+        checked_on.append(threading.current_thread().name)
+        return confined(out_dir)
+
+    process._confined = recording_thread
+    ready = threading.Event()
+    runner = threading.Thread(
+        target=process.run, kwargs={"ready": ready.set}, name="control-loop", daemon=True
+    )
+    runner.start()
+    assert ready.wait(30)
+    client = ControlClient(endpoints, timeout_s=5)
+    try:
+        opened = client.start_episode(str(tmp_path / "episodes"), {"note": "x"})
+        from pathlib import Path
+
+        assert Path(opened.path).parent == (tmp_path / "episodes").resolve()
+        assert checked_on and "control-loop" not in checked_on
+        wait_for(lambda: client.status().episode_steps >= 5, 30.0, "5 recorded ticks")
+        written = client.stop_episode(True)
+        episode = load_episode(written.path)
+        assert episode.metadata["note"] == "x" and episode.metadata["controller"]
+        with pytest.raises(Exception, match="inside the data directory"):
+            client.start_episode("/tmp/elsewhere", {})
+    finally:
+        process.request_stop()
+        runner.join(timeout=30)
+        client.close()

@@ -398,9 +398,7 @@ class ControlProcess:
             }
             return self.recorder.request_start(out_dir, meta, images=images)
 
-        opened = self.loop.submit(
-            at_tick, msg.command_timeout_s(command), repr(command.command)
-        )
+        opened = self.loop.submit(at_tick, msg.command_timeout_s(command), repr(command.command))
         return _mapped(opened, lambda path: msg.EpisodeOpened(path=str(path)))
 
     def _confined(self, out_dir: str) -> Path:

@@ -247,7 +247,8 @@ def record_stage(
     # before the recorder opens MuJoCo's EGL context (Mesa's llvmpipe, another LLVM):
     # loaded in the other order, the two LLVMs collide and the process segfaults.
     import gelloforce.learning.train  # noqa: F401
-    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
+    from gelloforce.sim.demonstration_settings import DemonstrationSettings
+    from gelloforce.sim.demonstrations import record_demonstrations
 
     start = time.perf_counter()
     data_dir = out / "data" / task

@@ -75,7 +75,8 @@ def record(args: argparse.Namespace) -> int:
 
 
 def _record_scripted(args: argparse.Namespace, cameras: dict[str, tuple[int, int]]) -> int:
-    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
+    from gelloforce.sim.demonstration_settings import DemonstrationSettings
+    from gelloforce.sim.demonstrations import record_demonstrations
 
     try:
         settings = DemonstrationSettings(

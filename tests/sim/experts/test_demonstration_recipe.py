@@ -158,7 +158,8 @@ def test_dart_labels_are_the_clean_expert_targets(rigs, tmp_path) -> None:
 
 @pytest.mark.timeout(280)
 def test_recording_uses_several_processes_and_names_episodes_by_seed(tmp_path) -> None:
-    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
+    from gelloforce.sim.demonstration_settings import DemonstrationSettings
+    from gelloforce.sim.demonstrations import record_demonstrations
 
     settings = DemonstrationSettings(task="door_opening", episodes=2, seed_start=7)
     summary = record_demonstrations(settings, tmp_path, progress=False, workers=2)
@@ -182,14 +183,15 @@ def test_misses_are_planted_without_the_rest_of_the_variation() -> None:
     assert make_expert("nut_assembly", vary=True).config.miss_probability == 0.15
     assert make_expert("nut_assembly", vary=True, miss_probability=0.0).config.vary
     with pytest.raises(ValueError, match="miss_fraction"):
-        from gelloforce.sim.demonstrations import DemonstrationSettings
+        from gelloforce.sim.demonstration_settings import DemonstrationSettings
 
         DemonstrationSettings(task="drawer_opening", miss_fraction=1.5)
 
 
 @pytest.mark.timeout(280)
 def test_a_recorded_planted_miss_is_labelled_in_the_episode(tmp_path) -> None:
-    from gelloforce.sim.demonstrations import DemonstrationSettings, record_demonstrations
+    from gelloforce.sim.demonstration_settings import DemonstrationSettings
+    from gelloforce.sim.demonstrations import record_demonstrations
 
     settings = DemonstrationSettings(task="drawer_opening", episodes=1, miss_fraction=1.0)
     summary = record_demonstrations(settings, tmp_path, progress=False)

@@ -78,8 +78,9 @@ class LoopConfig:
     #: guard (control/feedback/gain_limits.py).
     k_f_max: float = K_F_LIMITS.hard_max
     passivity_guard: bool = True
-    #: Ticks of free-motion tau_ext used to calibrate bias and deadband at start-up.
-    bias_calibration_ticks: int = 25
+    #: Free-motion time whose tau_ext calibrates bias and deadband at start-up: a time,
+    #: so that a 500 Hz loop averages as long as a 50 Hz one (25 ticks at 50 Hz).
+    bias_calibration_s: float = 0.5
     conditioning: ConditioningConfig = field(default_factory=ConditioningConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     #: Leader compensation (issue 17): gravity, friction, limits added to the feedback.
@@ -92,7 +93,16 @@ class LoopConfig:
         law_spec(self.controller)  # an unknown name is refused, listing the known ones
         self.k_f_limits.check(self.k_f, passivity_guard=True)
         if self.bias_calibration_ticks < 2:
-            raise ValueError("bias_calibration_ticks must be >= 2")
+            raise ValueError(
+                f"bias_calibration_s {self.bias_calibration_s:g} is under 2 ticks at "
+                f"{self.rate_hz:g} Hz"
+            )
+
+    @property
+    def bias_calibration_ticks(self) -> int:
+        """Ticks of :attr:`bias_calibration_s` at :attr:`rate_hz` (what the loop counts;
+        rollouts and demonstrations also hold this long before engaging)."""
+        return round(self.bias_calibration_s * self.rate_hz)
 
     @property
     def k_f_limits(self) -> KfLimits:

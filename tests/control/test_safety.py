@@ -82,3 +82,12 @@ def test_a_follower_stating_a_wrong_shaped_range_is_refused(rig):
 
     with pytest.raises(ValueError, match="invalid joint limits"):
         TeleopLoop(rig.leader, OneJointShort())
+
+
+def test_the_bias_calibration_is_a_time_not_a_number_of_ticks():
+    from gelloforce.control.loop import LoopConfig
+
+    assert LoopConfig(rate_hz=50.0).bias_calibration_ticks == 25
+    assert LoopConfig(rate_hz=500.0).bias_calibration_ticks == 250  # as long, not 50 ms
+    with pytest.raises(ValueError, match="under 2 ticks at 2 Hz"):
+        LoopConfig(rate_hz=2.0)

@@ -250,7 +250,7 @@ def test_a_rollout_holds_before_engaging_as_long_as_a_demonstration_did(
     own, plus the one tick that asks the policy for its first target."""
     model, stats = policy_parts
     loop = leader_place_loop(rigs[0], PolicySlot(ACTPolicy(model, stats)), CAMERAS, rate_hz=RATE_HZ)
-    loop.config.bias_calibration_ticks = calibration_ticks
+    loop.config.bias_calibration_s = calibration_ticks / RATE_HZ
     held = []
     tick = loop.tick
 

@@ -55,6 +55,8 @@ from gelloforce.learning.stage_times import (
 )
 from gelloforce.learning.stages import DIAGNOSTIC, Leg, env_state_width
 from gelloforce.learning.table_stats import (
+    NO_SPREAD_DIFFERENCE,
+    NO_SPREAD_INTERVAL,
     Cell,
     Comparison,
     DesignPower,
@@ -480,9 +482,15 @@ def _span(seeds: SeedRange) -> str:
     return "" if seeds.count == 0 else f"{seeds.start}-{seeds.stop - 1}"
 
 
+#: After an interval over the pooled rollouts where the seeds showed no spread.
+NO_SPREAD_MARK = " †"
+
+
 def _cell_text(cell: Cell) -> str:
     """``mean [low, high]`` (%), then the seeds' own rates, or the counts for one seed."""
     text = f"{_pct(cell['mean_rate'])} [{_pct(cell['ci_low'])}, {_pct(cell['ci_high'])}]"
+    if cell["interval"] == NO_SPREAD_INTERVAL:
+        text += NO_SPREAD_MARK
     if cell["seeds"] >= 2:
         return text + " (seeds: " + ", ".join(_pct(r) for r in cell["per_seed_rate"]) + ")"
     return text + f" ({cell['successes']}/{cell['rollouts']})"
@@ -496,6 +504,8 @@ def _comparison_row(task: str, comparison: Comparison) -> str:
     low, high = diff["ci_low"], diff["ci_high"]  # both None with one seed, or neither
     if low is not None and high is not None:
         mean += f" [{100 * low:+.1f}, {100 * high:+.1f}]"
+        if diff["interval"] == NO_SPREAD_DIFFERENCE:
+            mean += NO_SPREAD_MARK
     odds = f"{_num(cmh['odds_ratio'])} [{_num(cmh['odds_ratio_ci_low'])}, "
     odds += f"{_num(cmh['odds_ratio_ci_high'])}]"
     return (
@@ -578,7 +588,9 @@ def write_table(
             "with 1 training seed a Wilson interval over the rollouts (rollout-level: it "
             "says nothing of another training seed)"
             if one_seed
-            else "a t interval over the training seeds"
+            else "a t interval over the training seeds; where every seed had the same rate "
+            f"(no spread between seeds to measure) a Wilson interval over the pooled rollouts "
+            f"instead, marked {NO_SPREAD_MARK.strip()} (rollout-level)"
         )
         + f". ACT preset `{config.preset}`, {config.episodes} demonstrations per task.\n"
         f"{describe_seed_protocol(config)}\n"
@@ -588,13 +600,19 @@ def write_table(
         first = next(iter(comparisons.values()))
         markdown += (
             f"\n{first['b']} against {first['a']}, training seed as the unit:\n\n"
-            "| Task | per-seed difference (pp) | mean difference (pp) [95 % t interval] | "
+            "| Task | per-seed difference (pp) | mean difference (pp) [95 % interval] | "
             "CMH odds ratio [95 %] | CMH p | pooled Fisher p |\n|---|---|---|---|---|---|\n"
             + "\n".join(_comparison_row(t, c) for t, c in comparisons.items())
             + "\n\nCMH: Cochran-Mantel-Haenszel test stratified by training seed (one 2x2 "
             "table per seed; odds ratio > 1: the second input set succeeds more). Pooled "
             "Fisher: Fisher's exact test (two-sided) on the rollouts pooled over seeds "
-            "(treats rollouts as independent).\n"
+            "(treats rollouts as independent). Both are rollout-level: conditional on the "
+            "policies these training seeds gave, they say nothing of another seed's; the "
+            "seed-level answer is the mean difference's t interval. Difference interval: a "
+            f"t interval over seeds, or, marked {NO_SPREAD_MARK.strip()}, where every seed "
+            "had the same difference, Newcombe's interval on the pooled rollouts. —: no "
+            "information (every rollout of both input sets had the same outcome in every "
+            "seed, so no odds ratio exists).\n"
         )
     if power is not None:
         markdown += f"\nDesign: {describe_power(power)}.\n"

@@ -37,6 +37,17 @@ POWER_DRAWS = 2000
 TESTS = ("cmh", "fisher")
 SEED_INTERVAL = "t interval over training seeds"
 ROLLOUT_INTERVAL = "Wilson interval over rollouts (1 training seed: rollout-level)"
+#: Every seed had the same rate (e.g. every rollout succeeded): the t interval would be
+#: [mean, mean], a certainty 3 x 15 rollouts cannot give. The pooled rollouts' interval
+#: is what is left to say, and it is labelled for what it is.
+NO_SPREAD_INTERVAL = (
+    "Wilson interval over the pooled rollouts (every seed the same rate: no spread "
+    "between seeds to measure; rollout-level)"
+)
+NO_SPREAD_DIFFERENCE = (
+    "Newcombe interval over the pooled rollouts (every seed the same difference: no "
+    "spread between seeds to measure; rollout-level)"
+)
 POOLED_FISHER_NOTE = "pooled over seeds (treats rollouts as independent)"
 
 
@@ -167,9 +178,11 @@ def summarise_cell(counts: Sequence[Counts], confidence: float = CONFIDENCE) -> 
     """
     rates = seed_rates(counts)
     successes, rollouts = sum(s for s, _ in counts), sum(n for _, n in counts)
-    if len(counts) >= 2:
+    if len(counts) >= 2 and float(np.ptp(rates)) > 0:
         low, high = t_interval(rates, confidence)
         low, high, kind = max(low, 0.0), min(high, 1.0), SEED_INTERVAL
+    elif len(counts) >= 2:
+        (low, high), kind = wilson_interval(successes, rollouts, confidence), NO_SPREAD_INTERVAL
     else:
         (low, high), kind = wilson_interval(successes, rollouts, confidence), ROLLOUT_INTERVAL
     return {
@@ -196,16 +209,31 @@ def seed_difference(
         raise ValueError(f"both input sets need the same seeds, got {len(a)} and {len(b)}")
     differences = seed_rates(b) - seed_rates(a)
     low = high = None
-    if len(differences) >= 2:
+    interval = "none (1 training seed)"
+    if len(differences) >= 2 and float(np.ptp(differences)) > 0:
         lo, hi = t_interval(differences, confidence)
-        low, high = max(lo, -1.0), min(hi, 1.0)
+        low, high, interval = max(lo, -1.0), min(hi, 1.0), SEED_INTERVAL
+    elif len(differences) >= 2:
+        low, high = _newcombe(a, b, confidence)
+        interval = NO_SPREAD_DIFFERENCE
     return {
         "per_seed": differences.tolist(),
         "mean": float(differences.mean()),
         "ci_low": low,
         "ci_high": high,
-        "interval": SEED_INTERVAL if low is not None else "none (1 training seed)",
+        "interval": interval,
     }
+
+
+def _newcombe(a: Sequence[Counts], b: Sequence[Counts], confidence: float) -> tuple[float, float]:
+    """Newcombe's hybrid score interval of (b - a) on the rollouts pooled over seeds."""
+    from statsmodels.stats.proportion import confint_proportions_2indep
+
+    (sa, na), (sb, nb) = ((sum(s for s, _ in c), sum(n for _, n in c)) for c in (a, b))
+    low, high = confint_proportions_2indep(
+        sb, nb, sa, na, method="newcomb", compare="diff", alpha=1 - confidence
+    )
+    return float(low), float(high)
 
 
 def _strata(a: Sequence[Counts], b: Sequence[Counts]) -> np.ndarray:

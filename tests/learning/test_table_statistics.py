@@ -224,3 +224,33 @@ def test_a_selection_needs_at_least_one_snapshot() -> None:
     """Refused up front (it divided by zero when the training stage spaced them)."""
     with pytest.raises(ValueError, match="snapshots must be >= 1"):
         ExperimentConfig(select_rollouts=10, snapshots=0)
+
+
+def test_a_ceiling_gives_rollout_level_intervals_not_a_certainty(tmp_path: Path) -> None:
+    """Every rollout of both arms succeeds (the drawer in table1_cpu_v6): the seeds show
+    no spread, so a t interval would be [100, 100] and the difference [+0, +0], certainty
+    45 rollouts per arm cannot give. The pooled rollouts' Wilson and Newcombe intervals
+    are given instead, marked, and the CMH's blank is explained."""
+    from statsmodels.stats.proportion import confint_proportions_2indep, proportion_confint
+
+    from gelloforce.learning.table_stats import NO_SPREAD_DIFFERENCE, NO_SPREAD_INTERVAL
+
+    ceiling = [(15, 15)] * 3
+    cell = summarise_cell(ceiling)
+    assert cell["interval"] == NO_SPREAD_INTERVAL and "rollout-level" in cell["interval"]
+    low, high = proportion_confint(45, 45, alpha=0.05, method="wilson")
+    assert (cell["ci_low"], cell["ci_high"]) == pytest.approx((low, high))
+    assert cell["ci_low"] < 0.93 < cell["ci_high"] == pytest.approx(1.0)  # 0.93 not excluded
+    difference = seed_difference(ceiling, ceiling)
+    assert difference["interval"] == NO_SPREAD_DIFFERENCE
+    expected = confint_proportions_2indep(45, 45, 45, 45, method="newcomb", compare="diff")
+    assert (difference["ci_low"], difference["ci_high"]) == pytest.approx(expected)
+    assert difference["ci_low"] < 0 < difference["ci_high"]
+    # Seeds that do differ keep the seed-level interval.
+    assert summarise_cell(POSITION)["interval"] == SEED_INTERVAL
+
+    config = ExperimentConfig(seeds=3, rollouts=15)
+    statistics = table_statistics({"drawer_opening": {i: ceiling for i in INPUTS}}, INPUTS)
+    markdown = write_table(statistics, config, tmp_path)
+    assert "100.0 [92.1, 100.0] †" in markdown and "+0.0 [-7.9, +7.9] †" in markdown
+    assert "—: no information" in markdown and "marked †" in markdown

@@ -266,6 +266,7 @@ class JobRunner:
                 self._maybe_escalate(job)
                 return
             del self._children[job.id]
+            self._end_orphans(job)
             self._finish(job, self._exit_code_file(job.id, default=code))
             return
         # Re-attached after a restart: not our child, watch it through /proc.
@@ -317,6 +318,19 @@ class JobRunner:
         requested = job.cancel_requested_at
         if requested is not None and (_now() - requested).total_seconds() >= self.cancel_grace_s:
             self._signal_group(job, signal.SIGKILL)
+
+    @staticmethod
+    def _end_orphans(job: Job) -> None:
+        """The wrapper (the group's leader, our child, just reaped) is gone; whatever is
+        left of its process group is the job's own processes without anyone waiting
+        for them (the wrapper killed with -9: its command goes on). They are ended:
+        otherwise the slot the row frees starts the next job beside them, and cancel
+        refuses a job that is "failed". The group cannot be another's: its id stays
+        taken while any member lives, and the leader was ours."""
+        if job.pgid is None:
+            return
+        with contextlib.suppress(ProcessLookupError, PermissionError):  # nothing left
+            os.killpg(job.pgid, signal.SIGKILL)
 
     @staticmethod
     def _signal_group(job: Job, sig: signal.Signals) -> None:

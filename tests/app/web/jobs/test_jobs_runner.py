@@ -190,3 +190,34 @@ def test_bad_parameters_are_refused_before_anything_runs(sessions, tmp_path) -> 
     with pytest.raises(JobParamsError, match="cmd: Extra inputs are not permitted"):
         runner.submit("train", {"data": "x", "cmd": "rm -rf /"})
     assert runner.list() == []
+
+
+def test_a_killed_wrapper_leaves_no_job_running_behind_it(sessions, tmp_path) -> None:
+    """The wrapper killed with -9 (an OOM killer's choice, a stray kill): the job's own
+    command is orphaned and would run on beside the next job the freed slot starts.
+    When the runner reaps the wrapper, it ends what is left of the job's group."""
+    import signal
+
+    from gelloforce.episode.synthetic import write_synthetic_dataset
+
+    data = tmp_path / "episodes"
+    write_synthetic_dataset(data, 5, num_steps=40, cameras=("top",), image_hw=(24, 32))
+    runner = _runner(sessions, tmp_path)
+    job = runner.submit("train", {"data": str(data), "preset": "small", "steps": 1_000_000})
+    children = Path(f"/proc/{job.pid}/task/{job.pid}/children")
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not children.read_text().split():
+        time.sleep(0.05)  # until the wrapper has started the training
+    assert children.read_text().split(), "the wrapper never started its command"
+    os.kill(job.pid, signal.SIGKILL)  # the wrapper only
+    job = _wait(runner, job.id, lambda j: j.status in FINAL)
+    assert job.status == "failed"
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(job.pgid, 0)
+        except ProcessLookupError:
+            break  # the group is empty: the training went with its wrapper
+        time.sleep(0.1)
+    else:
+        raise AssertionError("the job's training still runs after its wrapper was killed")

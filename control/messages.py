@@ -24,6 +24,7 @@ learns it.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -484,6 +485,14 @@ def decode_command(message: object) -> Command[object]:
 # -- telemetry -----------------------------------------------------------------------
 
 
+def _finite_or_none(value: object) -> object:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, list):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
 @dataclass(frozen=True)
 class Telemetry:
     """One tick of the loop as published on the telemetry socket."""
@@ -536,9 +545,11 @@ class Telemetry:
         return to_wire(self)
 
     def plot_view(self) -> dict[str, object]:
-        """The fields of :attr:`PLOT_FIELDS`, as plain values for JSON."""
+        """The fields of :attr:`PLOT_FIELDS`, as plain values for JSON: a non-finite
+        number (a robot's NaN torque estimate) is null, since a browser's ``JSON.parse``
+        refuses NaN and the operator page would stop updating while saying "live"."""
         wire = self.to_wire()
-        return {name: wire[name] for name in self.PLOT_FIELDS}
+        return {name: _finite_or_none(wire[name]) for name in self.PLOT_FIELDS}
 
 
 assert set(Telemetry.PLOT_FIELDS) <= {f.name for f in dataclasses.fields(Telemetry)}

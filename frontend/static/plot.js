@@ -18,7 +18,7 @@ class TimePlot {
     ctx.clearRect(0, 0, w, h);
     if (this.t.length < 2) return;
     let lo = Infinity, hi = -Infinity;
-    for (const row of this.ys) for (const v of row) { if (v < lo) lo = v; if (v > hi) hi = v; }
+    for (const row of this.ys) for (const v of row) { if (v === null || v === undefined) continue; if (v < lo) lo = v; if (v > hi) hi = v; }
     if (!(hi > lo)) { hi = lo + 1; lo -= 1; }
     const pad = 0.05 * (hi - lo); lo -= pad; hi += pad;
     const t1 = this.t[this.t.length - 1], t0 = t1 - this.windowS;

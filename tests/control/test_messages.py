@@ -104,6 +104,17 @@ def test_the_plots_use_telemetry_fields_only():
     assert set(view) == set(msg.Telemetry.PLOT_FIELDS) and view["tick"] == 9
 
 
+def test_a_nan_torque_reaches_the_operator_page_as_null_not_as_invalid_json():
+    """A browser's JSON.parse refuses NaN: one NaN tau_ext (a robot's estimate) froze
+    the operator page's plots while its status still said "live"."""
+    import json
+
+    tau = [0.1, math.nan, 0.3, math.inf, 0.5, 0.6, 0.7]
+    view = telemetry(9, tau_ext=tau, k_f=math.nan).plot_view()
+    assert view["tau_ext"] == [0.1, None, 0.3, None, 0.5, 0.6, 0.7] and view["k_f"] is None
+    json.dumps(view, allow_nan=False)  # what the browser can parse
+
+
 def test_the_control_process_answers_every_command_with_its_reply_type():
     """Each command has one ``@handles`` method, annotated to return the command's own
     reply type (or a Future of it): a new command without a handler fails at import."""

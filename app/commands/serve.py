@@ -98,10 +98,20 @@ def run_serve(args: argparse.Namespace) -> int:
     try:
         app = create_app(settings)  # writes the secret key on a first start
         _prepare_data_dir(settings)
-    except Exception as exc:  # a full disk is said as such, the rest as it is
+    except Exception as exc:  # a full disk or a damaged database said as such, the rest as it is
+        from sqlalchemy.exc import DatabaseError
+
         from gelloforce.app.cli import CommandError
         from gelloforce.app.web.disk_errors import free_space_text, is_disk_full
 
+        if isinstance(exc, DatabaseError) and not is_disk_full(exc):
+            database = settings.db_url.removeprefix("sqlite:///")
+            raise CommandError(
+                f"cannot start: the database {database} cannot be read "
+                f"({getattr(exc, 'orig', exc)}); it may be damaged. Nothing was changed: "
+                "move the file aside (a new, empty database is made at the next start) or "
+                "recover what it holds with `sqlite3 FILE .recover`"
+            ) from None
         if not is_disk_full(exc):
             raise
         raise CommandError(

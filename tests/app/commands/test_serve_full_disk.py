@@ -46,3 +46,22 @@ def _parse(argv: list[str]):
     parser = argparse.ArgumentParser()
     serve.register(parser.add_subparsers())
     return parser.parse_args(argv)
+
+
+def test_serve_on_a_damaged_database_says_so_and_changes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Not a traceback: a sentence naming the file, and the file left as it was for
+    whoever recovers it (``sqlite3 FILE .recover``)."""
+    from gelloforce.app.cli import main
+
+    data = tmp_path / "data"
+    data.mkdir()
+    damaged = data / "gelloforce.sqlite3"
+    garbage = bytes(range(256)) * 64
+    damaged.write_bytes(garbage)
+    assert main(["serve", "--data-dir", str(data), "--no-control", "--port", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"the database {damaged} cannot be read" in err and ".recover" in err, err
+    assert "Traceback" not in err
+    assert damaged.read_bytes() == garbage

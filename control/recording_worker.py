@@ -192,6 +192,8 @@ class RecordingWorker:
             )
         except Exception as exc:
             job.failed = f"could not open the episode in {job.out_dir}: {_why(exc, job)}"
+            if _disk_full(exc):
+                job.failed += "; episodes saved before are kept"
             job.opened.set_exception(RuntimeError(job.failed))
             return
         job.opened.set_result(job.writer.final_path)
@@ -209,7 +211,10 @@ class RecordingWorker:
             job.writer.append(images=images, **row.fields)
         except Exception as exc:
             # An episode with a hole in it is not a demonstration: end it, keep the loop.
-            self._fail(job, f"recording aborted after {job.written} steps: {_why(exc, job)}")
+            why = f"recording aborted after {job.written} steps: {_why(exc, job)}"
+            if _disk_full(exc):
+                why += "; the episode was discarded, episodes saved before are kept"
+            self._fail(job, why)
             return
         job.written += 1
 
@@ -235,8 +240,11 @@ class RecordingWorker:
             path = writer.finish(success, extra)
         except Exception as exc:
             job.failed = f"could not finish the episode: {_why(exc, job)}"
-            with contextlib.suppress(OSError):
-                writer.discard()
+            if writer.state == "open":  # never a complete file (EpisodeNotPublishedError)
+                with contextlib.suppress(OSError):
+                    writer.discard()
+                if _disk_full(exc):
+                    job.failed += "; the episode was discarded, episodes saved before are kept"
             done.set_exception(RuntimeError(job.failed))
             return
         done.set_result({"path": str(path), "steps": job.written, "dropped": job.dropped})
@@ -254,13 +262,22 @@ class RecordingWorker:
 
 def _why(exc: BaseException, job: EpisodeJob) -> str:
     """The failure in words; a full disk named as such, with its folder and free space
-    (measured before the episode's own file is deleted, which frees some)."""
+    (measured before the episode's own file is deleted, which frees some). What became
+    of the episode is the caller's to add, except for a complete episode that could not
+    be published, whose error says where it is kept."""
     from gelloforce.episode.disk_space import free_space_text, is_disk_full
+    from gelloforce.episode.writer import EpisodeNotPublishedError
 
     if is_disk_full(exc):
-        return (
+        full = (
             f"the data disk is full ({job.out_dir}: {free_space_text(job.out_dir)}, "
-            f"{RESERVE_BYTES // 2**20} MiB are kept for the database); the episode was "
-            "discarded, episodes saved before are kept"
+            f"{RESERVE_BYTES // 2**20} MiB are kept for the database)"
         )
+        return f"{full}; {exc}" if isinstance(exc, EpisodeNotPublishedError) else full
     return str(exc) or type(exc).__name__
+
+
+def _disk_full(exc: BaseException) -> bool:
+    from gelloforce.episode.disk_space import is_disk_full
+
+    return is_disk_full(exc)

@@ -8,6 +8,12 @@ those rows through a normal :class:`~gelloforce.episode.writer.EpisodeWriter` in
 ``<name>.hdf5``, labelled unsuccessful and ``interrupted`` (training skips it; its
 digests are new and verify), and removes the partial. A partial that cannot be read,
 or was written before these attributes existed, is left where it is and reported.
+
+A partial can also be a complete episode: one whose ``finish`` closed it with its
+``complete`` marker and then failed to fsync or rename it
+(:class:`~gelloforce.episode.writer.EpisodeNotPublishedError`). Such a file is checked
+against its digests and renamed to ``<name>.hdf5`` as it is: every row, its own label
+and metadata, not marked interrupted.
 """
 
 from __future__ import annotations
@@ -21,9 +27,9 @@ from typing import Any
 import h5py
 import numpy as np
 
-from gelloforce.episode import layout
+from gelloforce.episode import checksum, layout
 from gelloforce.episode.step import EpisodeStep
-from gelloforce.episode.writer import EpisodeWriter
+from gelloforce.episode.writer import EpisodeWriter, fsync_dir
 
 #: Rows read at a time (bounded memory for long episodes with cameras).
 BLOCK_ROWS = 256
@@ -69,17 +75,20 @@ def salvage_partial(partial: str | os.PathLike[str]) -> SalvageResult:
     if suffix is None:
         return SalvageResult(partial, None, 0, "not a .partial file")
     name = partial.name[: -len(suffix)]
+    target = partial.with_name(name + layout.EPISODE_SUFFIX)
     try:
         with h5py.File(partial, "r") as file:
+            complete = bool(file.attrs.get(layout.ATTR_COMPLETE, False))
             meta_json = file.attrs.get(layout.ATTR_PARTIAL_METADATA)
             rows = int(file.attrs.get(layout.ATTR_ROWS_FLUSHED, 0))
     except (OSError, ValueError) as exc:
         return SalvageResult(partial, None, 0, f"unreadable: {exc}")
+    if complete:
+        return _publish(partial, target)
     if meta_json is None:
         return SalvageResult(partial, None, 0, "written before partial files could be salvaged")
     if rows == 0:
         return SalvageResult(partial, None, 0, "no step was flushed before the process ended")
-    target = partial.with_name(name + layout.EPISODE_SUFFIX)
     if target.exists():
         return SalvageResult(partial, None, 0, f"{target.name} exists already")
     moved = partial.with_name(name + layout.INTERRUPTED_SUFFIX)
@@ -91,6 +100,31 @@ def salvage_partial(partial: str | os.PathLike[str]) -> SalvageResult:
         return SalvageResult(partial, None, 0, f"copy failed: {exc}")
     moved.unlink()
     return SalvageResult(partial, episode, rows, "the recording process ended mid-episode")
+
+
+def _publish(partial: Path, target: Path) -> SalvageResult:
+    """A complete episode left as ``.partial`` (its publication failed): verify it, then
+    give it its name, as ``finish`` would have."""
+    if target.exists():
+        return SalvageResult(partial, None, 0, f"a complete episode; {target.name} exists already")
+    try:
+        with h5py.File(partial, "r") as file:
+            metadata_json = file.attrs[layout.ATTR_METADATA_JSON]
+            steps = int(file.attrs[layout.ATTR_NUM_STEPS])
+            checksum.verify(file, metadata_json, required=True)
+    except checksum.ChecksumMismatch as exc:
+        reason = f"a complete episode, but {exc.dataset} is damaged: {exc.reason}"
+        return SalvageResult(partial, None, 0, reason)
+    except (OSError, KeyError, ValueError) as exc:
+        return SalvageResult(partial, None, 0, f"a complete episode, but unreadable: {exc}")
+    os.replace(partial, target)
+    fsync_dir(partial.parent)
+    return SalvageResult(
+        partial,
+        target,
+        steps,
+        "a finished episode whose publication had failed, published as it was",
+    )
 
 
 def _copy(source: Path, folder: Path, name: str, rows: int, meta: dict[str, Any]) -> Path:

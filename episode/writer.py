@@ -6,7 +6,9 @@ resizable datasets of ``<name>.hdf5.partial`` (memory stays bounded however long
 episode and however many cameras), and the file only gets its final name by an atomic
 ``os.replace`` after the data are flushed and fsynced and the ``complete`` attribute
 has been written last. A file named ``*.hdf5`` is therefore always complete; anything a
-killed recorder leaves behind ends in ``.partial``, which every reader refuses.
+killed recorder leaves behind ends in ``.partial``, which every reader refuses. A
+``.partial`` that failed only its publication (the fsync or the rename) is complete and
+kept: :mod:`gelloforce.episode.salvage` publishes it as it is.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ _VECTOR_FIELDS: tuple[tuple[str, str, bool], ...] = (
 _STATE_DTYPE = np.float32  # what ACT's recorder writes and its loader expects
 
 
-def _fsync_dir(directory: Path) -> None:
+def fsync_dir(directory: Path) -> None:
     """Make a rename durable: POSIX needs the directory entry itself synced."""
     try:
         fd = os.open(directory, os.O_RDONLY)
@@ -61,13 +63,22 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+class EpisodeNotPublishedError(OSError):
+    """``finish`` wrote and closed a complete episode but could not give it its name.
+
+    The file stays as ``<name>.hdf5.partial``, complete (``complete=True``, its digests);
+    ``gelloforce dataset salvage`` publishes it as it is. The cause is chained."""
+
+
 class EpisodeWriter:
     """Write one episode step by step; ``finish`` publishes it, ``discard`` removes it.
 
     Use as a context manager: an exception inside the block discards the episode, so a
     failed recording leaves nothing behind. Leaving the block without ``finish`` also
     discards (and logs a warning), because an episode without a success label is not a
-    usable demonstration.
+    usable demonstration. The one exception is a finish that closed the complete file
+    and then failed to publish it (:class:`EpisodeNotPublishedError`): that file is
+    never deleted (state ``"complete"``).
 
     Args:
         path_dir: Dataset directory (created if missing).
@@ -189,7 +200,9 @@ class EpisodeWriter:
 
     @property
     def state(self) -> str:
-        """``"open"``, ``"finished"`` or ``"discarded"``."""
+        """``"open"``, ``"finished"``, ``"discarded"``, or ``"complete"``: written and closed
+        with its ``complete`` marker but not published (its fsync or rename failed); the
+        ``.partial`` stays for :mod:`gelloforce.episode.salvage`."""
         return self._state
 
     def append(self, step: EpisodeStep | None = None, /, **fields: Any) -> None:
@@ -236,6 +249,9 @@ class EpisodeWriter:
         Raises:
             ValueError: no step was recorded (the writer stays open, so the caller can
                 still append or discard) or ``extra_metadata`` is invalid.
+            EpisodeNotPublishedError: the file was closed complete, then its fsync or
+                rename failed or the final name was taken meanwhile; it is kept as
+                ``.partial`` (state ``"complete"``), which ``discard`` does not delete.
         """
         self._require_open()
         if self._num_steps == 0:
@@ -269,19 +285,41 @@ class EpisodeWriter:
         # The marker goes in only after everything else is on its way to disk.
         file.attrs[layout.ATTR_COMPLETE] = True
         self._close()
-        with open(self.partial_path, "rb+") as raw:
-            os.fsync(raw.fileno())
-        if self.final_path.exists():  # someone published the same name meanwhile
-            raise FileExistsError(
-                f"{self.final_path} appeared while recording; episode kept as {self.partial_path}"
-            )
-        os.replace(self.partial_path, self.final_path)
-        _fsync_dir(self.directory)
+        # From here on the file is a complete episode: whatever fails, it is kept.
+        self._state = "complete"
+        try:
+            with open(self.partial_path, "rb+") as raw:
+                os.fsync(raw.fileno())
+            if self.final_path.exists():  # someone published the same name meanwhile
+                raise FileExistsError(f"{self.final_path} appeared while recording")
+            os.replace(self.partial_path, self.final_path)
+        except Exception as exc:
+            then = " once the other file is moved away" if isinstance(exc, FileExistsError) else ""
+            raise EpisodeNotPublishedError(
+                f"the episode is complete but could not be published ({exc}); kept as "
+                f"{self.partial_path}: `gelloforce dataset salvage {self.partial_path}` "
+                f"publishes it{then}"
+            ) from exc
         self._state = "finished"
+        try:
+            fsync_dir(self.directory)
+        except OSError as exc:  # published; only the rename's durability is in doubt
+            log.warning(
+                "episode %s published, but its folder's fsync failed: %s", self.final_path, exc
+            )
         return self.final_path
 
     def discard(self) -> None:
-        """Drop the episode and delete its partial file. Safe to call more than once."""
+        """Drop the episode and delete its partial file. Safe to call more than once.
+
+        A complete episode whose publication failed (state ``"complete"``) is not
+        deleted: it stays as ``.partial`` for :mod:`gelloforce.episode.salvage`."""
+        if self._state == "complete":
+            log.warning(
+                "episode %s is complete; not discarded, kept for `gelloforce dataset salvage`",
+                self.partial_path,
+            )
+            return
         if self._state != "open":
             return
         if self._file is not None:

@@ -282,11 +282,14 @@ def _replay_through_loop(rig: SimRig, episode: Episode, seed: int) -> bool:
 
 
 def dataset_salvage_cmd(args: argparse.Namespace) -> int:
-    from gelloforce.episode.salvage import salvage_folder
+    from gelloforce.episode.salvage import salvage_folder, salvage_partial
 
-    if not Path(args.dir).is_dir():
-        raise CommandError(f"{args.dir} is not a directory")
-    results = salvage_folder(args.dir)
+    if Path(args.dir).is_file():  # one .partial: safe while another episode records there
+        results = [salvage_partial(args.dir)]
+    elif Path(args.dir).is_dir():
+        results = salvage_folder(args.dir)
+    else:
+        raise CommandError(f"{args.dir} is not a directory or a .partial file")
     for result in results:
         print(result.describe())
     if not results:
@@ -469,9 +472,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     salvage = dsub.add_parser(
         "salvage",
         help="keep the flushed steps of recordings whose process was killed "
-        "(*.hdf5.partial -> episodes marked interrupted); run it when nothing records there",
+        "(*.hdf5.partial -> episodes marked interrupted) and publish complete episodes whose "
+        "rename failed; on a folder, run it when nothing records there",
     )
-    salvage.add_argument("dir")
+    salvage.add_argument("dir", help="a dataset folder, or one .partial file in it")
     salvage.set_defaults(func=dataset_salvage_cmd)
 
     from gelloforce.learning.lerobot_format.schema import DEFAULT_CRF, DEFAULT_PIX_FMT, PIX_FMTS

@@ -8,7 +8,10 @@ the test thread, so "never stalls" is checked by the tick returning, not by a cl
 
 from __future__ import annotations
 
+import errno
+import os
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +21,7 @@ from gelloforce.control.ipc import ControlClient, ControlEndpoints
 from gelloforce.control.process import ControlProcess, ControlProcessConfig
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.episode import list_episodes, load_episode
+from gelloforce.episode.salvage import salvage_folder
 from tests.waiting import wait_for
 
 from .conftest import free_port, make_loop
@@ -168,6 +172,40 @@ def test_a_writer_failure_ends_the_episode_not_the_loop(rig, tmp_path):
         recorder.stop(True)
     recorder.close()
     assert list_episodes(tmp_path) == []
+
+
+def test_a_finish_whose_rename_fails_keeps_the_episode_and_says_where(rig, tmp_path, monkeypatch):
+    """The file is complete once closed: a failed rename must not make the recorder
+    discard it (it did, while its message said "kept"); salvage publishes it whole."""
+    frames = GatedFrames(rig)
+    frames.gate.set()
+    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=CAMERAS, when_behind="wait"), frames)
+    loop = make_loop(rig)
+    loop.listeners.append(recorder.on_sample)
+    recorder.start(tmp_path, {"task": "rename"})
+    for k in range(60):
+        _moving(rig, loop, k)
+    final = tmp_path / "episode_0.hdf5"
+    partial = tmp_path / "episode_0.hdf5.partial"
+    real_replace = os.replace
+
+    def replace(src, dst, *args, **kwargs):
+        if Path(dst) == final:
+            raise OSError(errno.EIO, "Input/output error")
+        return real_replace(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(RuntimeError) as raised:
+        recorder.stop(True)
+    recorder.close()
+    monkeypatch.undo()
+    assert f"kept as {partial}" in str(raised.value) and partial.is_file()
+    assert "Input/output error" in str(raised.value)
+    [result] = salvage_folder(tmp_path)
+    assert result.episode == final and result.steps == 60, result
+    episode = load_episode(final)
+    assert episode.num_steps == 60 and episode.metadata["success"] is True
+    assert "interrupted" not in episode.metadata
 
 
 def test_the_control_loop_ticks_on_while_a_stop_waits_for_a_stalled_writer(

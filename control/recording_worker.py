@@ -8,8 +8,10 @@ rename). Jobs arrive in order on one queue, so an episode's rows are written in 
 order the tick took them and a new episode opens only after the previous one finished.
 
 A failure here (a camera that stopped, a full disk) ends that episode, never the loop:
-the episode is marked failed with the reason, its file discarded, and the tick side
-stops taking rows for it at the next tick.
+the episode is marked failed with the reason and the tick side stops taking rows for it
+at the next tick. A camera's failure discards the file; a full disk keeps it: the writer
+refused the row that could have met the full disk, so the file is whole, and its rows
+stay in the ``.partial`` for ``gelloforce dataset salvage`` (the reason says where).
 """
 
 from __future__ import annotations
@@ -213,8 +215,9 @@ class RecordingWorker:
             # An episode with a hole in it is not a demonstration: end it, keep the loop.
             why = f"recording aborted after {job.written} steps: {_why(exc, job)}"
             if _disk_full(exc):
-                why += "; the episode was discarded, episodes saved before are kept"
-            self._fail(job, why)
+                self._keep(job, why)  # the rows so far are whole: salvage keeps them
+            else:
+                self._fail(job, why)
             return
         job.written += 1
 
@@ -226,6 +229,14 @@ class RecordingWorker:
             # reported either way.
             with contextlib.suppress(OSError):
                 writer.discard()
+
+    def _keep(self, job: EpisodeJob, reason: str) -> None:
+        """End the episode on a full disk, its rows left in the ``.partial`` for salvage.
+
+        ``failed`` (which stops the tick) is set once the file is closed, so that the
+        reason it gives says where the rows are; the rows queued meanwhile are dropped."""
+        writer, job.writer = job.writer, None
+        job.failed = reason if writer is None else f"{reason}; {_kept(writer, reason)}"
 
     def _finish(
         self, job: EpisodeJob, success: bool, extra: dict[str, object], done: Future[EpisodeSaved]
@@ -240,11 +251,11 @@ class RecordingWorker:
             path = writer.finish(success, extra)
         except Exception as exc:
             job.failed = f"could not finish the episode: {_why(exc, job)}"
-            if writer.state == "open":  # never a complete file (EpisodeNotPublishedError)
+            if writer.state == "open" and _disk_full(exc):
+                job.failed += f"; {_kept(writer, job.failed)}"
+            elif writer.state == "open":  # never a complete file (EpisodeNotPublishedError)
                 with contextlib.suppress(OSError):
                     writer.discard()
-                if _disk_full(exc):
-                    job.failed += "; the episode was discarded, episodes saved before are kept"
             done.set_exception(RuntimeError(job.failed))
             return
         done.set_result({"path": str(path), "steps": job.written, "dropped": job.dropped})
@@ -275,6 +286,22 @@ def _why(exc: BaseException, job: EpisodeJob) -> str:
         )
         return f"{full}; {exc}" if isinstance(exc, EpisodeNotPublishedError) else full
     return str(exc) or type(exc).__name__
+
+
+def _kept(writer: EpisodeWriter, reason: str) -> str:
+    """Leave the writer's rows in its ``.partial`` (:meth:`EpisodeWriter.keep`); where they
+    are and how to make an episode of them, in words."""
+    steps = writer.num_steps
+    kept = writer.keep(reason)  # logs its own errors
+    partial = writer.partial_path
+    if kept == 0:
+        return "no step had reached the disk, so nothing was kept; episodes saved before are kept"
+    held = f"{steps} steps are kept" if kept == steps else f"{kept} of its {steps} steps are kept"
+    return (
+        f"{held} in {partial}: `gelloforce dataset salvage {partial}` makes them an episode "
+        "marked interrupted once there is space (serve does it when it next starts); "
+        "episodes saved before are kept"
+    )
 
 
 def _disk_full(exc: BaseException) -> bool:

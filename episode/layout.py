@@ -55,6 +55,9 @@ ATTR_FORMAT_VERSION = "format_version"
 #: rows were flushed to the file (what :mod:`gelloforce.episode.salvage` can keep).
 ATTR_PARTIAL_METADATA = "partial_metadata_json"
 ATTR_ROWS_FLUSHED = "rows_flushed"
+#: In a ``.partial`` a writer ended on purpose (``EpisodeWriter.keep``: a full disk): why,
+#: which the salvaged episode's ``interrupted_reason`` says.
+ATTR_KEPT_REASON = "kept_reason"
 #: Suffix of a salvaged ``.partial`` while its steps are copied into an episode.
 INTERRUPTED_SUFFIX = ".hdf5.interrupted"
 #: 2 added the content checksums (``sha256_json``, episode/checksum.py); 3 records the

@@ -1,13 +1,15 @@
-"""Keep the steps of a recording whose process was killed (``gelloforce dataset salvage``).
+"""Keep the steps of a recording that never finished (``gelloforce dataset salvage``).
 
 A recorder killed mid-episode (SIGKILL of the control process or of ``serve``, a crash)
 leaves ``<name>.hdf5.partial``, which every reader refuses, so its steps were lost to
-the user. The writer flushes every second and records how many rows the file holds
-(``rows_flushed``) beside the metadata the recording began with; this module copies
-those rows through a normal :class:`~gelloforce.episode.writer.EpisodeWriter` into
-``<name>.hdf5``, labelled unsuccessful and ``interrupted`` (training skips it; its
-digests are new and verify), and removes the partial. A partial that cannot be read,
-or was written before these attributes existed, is left where it is and reported.
+the user; so does a recording the full disk ended (the writer's ``keep``, which stores
+why: the salvaged episode's ``interrupted_reason`` says it). The writer flushes every
+second and records how many rows the file holds (``rows_flushed``) beside the metadata
+the recording began with; this module copies those rows through a normal
+:class:`~gelloforce.episode.writer.EpisodeWriter` into ``<name>.hdf5``, labelled
+unsuccessful and ``interrupted`` (training skips it; its digests are new and verify),
+and removes the partial. A partial that cannot be read, or was written before these
+attributes existed, is left where it is and reported.
 
 A partial can also be a complete episode: one whose ``finish`` closed it with its
 ``complete`` marker and then failed to fsync or rename it
@@ -81,6 +83,7 @@ def salvage_partial(partial: str | os.PathLike[str]) -> SalvageResult:
             complete = bool(file.attrs.get(layout.ATTR_COMPLETE, False))
             meta_json = file.attrs.get(layout.ATTR_PARTIAL_METADATA)
             rows = int(file.attrs.get(layout.ATTR_ROWS_FLUSHED, 0))
+            stored_reason = file.attrs.get(layout.ATTR_KEPT_REASON)
     except (OSError, ValueError) as exc:
         return SalvageResult(partial, None, 0, f"unreadable: {exc}")
     if complete:
@@ -91,15 +94,17 @@ def salvage_partial(partial: str | os.PathLike[str]) -> SalvageResult:
         return SalvageResult(partial, None, 0, "no step was flushed before the process ended")
     if target.exists():
         return SalvageResult(partial, None, 0, f"{target.name} exists already")
+    kept_reason = None if stored_reason is None else _text(stored_reason)
+    why = "the recording process ended mid-episode" if kept_reason is None else kept_reason
     moved = partial.with_name(name + layout.INTERRUPTED_SUFFIX)
     os.replace(partial, moved)  # the writer refuses to start beside a partial of its name
     try:
-        episode = _copy(moved, partial.parent, name, rows, json.loads(meta_json))
+        episode = _copy(moved, partial.parent, name, rows, json.loads(meta_json), kept_reason)
     except Exception as exc:
         os.replace(moved, partial)  # as it was: nothing lost, try again later
         return SalvageResult(partial, None, 0, f"copy failed: {exc}")
     moved.unlink()
-    return SalvageResult(partial, episode, rows, "the recording process ended mid-episode")
+    return SalvageResult(partial, episode, rows, why)
 
 
 def _publish(partial: Path, target: Path) -> SalvageResult:
@@ -127,7 +132,14 @@ def _publish(partial: Path, target: Path) -> SalvageResult:
     )
 
 
-def _copy(source: Path, folder: Path, name: str, rows: int, meta: dict[str, Any]) -> Path:
+def _copy(
+    source: Path,
+    folder: Path,
+    name: str,
+    rows: int,
+    meta: dict[str, Any],
+    kept_reason: str | None = None,
+) -> Path:
     dof = int(meta["dof"])
     effort_dof = int(meta.get("effort_dof", dof - 1))
     cameras = {cam: (int(h), int(w)) for cam, (h, w) in (meta.get("cameras") or {}).items()}
@@ -144,18 +156,22 @@ def _copy(source: Path, folder: Path, name: str, rows: int, meta: dict[str, Any]
                 env = np.asarray(file[layout.ENV_STATE][start:stop]) if has_env else None
                 for i in range(stop - start):
                     writer.append(_step(block, i, effort_dof, cameras, true, env))
+            why = kept_reason or "the recording process ended before the episode was stopped"
             return writer.finish(
                 False,
                 {
                     "interrupted": True,
-                    "interrupted_reason": "the recording process ended before the "
-                    f"episode was stopped; its first {rows} steps were kept",
+                    "interrupted_reason": f"{why}; its first {rows} steps were kept",
                     "salvaged_steps": rows,
                 },
             )
         except BaseException:
             writer.discard()
             raise
+
+
+def _text(value: object) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
 
 
 def _paths(cameras: dict[str, tuple[int, int]]) -> list[str]:

@@ -200,9 +200,10 @@ class EpisodeWriter:
 
     @property
     def state(self) -> str:
-        """``"open"``, ``"finished"``, ``"discarded"``, or ``"complete"``: written and closed
-        with its ``complete`` marker but not published (its fsync or rename failed); the
-        ``.partial`` stays for :mod:`gelloforce.episode.salvage`."""
+        """``"open"``, ``"finished"``, ``"discarded"``; ``"complete"``: written and closed
+        with its ``complete`` marker but not published (its fsync or rename failed); or
+        ``"kept"``: ended unfinished by :meth:`keep`. Either ``.partial`` stays for
+        :mod:`gelloforce.episode.salvage`."""
         return self._state
 
     def append(self, step: EpisodeStep | None = None, /, **fields: Any) -> None:
@@ -309,11 +310,60 @@ class EpisodeWriter:
             )
         return self.final_path
 
+    def keep(self, reason: str) -> int:
+        """End the episode unfinished and leave its ``.partial`` for salvage.
+
+        For a recording that cannot go on but whose rows are whole, above all one whose
+        next row ``append`` refused for want of space: the rows held since the last
+        checkpoint are written and flushed when they fit above the reserve (the rule
+        ``append`` applies, so after its refusal they do fit unless something else
+        took the space meanwhile), with ``reason`` beside them, and the file is closed.
+        :mod:`gelloforce.episode.salvage` then makes an episode marked interrupted of it,
+        saying ``reason``. Errors are logged, not raised (the caller is ending a failed
+        recording already); :meth:`discard` afterwards does nothing. A file left with no
+        row (none reached the disk) is deleted, as :meth:`discard` would.
+
+        Returns:
+            The rows the file holds for salvage (0: nothing was kept).
+        """
+        self._require_open()
+        unflushed = self._num_steps - self._flushed_rows
+        try:
+            if self._file is None:  # its close failed (in finish): nothing more is written
+                log.warning(
+                    "episode %s: closed already, %d rows kept",
+                    self.partial_path,
+                    self._flushed_rows,
+                )
+            elif self._free_bytes() >= self._needed_bytes(unflushed):
+                self._file.attrs[layout.ATTR_KEPT_REASON] = reason
+                self.checkpoint()
+            else:
+                log.warning(
+                    "episode %s: no room to flush its last %d rows; %d are kept",
+                    self.partial_path,
+                    unflushed,
+                    self._flushed_rows,
+                )
+        except Exception:
+            log.exception("episode %s: the last rows could not be flushed", self.partial_path)
+        try:
+            self._close()
+        except Exception:
+            log.exception("episode %s: closing its partial file failed", self.partial_path)
+        if self._flushed_rows == 0:
+            self.partial_path.unlink(missing_ok=True)
+            self._state = "discarded"
+            return 0
+        self._state = "kept"
+        return self._flushed_rows
+
     def discard(self) -> None:
         """Drop the episode and delete its partial file. Safe to call more than once.
 
         A complete episode whose publication failed (state ``"complete"``) is not
-        deleted: it stays as ``.partial`` for :mod:`gelloforce.episode.salvage`."""
+        deleted: it stays as ``.partial`` for :mod:`gelloforce.episode.salvage`; nor is
+        one ended by :meth:`keep`."""
         if self._state == "complete":
             log.warning(
                 "episode %s is complete; not discarded, kept for `gelloforce dataset salvage`",
@@ -345,12 +395,18 @@ class EpisodeWriter:
 
     # -- internals --------------------------------------------------------------------
 
+    def _free_bytes(self) -> int:
+        stat = os.statvfs(self.directory)
+        return stat.f_bavail * stat.f_frsize
+
+    def _needed_bytes(self, rows: int) -> int:
+        """Free space for ``rows`` more rows on disk, above the reserve."""
+        return self._reserve_bytes + rows * self._row_bytes
+
     def _require_space(self) -> None:
         """Refuse the next row while it could be the one that meets a full disk."""
-        unflushed = self._num_steps - self._flushed_rows + 2
-        needed = self._reserve_bytes + unflushed * self._row_bytes
-        stat = os.statvfs(self.directory)
-        free = stat.f_bavail * stat.f_frsize
+        needed = self._needed_bytes(self._num_steps - self._flushed_rows + 2)
+        free = self._free_bytes()
         if free < needed:
             raise OSError(
                 errno.ENOSPC,

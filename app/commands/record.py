@@ -471,9 +471,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     info.set_defaults(func=dataset_info_cmd)
     salvage = dsub.add_parser(
         "salvage",
-        help="keep the flushed steps of recordings whose process was killed "
-        "(*.hdf5.partial -> episodes marked interrupted) and publish complete episodes whose "
-        "rename failed; on a folder, run it when nothing records there",
+        help="keep the flushed steps of recordings whose process was killed or whose disk "
+        "filled (*.hdf5.partial -> episodes marked interrupted) and publish complete episodes "
+        "whose rename failed; on a folder, run it when nothing records there",
     )
     salvage.add_argument("dir", help="a dataset folder, or one .partial file in it")
     salvage.set_defaults(func=dataset_salvage_cmd)

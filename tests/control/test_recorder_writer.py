@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import threading
 from pathlib import Path
 
@@ -20,7 +21,8 @@ from gelloforce.control import messages as msg
 from gelloforce.control.ipc import ControlClient, ControlEndpoints
 from gelloforce.control.process import ControlProcess, ControlProcessConfig
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
-from gelloforce.episode import list_episodes, load_episode
+from gelloforce.control.recording_worker import RESERVE_BYTES
+from gelloforce.episode import list_episodes, load_episode, verify_episode
 from gelloforce.episode.salvage import salvage_folder
 from tests.waiting import wait_for
 
@@ -172,6 +174,72 @@ def test_a_writer_failure_ends_the_episode_not_the_loop(rig, tmp_path):
         recorder.stop(True)
     recorder.close()
     assert list_episodes(tmp_path) == []
+
+
+def _a_disk_the_episode_fills(monkeypatch, folder: Path, budget: int) -> None:
+    """``statvfs`` of ``folder`` as on a disk that only the episode writes to: the free
+    space that the writer's own check reads (and the abort message reports) is
+    ``RESERVE_BYTES + budget`` at the first row, less what the folder's files have grown
+    by since. Every other path is the real file system's."""
+    real = os.statvfs
+    start: list[int] = []
+
+    def used() -> int:
+        return sum(p.stat().st_size for p in folder.iterdir() if p.is_file())
+
+    def statvfs(path):
+        stat = real(path)
+        if Path(path).resolve() != folder.resolve():
+            return stat
+        if not start:
+            start.append(used())
+        free = max(RESERVE_BYTES + budget - (used() - start[0]), 0) // stat.f_frsize
+        return os.statvfs_result((*stat[:3], free, free, *stat[5:]))
+
+    monkeypatch.setattr(os, "statvfs", statvfs)
+
+
+def test_a_full_disk_keeps_the_rows_recorded_for_salvage(rig, tmp_path, monkeypatch):
+    """The disk fills mid-episode: the writer refuses the next row while its file is
+    whole, and the recorder keeps that file (it deleted it: every row of the recording
+    was lost) and says where it is; salvage makes it an episode with every row written."""
+    folder = tmp_path / "episodes"
+    folder.mkdir()
+    _a_disk_the_episode_fills(monkeypatch, folder, budget=200_000)
+    frames = GatedFrames(rig)
+    frames.gate.set()
+    recorder = EpisodeRecorder(50.0, RecordingConfig(cameras=CAMERAS, when_behind="wait"), frames)
+    loop = make_loop(rig)
+    loop.listeners.append(recorder.on_sample)
+    recorder.start(folder, {"task": "full disk"})
+    ticks = 0
+    while recorder.recording:
+        _moving(rig, loop, ticks)
+        ticks += 1
+        assert ticks < 2000, "the disk never filled"
+    why = recorder.aborted
+    partial = folder / "episode_0.hdf5.partial"
+    steps = int(re.match(r"recording aborted after (\d+) steps: ", why).group(1))
+    assert 50 < steps < ticks  # after the first checkpoint, with rows held in memory
+    assert f"the data disk is full ({folder}: " in why
+    assert f"{steps} steps are kept in {partial}" in why
+    assert f"gelloforce dataset salvage {partial}" in why
+    with pytest.raises(RuntimeError, match="steps are kept in"):
+        recorder.stop(True)
+    recorder.close()
+    assert list_episodes(folder) == [] and [p.name for p in folder.iterdir()] == [partial.name]
+
+    monkeypatch.undo()  # space freed
+    [result] = salvage_folder(folder)
+    assert result.episode == folder / "episode_0.hdf5" and result.steps == steps, result
+    assert "the data disk is full" in result.reason
+    assert verify_episode(result.episode)
+    episode = load_episode(result.episode)
+    assert episode.num_steps == steps and episode.images["wrist"].shape == (steps, 24, 32, 3)
+    assert np.allclose(np.diff(episode.timestamp_s), 0.02, atol=1e-9)
+    meta = episode.metadata
+    assert meta["interrupted"] and not meta["success"] and meta["task"] == "full disk"
+    assert "the data disk is full" in meta["interrupted_reason"]
 
 
 def test_a_finish_whose_rename_fails_keeps_the_episode_and_says_where(rig, tmp_path, monkeypatch):

@@ -24,6 +24,7 @@ from gelloforce.episode import (
     verify_episode,
 )
 from gelloforce.episode.disk_space import is_disk_full
+from gelloforce.episode.salvage import salvage_folder
 from gelloforce.episode.writer import MIN_FREE_BYTES
 from tests.app.small_disk import fill_disk, mounted_tmpfs
 
@@ -70,3 +71,30 @@ def test_the_writer_stops_before_the_disk_is_full(tmp_path: Path, reserve: int) 
                 again.append(_step(i, rng))
             path = again.finish(True)
         assert verify_episode(path) and load_episode(path).num_steps == 60
+
+
+def test_a_refused_row_leaves_a_whole_file_that_keep_hands_to_salvage(tmp_path: Path) -> None:
+    """What the recorder does on a full disk: after the refusal, ``keep`` flushes the rows
+    held in memory (they fit above the reserve: that is what the refusal keeps free),
+    closes the file and leaves it as ``.partial``; salvage makes every row an episode."""
+    with mounted_tmpfs(tmp_path / "small", "16m") as mount:
+        filler = _leave_free(mount, MIN_FREE_BYTES + 256 * 1024)
+        rng = np.random.default_rng(0)
+        writer = EpisodeWriter(mount / "ep", 0, CAMERAS, 8, {"task": "t"})
+        with pytest.raises(OSError) as raised:
+            for i in range(2000):
+                writer.append(_step(i, rng))
+        assert is_disk_full(raised.value) and 0 < i < 50  # none flushed by a checkpoint yet
+        assert writer.keep("the disk filled") == i == writer.num_steps
+        assert writer.state == "kept"
+        writer.discard()  # nothing to do: kept for salvage
+        assert [p.name for p in list_partial_episodes(mount / "ep")] == ["episode_0.hdf5.partial"]
+
+        filler.unlink()
+        [result] = salvage_folder(mount / "ep")
+        assert result.episode is not None and result.steps == i, result
+        assert result.reason == "the disk filled"
+        assert verify_episode(result.episode)
+        episode = load_episode(result.episode)
+        assert episode.num_steps == i and episode.metadata["interrupted"]
+        assert episode.metadata["interrupted_reason"].startswith("the disk filled; ")

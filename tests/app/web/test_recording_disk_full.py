@@ -4,8 +4,10 @@ On a real, small file system the test mounts (a tmpfs holding the whole data fol
 database, control.log, the episodes), the simulated rig records an operator episode with
 its two cameras, then records again with almost no space left. The writer meets the full
 disk mid-episode; the rig stays controllable (e-stop answers within the client's 1 s),
-health and the stop say why in words naming the folder and its free space, freeing the
-space brings recording back without a restart, and the episode saved before is intact.
+health and the stop say why in words naming the folder and its free space, the rows of
+the aborted recording stay in its ``.partial`` (named in the reason) and salvage makes
+them an episode once there is space, freeing the space brings recording back without a
+restart, and the episode saved before is intact.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from fastapi.testclient import TestClient
 
 from gelloforce.app.web import Settings, create_app
 from gelloforce.control.recording_worker import RESERVE_BYTES
-from gelloforce.episode.reader import load_metadata, verify_episode
+from gelloforce.episode.reader import load_episode, load_metadata, verify_episode
+from gelloforce.episode.salvage import salvage_partial
 from tests.app.browser_support import free_port
 from tests.app.conftest import ADMIN_PASSWORD, login
 from tests.app.small_disk import fill_disk, mounted_tmpfs
@@ -104,11 +107,18 @@ def test_recording_until_the_disk_is_full(small_data_dir: Path) -> None:
         # Stopping the failed recording says why, not "Empty".
         stop = _post(client, "episode/stop", success=True)
         assert stop.status_code == 409 and "the data disk is full" in stop.json()["detail"]
-        assert not list(saved.parent.glob("*.partial"))  # the half episode is gone
+        # The rows recorded until the disk filled are kept, where the reason says.
+        [partial] = saved.parent.glob("*.partial")
+        steps = int(why.removeprefix("recording aborted after ").split(" ", 1)[0])
+        assert f"steps are kept in {partial}" in why and "gelloforce dataset salvage" in why
 
-        # Space again: recording works, no restart of anything.
+        # Space again: the kept rows become an episode, recording works, no restart.
         pid = health["pid"]
         filler.unlink()
+        salvaged = salvage_partial(partial)
+        assert salvaged.episode is not None and 0 < salvaged.steps <= steps, salvaged
+        assert verify_episode(salvaged.episode)
+        assert load_episode(salvaged.episode).metadata["interrupted"] is True
         assert _post(client, "clear-estop").status_code == 200
         assert _post(client, "engage").status_code == 200
         again = _record(client, 60)

@@ -23,6 +23,10 @@ EFFECT_SIZE_FORMULA = (
 
 ZERO_METHODS: tuple[str, ...] = ("wilcox", "pratt", "zsplit")
 
+#: Largest n for which ties or zeros are handled by enumerating all 2^n sign flips
+#: (scipy's ``auto`` rule: 2^13 = 8192 is below its default 9999 resamples).
+PERMUTATION_MAX_N = 13
+
 _ZERO_HANDLING = {
     "wilcox": "zero differences dropped before ranking (Wilcoxon; scipy's default)",
     "pratt": "zero differences ranked, then their ranks dropped (Pratt)",
@@ -38,7 +42,9 @@ class WilcoxonOutcome:
     """scipy's two-sided statistic: min(R+, R-) (for "wilcox"); NaN if not computable."""
     p_value: float
     method: str
-    """"exact", "permutation" (exact enumeration, ties or zeros) or "asymptotic"."""
+    """"exact", "permutation" (exact enumeration of the sign flips: ties or zeros among
+    the ranked differences) or "asymptotic" (normal approximation, no continuity
+    correction); chosen on the ranked differences, see :func:`choose_method`."""
     zero_method: str
     zero_handling: str
     n_pairs: int
@@ -53,22 +59,35 @@ class WilcoxonOutcome:
         return not math.isnan(self.p_value)
 
 
-def choose_method(d: np.ndarray) -> str:
-    """The method scipy's ``method="auto"`` picks (scipy 1.17), made explicit and reported.
+def ranked_differences(d: np.ndarray, zero_method: str = "wilcox") -> np.ndarray:
+    """The differences the test ranks: the non-zero ones for ``"wilcox"`` (which drops
+    zeros before ranking), all of them for ``"pratt"`` and ``"zsplit"`` (zeros ranked)."""
+    return d[d != 0] if zero_method == "wilcox" else d
 
-    Exact null distribution when there are no zeros and no tied |d| (n <= 50); exact
-    enumeration by permutation when n <= 13 with ties or zeros; else the normal
-    approximation (without continuity correction, scipy's default).
+
+def choose_method(d: np.ndarray, zero_method: str = "wilcox") -> str:
+    """The method for ``d``: scipy's ``method="auto"`` rule (scipy 1.17), applied to the
+    differences that are ranked (:func:`ranked_differences`), made explicit and reported.
+
+    With ``"wilcox"`` the zeros are dropped first, so the rule sees only the non-zero
+    differences: participants who rated both conditions the same cannot change the
+    method, and so cannot change the p-value. (scipy's own ``auto`` counts the zeros it
+    then drops, so adding tied pairs could move a test from exact to the normal
+    approximation.) On the ranked differences, of count n: the exact null distribution
+    when there are no zeros and no tied |d| (n <= 50); exact enumeration of all 2^n sign
+    flips (permutation) when n <= 13 with ties or zeros; else the normal approximation
+    (without continuity correction, scipy's default).
     """
-    n = d.size
+    ranked = ranked_differences(d, zero_method)
+    n = ranked.size
     if n > 50:
         return "asymptotic"
-    nonzero = np.abs(d[d != 0])
-    has_zeros = bool(np.any(d == 0))
+    nonzero = np.abs(ranked[ranked != 0])
+    has_zeros = bool(np.any(ranked == 0))
     has_ties = nonzero.size != np.unique(nonzero).size
     if not (has_zeros or has_ties):
         return "exact"
-    if n <= 13:
+    if n <= PERMUTATION_MAX_N:
         return "permutation"
     return "asymptotic"
 
@@ -106,10 +125,19 @@ def paired_wilcoxon(
         return outcome(math.nan, math.nan, "not computed (no participant with answers for both)")
     if nonzero.size == 0:
         return outcome(math.nan, math.nan, "not computed (all differences are zero)")
-    method = choose_method(d)
-    scipy_method = stats.PermutationMethod() if method == "permutation" else method
+    method = choose_method(d, zero_method)
+    # n_resamples=inf: every sign flip is enumerated, so "permutation" is exact as reported.
+    scipy_method = (
+        stats.PermutationMethod(n_resamples=np.inf) if method == "permutation" else method
+    )
+    # For "wilcox" scipy gets the non-zero differences only: it would drop the zeros
+    # anyway (same statistic and normal approximation), and a permutation then enumerates
+    # the 2^n_nonzero sign flips that matter rather than sampling 2^n_pairs.
     result = stats.wilcoxon(
-        d, zero_method=zero_method, method=scipy_method, alternative="two-sided"
+        ranked_differences(d, zero_method),
+        zero_method=zero_method,
+        method=scipy_method,
+        alternative="two-sided",
     )
     return outcome(float(result.statistic), float(result.pvalue), method)
 

@@ -41,7 +41,9 @@ def test_reproduces_hand_computed_case(session, study):
     assert result.n_pairs == 20
     mental = next(r for r in result.rows if r.key == "mental")
     assert mental.test.statistic == 19.0
-    assert mental.test.p_value == pytest.approx(0.064, abs=5e-4)
+    # Zeros dropped, 13 distinct |d|: exact, 279 of 2^13 sign patterns have R+ <= 19.
+    assert mental.test.method == "exact"
+    assert mental.test.p_value == pytest.approx(2 * 279 / 8192, rel=1e-12)
     assert mental.test.n_nonzero == 13 and mental.test.zero_method == "wilcox"
     assert mental.p_bonferroni == pytest.approx(min(1.0, 6 * mental.test.p_value))
     # Subscales with no differences are reported as not computed, not as p = 1.

@@ -16,6 +16,14 @@ from gelloforce.studies.stats import bonferroni, choose_method, mean_sd, paired_
 HAND_D = [1, 2, 3, 13] + [-k for k in range(4, 13)] + [0] * 7
 
 
+def _exact_two_sided_p(r_plus: int, n: int) -> float:
+    """Exact two-sided signed-rank p by enumerating all 2^n sign patterns of ranks 1..n."""
+    sums = [sum(k + 1 for k in range(n) if mask >> k & 1) for mask in range(1 << n)]
+    low = sum(s <= r_plus for s in sums)
+    high = sum(s >= r_plus for s in sums)
+    return min(1.0, 2 * min(low, high) / 2**n)
+
+
 def test_hand_computed_case():
     first = [50] * 20
     second = [50 + 5 * d for d in HAND_D]
@@ -24,35 +32,89 @@ def test_hand_computed_case():
     assert (out.r_plus, out.r_minus) == (19.0, 72.0)
     assert (out.n_pairs, out.n_nonzero) == (20, 13)
     assert out.zero_method == "wilcox" and "dropped" in out.zero_handling
-    assert out.method == "asymptotic"
-    # Normal approximation by hand: n = 13, mean 45.5, var = 13*14*27/24 = 204.75, no correction.
-    z = (19 - 45.5) / math.sqrt(204.75)
-    assert out.p_value == pytest.approx(2 * stats.norm.sf(abs(z)), rel=1e-9)
-    assert out.p_value == pytest.approx(0.064, abs=5e-4)
+    # The zeros are dropped, leaving 13 distinct |d|: the exact null distribution of n = 13
+    # (279 of the 8192 sign patterns have R+ <= 19), not the normal approximation that
+    # scipy's auto rule picks when it counts the 7 zeros (n = 20: z = -1.852, p = 0.064).
+    assert out.method == "exact"
+    assert out.p_value == pytest.approx(_exact_two_sided_p(19, 13), rel=1e-12)
+    assert out.p_value == pytest.approx(2 * 279 / 8192, rel=1e-12)
     assert out.effect_size == pytest.approx((19 - 72) / 91)
 
 
-def test_matches_scipy_default():
-    assert paired_wilcoxon([0] * 20, HAND_D).p_value == stats.wilcoxon(HAND_D).pvalue
+def test_hand_computed_normal_approximation():
+    # 14 non-zero differences with one tie (|d| = 2 twice), so too many for enumeration:
+    # normal approximation with the tie correction, no continuity correction.
+    d = [1, 2, -2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, -13] + [0] * 3
+    out = paired_wilcoxon([0] * len(d), d)
+    assert out.method == "asymptotic" and out.n_nonzero == 14
+    # Ranks: 1, 2.5, 2.5, 4..14 over |d| = 1, 2, 2, 3..13; R- = 2.5 + 14 = 16.5.
+    assert out.r_minus == 16.5 and out.statistic == 16.5
+    n = 14
+    var = n * (n + 1) * (2 * n + 1) / 24 - (2**3 - 2) / 48
+    z = (16.5 - n * (n + 1) / 4) / math.sqrt(var)
+    assert out.p_value == pytest.approx(2 * stats.norm.sf(abs(z)), rel=1e-9)
+
+
+def test_matches_scipy_on_the_nonzero_differences():
+    nonzero = [d for d in HAND_D if d]
+    assert paired_wilcoxon([0] * 20, HAND_D).p_value == stats.wilcoxon(nonzero).pvalue
+
+
+@pytest.mark.parametrize("n_zero", [0, 5, 8, 9, 20, 60])
+def test_zero_pairs_do_not_change_the_p_value(n_zero):
+    """Pairs rated the same under both conditions are dropped by "wilcox": however many
+    there are, the test is the same. scipy's auto rule counted them: 5 non-zero
+    differences with 5 zeros gave the exact p = 0.0625, with 9 zeros (n = 14) the normal
+    approximation's p = 0.043, below 0.05."""
+    d = [5, 10, 15, 20, 25] + [0] * n_zero
+    out = paired_wilcoxon([0] * len(d), d)
+    assert out.method == "exact"
+    assert out.p_value == pytest.approx(0.0625, rel=1e-12)
+    assert out.p_value == stats.wilcoxon([5, 10, 15, 20, 25], method="exact").pvalue
+    assert (out.n_pairs, out.n_nonzero) == (len(d), 5)
+
+
+def test_ties_among_the_nonzero_differences_enumerated_exactly():
+    # |d| = 5 twice: the exact table does not apply, the 2^6 sign flips are enumerated.
+    # Ranks 1.5, 1.5, 3, 4, 5, 6, all positive: only the all-positive pattern (and its
+    # mirror) is as extreme, p = 2 / 64, whatever the number of zero pairs.
+    for n_zero in (0, 9, 40):
+        d = [5, 5, 15, 20, 25, 30] + [0] * n_zero
+        out = paired_wilcoxon([0] * len(d), d)
+        assert out.method == "permutation"
+        assert out.p_value == pytest.approx(2 / 64, rel=1e-12)
 
 
 @settings(max_examples=20, deadline=None)
 @given(st.lists(st.integers(-6, 6), min_size=2, max_size=25))
-def test_explicit_method_equals_scipy_auto(d):
+def test_explicit_method_equals_scipy_auto_on_the_ranked_differences(d):
     if not any(d):
         assert math.isnan(paired_wilcoxon([0] * len(d), d).p_value)
         return
     ours = paired_wilcoxon([0] * len(d), d)
-    theirs = stats.wilcoxon(d)
+    theirs = stats.wilcoxon([x for x in d if x])  # "wilcox" ranks the non-zero ones only
     assert ours.statistic == pytest.approx(float(theirs.statistic))
     assert ours.p_value == pytest.approx(float(theirs.pvalue), rel=1e-9)
     assert -1 <= ours.effect_size <= 1
 
 
+@pytest.mark.parametrize("zero_method", ["pratt", "zsplit"])
+@pytest.mark.parametrize("d", [HAND_D, [0, 0, 3, -1, 4, 4, 6], [0, 1, 2, 3, 4]])
+def test_pratt_and_zsplit_rank_every_pair_as_scipy_auto(zero_method, d):
+    # These rank the zeros too: the rule sees every pair, as scipy's auto does.
+    ours = paired_wilcoxon([0] * len(d), d, zero_method=zero_method)
+    theirs = stats.wilcoxon(d, zero_method=zero_method)
+    assert ours.method == ("asymptotic" if len(d) > 13 else "permutation")
+    assert ours.p_value == pytest.approx(float(theirs.pvalue), rel=1e-9)
+
+
 def test_method_choice():
     assert choose_method(np.array([1, 2, 3, -4, 5.0])) == "exact"
     assert choose_method(np.array([1, 1, 3, -4, 5.0])) == "permutation"
-    assert choose_method(np.array(HAND_D, dtype=float)) == "asymptotic"
+    # Zeros are dropped before the rule ("wilcox"), kept for "pratt".
+    assert choose_method(np.array(HAND_D, dtype=float)) == "exact"
+    assert choose_method(np.array(HAND_D, dtype=float), "pratt") == "asymptotic"
+    assert choose_method(np.array([1, 2, 3, 0.0]), "zsplit") == "permutation"
     assert choose_method(np.arange(1, 60, dtype=float)) == "asymptotic"
 
 

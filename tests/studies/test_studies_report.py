@@ -48,8 +48,8 @@ def test_csv_has_every_subscale_at_full_precision(result, tmp_path):
     ]
     physical = rows[1]
     assert float(physical["mean_b"]) == pytest.approx(52.5)
-    # One zero difference (i = 0): scipy's auto rule enumerates the permutations exactly.
-    assert physical["method"] == "permutation" and physical["n_nonzero"] == "5"
+    # One zero difference (i = 0), dropped: 5 distinct non-zero |d|, the exact table.
+    assert physical["method"] == "exact" and physical["n_nonzero"] == "5"
     assert float(physical["p_bonferroni"]) == pytest.approx(
         min(1.0, 6 * float(physical["p_value"]))
     )

@@ -1,9 +1,17 @@
-"""Study analysis: per-subscale mean +- sd per condition, Wilcoxon, Bonferroni, order effect.
+"""Study analysis: per-subscale mean +- sd per condition, Wilcoxon, Bonferroni, period effect.
 
 Only complete pairs enter: participants who are not withdrawn and answered the TLX for
 both conditions. Differences are always B - A (the condition keys), so a positive effect
-size means higher workload with condition B. The order check asks the same question of
-period 2 - period 1, regardless of controller (learning or fatigue across the session).
+size means higher workload with condition B.
+
+The order check is the two-period crossover test for a period effect (learning or
+fatigue across the session): the within-subject difference A - B of the participants in
+sequence AB is compared with that of sequence BA by a two-sided Mann-Whitney U test. In
+AB, A - B = treatment + (period 1 - period 2); in BA, A - B = treatment + (period 2 -
+period 1): the treatment effect is the same in both groups and cancels, a period effect
+moves the groups apart by twice its size. (A signed-rank test of period 2 - period 1
+pooled over both sequences would carry the treatment effect, +tau in one sequence and
+-tau in the other, as noise, and miss the period effect.)
 """
 
 from __future__ import annotations
@@ -18,8 +26,10 @@ from sqlalchemy.orm import Session
 from gelloforce.studies.models import Participant, Study, TLXResponse
 from gelloforce.studies.stats import (
     EFFECT_SIZE_FORMULA,
+    MannWhitneyOutcome,
     WilcoxonOutcome,
     bonferroni,
+    mann_whitney,
     mean_sd,
     paired_wilcoxon,
 )
@@ -70,7 +80,7 @@ class SubscaleResult:
 
 @dataclass(frozen=True)
 class OrderResult:
-    """Order-effect check of one subscale: period 1 vs period 2."""
+    """Period (order) effect check of one subscale, see the module docstring."""
 
     key: str
     title: str
@@ -78,7 +88,17 @@ class OrderResult:
     sd_p1: float
     mean_p2: float
     sd_p2: float
-    test: WilcoxonOutcome
+    """Ratings per period, pooled over both sequences (descriptive)."""
+    mean_diff_ab: float
+    sd_diff_ab: float
+    mean_diff_ba: float
+    sd_diff_ba: float
+    """A - B within each participant, per sequence."""
+    period_effect: float
+    """Estimate of period 2 - period 1: (mean A - B in BA - mean A - B in AB) / 2."""
+    test: MannWhitneyOutcome
+    """A - B of sequence BA (first) vs sequence AB (second): U and the rank-biserial r
+    are those of BA, so r > 0 means higher ratings in period 2."""
 
 
 @dataclass(frozen=True)
@@ -206,25 +226,7 @@ def analyze_pairs(
         )
         for k in pairs.a
     )
-    order_rows = []
-    for k in pairs.a:
-        p1 = [
-            a if seq == "AB" else b
-            for a, b, seq in zip(pairs.a[k], pairs.b[k], pairs.sequences, strict=True)
-        ]
-        p2 = [
-            b if seq == "AB" else a
-            for a, b, seq in zip(pairs.a[k], pairs.b[k], pairs.sequences, strict=True)
-        ]
-        order_rows.append(
-            OrderResult(
-                k,
-                _TITLES[k],
-                *mean_sd(p1),
-                *mean_sd(p2),
-                paired_wilcoxon(p1, p2, zero_method=zero_method),
-            )
-        )
+    order_rows = [_order_result(k, pairs.a[k], pairs.b[k], pairs.sequences) for k in pairs.a]
     return AnalysisResult(
         study_name=study.name,
         task=study.task,
@@ -238,4 +240,27 @@ def analyze_pairs(
         rows=rows,
         order_rows=tuple(order_rows),
         values={k: (pairs.a[k], pairs.b[k]) for k in pairs.a},
+    )
+
+
+def _order_result(key: str, a: list[float], b: list[float], sequences: list[str]) -> OrderResult:
+    """The period-effect check of one subscale (see the module docstring)."""
+    rows = list(zip(a, b, sequences, strict=True))
+    p1 = [x if seq == "AB" else y for x, y, seq in rows]
+    p2 = [y if seq == "AB" else x for x, y, seq in rows]
+    diff_ab = [x - y for x, y, seq in rows if seq == "AB"]
+    diff_ba = [x - y for x, y, seq in rows if seq == "BA"]
+    mean_ab, sd_ab = mean_sd(diff_ab)
+    mean_ba, sd_ba = mean_sd(diff_ba)
+    return OrderResult(
+        key,
+        _TITLES[key],
+        *mean_sd(p1),
+        *mean_sd(p2),
+        mean_ab,
+        sd_ab,
+        mean_ba,
+        sd_ba,
+        (mean_ba - mean_ab) / 2,  # NaN when a sequence is empty
+        mann_whitney(diff_ba, diff_ab, names=("BA", "AB")),
     )

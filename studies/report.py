@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from gelloforce.studies.stats import MWU_MIN_PER_SAMPLE
 from gelloforce.studies.tlx import SUBSCALE_KEYS
 
 if TYPE_CHECKING:
@@ -80,15 +81,32 @@ def render_markdown(result: AnalysisResult) -> str:
         "- Values are mean ± sample sd (ddof = 1) on 0–100; higher is more workload "
         "(performance runs from 0 = perfect to 100 = failure).",
         "",
-        "## Order effect (period 2 − period 1, regardless of condition)",
+        "## Order effect (period effect of the crossover)",
         "",
-        "| Subscale | Period 1 | Period 2 | W | p | r_rb |",
-        "|---|---|---|---|---|---|",
+        "Two-sided Mann–Whitney U test (scipy.stats.mannwhitneyu) of the within-subject "
+        "difference A − B, sequence BA against sequence AB. In AB, A − B = treatment + "
+        "(period 1 − period 2); in BA, A − B = treatment + (period 2 − period 1): the "
+        "treatment effect cancels between the sequences and a period effect (learning or "
+        "fatigue) moves them apart by twice its size. Estimate of period 2 − period 1: "
+        "(mean A − B in BA − mean A − B in AB) / 2. U and r_rb = 2U / (n_BA n_AB) − 1 are "
+        "those of BA, so r_rb > 0 means higher ratings in period 2. Method: exact (no "
+        "ties, a sequence of at most 8), permutation (ties: every split of the "
+        "participants between the sequences enumerated), asymptotic (normal approximation "
+        "with tie and continuity corrections, larger groups), or not computed (fewer than "
+        f"{MWU_MIN_PER_SAMPLE} participants in a sequence, or every difference the same). "
+        "Assumes no carry-over from period 1 to period 2.",
+        "",
+        "| Subscale | Period 1 | Period 2 | A − B in AB | A − B in BA | Period 2 − 1 | U | p | r_rb | method |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for order in result.order_rows:
+        t = order.test
         lines.append(
             f"| {order.title} | {_num(order.mean_p1)} ± {_num(order.sd_p1)} | {_num(order.mean_p2)} ± {_num(order.sd_p2)} "
-            f"| {_num(order.test.statistic)} | {_p(order.test.p_value)} | {_num(order.test.effect_size, 2)} |"
+            f"| {_num(order.mean_diff_ab)} ± {_num(order.sd_diff_ab)} (n = {t.n_second}) "
+            f"| {_num(order.mean_diff_ba)} ± {_num(order.sd_diff_ba)} (n = {t.n_first}) "
+            f"| {_num(order.period_effect)} | {_num(t.statistic)} | {_p(t.p_value)} "
+            f"| {_num(t.effect_size, 2)} | {t.method} |"
         )
     if result.trials is not None:
         lines += ["", *render_trials_markdown(result.trials, a.blind_label, b.blind_label)]

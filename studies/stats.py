@@ -1,6 +1,7 @@
-"""Paired statistics for the crossover: Wilcoxon signed-rank, its effect size, Bonferroni.
+"""Statistics for the crossover: Wilcoxon signed-rank, its effect size, Bonferroni, and
+the Mann-Whitney U test that compares the two sequences (the period-effect check).
 
-The test is scipy's; what this module adds is *saying what was done*: which method gave
+The tests are scipy's; what this module adds is *saying what was done*: which method gave
 the p-value, how zero differences were handled, how many pairs were left, and an effect
 size with its formula, because "p = 0.06" alone cannot be checked or compared.
 """
@@ -140,6 +141,100 @@ def paired_wilcoxon(
         alternative="two-sided",
     )
     return outcome(float(result.statistic), float(result.pvalue), method)
+
+
+#: Largest number of distinct splits of the two samples for which ties are handled by
+#: enumerating every split (the same bound as the signed-rank rule: below scipy's
+#: default 9999 resamples, so deterministic, and about a second at most).
+MWU_PERMUTATION_MAX_SPLITS = 9999
+
+#: Fewer participants than this in either sample: the two-sample test is not computed.
+MWU_MIN_PER_SAMPLE = 2
+
+MWU_EFFECT_SIZE_FORMULA = (
+    "rank-biserial correlation r = 2U / (n1 n2) - 1, with U the Mann-Whitney statistic of "
+    "the first sample; r lies in [-1, 1] and r > 0 means the first sample tends higher"
+)
+
+
+@dataclass(frozen=True)
+class MannWhitneyOutcome:
+    """One two-sided Mann-Whitney U test of two independent samples, ready to report."""
+
+    statistic: float
+    """U of the first sample (scipy's U1); NaN if not computed."""
+    p_value: float
+    method: str
+    """"exact" (no ties), "permutation" (exact enumeration of every split: ties),
+    "asymptotic" (normal approximation with tie and continuity corrections), or a
+    "not computed (...)" sentence saying why."""
+    n_first: int
+    n_second: int
+    effect_size: float
+    """Rank-biserial correlation, see :data:`MWU_EFFECT_SIZE_FORMULA`."""
+
+    @property
+    def computed(self) -> bool:
+        return not math.isnan(self.p_value)
+
+
+def choose_mwu_method(first: np.ndarray, second: np.ndarray) -> str:
+    """The method for a Mann-Whitney U test of ``first`` vs ``second``, made explicit.
+
+    Without ties, scipy's ``method="auto"`` rule: the exact distribution of U when either
+    sample has at most 8 values, else the normal approximation. With ties the exact
+    distribution does not apply (scipy's auto then always takes the normal
+    approximation, even for a handful of values): every split of the pooled values is
+    enumerated when there are at most :data:`MWU_PERMUTATION_MAX_SPLITS` of them, and
+    only larger samples get the normal approximation.
+    """
+    pooled = np.concatenate([first, second])
+    has_ties = pooled.size != np.unique(pooled).size
+    if not has_ties:
+        return "exact" if min(first.size, second.size) <= 8 else "asymptotic"
+    if math.comb(pooled.size, first.size) <= MWU_PERMUTATION_MAX_SPLITS:
+        return "permutation"
+    return "asymptotic"
+
+
+def mann_whitney(
+    first: Sequence[float],
+    second: Sequence[float],
+    *,
+    names: tuple[str, str] = ("first", "second"),
+) -> MannWhitneyOutcome:
+    """Two-sided Mann-Whitney U test of two independent samples (scipy.stats.mannwhitneyu).
+
+    Not computed (NaN, with the reason as ``method``, the samples called ``names``) when
+    either sample has fewer than :data:`MWU_MIN_PER_SAMPLE` values, or when every value
+    is the same (nothing to rank).
+    """
+    from scipy import stats
+
+    x = np.asarray(first, dtype=float)
+    y = np.asarray(second, dtype=float)
+    if x.ndim != 1 or y.ndim != 1:
+        raise ValueError(f"samples must be 1-D, got {x.shape} and {y.shape}")
+    outcome = functools.partial(MannWhitneyOutcome, n_first=int(x.size), n_second=int(y.size))
+    if min(x.size, y.size) < MWU_MIN_PER_SAMPLE:
+        return outcome(
+            math.nan,
+            math.nan,
+            f"not computed (needs at least {MWU_MIN_PER_SAMPLE} in each group; "
+            f"{names[0]}: {x.size}, {names[1]}: {y.size})",
+            effect_size=math.nan,
+        )
+    if np.unique(np.concatenate([x, y])).size == 1:
+        return outcome(
+            math.nan, math.nan, "not computed (every value is the same)", effect_size=math.nan
+        )
+    method = choose_mwu_method(x, y)
+    scipy_method = (
+        stats.PermutationMethod(n_resamples=np.inf) if method == "permutation" else method
+    )
+    result = stats.mannwhitneyu(x, y, alternative="two-sided", method=scipy_method)
+    u = float(result.statistic)
+    return outcome(u, float(result.pvalue), method, effect_size=2 * u / (x.size * y.size) - 1)
 
 
 def bonferroni(p_values: Sequence[float]) -> list[float]:

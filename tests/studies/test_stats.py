@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -10,7 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from gelloforce.studies.stats import bonferroni, choose_method, mean_sd, paired_wilcoxon
+from gelloforce.studies.stats import (
+    bonferroni,
+    choose_method,
+    mann_whitney,
+    mean_sd,
+    paired_wilcoxon,
+)
 
 # 20 pairs: 13 non-zero differences with ranks 1..13, R+ = 1+2+3+13 = 19, R- = 72; 7 zeros.
 HAND_D = [1, 2, 3, 13] + [-k for k in range(4, 13)] + [0] * 7
@@ -140,3 +147,61 @@ def test_no_pairs_and_all_zero_differences_say_different_things() -> None:
     assert empty.n_pairs == 0
     ties = paired_wilcoxon([1.0, 2.0], [1.0, 2.0])
     assert ties.method == "not computed (all differences are zero)" and ties.n_pairs == 2
+
+
+def _u(x, y):
+    """Mann-Whitney U of x by counting: pairs with x above y, ties counted half."""
+    return sum((a > b) + 0.5 * (a == b) for a in x for b in y)
+
+
+def test_mann_whitney_exact_without_ties():
+    out = mann_whitney([1, 2, 3], [4, 5, 6])
+    # U = 0: the most extreme of the C(6, 3) = 20 splits, as is its mirror: p = 2 / 20.
+    assert (out.method, out.statistic) == ("exact", 0.0)
+    assert out.p_value == pytest.approx(0.1, rel=1e-12)
+    assert out.effect_size == -1.0 and (out.n_first, out.n_second) == (3, 3)
+
+
+def test_mann_whitney_ties_enumerated_over_every_split():
+    first = [-5, 0, 0, 5, 10, 10, 15]
+    second = [-10, -5, -5, 0, 5, -15]
+    out = mann_whitney(first, second)
+    assert out.method == "permutation"
+    pooled = first + second
+    u_obs = _u(first, second)
+    us = []
+    for idx in itertools.combinations(range(len(pooled)), len(first)):
+        chosen = set(idx)
+        us.append(
+            _u([pooled[i] for i in idx], [v for i, v in enumerate(pooled) if i not in chosen])
+        )
+    low = sum(u <= u_obs for u in us) / len(us)
+    high = sum(u >= u_obs for u in us) / len(us)
+    assert out.statistic == u_obs
+    assert out.p_value == pytest.approx(min(1.0, 2 * min(low, high)), rel=1e-12)
+    assert out.effect_size == pytest.approx(2 * u_obs / (7 * 6) - 1)
+
+
+def test_mann_whitney_normal_approximation_for_large_tied_groups():
+    first = [5 * (i % 7) for i in range(12)]
+    second = [5 * (i % 5) for i in range(12)]
+    out = mann_whitney(first, second)
+    assert out.method == "asymptotic"  # C(24, 12) splits: too many to enumerate
+    n1 = n2 = 12
+    pooled = np.array(first + second)
+    _, counts = np.unique(pooled, return_counts=True)
+    var = n1 * n2 / 12 * ((n1 + n2 + 1) - (counts**3 - counts).sum() / ((n1 + n2) * (n1 + n2 - 1)))
+    u = _u(first, second)
+    z = (abs(u - n1 * n2 / 2) - 0.5) / math.sqrt(var)  # continuity correction
+    assert out.statistic == u
+    assert out.p_value == pytest.approx(2 * stats.norm.sf(z), rel=1e-9)
+
+
+def test_mann_whitney_not_computed_says_why():
+    small = mann_whitney([1.0, 2.0], [3.0], names=("BA", "AB"))
+    assert small.method == "not computed (needs at least 2 in each group; BA: 2, AB: 1)"
+    assert math.isnan(small.p_value) and math.isnan(small.effect_size) and not small.computed
+    empty = mann_whitney([], [1.0, 2.0])
+    assert "first: 0, second: 2" in empty.method
+    same = mann_whitney([5.0, 5.0], [5.0, 5.0, 5.0])
+    assert same.method == "not computed (every value is the same)"

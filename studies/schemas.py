@@ -11,7 +11,7 @@ import math
 import re
 from dataclasses import dataclass, field
 
-from gelloforce.control.feedback.registry import law_names
+from gelloforce.control.feedback.registry import law_names, law_spec
 from gelloforce.studies.allocation import validate_block_size
 from gelloforce.studies.errors import StepOrderError, StudyValidationError
 
@@ -83,6 +83,14 @@ class ConditionSpec:
                 'use a neutral label such as "Controller A"'
             )
 
+    def effective_setup(self) -> tuple[str, float, bool]:
+        """What the rig does in this condition: (law, k_f, compensation), with every
+        condition that feeds no force back (a law without a gain, or any law with
+        k_f = 0: ``fp`` at k_f 0 is ``none``) as ``("none", 0.0, compensation)``."""
+        if self.k_f == 0 or not law_spec(self.feedback_law).has_gain:
+            return ("none", 0.0, self.compensation)
+        return (self.feedback_law, float(self.k_f), self.compensation)
+
 
 @dataclass(frozen=True)
 class StudySpec:
@@ -111,12 +119,19 @@ class StudySpec:
         labels = {c.blind_label for c in self.conditions}
         if len(labels) != 2:
             raise StudyValidationError("the two conditions need different blind labels")
-        setups = {(c.feedback_law, float(c.k_f), c.compensation) for c in self.conditions}
+        setups = {c.effective_setup() for c in self.conditions}
         if len(setups) != 2:
-            a, _ = self.conditions
+            a, b = self.conditions
+            comp = f"compensation {'on' if a.compensation else 'off'}"
+            if a.effective_setup()[0] == "none":
+                what = (
+                    f"no force feedback: {a.feedback_law} with k_f {a.k_f:g} and "
+                    f"{b.feedback_law} with k_f {b.k_f:g} both feed no force back, {comp}"
+                )
+            else:
+                what = f"{a.feedback_law}, k_f {a.k_f:g}, {comp}"
             raise StudyValidationError(
-                "the two conditions run the same controller "
-                f"({a.feedback_law}, k_f {a.k_f:g}, compensation {'on' if a.compensation else 'off'})"
+                f"the two conditions run the same controller ({what})"
                 ": a comparison of a controller with itself cannot answer anything"
             )
         if not (math.isfinite(self.practice_duration_s) and self.practice_duration_s >= 0):

@@ -212,3 +212,37 @@ def test_two_conditions_that_run_the_same_controller_are_refused() -> None:
     with pytest.raises(StudyValidationError, match="same controller"):
         spec(ConditionSpec("B", "Controller B", "none", 0.0))
     spec(ConditionSpec("B", "Controller B", "none", 0.0, compensation=True))
+
+
+def test_any_law_at_kf_zero_is_none_for_the_same_controller_check() -> None:
+    """fp at k_f 0 feeds no force back: against none it is the same controller, and so
+    are two gain laws both at k_f 0. Compensation still tells them apart."""
+    from gelloforce.studies.schemas import ConditionSpec, StudySpec
+
+    def spec(a: ConditionSpec, b: ConditionSpec) -> StudySpec:
+        return StudySpec("same", "door_opening", (a, b))
+
+    none = ConditionSpec("A", "Controller A", "none", 0.0)
+    for b in (
+        ConditionSpec("B", "Controller B", "fp", 0.0),
+        ConditionSpec("B", "Controller B", "fp_jacobian", 0.0),
+    ):
+        with pytest.raises(StudyValidationError, match=r"same controller \(no force feedback"):
+            spec(none, b)
+    with pytest.raises(StudyValidationError, match="same controller"):
+        spec(
+            ConditionSpec("A", "Controller A", "fp_jacobian", 0.0),
+            ConditionSpec("B", "Controller B", "fp", 0.0),
+        )
+    # Real comparisons stay accepted.
+    spec(none, ConditionSpec("B", "Controller B", "fp", 0.0, compensation=True))
+    spec(none, ConditionSpec("B", "Controller B", "fp", 0.02))
+    spec(
+        ConditionSpec("A", "Controller A", "fp", 0.02),
+        ConditionSpec("B", "Controller B", "fp_jacobian", 0.02),
+    )
+    with pytest.raises(StudyValidationError, match=r"same controller \(fp, k_f 0.02"):
+        spec(
+            ConditionSpec("A", "Controller A", "fp", 0.02),
+            ConditionSpec("B", "Controller B", "fp", 0.02),
+        )

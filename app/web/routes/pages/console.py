@@ -30,6 +30,8 @@ from gelloforce.app.web.schemas.studies import (
 from gelloforce.studies.schemas import DEFAULT_PRACTICE_DURATION_S
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from sqlalchemy.orm import Session
 
     from gelloforce.app.web.state import AppState
@@ -84,6 +86,27 @@ def studies_page(request: Request, user: CurrentUser, db: DbSession, state: Stat
     return _studies_page(request, db, state)
 
 
+def _form_kf(form: Mapping[str, object], key: str) -> float:
+    """The k_f typed for condition ``key``. A blank one is 0 only for a law without a
+    gain (``none``, which feeds nothing back); for a law with a gain it is refused, as a
+    blank would otherwise run that law at k_f 0 (no force, ``none`` under another name)."""
+    from gelloforce.control.feedback.registry import LAWS
+    from gelloforce.studies.errors import StudyValidationError
+
+    field = f"{key.lower()}_kf"
+    value = form_float(form, field)
+    if value is not None:
+        return value
+    law = form_str(form, f"{key.lower()}_law")
+    spec = LAWS.get(law)
+    if spec is None or not spec.has_gain:  # an unknown law is refused by its own check
+        return 0.0
+    raise StudyValidationError(
+        f"condition {key}: k_f is blank; controller {law} has a force-feedback gain, so "
+        "type the k_f it runs with (at 0 it would feed no force back, like none)"
+    )
+
+
 @router.post("/studies")
 def create_study_form(
     request: Request, form: Form, user: CurrentUser, db: DbSession, state: State
@@ -107,7 +130,7 @@ def create_study_form(
                     {
                         "blind_label": form_str(form, "a_label", "Controller A"),
                         "feedback_law": form_str(form, "a_law"),
-                        "k_f": form_float(form, "a_kf", 0.0),
+                        "k_f": _form_kf(form, "A"),
                         "compensation": form_str(form, "a_comp") == "on",
                     }
                 ),
@@ -115,7 +138,7 @@ def create_study_form(
                     {
                         "blind_label": form_str(form, "b_label", "Controller B"),
                         "feedback_law": form_str(form, "b_law"),
-                        "k_f": form_float(form, "b_kf", 0.0),
+                        "k_f": _form_kf(form, "B"),
                         "compensation": form_str(form, "b_comp") == "on",
                     }
                 ),

@@ -121,6 +121,84 @@ def test_refused_study_form_keeps_what_was_typed(authed: TestClient) -> None:
     assert '<option value="end" selected>' in resp.text
 
 
+def _study_form(client: TestClient, **fields: str) -> dict[str, str]:
+    from tests.app.conftest import page_csrf
+
+    form = {
+        "csrf_token": page_csrf(client, "/studies"),
+        "name": "Kf study",
+        "task": "door_opening",
+        "protocol": "Explain both controllers the same way.",
+        "practice_duration_s": "60",
+        "tlx_timing": "per_condition",
+        "a_label": "Controller A",
+        "a_law": "none",
+        "a_kf": "0",
+        "b_label": "Controller B",
+        "b_law": "fp",
+        "b_kf": "0.02",
+    }
+    form.update(fields)
+    return form
+
+
+def test_blank_kf_for_a_law_with_a_gain_is_a_form_error(authed: TestClient) -> None:
+    """A blank k_f used to become 0: condition B ran fp at k_f 0, no force at all."""
+    for law in ("fp", "fp_jacobian"):
+        resp = authed.post(
+            "/studies", data=_study_form(authed, b_law=law, b_kf=""), follow_redirects=False
+        )
+        assert resp.status_code == 422, resp.text
+        assert (
+            f"study not created: condition B: k_f is blank; controller {law} has a "
+            "force-feedback gain" in resp.text
+        )
+        # What was typed is kept: the blank stays blank (not the default), and marked required.
+        assert "Explain both controllers the same way.</textarea>" in resp.text
+        assert 'value="60"' in resp.text
+        assert f'<option value="{law}" title=' in resp.text
+        assert 'name="b_kf" type="number" min="0" step="any" value="" required>' in resp.text
+        assert 'name="a_kf" type="number" min="0" step="any" value="0">' in resp.text
+    # Condition A too, with a gain law and a blank k_f.
+    resp = authed.post(
+        "/studies",
+        data=_study_form(authed, a_law="fp", a_kf=" ", b_law="none", b_kf="0"),
+        follow_redirects=False,
+    )
+    assert resp.status_code == 422 and "condition A: k_f is blank" in resp.text
+    assert authed.get("/api/studies").json() == []
+
+
+def test_blank_kf_for_a_law_without_a_gain_is_zero(authed: TestClient) -> None:
+    resp = authed.post("/studies", data=_study_form(authed, a_kf=""), follow_redirects=False)
+    assert resp.status_code == 303, resp.text
+    (study,) = authed.get("/api/studies").json()
+    conditions = {c["key"]: (c["feedback_law"], c["k_f"]) for c in study["conditions"]}
+    assert conditions == {"A": ("none", 0.0), "B": ("fp", 0.02)}
+
+
+def test_a_law_at_kf_zero_against_none_is_the_same_controller(authed: TestClient) -> None:
+    resp = authed.post("/studies", data=_study_form(authed, b_kf="0"), follow_redirects=False)
+    assert resp.status_code == 422, resp.text
+    assert "the two conditions run the same controller (no force feedback" in resp.text
+    assert 'name="b_kf" type="number" min="0" step="any" value="0" required>' in resp.text
+    assert authed.get("/api/studies").json() == []
+
+
+def test_study_form_marks_kf_required_where_the_law_has_a_gain(authed: TestClient) -> None:
+    page = authed.get("/studies").text
+    # Defaults: A runs none (k_f may stay 0), B runs fp (k_f needed).
+    assert 'name="a_kf" type="number" min="0" step="any" value="0">' in page
+    assert 'name="b_kf" type="number" min="0" step="any" value="0.02" required>' in page
+    # The script that moves `required` when another law is chosen gets what it needs.
+    assert 'data-kf="a_kf"' in page and 'data-kf="b_kf"' in page
+    assert (
+        'value="none" title="the original GELLO, no force feedback" data-has-gain="false"' in page
+    )
+    assert 'data-has-gain="true"' in page and "/static/studies.js" in page
+    assert "select[data-kf]" in authed.get("/static/studies.js").text
+
+
 def test_out_of_order_step_gets_409_and_changes_nothing(authed: TestClient) -> None:
     sid = _study(authed)
     pid = _enroll(authed, sid, "P01")["id"]

@@ -34,7 +34,10 @@ CONFIDENCE = 0.95
 ALPHA = 0.05
 #: Draws of the power simulation: its standard error is at most 0.011 at 2000.
 POWER_DRAWS = 2000
-TESTS = ("cmh", "fisher")
+#: ``seed_interval``: the table's seed-level answer, the 95 % interval of the mean
+#: per-seed difference excluding 0 (a t interval over seeds; Newcombe's where the seeds
+#: show no spread); ``cmh`` and ``fisher`` are rollout-level.
+TESTS = ("cmh", "fisher", "seed_interval")
 SEED_INTERVAL = "t interval over training seeds"
 ROLLOUT_INTERVAL = "Wilson interval over rollouts (1 training seed: rollout-level)"
 #: Every seed had the same rate (e.g. every rollout succeeded): the t interval would be
@@ -131,6 +134,7 @@ class DesignPower(TypedDict):
     seed_sd_logit: float
     power_cmh: float
     power_fisher_pooled: float
+    power_seed_interval: float
 
 
 def _finite(value: float) -> float | None:
@@ -344,8 +348,9 @@ def power(
     """Chance that ``test`` rejects "no difference" at ``alpha`` when the input sets'
     true success rates are ``rate_a`` and ``rate_b``, with ``seeds`` training seeds of
     ``rollouts`` rollouts per arm each: the share of ``draws`` simulated experiments
-    (seeded) where it does. ``cmh`` is the table's test; ``fisher`` the pooled one.
-    A test without information (p None) counts as not rejecting."""
+    (seeded) where it does. ``cmh`` is the table's stratified test; ``fisher`` the
+    pooled one; ``seed_interval`` the seed-level answer (:data:`TESTS`). A test without
+    information (p None, no interval) counts as not rejecting."""
     if test not in TESTS:
         raise ValueError(f"test must be one of {TESTS}, got {test!r}")
     if not (0 <= rate_a <= 1 and 0 <= rate_b <= 1) or seeds < 1 or rollouts < 1:
@@ -365,6 +370,11 @@ def power(
     for i, row in enumerate(outcomes):
         counts_a = [(int(s), n) for s in row[:half]]
         counts_b = [(int(s), n) for s in row[half:]]
+        if test == "seed_interval":
+            diff = seed_difference(counts_a, counts_b, confidence=1 - alpha)
+            low, high = diff["ci_low"], diff["ci_high"]
+            rejects[i] = low is not None and high is not None and (low > 0 or high < 0)
+            continue
         result = (
             cmh_test(counts_a, counts_b) if test == "cmh" else pooled_fisher(counts_a, counts_b)
         )
@@ -395,6 +405,7 @@ def design_power(
         "seed_sd_logit": seed_sd,
         "power_cmh": by_test["cmh"],
         "power_fisher_pooled": by_test["fisher"],
+        "power_seed_interval": by_test["seed_interval"],
     }
 
 
@@ -404,7 +415,10 @@ def describe_power(entry: DesignPower) -> str:
     return (
         f"power to detect {100 * a:.0f} % vs {100 * b:.0f} % with {entry['seeds']} training "
         f"seed(s) x {entry['rollouts_per_seed']} rollouts per arm (alpha {entry['alpha']}, "
-        f"{entry['draws']} simulated experiments): {100 * entry['power_cmh']:.0f} % "
-        f"(CMH across seeds), {100 * entry['power_fisher_pooled']:.0f} % (Fisher, "
+        f"{entry['draws']} simulated experiments"
+        + (f", between-seed sd {entry['seed_sd_logit']:g} logit" if entry["seed_sd_logit"] else "")
+        + f"): {100 * entry['power_seed_interval']:.0f} % (the seed-level interval of the "
+        f"difference excludes 0), {100 * entry['power_cmh']:.0f} % (CMH across seeds, "
+        f"rollout-level), {100 * entry['power_fisher_pooled']:.0f} % (Fisher, "
         f"{POOLED_FISHER_NOTE})"
     )

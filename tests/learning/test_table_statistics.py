@@ -137,6 +137,28 @@ def test_cmh_power_grows_with_seeds_and_holds_its_size() -> None:
         power(0.5, 0.6, 1, 10, test="t")
 
 
+def test_the_seed_level_answer_has_its_own_power_and_holds_its_size_where_cmh_does_not() -> None:
+    """The table's seed-level answer (the difference's interval over seeds excludes 0)
+    is what speaks for a new training seed; with 3 seeds it has far less power than the
+    rollout-level CMH the design used to state alone (about 51 % against 97 % for the
+    paper's 0.62 vs 0.93 at 3 x 15), and unlike CMH it keeps its size when trained
+    policies differ from seed to seed."""
+    seed_level = power(0.62, 0.93, 3, 15, test="seed_interval")
+    cmh = power(0.62, 0.93, 3, 15)
+    assert 0.4 < seed_level < 0.62 < 0.9 < cmh
+    spread = 1.0  # between-seed sd on the logit scale
+    assert power(0.8, 0.8, 3, 15, test="seed_interval", seed_sd=spread) <= 0.07
+    assert power(0.8, 0.8, 3, 15, seed_sd=spread) > 0.15  # CMH: far above alpha
+    entry = design_power((0.62, 0.93), 3, 15)
+    assert entry["power_seed_interval"] == seed_level
+    from gelloforce.learning.table_stats import describe_power
+
+    assert "the seed-level interval of the difference excludes 0" in describe_power(entry)
+    assert "between-seed sd 0.5 logit" in describe_power(
+        design_power((0.62, 0.93), 3, 15, seed_sd=0.5, draws=200)
+    )
+
+
 def test_seed_ranges_must_be_disjoint() -> None:
     demonstrations, report = SeedRange("demonstration", 0, 25), SeedRange("report", 24, 5)
     assert demonstrations.overlaps(report) and not demonstrations.overlaps(SeedRange("x", 25, 3))

@@ -26,7 +26,11 @@ def rig() -> Iterator[tuple[ThreadedLeader, VirtualGello]]:
     gello = VirtualGello(VirtualGelloConfig(baud_rate_bps=4_000_000))
     with PtyTransport(gello) as transport:
         bus = DynamixelBus.open(transport.device_path, baud_rate=4_000_000, retries=0)
-        leader = ThreadedLeader(GelloLeader(bus, GelloCalibration()), wait_s=0.05)
+        # The stall limit generous (its own test sets 50 ms): a loaded machine may keep
+        # the bus thread off a core longer than a real rig's 0.1 s.
+        leader = ThreadedLeader(
+            GelloLeader(bus, GelloCalibration()), wait_s=0.05, stale_after_s=5.0
+        )
         leader.connect()
         yield leader, gello
         leader.disconnect()
@@ -157,7 +161,10 @@ def test_the_fp_loop_at_500_hz_tracks_with_the_bus_on_its_thread() -> None:
             gello_leader.calibration = GelloCalibration(
                 joint_offsets_rad=solve_offsets(theta, (1,) * 7, theta).offsets_rad
             )
-            leader = ThreadedLeader(gello_leader)
+            # What is tested here is tracking at 500 Hz, not the stall limit (its own test
+            # above): a loaded two-core machine may keep the bus thread off a core for
+            # longer than the 0.1 s a real rig allows (a CI run beside two trainings did).
+            leader = ThreadedLeader(gello_leader, stale_after_s=5.0)
             leader.connect()
             clock = RealTimeClock(500.0)
             loop = TeleopLoop(
@@ -167,7 +174,8 @@ def test_the_fp_loop_at_500_hz_tracks_with_the_bus_on_its_thread() -> None:
                 clock=clock,
                 simulated=[rig.follower],
             )
-            loop.run(lambda: False, max_ticks=100)
+            loop.run(lambda: False, max_ticks=loop.config.bias_calibration_ticks)
+            assert loop.bias_calibrated
             loop.engage()
             target = gello.true_joint_positions()
             target[0] += 0.2
@@ -175,7 +183,11 @@ def test_the_fp_loop_at_500_hz_tracks_with_the_bus_on_its_thread() -> None:
             loop.run(lambda: False, max_ticks=loop.tick_count + 1000)
             leader.disconnect()
             bus.close()
-        assert loop.engaged and loop.safety.fault is None and loop.bus_errors == 0
+        assert loop.engaged and loop.safety.fault is None and loop.bus_errors == 0, (
+            loop.safety.fault,
+            loop.bus_errors,
+            leader.stale_reads,
+        )
         q_follower = rig.follower.state().q_rad
         assert abs(q_follower[0] - target[0]) < 0.05  # the follower followed the hand
     finally:

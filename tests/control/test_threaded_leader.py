@@ -63,6 +63,9 @@ def test_commands_reach_the_servos_and_the_next_read_comes_after_them(rig) -> No
 
 def test_a_silent_servo_is_raised_by_the_next_read_and_the_bus_recovers(rig) -> None:
     leader, gello = rig
+    # The failed cycle takes the bus's reply timeout: wait for it (a loaded machine took
+    # longer than 50 ms, and the read then rightly returned the previous state).
+    leader.wait_s = 5.0
     gello.silence(4)
     leader.zero_torque()
     with pytest.raises(DynamixelError):

@@ -78,7 +78,11 @@ def test_a_lost_robot_shows_its_fault_and_recover_brings_it_back(tmp_path: Path)
             ) as page,
         ):
             page.on("dialog", lambda dialog: dialog.accept())  # the operator confirms
-            status = _status(page)
+            # "ready" is the process's state; its first answered status may come later
+            # on a loaded machine (a CI run beside two trainings read {} here).
+            deadline = time.monotonic() + 60
+            while not (status := _status(page)) and time.monotonic() < deadline:
+                time.sleep(0.2)
             assert status["can_recover"] and not status["sim"] and status["fault"] is None
             assert page.locator("#recover-row").is_hidden()  # no fault, no button
             page.click('button[data-cmd="engage"]')

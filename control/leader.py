@@ -25,6 +25,12 @@ from gelloforce.control.dynamixel.errors import DynamixelError, HardwareAlertErr
 from gelloforce.control.dynamixel.servo_specs import servo_spec
 
 
+class LeaderUnavailable(RuntimeError):
+    """A leader without a bus (a policy in the leader's place) has no reading for this
+    tick. The loop counts it as it counts a failed bus read: the follower holds once the
+    bus watchdog trips, and nothing is commanded from a stale reading."""
+
+
 @dataclass(frozen=True, slots=True)
 class LeaderState:
     """One reading of the leader."""

@@ -40,7 +40,7 @@ from gelloforce.control.feedback.laws import FeedbackLaw
 from gelloforce.control.feedback.passivity import PassivityGuard
 from gelloforce.control.feedback.registry import LawInputs, law_spec
 from gelloforce.control.follower.base import FaultReporting, Follower, StatesJointLimits
-from gelloforce.control.leader import Leader, LeaderState
+from gelloforce.control.leader import Leader, LeaderState, LeaderUnavailable
 from gelloforce.control.rig import Advanceable, Rig
 from gelloforce.control.safety import EngageRefused, SafetyConfig, SafetySupervisor
 
@@ -393,7 +393,7 @@ class TeleopLoop:
             leader_state = self.leader.read()
             self.safety.bus_ok()
             self._last_leader = leader_state
-        except DynamixelError as exc:
+        except (DynamixelError, LeaderUnavailable) as exc:
             self.bus_errors += 1
             tripped = self.safety.bus_failed(str(exc))
             if tripped and self.engaged:

@@ -102,7 +102,7 @@ class SafetySupervisor:
         self.consecutive_bus_failures += 1
         if self.consecutive_bus_failures >= self.config.max_consecutive_bus_failures:
             self.fault = (
-                f"leader bus stopped answering ({self.consecutive_bus_failures} failed reads: "
+                f"leader stopped answering ({self.consecutive_bus_failures} failed reads: "
                 f"{reason}); follower holding, leader current zeroed"
             )
             return True

@@ -47,8 +47,10 @@ class _Scheduled:
         """Whether the next :meth:`step` needs a chunk first (:meth:`add_chunk`)."""
         return self.scheduler.needs_query()
 
-    def add_chunk(self, chunk: np.ndarray) -> None:
-        self.scheduler.add_chunk(chunk)
+    def add_chunk(self, chunk: np.ndarray, steps_ago: int = 0) -> None:
+        """A chunk predicted from the observation of ``steps_ago`` steps ago (see
+        :meth:`learning.act.ensembling.ActionScheduler.add_chunk`)."""
+        self.scheduler.add_chunk(chunk, steps_ago)
 
     def step(self) -> np.ndarray:
         """This control step's targets from the chunks so far; advances one step."""

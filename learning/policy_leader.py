@@ -119,16 +119,23 @@ class PolicyLeader:
     def read(self) -> LeaderState:
         fs = self.follower.state()
         if self._holding:
-            return LeaderState(
-                q_rad=fs.q_rad.copy(),
-                dq_rad_s=np.zeros(7),
-                gripper=float(fs.gripper),
-                current_ma=np.zeros(8),
-                time_s=float(fs.time_s),
-            )
+            return self._held(fs)
         if self.policy.needs_query():  # else a batched query already gave this tick's
             self.policy.add_chunk(self.policy.predict_chunk(*self._observe(fs)))
-        target = np.asarray(self.policy.step(), dtype=float)
+        return self._leader_state(np.asarray(self.policy.step(), dtype=float), fs)
+
+    @staticmethod
+    def _held(fs: FollowerState) -> LeaderState:
+        return LeaderState(
+            q_rad=fs.q_rad.copy(),
+            dq_rad_s=np.zeros(7),
+            gripper=float(fs.gripper),
+            current_ma=np.zeros(8),
+            time_s=float(fs.time_s),
+        )
+
+    def _leader_state(self, target: np.ndarray, fs: FollowerState) -> LeaderState:
+        """The policy's target (7 joints + gripper) as this tick's leader reading."""
         previous = self._last
         self._last = target
         dq = np.zeros(7) if previous is None else (target[:7] - previous[:7])
@@ -139,6 +146,10 @@ class PolicyLeader:
             current_ma=np.zeros(8),
             time_s=float(fs.time_s),
         )
+
+    #: How many ticks a query may span: one here (it runs inside the tick);
+    #: :class:`learning.threaded_policy_leader.ThreadedPolicyLeader` allows a chunk.
+    query_span_ticks = 1
 
     def command_torque(self, tau_nm: np.ndarray) -> np.ndarray:
         """No device to feel it: the feedback is dropped (zero current reported)."""
@@ -170,14 +181,15 @@ def check_query_fits(
     leader: PolicyLeader, rate_hz: float, queries: int = 5, share: float = QUERY_SHARE_OF_TICK
 ) -> float:
     """Time ``queries`` policy queries on what the robot sees now (the cameras, the
-    follower) and refuse to run when their median exceeds ``share`` of a tick at
-    ``rate_hz``: on the robot the query runs inside the loop's tick, with a real-time
-    clock that would otherwise fall behind, silently. The policy is left freshly reset
-    (its ensemble empty). Returns the median in seconds. The first query is not counted
-    (it warms the network up).
+    follower) and refuse to run when their median exceeds ``share`` of what the leader
+    allows a query at ``rate_hz``: a tick for :class:`PolicyLeader` (the query runs inside
+    the real-time tick, whose clock would otherwise fall behind, silently), a chunk for the
+    threaded leader (``query_span_ticks``: past that, no chunk covers the step). The policy
+    is left freshly reset (its ensemble empty). Returns the median in seconds. The first
+    query is not counted (it warms the network up).
 
     Raises:
-        PolicyTooSlowError: naming the query's time, the tick's and what to change.
+        PolicyTooSlowError: naming the query's time, the budget's and what to change.
     """
     if queries < 1 or rate_hz <= 0 or not 0 < share <= 1:
         raise ValueError("need queries >= 1, rate_hz > 0 and 0 < share <= 1")
@@ -190,12 +202,24 @@ def check_query_fits(
         times.append(time.perf_counter() - t0)
     policy.reset()
     median = statistics.median(times[1:])
+    span = leader.query_span_ticks
     period = 1.0 / rate_hz
-    if median > share * period:
+    if median > share * span * period:
+        where = (
+            f"a tick is {period * 1e3:.0f} ms and a query inside it may take {share:.0%} of it"
+            if span == 1
+            else f"a chunk is {span} ticks ({span * period * 1e3:.0f} ms) and a query on "
+            f"its own thread may take {share:.0%} of it"
+        )
+        remedy = (
+            "Query on a thread of its own (--policy-query thread: the actions then lag by "
+            "about a query), run the policy on a GPU (--device cuda), or train a smaller "
+            "preset (cpu)"
+            if span == 1
+            else "Run the policy on a GPU (--device cuda), or train a smaller preset (cpu)"
+        )
         raise PolicyTooSlowError(
             f"a policy query takes {median * 1e3:.0f} ms (median of {queries}) and the loop "
-            f"runs at {rate_hz:g} Hz, the rate the policy was trained at: a tick is "
-            f"{period * 1e3:.0f} ms and a query may take {share:.0%} of it. Run the "
-            "policy on a GPU (--device cuda), or train a smaller preset (cpu)"
+            f"runs at {rate_hz:g} Hz, the rate the policy was trained at: {where}. {remedy}"
         )
     return median

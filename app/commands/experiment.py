@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,6 +18,10 @@ from gelloforce.app.commands.options import (
 
 if TYPE_CHECKING:
     from gelloforce.learning.robot_eval import RobotRollout
+
+#: How ``eval --robot`` queries the policy: in the tick (the first, the default) or on a
+#: thread of its own (learning/threaded_policy_leader.py).
+POLICY_QUERY_CHOICES = ("tick", "thread")
 
 EVAL_EXAMPLE = """examples:
   gelloforce eval --run runs/nut_pf_s0 --task nut_assembly --rollouts 15 --video runs/nut_pf_s0/rollout.gif
@@ -51,6 +56,11 @@ def run_eval(args: argparse.Namespace) -> int:
         return _eval_on_robot(args)
     if args.camera_source or args.record_dir:
         raise CommandError("--camera-source and --record-dir are for rollouts on a robot (--robot)")
+    if getattr(args, "policy_query", POLICY_QUERY_CHOICES[0]) != POLICY_QUERY_CHOICES[0]:
+        raise CommandError(
+            "--policy-query thread is for rollouts on a robot (--robot): simulated rollouts "
+            "query inside the tick, on the simulation's own clock"
+        )
     try:
         result = evaluate(
             args.run,
@@ -107,6 +117,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
         check_query_fits,
     )
     from gelloforce.learning.robot_eval import evaluate_on_robot
+    from gelloforce.learning.threaded_policy_leader import ThreadedPolicyLeader
 
     if not sys.stdin.isatty():
         raise CommandError("evaluation on a robot is interactive; run it in a terminal")
@@ -134,15 +145,27 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
         if cameras is not None:
             cameras.close()
         raise CommandError(str(exc)) from None
-    leader = PolicyLeader(policy, follower, cameras.render, sizes)
-    try:  # the query runs inside the real-time tick: refuse one that cannot keep up
+    try:
+        leader = (
+            ThreadedPolicyLeader(policy, follower, cameras.render, sizes)
+            if getattr(args, "policy_query", "tick") == "thread"
+            else PolicyLeader(policy, follower, cameras.render, sizes)
+        )
+        # in the tick: refuse a query that cannot keep up; on its thread: one that takes
+        # longer than a chunk lasts
         query_s = check_query_fits(leader, rate_hz)
-    except PolicyTooSlowError as exc:
+    except (PolicyTooSlowError, ValueError) as exc:
         follower.disconnect()
         cameras.close()
         raise CommandError(str(exc)) from None
+    lag = (
+        f"; on its own thread, actions lag by about {max(1, math.ceil(query_s * rate_hz))} tick(s)"
+        if getattr(args, "policy_query", "tick") == "thread"
+        else ""
+    )
     print(
-        f"policy query {query_s * 1e3:.1f} ms on {policy.device} (a tick: {1e3 / rate_hz:.0f} ms)"
+        f"policy query {query_s * 1e3:.1f} ms on {policy.device} "
+        f"(a tick: {1e3 / rate_hz:.0f} ms{lag})"
     )
     # No GELLO in the loop: no feedback law. Limits, ramp-in and collision guard stay on.
     # At the rate the policy's actions were recorded at, as in simulation.
@@ -199,6 +222,7 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     except EngageRefused as exc:
         raise CommandError(f"not engaged: {exc}") from None
     finally:
+        leader.disconnect()
         follower.disconnect()
         cameras.close()
     print(
@@ -346,6 +370,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_follower_argument(p)
     p.add_argument("--camera-source", help=CAMERA_SOURCE_HELP)
     p.add_argument("--record-dir", help="robot: keep every rollout as an episode here")
+    p.add_argument(
+        "--policy-query",
+        choices=POLICY_QUERY_CHOICES,
+        default=POLICY_QUERY_CHOICES[0],
+        help="robot: tick (the network runs inside the real-time tick, as the simulated "
+        "rollouts evaluate it; refused when a query takes over half a tick) or thread (on "
+        "a thread of its own: the tick never waits, the actions lag by about a query; "
+        "temporal ensembling only)",
+    )
     p.set_defaults(func=run_eval)
 
     from gelloforce.learning.experiment import config_default as d

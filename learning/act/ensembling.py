@@ -31,8 +31,10 @@ class ActionScheduler(Protocol):
         """Whether the model must be queried before the next :meth:`step`."""
         ...
 
-    def add_chunk(self, chunk: np.ndarray) -> None:
-        """Record a (k, action_dim) chunk predicted at the current step."""
+    def add_chunk(self, chunk: np.ndarray, steps_ago: int = 0) -> None:
+        """Record a (k, action_dim) chunk predicted from the observation of ``steps_ago``
+        steps before the current one (0: this step's; more for a query that ran on a
+        thread of its own while the loop went on)."""
         ...
 
     def step(self) -> np.ndarray:
@@ -74,17 +76,24 @@ class TemporalEnsembler:
     def needs_query(self) -> bool:
         return self._queried_at != self._t
 
-    def add_chunk(self, chunk: np.ndarray) -> None:
+    def add_chunk(self, chunk: np.ndarray, steps_ago: int = 0) -> None:
+        """A late chunk (``steps_ago`` > 0) is placed at the step it was predicted for: its
+        first ``steps_ago`` rows are for steps already past and are never played."""
         chunk = np.asarray(chunk, dtype=np.float64)
         if chunk.ndim != 2 or chunk.shape[0] != self.chunk_size:
             raise ValueError(f"chunk must be ({self.chunk_size}, dim), got {chunk.shape}")
+        if not 0 <= steps_ago < self.chunk_size:
+            raise ValueError(
+                f"steps_ago must be in 0..{self.chunk_size - 1} (an older chunk covers no "
+                f"step from now on), got {steps_ago}"
+            )
         if self._ring is None or self._ring.shape[2] != chunk.shape[1]:
             self._ring = np.empty((self.chunk_size, self.chunk_size, chunk.shape[1]))
         slot = self._stored % self.chunk_size
         self._ring[slot] = chunk
-        self._query_t[slot] = self._t
+        self._query_t[slot] = self._t - steps_ago
         self._stored += 1
-        self._queried_at = self._t
+        self._queried_at = self._t - steps_ago
 
     def step(self) -> np.ndarray:
         offsets = self._t - self._query_t
@@ -116,7 +125,12 @@ class ChunkExecutor:
     def needs_query(self) -> bool:
         return self._chunk is None or self._index >= self.query_period
 
-    def add_chunk(self, chunk: np.ndarray) -> None:
+    def add_chunk(self, chunk: np.ndarray, steps_ago: int = 0) -> None:
+        if steps_ago != 0:
+            raise ValueError(
+                "plain and receding-horizon chunking query on their own schedule; a late "
+                "(threaded) query needs temporal ensembling"
+            )
         chunk = np.asarray(chunk, dtype=np.float64)
         if chunk.ndim != 2 or chunk.shape[0] != self.chunk_size:
             raise ValueError(f"chunk must be ({self.chunk_size}, dim), got {chunk.shape}")

@@ -10,13 +10,15 @@ import numpy as np
 import pytest
 
 from gelloforce.control.clock import SteppedClock
+from gelloforce.control.leader import LeaderUnavailable
 from gelloforce.control.loop import LoopConfig, TeleopLoop
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
 from gelloforce.control.safety import EngageRefused
 from gelloforce.episode import list_episodes, load_episode
 from gelloforce.learning.policy import ACTPolicy
-from gelloforce.learning.policy_leader import PolicyLeader
+from gelloforce.learning.policy_leader import PolicyLeader, PolicyTooSlowError
 from gelloforce.learning.robot_eval import evaluate_on_robot, run_policy_rollout
+from gelloforce.learning.threaded_policy_leader import ThreadedPolicyLeader
 from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 from tests.learning.recorded_episode import HOME, REACH, train_small_on_reach
 
@@ -119,6 +121,9 @@ def test_robot_evaluation_refuses_without_a_terminal(run_dir, capsys):
     argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--camera-source", "wrist=0"]
     assert main(argv) == 2
     assert "--robot" in capsys.readouterr().err
+    argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--policy-query", "thread"]
+    assert main(argv) == 2
+    assert "for rollouts on a robot" in capsys.readouterr().err
 
 
 def test_a_simulated_rollout_in_the_leaders_place_sends_the_policys_targets(rig, run_dir):
@@ -193,3 +198,154 @@ def test_a_policy_too_slow_for_the_loops_rate_is_refused_before_it_moves_anythin
         check_query_fits(leader, fast)
     q0 = rig.follower.state().q_rad.copy()
     np.testing.assert_array_equal(rig.follower.state().q_rad, q0)  # nothing commanded
+
+
+# -- the policy queried on a thread of its own (eval --robot --policy-query thread) --------
+
+
+def _threaded_loop(rig, run_dir, **options) -> tuple[TeleopLoop, ThreadedPolicyLeader]:
+    policy = ACTPolicy.load(run_dir, which="last")
+    leader = ThreadedPolicyLeader(policy, rig.follower, rig.render, CAMERAS, **options)
+    loop = TeleopLoop(
+        leader,
+        rig.follower,
+        LoopConfig(rate_hz=50.0, controller="none"),
+        clock=SteppedClock(50.0),
+        simulated=[rig.follower],
+    )
+    loop.run(lambda: False, max_ticks=loop.config.bias_calibration_ticks)
+    return loop, leader
+
+
+def _targets(loop: TeleopLoop, leader, ticks: int) -> list[np.ndarray]:
+    seen: list[np.ndarray] = []
+    loop.listeners.append(lambda sample: seen.append(sample.q_target.copy()))
+    leader.connect()
+    loop.run(lambda: False, max_ticks=loop.tick_count + 1)
+    loop.engage()
+    loop.run(lambda: False, max_ticks=loop.tick_count + ticks)
+    return seen
+
+
+def test_a_threaded_query_with_no_lag_is_the_tick_query_target_for_target(run_dir):
+    """With ``latency_ticks=0`` every chunk is waited for in its own tick: the same
+    rollout as the tick-mode leader's, so the thread changes nothing but where the
+    network runs."""
+    runs = []
+    for make in (_policy_loop, lambda r, d: _threaded_loop(r, d, latency_ticks=0)):
+        rig = build_sim_rig(SimRigConfig(task="nut_assembly", seed=0))
+        try:
+            loop, leader = make(rig, run_dir)
+            runs.append(_targets(loop, leader, 40))
+            leader.disconnect()
+        finally:
+            rig.close()
+    tick, threaded = (np.array(r) for r in runs)
+    assert tick.shape == threaded.shape == (41, 7)
+    np.testing.assert_allclose(threaded, tick, atol=1e-9)
+
+
+def test_with_a_fixed_lag_each_chunk_is_used_that_many_ticks_after_its_observation(rig, run_dir):
+    loop, leader = _threaded_loop(rig, run_dir, latency_ticks=3)
+    seen = _targets(loop, leader, 60)
+    leader.disconnect()
+    assert loop.engaged and loop.safety.fault is None
+    # The first chunk is waited for (nothing to play before it); each later one is used
+    # exactly 3 ticks after what it saw, and a new query starts then: one per 3 ticks.
+    assert leader.chunk_ages[0] == 0 and set(leader.chunk_ages[1:]) == {3}
+    assert len(leader.chunk_ages) == 20  # observed at steps 0, then 1, 4, ..., 55
+    assert np.abs(seen[-1] - HOME).max() > 0.05  # the policy still leads the follower
+
+
+def test_the_tick_never_waits_for_a_query_in_flight_and_a_chunk_run_out_holds_the_robot(
+    rig, run_dir
+):
+    """Real time: while a query runs (here held by a gate) the ticks go on from the
+    chunks already there; when none covers the step any more, the read fails, the
+    loop's leader watchdog trips and the follower holds; the leader stays faulted until
+    a fresh start."""
+    import threading
+
+    loop, leader = _threaded_loop(rig, run_dir)
+    predict = leader.policy.predict_chunk
+    gate = threading.Event()
+    gate.set()
+
+    def gated(*observation):
+        assert gate.wait(30)
+        return predict(*observation)
+
+    leader.policy.predict_chunk = gated  # the real network, behind a gate
+    leader.connect()
+    loop.run(lambda: False, max_ticks=loop.tick_count + 1)  # the first chunk: waited for
+    loop.engage()
+    # Let the second query (submitted at step 1) finish, then hold every later one.
+    assert _wait_for(lambda: not leader._worker.in_flight())
+    gate.clear()
+    loop.run(lambda: False, max_ticks=loop.tick_count + 2)
+    assert leader._worker.in_flight()  # the third query is held...
+    chunk = leader.chunk_size
+    loop.run(lambda: False, max_ticks=loop.tick_count + chunk - 3)
+    assert loop.engaged and loop.bus_errors == 0  # ...and the ticks went on without it
+    loop.run(lambda: False, max_ticks=loop.tick_count + 5)
+    assert not loop.engaged and loop.bus_errors >= 3
+    assert "no policy chunk covers step" in loop.safety.fault
+    assert "stopped answering" in loop.safety.fault
+    gate.set()  # the late chunk arrives: too late, the leader stays faulted
+    assert _wait_for(lambda: not leader._worker.in_flight())
+    with pytest.raises(LeaderUnavailable, match="no policy chunk"):
+        leader.read()
+    leader.connect()  # a fresh rollout starts clean
+    leader.read()
+    leader.disconnect()
+
+
+def test_a_failing_query_faults_the_leader_with_its_reason(rig, run_dir):
+    loop, leader = _threaded_loop(rig, run_dir)
+
+    def broken(*observation):
+        raise RuntimeError("CUDA error: device lost")
+
+    leader.policy.predict_chunk = broken
+    leader.connect()
+    with pytest.raises(LeaderUnavailable, match="RuntimeError: CUDA error: device lost"):
+        leader.read()
+    with pytest.raises(LeaderUnavailable, match="device lost"):  # latched
+        leader.read()
+    leader.disconnect()
+
+
+def test_the_threaded_query_may_take_a_chunk_not_a_tick_and_needs_ensembling(rig, run_dir):
+    from gelloforce.learning.policy_leader import QUERY_SHARE_OF_TICK, check_query_fits
+
+    tick_leader = PolicyLeader(
+        ACTPolicy.load(run_dir, which="last"), rig.follower, rig.render, CAMERAS
+    )
+    median = check_query_fits(tick_leader, 1.0)
+    rate = 4.0 / (QUERY_SHARE_OF_TICK * median)  # a tick a quarter of what a query needs
+    with pytest.raises(PolicyTooSlowError, match="--policy-query thread"):
+        check_query_fits(tick_leader, rate)
+    threaded = ThreadedPolicyLeader(
+        ACTPolicy.load(run_dir, which="last"), rig.follower, rig.render, CAMERAS
+    )
+    assert threaded.chunk_size >= 20  # so a chunk is many ticks: the query fits
+    check_query_fits(threaded, rate)
+    threaded.disconnect()
+    with pytest.raises(ValueError, match="temporal ensembling"):
+        ThreadedPolicyLeader(
+            ACTPolicy.load(run_dir, which="last", execution="chunk"),
+            rig.follower,
+            rig.render,
+            CAMERAS,
+        )
+
+
+def _wait_for(condition, timeout_s: float = 30.0) -> bool:
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.005)
+    return condition()

@@ -57,3 +57,35 @@ def test_bad_chunks_are_rejected() -> None:
         TemporalEnsembler(4).add_chunk(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="query_period"):
         ChunkExecutor(4, query_period=5)
+
+
+def test_a_late_chunk_is_placed_at_the_step_it_was_predicted_for() -> None:
+    """A query that ran on its own thread arrives ``steps_ago`` steps late: its rows for
+    steps already past are never played, the rest average with the chunks they meet."""
+    k, decay = 5, 0.5
+    ens = TemporalEnsembler(k, decay)
+    ens.add_chunk(chunk_from(0, k))
+    assert ens.step()[0] == 0.0  # step 0 from the chunk of step 0
+    assert ens.step()[0] == 1.0
+    # At step 2 the chunk observed at step 0... is old; one observed at step 1 arrives now.
+    ens.add_chunk(chunk_from(1, k), steps_ago=1)
+    action = ens.step()[0]  # step 2: row 2 of chunk 0 and row 1 of chunk 1, oldest first
+    expected = ensemble_weights(2, decay) @ np.array([2.0, 100.0 + 2.0])
+    assert action == pytest.approx(expected)
+    # The same stream as if chunk 1 had arrived in time gives the same step 2.
+    on_time = TemporalEnsembler(k, decay)
+    on_time.add_chunk(chunk_from(0, k))
+    on_time.step()
+    on_time.add_chunk(chunk_from(1, k))
+    on_time.step()
+    assert on_time.step()[0] == pytest.approx(action)
+
+
+def test_a_chunk_too_old_to_cover_any_step_or_from_the_future_is_refused() -> None:
+    ens = TemporalEnsembler(4)
+    with pytest.raises(ValueError, match="steps_ago must be in 0..3"):
+        ens.add_chunk(chunk_from(0, 4), steps_ago=4)
+    with pytest.raises(ValueError, match="steps_ago"):
+        ens.add_chunk(chunk_from(0, 4), steps_ago=-1)
+    with pytest.raises(ValueError, match="temporal ensembling"):
+        ChunkExecutor(4).add_chunk(chunk_from(0, 4), steps_ago=1)

@@ -263,11 +263,17 @@ class EpisodeRecorder:
                     snapshot = self.frames.frame_snapshot()  # type: ignore[union-attr]
                 except Exception as exc:
                     # Raising would stop the loop (and the follower with it) over a
-                    # camera. End the episode instead: a hole in its images would make
-                    # it no demonstration.
-                    job.failed = f"recording aborted after {job.taken} steps: {exc}"
-                    self._worker.submit_discard(job)
-                    self._reap()
+                    # camera. End the episode instead (a hole in its images would make
+                    # it no demonstration), and keep the steps taken so far for salvage:
+                    # the writer finishes the rows queued, then leaves them in the
+                    # ``.partial`` and says where (``aborted``).
+                    job.failed = (
+                        f"recording aborted after {job.taken} steps: {exc}; "
+                        "its steps are being kept for `gelloforce dataset salvage`"
+                    )
+                    self._worker.submit_keep(
+                        job, f"recording aborted after {job.taken} steps: {exc}"
+                    )
                     return
             q_target = np.asarray(sample.q_target, dtype=float)
             offset = None if self.label_offset is None else self.label_offset()

@@ -133,6 +133,11 @@ class RecordingWorker:
         self._put("finish", job, (success, dict(extra), done))
         return done
 
+    def submit_keep(self, job: EpisodeJob, reason: str) -> None:
+        """End the episode unfinished once the rows queued before this are written, and
+        leave them in its ``.partial`` for salvage (the tick gave up on it: a camera)."""
+        self._put("keep", job, reason)
+
     def submit_discard(self, job: EpisodeJob) -> Future[EpisodeGone]:
         done: Future[EpisodeGone] = Future()
         self._put("discard", job, done)
@@ -175,6 +180,8 @@ class RecordingWorker:
                     self._finish(job, *cast(_Finish, payload))
                 elif kind == "discard":
                     self._discard(job, cast("Future[EpisodeGone]", payload))
+                elif kind == "keep" and job.writer is not None:
+                    self._keep(job, cast(str, payload))
         finally:
             if self.frames is not None:
                 self.frames.release_render_thread()
@@ -201,8 +208,10 @@ class RecordingWorker:
         job.opened.set_result(job.writer.final_path)
 
     def _write_row(self, job: EpisodeJob, row: Row) -> None:
-        if job.writer is None or job.failed is not None:
-            return  # the episode failed or was discarded; its queued rows go with it
+        # A row the tick handed over before it gave up on the episode (``failed`` set by
+        # the tick, a "keep" queued behind) is still written: it is kept with the rest.
+        if job.writer is None:
+            return  # the episode failed, was kept or discarded; its queued rows go with it
         try:
             images: dict[str, np.ndarray] = {}
             if job.cameras:
@@ -212,26 +221,16 @@ class RecordingWorker:
                     images[name] = frames.render_snapshot(row.snapshot, name, width, height)
             job.writer.append(images=images, **row.fields)
         except Exception as exc:
-            # An episode with a hole in it is not a demonstration: end it, keep the loop.
-            why = f"recording aborted after {job.written} steps: {_why(exc, job)}"
-            if _disk_full(exc):
-                self._keep(job, why)  # the rows so far are whole: salvage keeps them
-            else:
-                self._fail(job, why)
+            # An episode with a hole in it is not a demonstration: end it, keep the loop,
+            # and keep the rows so far (they are whole; a failed write leaves the last
+            # checkpoint's): salvage makes an episode marked interrupted of them.
+            self._keep(job, f"recording aborted after {job.written} steps: {_why(exc, job)}")
             return
         job.written += 1
 
-    def _fail(self, job: EpisodeJob, reason: str) -> None:
-        job.failed = reason
-        writer, job.writer = job.writer, None
-        if writer is not None:
-            # If even that fails the partial file stays behind, unlisted; the reason is
-            # reported either way.
-            with contextlib.suppress(OSError):
-                writer.discard()
-
     def _keep(self, job: EpisodeJob, reason: str) -> None:
-        """End the episode on a full disk, its rows left in the ``.partial`` for salvage.
+        """End the episode that cannot go on (a full disk, a camera, a failed write), its
+        rows left in the ``.partial`` for salvage.
 
         ``failed`` (which stops the tick) is set once the file is closed, so that the
         reason it gives says where the rows are; the rows queued meanwhile are dropped."""

@@ -6,6 +6,7 @@ its own frame rate, so it behaves like a camera that delivers frames and then st
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -86,6 +87,7 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
 ) -> None:
     """The recorder runs inside the loop's tick: a dead camera must not raise out of it."""
     from gelloforce.episode import list_episodes, load_episode
+    from gelloforce.episode.salvage import salvage_partial
     from gelloforce.sim.demonstrations import make_loop
     from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 
@@ -125,10 +127,23 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
         assert loop.tick_count > started + 20 and loop.last_sample is not None
         assert not recorder.recording
         assert "camera 'wrist'" in (recorder.aborted or "")
+        # The steps recorded before the camera died are kept, not deleted: the writer
+        # writes the rows queued, leaves them in the .partial and says where.
+        partial = out / "episode_1.hdf5.partial"
+        assert _wait_for(lambda: "steps are kept in" in (recorder.aborted or ""))
+        why = recorder.aborted or ""
+        taken = int(re.match(r"recording aborted after (\d+) steps: ", why).group(1))
+        assert taken > 0 and f"{taken} steps are kept in {partial}" in why
+        assert f"gelloforce dataset salvage {partial}" in why
         with pytest.raises(RuntimeError, match="recording aborted after .* stopped delivering"):
             recorder.stop(True)
         assert [p.name for p in list_episodes(out)] == [Path(saved["path"]).name]
-        assert not list(out.glob("*.partial"))
+        result = salvage_partial(partial)
+        assert result.episode == out / "episode_1.hdf5" and result.steps == taken, result
+        kept = load_episode(result.episode)
+        assert kept.num_steps == taken and kept.images["wrist"].shape == (taken, 24, 32, 3)
+        assert kept.metadata["interrupted"] and not kept.metadata["success"]
+        assert "stopped delivering" in kept.metadata["interrupted_reason"]
     finally:
         cameras.close()
         rig.close()
@@ -145,3 +160,14 @@ def test_commands_refuse_camera_settings_that_cannot_work(tmp_path: Path, capsys
     assert "names ['top']" in capsys.readouterr().err
     assert main(["control", "--sim", "--camera-source", "wrist=0"]) == 2
     assert "--camera-source is for the real rig" in capsys.readouterr().err
+
+
+def _wait_for(condition, timeout_s: float = 30.0) -> bool:
+    """Poll ``condition`` until it holds or ``timeout_s`` passes (the writer thread's work
+    takes as long as a loaded machine makes it)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return condition()

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from gelloforce.episode.reader import list_episodes, recorded_rate_hz
+from gelloforce.episode.reader import list_episodes, list_invalid_episodes, recorded_rate_hz
 from gelloforce.learning import checkpoint as ckpt
 from gelloforce.learning.act.backbone import resolve_norm
 from gelloforce.learning.act.config import ACTConfig
@@ -109,6 +109,33 @@ def _check_resume(payload: dict[str, Any], train_cfg: TrainConfig, model_cfg: AC
         )
 
 
+class InvalidEpisodesError(ValueError):
+    """Episode files in the data folder are not finished episodes; the message names them."""
+
+
+def _refuse_invalid_episodes(train_cfg: TrainConfig) -> None:
+    """Stop before training when an episode file cannot be read or was never finished:
+    ``list_episodes`` leaves such files out with only a log line, and a dataset that
+    shrank unseen trains a different policy than the one its folder describes."""
+    invalid = list_invalid_episodes(train_cfg.data_dir)
+    if not invalid:
+        return
+    if train_cfg.skip_invalid_episodes:
+        log.warning(
+            "leaving out %d episode file(s) that are not finished episodes: %s",
+            len(invalid),
+            ", ".join(p.name for p in invalid),
+        )
+        return
+    names = ", ".join(p.name for p in invalid[:5]) + (" ..." if len(invalid) > 5 else "")
+    raise InvalidEpisodesError(
+        f"{len(invalid)} episode file(s) in {train_cfg.data_dir} are not finished episodes "
+        f"(unreadable, or without the completion marker): {names}. Training on the rest "
+        "would shrink the dataset unseen: restore them from a copy, move them out, or "
+        "pass --skip-invalid-episodes (`gelloforce dataset info` lists them)"
+    )
+
+
 def train(
     train_cfg: TrainConfig,
     model_cfg: ACTConfig,
@@ -143,6 +170,7 @@ def train(
     device = resolve_device(train_cfg.device)
 
     if payload is None:
+        _refuse_invalid_episodes(train_cfg)
         everything = list_episodes(train_cfg.data_dir)
         episodes = trainable_episodes(train_cfg.data_dir, train_cfg.successful_only)
         left_out = [p for p in everything if p not in episodes]

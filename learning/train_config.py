@@ -49,6 +49,10 @@ class TrainConfig:
     successful_only: bool = True
     """Train on the episodes labelled successful only (a failed demonstration teaches the
     failure); False uses every finished episode."""
+    skip_invalid_episodes: bool = False
+    """Train on the finished episodes even when some episode files in ``data_dir`` are
+    not (unreadable, or without the completion marker: a damaged copy). Off, such files
+    stop training before it starts: skipping them would shrink the dataset unseen."""
     snapshot_every_steps: int = 0
     """Keep the policy every this many steps in ``snapshots/`` (0: none), so a policy
     can be chosen by rollouts instead of by validation loss."""

@@ -82,6 +82,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument("--checkpoint-every", type=int, default=TrainConfig.checkpoint_every_steps)
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument(
+        "--skip-invalid-episodes",
+        action="store_true",
+        help="train on the finished episodes even if some episode files are unreadable or "
+        "unfinished (default: refuse, naming them)",
+    )
     parser.add_argument("--no-progress-bar", action="store_true")
     parser.set_defaults(func=run_train)
 
@@ -155,6 +161,7 @@ def run_train(args: argparse.Namespace) -> int:
             val_every_steps=args.val_every,
             checkpoint_every_steps=args.checkpoint_every,
             progress_bar=not args.no_progress_bar,
+            skip_invalid_episodes=args.skip_invalid_episodes,
             **overrides,
         )
         result = train(train_cfg, model_cfg, resume=args.resume)

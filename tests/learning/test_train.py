@@ -137,3 +137,27 @@ def test_episodes_recorded_at_different_rates_are_refused(
     with pytest.raises(ValueError, match="different rates: 25 Hz .*50 Hz"):
         train(config(mixed, tmp_path / "run"), MODEL)
     assert not (tmp_path / "run").exists()  # refused before anything was written
+
+
+def test_a_damaged_episode_file_stops_training_unless_it_is_skipped_on_purpose(
+    synthetic_dataset: Path, tmp_path: Path
+) -> None:
+    """An episode file HDF5 cannot open (a truncated copy) was left out with a log line
+    only: the dataset shrank unseen. Now training refuses, naming it; the flag trains on
+    the rest and says so."""
+    from gelloforce.episode import list_episodes
+    from gelloforce.learning.train import InvalidEpisodesError
+
+    damaged = tmp_path / "damaged"
+    shutil.copytree(synthetic_dataset, damaged)
+    good = list_episodes(damaged)
+    victim = good[-1]
+    victim.write_bytes(victim.read_bytes()[:4096])  # a copy cut short
+    with pytest.raises(InvalidEpisodesError, match=rf"1 episode file\(s\) .* {victim.name}"):
+        train(config(damaged, tmp_path / "run"), MODEL)
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+    result = train(config(damaged, tmp_path / "run", skip_invalid_episodes=True), MODEL)
+    split = json.loads((tmp_path / "run" / "config.json").read_text())["split"]
+    used = set(split["train"]) | set(split["val"])
+    assert result.step == 12
+    assert str(victim) not in used and len(used) == len(good) - 1

@@ -201,7 +201,7 @@ class RecordingWorker:
             )
         except Exception as exc:
             job.failed = f"could not open the episode in {job.out_dir}: {_why(exc, job)}"
-            if _disk_full(exc):
+            if _disk_full(exc, job.out_dir):
                 job.failed += "; episodes saved before are kept"
             job.opened.set_exception(RuntimeError(job.failed))
             return
@@ -250,7 +250,7 @@ class RecordingWorker:
             path = writer.finish(success, extra)
         except Exception as exc:
             job.failed = f"could not finish the episode: {_why(exc, job)}"
-            if writer.state == "open" and _disk_full(exc):
+            if writer.state == "open" and _disk_full(exc, job.out_dir):
                 job.failed += f"; {_kept(writer, job.failed)}"
             elif writer.state == "open":  # never a complete file (EpisodeNotPublishedError)
                 with contextlib.suppress(OSError):
@@ -278,7 +278,7 @@ def _why(exc: BaseException, job: EpisodeJob) -> str:
     from gelloforce.episode.disk_space import free_space_text, is_disk_full
     from gelloforce.episode.writer import EpisodeNotPublishedError
 
-    if is_disk_full(exc):
+    if is_disk_full(exc, job.out_dir):
         full = (
             f"the data disk is full ({job.out_dir}: {free_space_text(job.out_dir)}, "
             f"{RESERVE_BYTES // 2**20} MiB are kept for the database)"
@@ -303,7 +303,7 @@ def _kept(writer: EpisodeWriter, reason: str) -> str:
     )
 
 
-def _disk_full(exc: BaseException) -> bool:
+def _disk_full(exc: BaseException, folder: Path) -> bool:
     from gelloforce.episode.disk_space import is_disk_full
 
-    return is_disk_full(exc)
+    return is_disk_full(exc, folder)

@@ -104,7 +104,8 @@ def run_serve(args: argparse.Namespace) -> int:
         from gelloforce.app.cli import CommandError
         from gelloforce.app.web.disk_errors import free_space_text, is_disk_full
 
-        if isinstance(exc, DatabaseError) and not is_disk_full(exc):
+        full = is_disk_full(exc, settings.data_dir)
+        if isinstance(exc, DatabaseError) and not full:
             database = settings.db_url.removeprefix("sqlite:///")
             raise CommandError(
                 f"cannot start: the database {database} cannot be read "
@@ -112,7 +113,7 @@ def run_serve(args: argparse.Namespace) -> int:
                 "move the file aside (a new, empty database is made at the next start) or "
                 "recover what it holds with `sqlite3 FILE .recover`"
             ) from None
-        if not is_disk_full(exc):
+        if not full:
             raise
         raise CommandError(
             f"cannot start: the data disk is full ({settings.data_dir}: "

@@ -136,12 +136,12 @@ def _storage_error(request: Request, exc: Exception) -> Response:
     from gelloforce.app.web.access_log import redact_path
     from gelloforce.app.web.disk_errors import disk_full_message, is_disk_full
 
-    if not is_disk_full(exc):
+    settings = getattr(request.app.state, "settings", None)
+    data_dir = Path(getattr(settings, "data_dir", Path(".")))
+    if not is_disk_full(exc, data_dir):
         return _unexpected(request, exc)
     log.error("disk full on %s %s: %s", request.method, redact_path(request.url.path), exc)
-    settings = getattr(request.app.state, "settings", None)
-    data_dir = getattr(settings, "data_dir", Path("."))
-    return _error_response(request, 507, disk_full_message(Path(data_dir)))
+    return _error_response(request, 507, disk_full_message(data_dir))
 
 
 def _unexpected(request: Request, exc: Exception) -> Response:

@@ -36,6 +36,11 @@ from gelloforce.control.follower.panda_constants import (
     clip_to_joint_limits,
     validate_joint_vector,
 )
+from gelloforce.control.follower.target_speed import (
+    CommandInterval,
+    limit_speed,
+    validate_speed_limits,
+)
 from gelloforce.control.momentum_observer import MomentumObserver, MomentumObserverConfig
 from gelloforce.sim.panda_scene import (
     ARM_ACTUATOR_NAMES,
@@ -81,9 +86,10 @@ class SimFollowerConfig:
 
     stiffness_nm_rad: tuple[float, ...] = tuple(STIFFNESS_NM_RAD)
     damping_nms_rad: tuple[float, ...] = tuple(DAMPING_NMS_RAD)
-    max_step_rad: float = 0.05
-    """Largest change of the target per ``command`` call (per joint); bigger jumps are
-    clipped, as a safety net behind the control loop's own ramp."""
+    max_speed_rad_s: tuple[float, ...] = tuple(DQ_MAX_RAD_S)
+    """Fastest the target may move per joint (rad/s, the Panda's velocity limits by
+    default): a jump beyond it is clipped, as the safety net behind the control loop's
+    own ramp, the same rule as the real adapters' (control/follower/target_speed.py)."""
     joint_limit_margin_rad: float = 0.01
     """Targets stay this far inside the Panda's position limits."""
     observer_gain_per_s: float = 50.0
@@ -102,7 +108,8 @@ class SimFollowerConfig:
         home = validate_joint_vector("home_q_rad", self.home_q_rad)
         if np.any(home < Q_MIN_RAD) or np.any(home > Q_MAX_RAD):
             raise ValueError(f"home_q_rad {home.tolist()} is outside the Panda joint limits")
-        for name in ("max_step_rad", "observer_gain_per_s", "joint_armature_kgm2"):
+        validate_speed_limits("max_speed_rad_s", self.max_speed_rad_s)
+        for name in ("observer_gain_per_s", "joint_armature_kgm2"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be > 0, got {value}")
@@ -131,7 +138,7 @@ class SimFollowerOptions(TypedDict, total=False):
 
     stiffness_nm_rad: tuple[float, ...]
     damping_nms_rad: tuple[float, ...]
-    max_step_rad: float
+    max_speed_rad_s: tuple[float, ...]
     joint_limit_margin_rad: float
     observer_gain_per_s: float
     model_error: ModelError | None
@@ -191,6 +198,8 @@ class SimPandaFollower:
         self.velocity_limit_hits = 0
         """Physics steps in which some joint exceeded its velocity limit (braked)."""
         self._q_target: np.ndarray  # set by reset(), with the rest of the episode's state
+        self._max_speed_rad_s = np.asarray(cfg.max_speed_rad_s, dtype=float)
+        self._command_interval = CommandInterval(lambda: float(self.data.time))
         self.reset()
 
     # -- Follower protocol -----------------------------------------------------------
@@ -205,14 +214,13 @@ class SimPandaFollower:
         self._frames.close()
 
     def command(self, q_target_rad: np.ndarray, gripper: float) -> np.ndarray:
-        """Set the impedance target; returns it after joint-limit and max-step clipping."""
+        """Set the impedance target; returns it after joint-limit and speed clipping."""
         q = validate_joint_vector("q_target_rad", q_target_rad)
         if not np.isfinite(gripper):
             raise ValueError(f"gripper must be finite, got {gripper}")
         q = clip_to_joint_limits(q, self.config.joint_limit_margin_rad)
-        max_step = self.config.max_step_rad
-        step = np.minimum(np.maximum(q - self._q_target, -max_step), max_step)
-        self._q_target = self._q_target + step
+        dt = self._command_interval.next()
+        self._q_target = limit_speed(self._q_target, q, self._max_speed_rad_s, dt)
         self._gripper_cmd = min(max(float(gripper), 0.0), 1.0)
         return self._q_target.copy()
 
@@ -221,6 +229,7 @@ class SimPandaFollower:
         q = self.data.qpos[self._arm_qpos].copy()
         self._q_target = q
         self._q_desired = q.copy()
+        self._command_interval.reset()
 
     def state(self) -> FollowerState:
         fingers = self.data.qpos[self._finger_qpos].tolist()
@@ -258,6 +267,7 @@ class SimPandaFollower:
         set_home(self.model, self.data, q)
         self._q_target = q.copy()
         self._q_desired = q.copy()
+        self._command_interval.reset()
         self._gripper_cmd = 0.0
         self._time_debt_s = 0.0
         self._tau_ext_nm = np.zeros(DOF)

@@ -9,7 +9,8 @@ from __future__ import annotations
 import importlib
 import ipaddress
 import threading
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from types import ModuleType
@@ -20,9 +21,15 @@ import numpy as np
 from gelloforce.control.follower.base import FollowerNotInstalledError
 from gelloforce.control.follower.panda_constants import (
     DAMPING_NMS_RAD,
+    DQ_MAX_RAD_S,
     STIFFNESS_NM_RAD,
     clip_to_joint_limits,
     validate_joint_vector,
+)
+from gelloforce.control.follower.target_speed import (
+    CommandInterval,
+    limit_speed,
+    validate_speed_limits,
 )
 
 GRIPPER_MAX_WIDTH_M = 0.08
@@ -46,7 +53,7 @@ class FrankaSettings(TypedDict, total=False):
 
     stiffness_nm_rad: tuple[float, ...]
     damping_nms_rad: tuple[float, ...]
-    max_step_rad: float
+    max_speed_rad_s: tuple[float, ...] | None
     joint_limit_margin_rad: float
     use_gripper: bool
     gripper_speed_m_s: float
@@ -71,8 +78,9 @@ class FrankaConfig:
     uses 172.16.0.2 in its network set-up examples."""
     stiffness_nm_rad: tuple[float, ...] = tuple(STIFFNESS_NM_RAD)
     damping_nms_rad: tuple[float, ...] = tuple(DAMPING_NMS_RAD)
-    max_step_rad: float = 0.05
-    """Largest target change per ``command`` call (per joint)."""
+    max_speed_rad_s: tuple[float, ...] | None = None
+    """Fastest the target may move per joint (rad/s; control/follower/target_speed.py).
+    None: the robot's own joint velocity limits (the Panda's or the FR3's)."""
     joint_limit_margin_rad: float = 0.01
     use_gripper: bool = True
     gripper_speed_m_s: float = 0.1
@@ -106,7 +114,9 @@ class FrankaConfig:
             arr = validate_joint_vector(name, getattr(self, name))
             if np.any(arr < 0):
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("max_step_rad", "gripper_speed_m_s", "gripper_force_n"):
+        if self.max_speed_rad_s is not None:
+            validate_speed_limits("max_speed_rad_s", self.max_speed_rad_s)
+        for name in ("gripper_speed_m_s", "gripper_force_n"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be > 0, got {value}")
@@ -123,19 +133,43 @@ class FrankaConfig:
 
 
 class TargetClipper:
-    """Joint-limit and max-step clipping of targets, identical to the simulated arm's."""
+    """Joint-limit and speed clipping of targets, the simulated arm's rule
+    (control/follower/target_speed.py) on the real adapters: the Panda's limits and
+    velocity limits unless the config names its own speeds; the monotonic clock times
+    the commands."""
 
-    def __init__(self, config: FrankaConfig, q_start_rad: np.ndarray) -> None:
+    def __init__(
+        self,
+        config: FrankaConfig,
+        q_start_rad: np.ndarray,
+        default_speed_rad_s: np.ndarray = DQ_MAX_RAD_S,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self._config = config
+        self.max_speed_rad_s = np.asarray(
+            default_speed_rad_s if config.max_speed_rad_s is None else config.max_speed_rad_s,
+            dtype=float,
+        )
+        self._interval = CommandInterval(clock)
         self.q_target_rad = np.array(q_start_rad, dtype=float)
+
+    def reset(self, q_rad: np.ndarray) -> None:
+        """Start again from ``q_rad`` (a hold): the next command counts as the first."""
+        self.q_target_rad = np.array(q_rad, dtype=float)
+        self._interval.reset()
 
     def clip(self, q_target_rad: np.ndarray) -> np.ndarray:
         q = clip_to_joint_limits(
             validate_joint_vector("q_target_rad", q_target_rad),
             self._config.joint_limit_margin_rad,
         )
-        step = self._config.max_step_rad
-        self.q_target_rad = self.q_target_rad + np.clip(q - self.q_target_rad, -step, step)
+        return self.limit(q)
+
+    def limit(self, q_rad: np.ndarray) -> np.ndarray:
+        """Only the speed rule, on a target already inside the robot's range."""
+        self.q_target_rad = limit_speed(
+            self.q_target_rad, q_rad, self.max_speed_rad_s, self._interval.next()
+        )
         return self.q_target_rad.copy()
 
 

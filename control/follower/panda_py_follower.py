@@ -117,7 +117,7 @@ class PandaPyFollower:
     def hold(self) -> None:
         panda, controller, clipper = self._require()
         q = np.asarray(panda.get_state().q, dtype=float)
-        clipper.q_target_rad = q.copy()
+        clipper.reset(q)
         controller.set_control(q)
 
     def state(self) -> FollowerState:

@@ -26,7 +26,12 @@ import numpy as np
 from gelloforce.control.follower import fr3_limits
 from gelloforce.control.follower import fr3_realtime as rt
 from gelloforce.control.follower.base import FollowerError, FollowerState, FollowerUnreachableError
-from gelloforce.control.follower.franka_common import FrankaConfig, GripperWorker, import_optional
+from gelloforce.control.follower.franka_common import (
+    FrankaConfig,
+    GripperWorker,
+    TargetClipper,
+    import_optional,
+)
 from gelloforce.control.follower.panda_constants import DOF, validate_joint_vector
 from gelloforce.control.follower.shm_channel import SharedBlock
 from gelloforce.control.follower.tcp_watch import ConnectionWatch
@@ -75,6 +80,7 @@ class PylibfrankaFollower:
         self._process: subprocess.Popen[bytes] | None = None
         self._gripper: GripperWorker | None = None
         self._q_target = np.zeros(DOF)
+        self._speed = TargetClipper(self.config, self._q_target, fr3_limits.DQ_MAX_RAD_S)
         self._last = np.zeros(rt.STATE_SIZE)
         self._fault: str | None = None
         self._closed_since: float | None = None
@@ -132,6 +138,7 @@ class PylibfrankaFollower:
         if status == rt.RUNNING:
             self._last, _ = block.state.read(timeout_s=1.0)  # a loaded machine: be patient
             self._q_target = self._last[rt.Q : rt.Q + DOF].copy()
+            self._speed.reset(self._q_target)
             block.target.write(self._q_target)  # a fresh target: the process may follow it
             self._close_connection_watch()
             self._connection = ConnectionWatch(process.pid, FCI_COMMAND_PORT)
@@ -268,7 +275,8 @@ class PylibfrankaFollower:
                 self._last, _ = block.state.read()
 
     def command(self, q_target_rad: np.ndarray, gripper: float) -> np.ndarray:
-        """Send a target (clipped to the FR3's range and ``max_step_rad`` per call).
+        """Send a target (clipped to the FR3's range and its joint velocity limits, the
+        rule of control/follower/target_speed.py; ``max_speed_rad_s`` may lower them).
 
         While faulted nothing is sent and the held target is returned.
         """
@@ -279,8 +287,7 @@ class PylibfrankaFollower:
         )
         if self.fault is not None:
             return self._q_target.copy()
-        step = self.config.max_step_rad
-        self._q_target = self._q_target + np.clip(q - self._q_target, -step, step)
+        self._q_target = self._speed.limit(q)
         block.target.write(self._q_target)
         if self._gripper is not None:
             self._gripper.request(float(np.clip(gripper, 0.0, 1.0)))
@@ -290,6 +297,7 @@ class PylibfrankaFollower:
         block = self._require()
         self._refresh()
         self._q_target = self._last[rt.Q : rt.Q + DOF].copy()
+        self._speed.reset(self._q_target)
         if self._fault is None:
             block.target.write(self._q_target)
 

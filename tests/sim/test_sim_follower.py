@@ -16,6 +16,7 @@ from gelloforce.control.follower.panda_constants import (
     Q_MAX_RAD,
     TAU_MAX_NM,
 )
+from gelloforce.control.follower.target_speed import MAX_COMMAND_INTERVAL_S
 from gelloforce.sim.panda_scene import ROBOT_BASE_POS, add_fixed_block
 from gelloforce.sim.sim_follower import SimFollowerConfig, SimPandaFollower
 
@@ -64,11 +65,34 @@ def test_tracks_a_step_target(fresh):
 
 def test_targets_are_clipped_to_joint_limits_and_max_step(fresh):
     far = Q_MAX_RAD + 1.0
-    used = fresh.command(far, 0.0)
-    np.testing.assert_allclose(used, HOME_Q_RAD + fresh.config.max_step_rad)
-    for _ in range(200):
-        used = fresh.command(far, 0.0)
+    used = fresh.command(far, 0.0)  # the first command: one 50 Hz tick's worth of speed
+    np.testing.assert_allclose(used, HOME_Q_RAD + DQ_MAX_RAD_S * MAX_COMMAND_INTERVAL_S)
+    for _ in range(2000):
+        used = fresh.command(far, 0.0)  # no time passes: a millisecond's worth each
     np.testing.assert_allclose(used, Q_MAX_RAD - fresh.config.joint_limit_margin_rad)
+
+
+def test_the_targets_speed_net_is_a_speed_whatever_the_loops_rate(fresh):
+    """A fixed step per command (0.05 rad) was 2.5 rad/s at 50 Hz but 25 rad/s at
+    500 Hz: no net where the loop runs fast. The target now moves at most the Panda's
+    joint velocity limits times the time since the previous command."""
+    far = Q_MAX_RAD + 1.0
+    for rate_hz in (50.0, 500.0):
+        fresh.reset()
+        fresh.command(HOME_Q_RAD, 0.0)
+        start = fresh.q_target_rad
+        ticks = int(rate_hz * 0.2)  # 0.2 s of commands at this rate
+        for _ in range(ticks):
+            fresh.advance(1.0 / rate_hz)
+            used = fresh.command(far, 0.0)
+        # 0.2 s at the velocity limits, wherever the loop ran (far is further still)
+        np.testing.assert_allclose(used - start, DQ_MAX_RAD_S * 0.2, rtol=1e-6)
+    fresh.hold()  # after a hold or a pause, a command moves one 50 Hz tick's worth
+    q = fresh.q_target_rad
+    fresh.advance(1.0)
+    np.testing.assert_allclose(
+        fresh.command(far, 0.0) - q, DQ_MAX_RAD_S * MAX_COMMAND_INTERVAL_S, rtol=1e-6
+    )
 
 
 def test_velocity_and_torque_limits_hold_on_a_large_move(fresh):

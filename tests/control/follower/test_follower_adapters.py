@@ -15,7 +15,7 @@ from gelloforce.control.follower import (
     make_follower,
 )
 from gelloforce.control.follower.franka_common import FrankaConfig, TargetClipper
-from gelloforce.control.follower.panda_constants import HOME_Q_RAD, Q_MIN_RAD
+from gelloforce.control.follower.panda_constants import DQ_MAX_RAD_S, HOME_Q_RAD, Q_MIN_RAD
 
 REAL = [("panda", "panda_py", "gelloforce[panda]"), ("fr3", "pylibfranka", "gelloforce[fr3]")]
 #: Loopback with nothing listening on the FCI port: refused at once, and no traffic ever
@@ -70,7 +70,8 @@ def test_commands_before_connect_are_refused(kind):
         ({"hostname": "http://172.16.0.2"}, "hostname"),
         ({"stiffness_nm_rad": (600.0,) * 6}, "stiffness_nm_rad"),
         ({"damping_nms_rad": (-1.0,) * 7}, "damping_nms_rad"),
-        ({"max_step_rad": 0.0}, "max_step_rad"),
+        ({"max_speed_rad_s": (0.0,) * 7}, "max_speed_rad_s"),
+        ({"max_speed_rad_s": (1.0,) * 6}, "max_speed_rad_s"),
         ({"gripper_force_n": 100.0}, "70 N"),
         ({"gripper_close_threshold": 1.0}, "gripper_close_threshold"),
         ({"gripper_hysteresis": 0.6}, "gripper_hysteresis"),
@@ -91,11 +92,21 @@ def test_unknown_setting_is_a_type_error():
         make_follower("panda", host="172.16.0.2")
 
 
-def test_target_clipper_limits_steps_and_joint_range():
-    clipper = TargetClipper(FrankaConfig(max_step_rad=0.1), HOME_Q_RAD)
+def test_target_clipper_limits_speed_and_joint_range():
+    """The simulated arm's rule on the real adapters: a speed, timed by the clock."""
+    now = [0.0]
+    clipper = TargetClipper(
+        FrankaConfig(max_speed_rad_s=(5.0,) * 7), HOME_Q_RAD, clock=lambda: now[0]
+    )
+    # The first command: one 50 Hz tick's worth (5 rad/s x 20 ms).
     np.testing.assert_allclose(clipper.clip(HOME_Q_RAD + 1.0), HOME_Q_RAD + 0.1)
-    for _ in range(100):
+    now[0] += 0.002  # a 500 Hz tick later: 10 mrad more, not another 0.1
+    np.testing.assert_allclose(clipper.clip(HOME_Q_RAD + 1.0), HOME_Q_RAD + 0.11)
+    for _ in range(200):
+        now[0] += 0.02
         q = clipper.clip(np.full(7, -10.0))
     np.testing.assert_allclose(q, Q_MIN_RAD + 0.01)
+    default = TargetClipper(FrankaConfig(), HOME_Q_RAD, clock=lambda: now[0])
+    np.testing.assert_allclose(default.max_speed_rad_s, DQ_MAX_RAD_S)  # the Panda's own
     with pytest.raises(ValueError, match="finite"):
         clipper.clip(np.full(7, np.inf))

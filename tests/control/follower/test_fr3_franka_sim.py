@@ -108,7 +108,7 @@ def test_moves_one_joint_by_0_2_rad_and_tracks_it(follower, franka_sim):
 
 
 def test_a_0_78_rad_jump_on_joints_2_and_4_is_rate_limited_not_a_reflex(follower, franka_sim):
-    # No ramp at all: the target jumps (max_step_rad per command), and the 1 kHz loop's
+    # No ramp at all: the target jumps (at the FR3's velocity limits), and the 1 kHz loop's
     # set-point and torque limits alone keep every command inside the FCI's limits.
     q0 = follower.state().q_rad
     target = q0 + OFFSET

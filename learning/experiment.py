@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypedDict
 
 from gelloforce.control.cameras import DEFAULT_CAMERA_HW, DEFAULT_CAMERA_NAMES
 from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
+from gelloforce.learning.failure_modes import FAILURE_MODES_NAME, failure_modes_markdown
 from gelloforce.learning.rollout_modes import (
     DEFAULT_ROLLOUT_BATCH,
     DEFAULT_ROLLOUT_SECONDS,
@@ -288,8 +289,11 @@ def run_experiment(
     results: dict[str, dict[str, list[float]]] = {}
     # task -> label -> (successes, rollouts) of each training seed, in seed order
     seed_counts: dict[str, dict[str, list[tuple[int, int]]]] = {}
+    # task -> label -> every training seed's report rollouts (how they failed)
+    rollouts: dict[str, dict[str, list[dict[str, object]]]] = {}
     for leg in all_legs(config):  # in table order, whichever finished first
         evaluation = outcomes[f"eval/{leg.tag}"]["evaluation"]
+        rollouts.setdefault(leg.task, {}).setdefault(leg.label, []).extend(evaluation["rollouts"])
         results.setdefault(leg.task, {}).setdefault(leg.label, [])
         results[leg.task][leg.label].append(float(evaluation["success_rate"]))
         successes = sum(bool(r["success"]) for r in evaluation["rollouts"])
@@ -307,6 +311,7 @@ def run_experiment(
     seconds = {**previous.get("timings_s", {}), **experiment_seconds(stages, storage)}
     with _report_dir(storage) as report_dir:
         table = write_table(statistics, config, report_dir, power)
+        (report_dir / FAILURE_MODES_NAME).write_text(failure_modes_markdown(rollouts))
         # Beside the table, not in it: the table is the same on every backend and machine.
         (report_dir / COST_NAME).write_text(describe_cost(seconds, every_sitting))
         calls = [*previous.get("legs_wall_s", []), wall_s]

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from gelloforce.learning.backends.board import STAGES_FILE
 from gelloforce.learning.experiment import CONFIG_NAME
+from gelloforce.learning.failure_modes import FAILURE_MODES_NAME
 from gelloforce.learning.seed_ranges import range_differences, seed_ranges_of
 from gelloforce.learning.stage_times import RECORD_TIMES, SITTINGS_FILE
 from gelloforce.learning.stages import RUN_PROGRESS, SUMMARY_NAME
@@ -40,6 +41,7 @@ TOP_LEVEL = (
     "table1.md",
     "table1.csv",
     "table1.png",
+    FAILURE_MODES_NAME,
 )
 #: Append-only ledgers: merged line by line, never replaced.
 LEDGERS = frozenset({SITTINGS_FILE, RECORD_TIMES})

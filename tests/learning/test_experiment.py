@@ -27,8 +27,17 @@ def test_experiment_runs_end_to_end_and_resumes(tmp_path):
     first = run_experiment(config, tmp_path, progress=False)
     assert set(first["results"]["nut_assembly"]) == {"position", "position+force"}
     assert any(k.startswith("train/") for k in first["timings_s"])
-    for name in ("table1.md", "table1.csv", "table1.png", "experiment_results.json"):
+    for name in (
+        "table1.md",
+        "table1.csv",
+        "table1.png",
+        "experiment_results.json",
+        "failure_modes.md",
+    ):
         assert (tmp_path / name).exists()
+    # How each input set's rollouts failed, beside the table: one row per input set.
+    modes = (tmp_path / "failure_modes.md").read_text()
+    assert "## nut_assembly" in modes and "| position " in modes and "| position+force " in modes
     table = (tmp_path / "table1.md").read_text()
     assert "| nut_assembly |" in table and "position+force" in table
     # One training seed: the interval is the rollouts' Wilson interval, and says so.

@@ -562,6 +562,15 @@ def _seed_range_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _policy_choice(text: str) -> str:
+    """``best``, ``last`` or ``step<N>`` (a snapshot: learning.checkpoint.policy_path)."""
+    if text in ("best", "last") or (text.startswith("step") and text[4:].isdigit()):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"expected best, last or step<N> (e.g. step3000), got {text!r}"
+    )
+
+
 def _execution_options(p: argparse.ArgumentParser) -> None:
     from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY, SCHEDULERS
     from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
@@ -607,7 +616,11 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--policy",
-        choices=["best", "last"],
+        type=_policy_choice,
         default="best",
-        help="which policy of the run (best: lowest validation loss)",
+        metavar="{best,last,step<N>}",
+        help="which policy of the run: best (lowest validation loss), last, or the "
+        "snapshot kept at step N (an experiment's legs report the snapshot their "
+        "selection rollouts chose, named in its selection/ file); the experiment takes "
+        "best or last",
     )

@@ -121,6 +121,13 @@ def test_robot_evaluation_refuses_without_a_terminal(run_dir, capsys):
     argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--camera-source", "wrist=0"]
     assert main(argv) == 2
     assert "--robot" in capsys.readouterr().err
+    # A snapshot by its step (what an experiment's selection chose): named if not kept.
+    argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--policy", "step700"]
+    assert main(argv) == 2
+    assert "no snapshot" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["eval", "--run", str(run_dir), "--task", "nut_assembly", "--policy", "stepx"])
+    assert "expected best, last or step<N>" in capsys.readouterr().err
     argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--policy-query", "thread"]
     assert main(argv) == 2
     assert "for rollouts on a robot" in capsys.readouterr().err

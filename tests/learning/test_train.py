@@ -161,3 +161,20 @@ def test_a_damaged_episode_file_stops_training_unless_it_is_skipped_on_purpose(
     used = set(split["train"]) | set(split["val"])
     assert result.step == 12
     assert str(victim) not in used and len(used) == len(good) - 1
+
+
+def test_a_snapshot_is_loaded_by_its_step_as_eval_policy_names_it(
+    synthetic_dataset: Path, tmp_path: Path
+) -> None:
+    """``eval --policy step<N>`` rolls out the snapshot an experiment's selection chose."""
+    from gelloforce.learning.policy import ACTPolicy
+
+    run = tmp_path / "run"
+    train(config(synthetic_dataset, run, snapshot_every_steps=6), MODEL)
+    assert ckpt.snapshot_steps(run) == [6, 12]
+    early = ACTPolicy.load(run, which="step6")
+    last = ACTPolicy.load(run, which="last")
+    first = next(iter(early.model.state_dict()))
+    assert not torch.equal(early.model.state_dict()[first], last.model.state_dict()[first])
+    with pytest.raises(FileNotFoundError, match=r"kept: \[6, 12\]"):
+        ACTPolicy.load(run, which="step7")

@@ -22,6 +22,7 @@ from gelloforce.control.cameras import (
     parse_camera_sources,
 )
 from gelloforce.control.recorder import EpisodeRecorder, RecordingConfig
+from tests.waiting import wait_for
 
 FPS = 20.0
 
@@ -130,7 +131,7 @@ def test_recording_from_a_camera_that_dies_ends_the_episode_not_the_loop(
         # The steps recorded before the camera died are kept, not deleted: the writer
         # writes the rows queued, leaves them in the .partial and says where.
         partial = out / "episode_1.hdf5.partial"
-        assert _wait_for(lambda: "steps are kept in" in (recorder.aborted or ""))
+        wait_for(lambda: "steps are kept in" in (recorder.aborted or ""), 30, "the rows kept")
         why = recorder.aborted or ""
         taken = int(re.match(r"recording aborted after (\d+) steps: ", why).group(1))
         assert taken > 0 and f"{taken} steps are kept in {partial}" in why
@@ -160,14 +161,3 @@ def test_commands_refuse_camera_settings_that_cannot_work(tmp_path: Path, capsys
     assert "names ['top']" in capsys.readouterr().err
     assert main(["control", "--sim", "--camera-source", "wrist=0"]) == 2
     assert "--camera-source is for the real rig" in capsys.readouterr().err
-
-
-def _wait_for(condition, timeout_s: float = 30.0) -> bool:
-    """Poll ``condition`` until it holds or ``timeout_s`` passes (the writer thread's work
-    takes as long as a loaded machine makes it)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.01)
-    return condition()

@@ -21,6 +21,7 @@ from gelloforce.learning.robot_eval import evaluate_on_robot, run_policy_rollout
 from gelloforce.learning.threaded_policy_leader import ThreadedPolicyLeader
 from gelloforce.sim.rig import SimRigConfig, build_sim_rig
 from tests.learning.recorded_episode import HOME, REACH, train_small_on_reach
+from tests.waiting import wait_for
 
 CAMERAS = {"wrist": (24, 32)}
 
@@ -44,9 +45,9 @@ def rig():
     rig.close()
 
 
-def _policy_loop(rig, run_dir) -> tuple[TeleopLoop, PolicyLeader]:
+def _policy_loop(rig, run_dir, leader_class=PolicyLeader, **options):
     policy = ACTPolicy.load(run_dir, which="last")
-    leader = PolicyLeader(policy, rig.follower, rig.render, CAMERAS)
+    leader = leader_class(policy, rig.follower, rig.render, CAMERAS, **options)
     loop = TeleopLoop(
         leader,
         rig.follower,
@@ -211,17 +212,7 @@ def test_a_policy_too_slow_for_the_loops_rate_is_refused_before_it_moves_anythin
 
 
 def _threaded_loop(rig, run_dir, **options) -> tuple[TeleopLoop, ThreadedPolicyLeader]:
-    policy = ACTPolicy.load(run_dir, which="last")
-    leader = ThreadedPolicyLeader(policy, rig.follower, rig.render, CAMERAS, **options)
-    loop = TeleopLoop(
-        leader,
-        rig.follower,
-        LoopConfig(rate_hz=50.0, controller="none"),
-        clock=SteppedClock(50.0),
-        simulated=[rig.follower],
-    )
-    loop.run(lambda: False, max_ticks=loop.config.bias_calibration_ticks)
-    return loop, leader
+    return _policy_loop(rig, run_dir, ThreadedPolicyLeader, **options)
 
 
 def _targets(loop: TeleopLoop, leader, ticks: int) -> list[np.ndarray]:
@@ -287,7 +278,7 @@ def test_the_tick_never_waits_for_a_query_in_flight_and_a_chunk_run_out_holds_th
     loop.run(lambda: False, max_ticks=loop.tick_count + 1)  # the first chunk: waited for
     loop.engage()
     # Let the second query (submitted at step 1) finish, then hold every later one.
-    assert _wait_for(lambda: not leader._worker.in_flight())
+    wait_for(lambda: not leader._worker.in_flight(), 30, "the query done")
     gate.clear()
     loop.run(lambda: False, max_ticks=loop.tick_count + 2)
     assert leader._worker.in_flight()  # the third query is held...
@@ -299,7 +290,7 @@ def test_the_tick_never_waits_for_a_query_in_flight_and_a_chunk_run_out_holds_th
     assert "no policy chunk covers step" in loop.safety.fault
     assert "stopped answering" in loop.safety.fault
     gate.set()  # the late chunk arrives: too late, the leader stays faulted
-    assert _wait_for(lambda: not leader._worker.in_flight())
+    wait_for(lambda: not leader._worker.in_flight(), 30, "the query done")
     with pytest.raises(LeaderUnavailable, match="no policy chunk"):
         leader.read()
     leader.connect()  # a fresh rollout starts clean
@@ -345,14 +336,3 @@ def test_the_threaded_query_may_take_a_chunk_not_a_tick_and_needs_ensembling(rig
             rig.render,
             CAMERAS,
         )
-
-
-def _wait_for(condition, timeout_s: float = 30.0) -> bool:
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.005)
-    return condition()

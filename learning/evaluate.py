@@ -314,6 +314,7 @@ def evaluate(
     rollout_mode: str = "leader",
     batch: int | None = None,
     device: str = "cpu",
+    latency_ticks: int | None = None,
 ) -> EvaluationResult:
     """Roll the policy out ``rollouts`` times on held-out seeds; returns per-rollout outcomes.
 
@@ -323,6 +324,10 @@ def evaluate(
     ``batch``: rollouts side by side with batched queries (leader mode only; default
     :data:`~learning.rollout_modes.DEFAULT_ROLLOUT_BATCH` there, 1 on the hand).
     ``device``: where the policy runs (``cpu``, ``cuda``).
+    ``latency_ticks`` (leader mode): None queries inside the tick, as Table I's rollouts
+    did; n uses each chunk n ticks after its observation, the lag a robot meets when its
+    queries take n ticks on a thread of their own (``eval --robot --policy-query
+    thread``), so what that lag costs can be measured here, reproducibly.
 
     Progress moves with the control ticks, not only per rollout (one rollout can take
     minutes on a CPU): a tick bar under the rollout bar, and with ``progress_dir`` a
@@ -360,6 +365,8 @@ def evaluate(
         raise ValueError("batch must be >= 1")
     if batch > 1 and rollout_mode != "leader":
         raise ValueError("batch > 1 needs rollout_mode 'leader' (the hand mode runs one rig)")
+    if latency_ticks is not None and rollout_mode != "leader":
+        raise ValueError("latency_ticks needs rollout_mode 'leader' (the policy as the leader)")
     batch = min(batch, rollouts)
     rate_hz = trained_rate_hz(run_dir)
     ticks_per_rollout = max(1, int(max_duration_s * rate_hz))
@@ -391,6 +398,8 @@ def evaluate(
     def ended(index: int, episode: EpisodeResult, rig: SimRig) -> None:
         outcome = asdict(episode)
         outcome["rollout_mode"] = rollout_mode
+        if latency_ticks is not None:
+            outcome["query_latency_ticks"] = latency_ticks
         if index == 0 and frames is not None:
             if not frames:  # refused at engage: show the scene
                 frames.append(rig.render("scene", 320, 240))
@@ -402,10 +411,20 @@ def evaluate(
         counter.end_rollout(index, success=bool(outcome["success"]), successes=successes)
 
     seeds = [seed_offset + i for i in range(rollouts)]
+    slots: list[tuple[SimRig, TeleopLoop]] = []
     try:
         if rollout_mode == "leader":
             slots = [
-                (rig, leader_place_loop(rig, PolicySlot(policy), cameras, rate_hz=rate_hz))
+                (
+                    rig,
+                    leader_place_loop(
+                        rig,
+                        PolicySlot(policy),
+                        cameras,
+                        rate_hz=rate_hz,
+                        latency_ticks=latency_ticks,
+                    ),
+                )
                 for rig in rigs
             ]
             rig_of: dict[int, SimRig] = {}
@@ -445,6 +464,8 @@ def evaluate(
         bar.close()
         if log is not None:
             log.close()
+        for _, slot_loop in slots:
+            slot_loop.leader.disconnect()  # a threaded query's worker, before its rig goes
         for rig in rigs:
             rig.close()
     result.rollouts = [outcomes[i] for i in range(rollouts)]

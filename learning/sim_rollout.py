@@ -59,17 +59,30 @@ def leader_place_loop(
     cameras: dict[str, tuple[int, int]],
     *,
     rate_hz: float,
+    latency_ticks: int | None = None,
 ) -> TeleopLoop:
     """The loop with ``policy`` as its leader on the simulated rig's follower, at the rate
     its training data were recorded at (``learning.evaluate.trained_rate_hz``); the
-    virtual GELLO is not stepped (nobody holds it) and no feedback law runs."""
+    virtual GELLO is not stepped (nobody holds it) and no feedback law runs.
+
+    ``latency_ticks``: None queries inside the tick (Table I's rollouts); n queries on a
+    thread of its own and uses each chunk n ticks after its observation, the lag of a
+    robot whose queries take n ticks (``eval --robot --policy-query thread``;
+    :class:`learning.threaded_policy_leader.ThreadedPolicyLeader`)."""
     env_state = None
     if policy.config.env_state_dim:  # the diagnostic learner reads the objects' poses
 
         def env_state() -> np.ndarray:
             return rig.task.env_state(rig.follower.model, rig.follower.data)
 
-    leader = PolicyLeader(policy, rig.follower, rig.render, cameras, env_state)
+    if latency_ticks is None:
+        leader = PolicyLeader(policy, rig.follower, rig.render, cameras, env_state)
+    else:
+        from gelloforce.learning.threaded_policy_leader import ThreadedPolicyLeader
+
+        leader = ThreadedPolicyLeader(
+            policy, rig.follower, rig.render, cameras, env_state, latency_ticks=latency_ticks
+        )
     return TeleopLoop(
         leader,
         rig.follower,

@@ -80,6 +80,7 @@ def run_eval(args: argparse.Namespace) -> int:
             rollout_mode=args.rollout_mode,
             batch=args.rollout_batch,
             device=_eval_device(args),
+            latency_ticks=getattr(args, "query_latency_ticks", None),
         )
     except (ValueError, FileNotFoundError, KeyError) as exc:
         raise CommandError(str(exc)) from None
@@ -119,6 +120,11 @@ def _eval_on_robot(args: argparse.Namespace) -> int:
     from gelloforce.learning.robot_eval import evaluate_on_robot
     from gelloforce.learning.threaded_policy_leader import ThreadedPolicyLeader
 
+    if getattr(args, "query_latency_ticks", None) is not None:
+        raise CommandError(
+            "--query-latency-ticks is for simulated rollouts: on a robot the lag is what "
+            "each query takes (--policy-query thread)"
+        )
     if not sys.stdin.isatty():
         raise CommandError("evaluation on a robot is interactive; run it in a terminal")
     try:
@@ -378,6 +384,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "rollouts evaluate it; refused when a query takes over half a tick) or thread (on "
         "a thread of its own: the tick never waits, the actions lag by about a query; "
         "temporal ensembling only)",
+    )
+    p.add_argument(
+        "--query-latency-ticks",
+        type=int,
+        metavar="N",
+        help="simulated rollouts: use each chunk N ticks after its observation, the lag "
+        "of a robot whose queries take N ticks on their own thread (--robot "
+        "--policy-query thread); default: queried inside the tick, as Table I",
     )
     p.set_defaults(func=run_eval)
 

@@ -336,3 +336,25 @@ def test_the_threaded_query_may_take_a_chunk_not_a_tick_and_needs_ensembling(rig
             rig.render,
             CAMERAS,
         )
+
+
+def test_simulated_rollouts_with_deployment_lag_are_reproducible_and_say_so(run_dir):
+    """``eval --query-latency-ticks n``: the lag a robot meets with its queries on their
+    own thread, measured in simulation. With 0 the rollout is Table I's, outcome for
+    outcome; with a lag it repeats exactly, and the outcome records the lag."""
+    from gelloforce.learning.evaluate import evaluate
+
+    def run(**options):
+        return evaluate(
+            run_dir, "nut_assembly", 1, progress=False, max_duration_s=0.6, which="last", **options
+        ).rollouts[0]
+
+    tick = run()
+    no_lag = run(latency_ticks=0)
+    assert no_lag["metrics"] == pytest.approx(tick["metrics"], abs=1e-9)
+    assert no_lag["query_latency_ticks"] == 0 and "query_latency_ticks" not in tick
+    lagged = [run(latency_ticks=5) for _ in range(2)]
+    assert lagged[0]["metrics"] == lagged[1]["metrics"]  # reproducible
+    assert lagged[0]["query_latency_ticks"] == 5
+    with pytest.raises(ValueError, match="latency_ticks needs rollout_mode 'leader'"):
+        run(latency_ticks=2, rollout_mode="operator_hand")

@@ -267,13 +267,9 @@ class EpisodeRecorder:
                     # it no demonstration), and keep the steps taken so far for salvage:
                     # the writer finishes the rows queued, then leaves them in the
                     # ``.partial`` and says where (``aborted``).
-                    job.failed = (
-                        f"recording aborted after {job.taken} steps: {exc}; "
-                        "its steps are being kept for `gelloforce dataset salvage`"
-                    )
-                    self._worker.submit_keep(
-                        job, f"recording aborted after {job.taken} steps: {exc}"
-                    )
+                    why = f"recording aborted after {job.taken} steps: {exc}"
+                    job.failed = f"{why}; its steps are being kept for `gelloforce dataset salvage`"
+                    self._worker.submit_keep(job, why)
                     return
             q_target = np.asarray(sample.q_target, dtype=float)
             offset = None if self.label_offset is None else self.label_offset()

@@ -64,7 +64,7 @@ class PolicyQueryThread:
         self._name = name
         self._cond = threading.Condition()
         self._request: tuple[int, int, QueryInputs] | None = None  # generation, step, obs
-        self._result: tuple[int, int, np.ndarray | BaseException] | None = None
+        self._result: tuple[int, np.ndarray | BaseException] | None = None  # step, chunk
         self._busy: int | None = None  # the generation of the query running, if any
         self._generation = 0
         self._closed = False
@@ -96,7 +96,7 @@ class PolicyQueryThread:
                 self._cond.wait_for(lambda: self._result is not None or self._closed, wait_s)
             if self._result is None:
                 return None
-            _, step, chunk = self._result
+            step, chunk = self._result
             self._result = None
             self._cond.notify_all()
         if isinstance(chunk, BaseException):
@@ -141,7 +141,7 @@ class PolicyQueryThread:
                 self._busy = None
                 self.queries += 1
                 if generation == self._generation and not self._closed:
-                    self._result = (generation, step, outcome)
+                    self._result = (step, outcome)  # a forgotten query's is dropped
                 self._cond.notify_all()
 
 

@@ -135,12 +135,17 @@ def test_a_silent_servo_is_raised_by_the_next_read_and_the_bus_recovers(rig) -> 
 
 
 def test_a_slow_bus_gives_the_previous_state_and_counts_it(rig) -> None:
-    leader, _, _ = rig
+    leader, gello, _ = rig
     leader.wait_s = 0.0  # the loop does not wait at all
     before = leader.read()
-    leader.zero_torque()
-    state = leader.read()  # the cycle cannot be done yet
-    assert state is before and leader.stale_reads == 1
+    # Holding the emulator's lock keeps its responder from answering, so the bus
+    # process's cycle cannot finish however fast this machine is: a slow bus, for sure.
+    with gello.lock:
+        leader.zero_torque()
+        state = leader.read()
+        assert state is before and leader.stale_reads == 1
+    leader.wait_s = 0.2
+    assert leader.read() is not before  # the cycle completes once the bus answers
 
 
 def test_a_dead_bus_process_is_a_bus_error_naming_the_port(rig) -> None:

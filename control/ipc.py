@@ -12,6 +12,8 @@ slow subscriber instead of waiting for it.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import queue
 import threading
 import time
@@ -70,9 +72,11 @@ R = TypeVar("R")
 #: Commands answered per second at most (sustained / at once); more get an error reply.
 MAX_COMMAND_RATE_HZ = 200.0
 COMMAND_BURST = 50
-#: How long the command socket's thread waits for a request before it sends the replies
-#: the worker finished (the most a reply to a non-urgent command waits to leave).
-SERVE_POLL_MS = 10
+#: The longest the command socket's thread sleeps with nothing to do. It wakes at once
+#: for a request, a reply the worker finished or ``stop`` (a pipe it polls beside the
+#: socket), so this only bounds a wake-up that could be lost, not a reply's delay: the
+#: thread shares the control process's GIL with the loop and used to wake every 10 ms.
+SERVE_IDLE_POLL_MS = 1000
 #: How long closing the command socket may take to deliver replies still queued.
 CLOSE_LINGER_MS = 200
 
@@ -181,6 +185,14 @@ class CommandServer:
         #: (envelope, reply) the worker finished, sent by the socket's thread (a ZeroMQ
         #: socket is used by one thread only).
         self._done: queue.SimpleQueue[tuple[list[bytes], dict[str, object]]] = queue.SimpleQueue()
+        #: Written (a byte) when a reply is in ``_done`` or ``stop`` begins: the socket's
+        #: thread polls its read end, so it never has to wake on a timer to look.
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+        #: Times the socket's thread woke up (requests, replies, stop, idle timeouts):
+        #: what an idle server costs the process it shares a GIL with.
+        self.wakeups = 0
         self._thread = threading.Thread(target=self._serve, name="control-commands", daemon=True)
         self._worker = threading.Thread(
             target=self._work_through, name="control-command-worker", daemon=True
@@ -199,10 +211,14 @@ class CommandServer:
     def _serve(self) -> None:
         poller = zmq.Poller()
         poller.register(self._socket, zmq.POLLIN)
+        poller.register(self._wake_r, zmq.POLLIN)
         while not self._stop.is_set():
             self._send_finished()
-            # Short: a reply the worker finishes waits at most this long to leave.
-            if not poller.poll(SERVE_POLL_MS):
+            events = dict(poller.poll(SERVE_IDLE_POLL_MS))
+            self.wakeups += 1
+            if self._wake_r in events:
+                self._drain_wake()
+            if self._socket not in events:
                 continue
             *envelope, data = self._socket.recv_multipart()
             try:
@@ -223,6 +239,17 @@ class CommandServer:
         while (item := self._work.get()) is not None:
             envelope, command = item
             self._done.put((envelope, self._answer(command)))
+            self._wake()
+
+    def _wake(self) -> None:
+        # A full pipe already holds a wake-up the thread has not read: nothing is lost.
+        with contextlib.suppress(BlockingIOError, OSError):
+            os.write(self._wake_w, b"x")
+
+    def _drain_wake(self) -> None:
+        with contextlib.suppress(BlockingIOError, OSError):
+            while os.read(self._wake_r, 4096):
+                pass
 
     def _send_finished(self) -> None:
         while True:
@@ -241,6 +268,7 @@ class CommandServer:
         if self._worker.is_alive():  # a command being finished (shutdown's own) gets...
             self._worker.join(timeout=2)
         self._stop.set()
+        self._wake()
         if self._thread.is_alive():
             self._thread.join(timeout=2)
         if not self._thread.is_alive():  # ...its reply sent: the socket is this thread's now
@@ -248,6 +276,10 @@ class CommandServer:
             self._socket.close(linger=CLOSE_LINGER_MS)
         else:
             self._socket.close(0)
+        if not self._thread.is_alive():  # a thread still in poll keeps its descriptor
+            for fd in (self._wake_r, self._wake_w):
+                with contextlib.suppress(OSError):
+                    os.close(fd)
         if self._auth is not None:
             self._auth.stop()
             self._context.term()

@@ -9,6 +9,13 @@ from typing import Any
 
 import torch
 
+# Where a run keeps its snapshots is part of its files; the names live with the policy
+# choice (torch-free) and are re-exported here for the readers of a run.
+from gelloforce.learning.policy_choice import DEFAULT_POLICY, SELECTED, reported_policy
+from gelloforce.learning.policy_choice import SNAPSHOT_DIR as SNAPSHOT_DIR
+from gelloforce.learning.policy_choice import snapshot_name as snapshot_name
+from gelloforce.learning.policy_choice import snapshot_steps as snapshot_steps
+
 CHECKPOINT_NAME = "checkpoint_last.pt"  # full training state, for resume
 BEST_POLICY_NAME = "policy_best.pt"  # weights with the lowest validation loss
 LAST_POLICY_NAME = "policy_last.pt"  # weights after the last step
@@ -37,27 +44,12 @@ def load(path: Path, device: torch.device | str = "cpu") -> dict[str, Any]:
     return payload
 
 
-SNAPSHOT_DIR = "snapshots"  # policy_step<N>.pt every TrainConfig.snapshot_every_steps
-
-
-def snapshot_name(step: int) -> str:
-    return f"policy_step{step}.pt"
-
-
-def snapshot_steps(run_dir: Path) -> list[int]:
-    """Steps of the policy snapshots a run kept, ascending."""
-    folder = Path(run_dir) / SNAPSHOT_DIR
-    steps = []
-    for path in folder.glob("policy_step*.pt"):
-        digits = path.stem.removeprefix("policy_step")
-        if digits.isdigit():
-            steps.append(int(digits))
-    return sorted(steps)
-
-
-def policy_path(run_dir: Path, which: str = "best") -> Path:
-    """The policy file to deploy: ``best`` (falls back to ``last``), ``last``, or
-    ``step<N>`` (a snapshot kept during training)."""
+def policy_path(run_dir: Path, which: str = DEFAULT_POLICY) -> Path:
+    """The policy file to deploy: ``best`` (falls back to ``last``), ``last``,
+    ``step<N>`` (a snapshot kept during training) or ``selected`` (the one the run's
+    experiment reported, :func:`learning.policy_choice.reported_policy`)."""
+    if which == SELECTED:
+        which = reported_policy(run_dir)
     if which.startswith("step") and which[4:].isdigit():
         path = Path(run_dir) / SNAPSHOT_DIR / snapshot_name(int(which[4:]))
         if not path.is_file():

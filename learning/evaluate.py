@@ -30,6 +30,7 @@ import numpy as np
 
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
+from gelloforce.learning.policy_choice import DEFAULT_POLICY
 from gelloforce.learning.rollout_modes import (
     DEFAULT_ROLLOUT_BATCH,
     DEFAULT_ROLLOUT_SECONDS,
@@ -308,7 +309,7 @@ def evaluate(
     max_duration_s: float = DEFAULT_ROLLOUT_SECONDS,
     ensemble_decay: float = ACT_ENSEMBLE_DECAY,
     query_period: int | None = None,
-    which: str = "best",
+    which: str = DEFAULT_POLICY,
     progress_dir: str | Path | None = None,
     precision: str | None = None,
     rollout_mode: str = "leader",

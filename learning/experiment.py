@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypedDict
 from gelloforce.control.cameras import DEFAULT_CAMERA_HW, DEFAULT_CAMERA_NAMES
 from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY
 from gelloforce.learning.failure_modes import FAILURE_MODES_NAME, failure_modes_markdown
+from gelloforce.learning.policy_choice import DEFAULT_POLICY
 from gelloforce.learning.rollout_modes import (
     DEFAULT_ROLLOUT_BATCH,
     DEFAULT_ROLLOUT_SECONDS,
@@ -162,7 +163,7 @@ class ExperimentConfig:
     rollout_batch: int = DEFAULT_ROLLOUT_BATCH
     #: Which policy of a run is rolled out: ``last`` or ``best`` (lowest validation loss,
     #: a loss that uses the CVAE latent of the true future, so a weak criterion).
-    policy: str = "last"
+    policy: str = DEFAULT_POLICY
     #: Processes recording demonstrations at once (one simulated rig each).
     record_workers: int = 1
     #: Choose each run's policy by rollouts: keep ``snapshots`` policies during training

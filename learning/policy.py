@@ -22,6 +22,7 @@ from gelloforce.learning.act.model import ACTModel
 from gelloforce.learning.act.normalization import NormStats
 from gelloforce.learning.act.precision import fast_bf16, resolve_precision
 from gelloforce.learning.observation import Observation
+from gelloforce.learning.policy_choice import DEFAULT_POLICY
 
 
 class _Scheduled:
@@ -124,14 +125,15 @@ class ACTPolicy(_Scheduled):
         cls,
         run_dir: str | os.PathLike[str],
         *,
-        which: str = "best",
+        which: str = DEFAULT_POLICY,
         device: str = "cpu",
         execution: str = "temporal_ensembling",
         ensemble_decay: float = ACT_ENSEMBLE_DECAY,
         query_period: int | None = None,
         precision: str | None = None,
     ) -> ACTPolicy:
-        """Load ``policy_best.pt`` (or ``policy_last.pt``) of a training run.
+        """Load one of a training run's policies (``which``: ``last``, ``best`` or
+        ``step<N>``, :func:`learning.checkpoint.policy_path`).
 
         ``precision`` None: the precision the policy was trained at, where this device
         runs it fast (a bf16-trained policy runs in fp32 on hardware without bf16 units).

@@ -55,10 +55,10 @@ def select_policy(
     demonstrations' and the report's), ties: the later one, as a ``which`` for
     :func:`learning.evaluate.evaluate`. Each candidate's outcome is stored in ``record``
     as it finishes (resumable)."""
-    from gelloforce.learning import checkpoint as ckpt
+    from gelloforce.learning.policy_choice import most_successful, snapshot_candidates
 
     done = json.loads(record.read_text()) if record.exists() else {}
-    candidates = [f"step{step}" for step in ckpt.snapshot_steps(run_dir)] or ["last"]
+    candidates = snapshot_candidates(run_dir)
     for which in candidates:
         if which in done:
             continue
@@ -76,6 +76,6 @@ def select_policy(
         tmp = record.with_suffix(".tmp")
         tmp.write_text(json.dumps(done, indent=2))
         tmp.replace(record)
-    best = max(candidates, key=lambda w: (done[w], candidates.index(w)))
+    best = most_successful(done, candidates)
     print(f"{run_dir}: selection successes {done} -> {best}")
     return best

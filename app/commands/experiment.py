@@ -52,6 +52,7 @@ def run_eval(args: argparse.Namespace) -> int:
 
     if not (Path(args.run) / "config.json").exists():
         raise CommandError(f"{args.run} is not a training run (no config.json)")
+    args.policy = _resolved_policy(args.run, args.policy)
     if args.robot:
         return _eval_on_robot(args)
     if args.camera_source or args.record_dir:
@@ -96,6 +97,20 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.out:
         Path(args.out).write_text(json.dumps(result.to_dict(), indent=2, default=str))
     return 0
+
+
+def _resolved_policy(run: str, which: str) -> str:
+    """``selected`` as the policy it names (said once), any other name as it is."""
+    from gelloforce.learning.policy_choice import SELECTED, reported_policy
+
+    if which != SELECTED:
+        return which
+    try:
+        chosen = reported_policy(run)
+    except ValueError as exc:
+        raise CommandError(f"--policy selected: {exc}") from None
+    print(f"policy: {chosen} (what the run's experiment reported for this leg)")
+    return chosen
 
 
 def _eval_on_robot(args: argparse.Namespace) -> int:
@@ -577,16 +592,17 @@ def _seed_range_options(p: argparse.ArgumentParser) -> None:
 
 
 def _policy_choice(text: str) -> str:
-    """``best``, ``last`` or ``step<N>`` (a snapshot: learning.checkpoint.policy_path)."""
-    if text in ("best", "last") or (text.startswith("step") and text[4:].isdigit()):
+    """A policy name (learning.policy_choice): best, last, step<N> or selected."""
+    from gelloforce.learning.policy_choice import POLICY_FORMS, is_policy_name
+
+    if is_policy_name(text):
         return text
-    raise argparse.ArgumentTypeError(
-        f"expected best, last or step<N> (e.g. step3000), got {text!r}"
-    )
+    raise argparse.ArgumentTypeError(f"expected {POLICY_FORMS} (e.g. step3000), got {text!r}")
 
 
 def _execution_options(p: argparse.ArgumentParser) -> None:
     from gelloforce.learning.act.ensembling import ACT_ENSEMBLE_DECAY, SCHEDULERS
+    from gelloforce.learning.policy_choice import DEFAULT_POLICY
     from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUT_BATCH, ROLLOUT_MODES
 
     p.add_argument(
@@ -631,10 +647,10 @@ def _execution_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--policy",
         type=_policy_choice,
-        default="best",
-        metavar="{best,last,step<N>}",
-        help="which policy of the run: best (lowest validation loss), last, or the "
-        "snapshot kept at step N (an experiment's legs report the snapshot their "
-        "selection rollouts chose, named in its selection/ file); the experiment takes "
-        "best or last",
+        default=DEFAULT_POLICY,
+        metavar="{best,last,step<N>,selected}",
+        help="which policy of the run: last (the weights after the last step), best "
+        "(lowest validation loss, which does not rank closed-loop behaviour), the "
+        "snapshot kept at step N, or selected: the one the run's experiment reported "
+        f"for its leg (its selection rollouts' choice) (default {DEFAULT_POLICY})",
     )

@@ -358,3 +358,31 @@ def test_serve_and_control_help_say_the_defaults_that_apply() -> None:
     assert f"default {settings.control_task}" in _action(parser, "serve", "task").help
     assert f"default {STALE_AFTER_S:g}" in _action(parser, "control", "robot_timeout_s").help
     assert tuple(_action(parser, "control", "cpu_latency").choices) == CPU_LATENCY_CHOICES
+
+
+def test_the_policy_a_run_deploys_has_one_default_everywhere() -> None:
+    """`gelloforce eval`, the web app's eval job, evaluate(), ACTPolicy.load, the policy
+    file lookup and an experiment without selection rollouts: one default policy (eval
+    said best while the experiment said last)."""
+    import inspect
+
+    from gelloforce.app.web.jobs.kinds import EvalParams, build_argv
+    from gelloforce.learning import checkpoint, evaluate
+    from gelloforce.learning.experiment import ExperimentConfig
+    from gelloforce.learning.policy import ACTPolicy
+    from gelloforce.learning.policy_choice import DEFAULT_POLICY
+
+    defaults = {
+        "eval": build_parser().parse_args(["eval", "--run", "r", "--task", "t"]).policy,
+        "experiment": build_parser().parse_args(["experiment", "--out", "o"]).policy,
+        "ExperimentConfig": ExperimentConfig().policy,
+        "web form": EvalParams(run="r").policy,
+        "evaluate": inspect.signature(evaluate.evaluate).parameters["which"].default,
+        "ACTPolicy.load": inspect.signature(ACTPolicy.load).parameters["which"].default,
+        "policy_path": inspect.signature(checkpoint.policy_path).parameters["which"].default,
+    }
+    assert defaults == dict.fromkeys(defaults, DEFAULT_POLICY)
+    argv = build_argv("eval", {"run": "r", "policy": "selected"}, Path("out"))
+    assert build_parser().parse_args(argv[3:]).policy == "selected"
+    with pytest.raises(ValueError):
+        EvalParams(run="r", policy="step")

@@ -186,3 +186,28 @@ def test_a_reply_finished_as_the_server_stops_still_reaches_its_client():
         assert client.request(Shutdown()) == Stopping(stopping=True)
     finally:
         client.close()
+
+
+def test_an_idle_server_sleeps_and_a_worker_reply_wakes_it_at_once():
+    """The socket's thread shares the control process's GIL with the loop: idle, it
+    must not wake on a short timer (it woke every 10 ms), and a reply the worker
+    finishes must still leave at once, not at the next idle timeout."""
+    import time
+
+    from gelloforce.control.messages import Engage
+
+    endpoint = _endpoint()
+    server = CommandServer(endpoint, lambda command: Engagement(engaged=False))
+    server.start()
+    # A timeout shorter than the idle poll: a reply that waited for it would time out.
+    client = ControlClient(ControlEndpoints(command=endpoint), timeout_s=0.9)
+    try:
+        for _ in range(10):  # engage is not urgent: the worker answers it
+            assert client.request(Engage()) == Engagement(engaged=False)
+        before = server.wakeups
+        time.sleep(1.5)  # idle: at most the idle polls' wake-ups, not 150
+        assert server.wakeups - before <= 3
+    finally:
+        client.close()
+        server.stop()
+    assert not server._thread.is_alive()  # stop woke it, without waiting for a timeout

@@ -144,6 +144,10 @@ def test_diagnostic_leg_selection_by_rollouts_and_seed_level_tests(tmp_path):
         (tmp_path / "eval" / "door_opening__diagnostic__seed0.json").read_text()
     )
     assert evaluation["policy"] in {"step4", "step8"}
+    # What `eval --policy selected` loads: the experiment's own choice, by its own rule.
+    from gelloforce.learning.policy_choice import reported_policy
+
+    assert reported_policy(diag_run) == evaluation["policy"]
     assert evaluation["rollouts"][0]["seed"] == 2000
     assert report["seed_protocol"]["selection"] == {"start": 500, "stop": 501, "count": 1}
     comparison = report["statistics"]["door_opening"]["comparison"]

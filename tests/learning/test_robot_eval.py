@@ -128,7 +128,11 @@ def test_robot_evaluation_refuses_without_a_terminal(run_dir, capsys):
     assert "no snapshot" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["eval", "--run", str(run_dir), "--task", "nut_assembly", "--policy", "stepx"])
-    assert "expected best, last or step<N>" in capsys.readouterr().err
+    assert "expected best, last, step<N> or selected" in capsys.readouterr().err
+    # A run outside an experiment has no selection to name.
+    argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--policy", "selected"]
+    assert main(argv) == 2
+    assert "is not a leg of an experiment" in capsys.readouterr().err
     argv = ["eval", "--run", str(run_dir), "--task", "nut_assembly", "--policy-query", "thread"]
     assert main(argv) == 2
     assert "for rollouts on a robot" in capsys.readouterr().err

@@ -20,6 +20,7 @@ from gelloforce.app.web.schemas.feedback import FeedbackLawName, Gain
 from gelloforce.control.feedback.gain_limits import DEFAULT_K_F
 from gelloforce.learning.act.config import DEFAULT_PRESET
 from gelloforce.learning.experiment import config_default as _experiment_default
+from gelloforce.learning.policy_choice import DEFAULT_POLICY, POLICY_PATTERN
 from gelloforce.learning.rollout_modes import DEFAULT_ROLLOUTS
 
 #: What a job's outputs folder is called inside data_dir/jobs/<id>/.
@@ -85,6 +86,9 @@ class EvalParams(BaseModel):
     k_f: Gain = DEFAULT_K_F
     """Its gain (operator_hand rollouts only)."""
     execution: Literal["temporal_ensembling", "chunk"] = "temporal_ensembling"
+    policy: str = Field(default=DEFAULT_POLICY, pattern=POLICY_PATTERN)
+    """Which of the run's policies: last, best, step<N> (a snapshot) or selected (the one
+    the run's experiment reported for its leg)."""
 
 
 class ExperimentParams(BaseModel):
@@ -154,7 +158,7 @@ def _train_argv(p: TrainParams, out_dir: Path) -> list[str]:
 def _eval_argv(p: EvalParams, out_dir: Path) -> list[str]:
     argv = ["eval", "--run", p.run, "--task", p.task, "--rollouts", str(p.rollouts)]
     argv += ["--controller", p.controller, "--k-f", repr(p.k_f), "--execution", p.execution]
-    argv += ["--rollout-mode", p.rollout_mode]
+    argv += ["--rollout-mode", p.rollout_mode, "--policy", p.policy]
     return argv + ["--out", str(out_dir / "eval.json"), "--no-progress-bar"]
 
 

@@ -195,7 +195,6 @@ class ControlSupervisor:
                         callback()
                     except Exception:
                         log.exception("on_ready callback failed")
-                self._first_status()
                 self._state = "ready"
                 proc = self._proc
                 if proc is not None:
@@ -203,9 +202,6 @@ class ControlSupervisor:
             if self._stop.is_set():
                 return
             self._close_clients()
-            # The dead process's last status describes nothing now: shown beside the next
-            # process's pid it passed for that one's (recording, controller) until polled.
-            self.last_status = self.last_status_at = None
             self._state = "restarting"
             self.restarts += 1
             self._event(
@@ -363,28 +359,16 @@ class ControlSupervisor:
         while not self._stop.wait(self.config.status_period_s):
             if self._state != "ready":
                 continue
-            proc = self._proc
             try:
-                status = self.call(Status())
+                self.last_status = self.call(Status())
+                self.last_status_at = time.time()
             except Exception as exc:  # recorded, shown as health
                 self.last_error = f"{STATUS_ERROR_PREFIX}{exc}"
-                continue
-            if self._proc is not proc or self._state != "ready":
-                continue  # answered by a process that has gone since: not the rig's state
-            self.last_status, self.last_status_at = status, time.time()
-            # A status error is about the last poll: the next answer ends it, so a green
-            # badge never sits beside a stale "did not answer".
-            if self.last_error is not None and self.last_error.startswith(STATUS_ERROR_PREFIX):
-                self.last_error = None
-
-    def _first_status(self) -> None:
-        """The new process's own status, asked before it is shown as ready (the poll
-        would take up to a period): health never shows a ready process without one
-        while it answers."""
-        try:
-            self.last_status, self.last_status_at = self.call(Status()), time.time()
-        except Exception as exc:  # the poll tries again; shown as health meanwhile
-            self.last_error = f"{STATUS_ERROR_PREFIX}{exc}"
+            else:
+                # A status error is about the last poll: the next answer ends it, so a
+                # green badge never sits beside a stale "did not answer".
+                if self.last_error is not None and self.last_error.startswith(STATUS_ERROR_PREFIX):
+                    self.last_error = None
 
     def status_silence_s(self) -> float | None:
         """How long a running control process has gone without answering ``status``,

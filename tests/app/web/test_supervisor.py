@@ -257,25 +257,3 @@ def test_a_control_process_that_stops_answering_shows_and_then_clears(tmp_path: 
             client, lambda h: not h["degraded"] and h["last_error"] is None, timeout_s=60
         )
         assert back["state"] == "ready" and back["pid"] == ready["pid"]
-
-
-def test_a_restarted_process_never_shows_the_dead_ones_status(tmp_path: Path) -> None:
-    """The status shown beside the new pid is the new process's: the dead one's last
-    status (recording, its controller) passed for the new one's until the next poll."""
-    import dataclasses
-
-    settings = _settings(tmp_path)
-    with TestClient(create_app(settings)) as client:
-        client.headers["X-CSRF-Token"] = login(client)
-        ready = _wait_health(client, lambda h: h["state"] == "ready" and h["status"])
-        rig = client.app.state.gf.rig
-        # No poll after the one in progress: whatever status shows later is left over.
-        rig.config = dataclasses.replace(rig.config, status_period_s=600.0)
-        time.sleep(1.0)  # the 0.5 s poll under way has answered (or failed)
-        dead = rig.last_status
-        assert dead is not None
-        os.kill(ready["pid"], signal.SIGKILL)
-        back = _wait_health(client, lambda h: h["state"] == "ready" and h["pid"] != ready["pid"])
-        # Asked of the new process before it was shown ready (no poll ran since).
-        assert rig.last_status is not None and rig.last_status is not dead
-        assert back["status"]["tick"] == rig.last_status.tick

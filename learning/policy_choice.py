@@ -11,6 +11,7 @@ the web forms import it.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -27,8 +28,9 @@ POLICY_PATTERN = r"^(best|last|selected|step[0-9]+)$"
 
 
 def is_policy_name(text: str) -> bool:
-    """``best``, ``last``, ``selected`` or ``step<N>`` (a snapshot kept during training)."""
-    return text in ("best", "last", SELECTED) or (text.startswith("step") and text[4:].isdigit())
+    """``best``, ``last``, ``selected`` or ``step<N>`` (a snapshot kept during training):
+    :data:`POLICY_PATTERN`, the one statement of the forms the CLI and the form accept."""
+    return re.fullmatch(POLICY_PATTERN, text) is not None
 
 
 def most_successful(successes: Mapping[str, int], candidates: Sequence[str]) -> str:

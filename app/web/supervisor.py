@@ -120,7 +120,13 @@ class ControlSupervisor:
         self.last_error: str | None = None
         self.last_status: ControlStatus | None = None
         self.last_status_at: float | None = None
+        #: The process that answered :attr:`last_status`: after a restart the dead one's
+        #: last answer must not pass for the new one's (health shows a status only from
+        #: the process now running; see :meth:`_ready_status`).
+        self._status_of: subprocess.Popen[str] | None = None
         self.ready_at: float | None = None
+        self._ready_since: float | None = None
+        """When the running process became ready (its study restored)."""
         self.events: list[tuple[float, str]] = []
         self.log_write_failures = 0
         """Lines of the child's output that could not be written to control.log."""
@@ -195,6 +201,7 @@ class ControlSupervisor:
                         callback()
                     except Exception:
                         log.exception("on_ready callback failed")
+                self._ready_since = time.time()
                 self._state = "ready"
                 proc = self._proc
                 if proc is not None:
@@ -357,31 +364,47 @@ class ControlSupervisor:
 
     def _poll_status(self) -> None:
         while not self._stop.wait(self.config.status_period_s):
-            if self._state != "ready":
-                continue
-            try:
-                self.last_status = self.call(Status())
-                self.last_status_at = time.time()
-            except Exception as exc:  # recorded, shown as health
-                self.last_error = f"{STATUS_ERROR_PREFIX}{exc}"
-            else:
-                # A status error is about the last poll: the next answer ends it, so a
-                # green badge never sits beside a stale "did not answer".
-                if self.last_error is not None and self.last_error.startswith(STATUS_ERROR_PREFIX):
-                    self.last_error = None
+            if self._state == "ready":
+                self.poll_status()
+
+    def poll_status(self) -> None:
+        """Ask the running process for its status now (the poll thread's one step); a
+        failure is recorded as :attr:`last_error`, shown as health."""
+        # Read before the call: a reply can only come from this process (a dead one's
+        # clients are closed before the next is started), so a poll that straddles a
+        # restart is filed under the process that has gone.
+        proc = self._proc
+        try:
+            status = self.call(Status())
+        except Exception as exc:  # recorded, shown as health
+            self.last_error = f"{STATUS_ERROR_PREFIX}{exc}"
+            return
+        self.last_status, self.last_status_at, self._status_of = status, time.time(), proc
+        # A status error is about the last poll: the next answer ends it, so a green
+        # badge never sits beside a stale "did not answer".
+        if self.last_error is not None and self.last_error.startswith(STATUS_ERROR_PREFIX):
+            self.last_error = None
 
     def status_silence_s(self) -> float | None:
         """How long a running control process has gone without answering ``status``,
         once that is longer than a few polls (None: it answers)."""
-        if self._state != "ready" or self.last_status_at is None:
+        if self._state != "ready":
             return None
-        silent = time.time() - self.last_status_at
+        # A process that has not answered yet is silent since it became ready.
+        since = self.last_status_at if self._current_status() is not None else self._ready_since
+        if since is None:
+            return None
+        silent = time.time() - since
         return silent if silent > max(3.0, 5 * self.config.status_period_s) else None
 
     def health(self) -> RigHealth:
         """What the console shows: process state, restarts and the loop's own numbers."""
-        age = None if self.last_status_at is None else time.time() - self.last_status_at
         status = self._ready_status()
+        age = (
+            None
+            if status is None or self.last_status_at is None
+            else time.time() - self.last_status_at
+        )
         degraded = self.degraded()
         description = self.describe_state()
         if degraded:  # shown wherever the state is (both consoles' badges)
@@ -402,9 +425,16 @@ class ControlSupervisor:
             "slow_loop": self.slow_loop(),
         }
 
+    def _current_status(self) -> ControlStatus | None:
+        """The latest status if the process running now gave it (None: not yet)."""
+        proc = self._proc
+        return self.last_status if proc is not None and self._status_of is proc else None
+
     def _ready_status(self) -> ControlStatus | None:
-        """The latest status while the process is ready (None otherwise)."""
-        return self.last_status if self._state == "ready" else None
+        """The latest status of the running process while it is ready (None otherwise):
+        until a restarted process first answers, the dead one's last status (recording,
+        its controller) would describe a rig that no longer exists."""
+        return self._current_status() if self._state == "ready" else None
 
     def slow_loop(self) -> str | None:
         """:func:`slow_loop_text` of the latest status while the process is ready."""

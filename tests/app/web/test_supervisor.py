@@ -257,3 +257,50 @@ def test_a_control_process_that_stops_answering_shows_and_then_clears(tmp_path: 
             client, lambda h: not h["degraded"] and h["last_error"] is None, timeout_s=60
         )
         assert back["state"] == "ready" and back["pid"] == ready["pid"]
+
+
+def _wait_supervisor(rig, predicate, timeout_s: float = 120) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        health = rig.health()
+        if predicate(health):
+            return health
+        time.sleep(0.1)
+    raise AssertionError(f"health never matched; last: {rig.health()}")
+
+
+def test_a_restarted_process_never_shows_the_dead_ones_status(tmp_path: Path) -> None:
+    """Beside a restarted process's pid, health shows its own status or none: the dead
+    one's last answer (recording, its controller) used to pass for the new one's until the
+    next poll, and a study that read "recording" stopped an episode nobody recorded.
+
+    The real control process, its status polled by hand only (the poll thread's period
+    is an hour), so each answer shown is one this test asked for."""
+    from gelloforce.app.web.main import _control_client_factory
+    from gelloforce.app.web.supervisor import ControlSupervisor, SupervisorConfig
+
+    settings = _settings(tmp_path)
+    config = SupervisorConfig(
+        settings.control_command,
+        settings.control_telemetry,
+        settings.data_dir,
+        status_period_s=3600.0,
+    )
+    rig = ControlSupervisor(config, _control_client_factory(settings))
+    rig.start()
+    try:
+        first = _wait_supervisor(rig, lambda h: h["state"] == "ready")
+        assert first["status"] is None and first["status_age_s"] is None  # nobody asked yet
+        rig.poll_status()
+        asked = rig.health()
+        assert asked["status"]["sim"] is True and asked["status_age_s"] is not None
+        os.kill(first["pid"], signal.SIGKILL)
+        back = _wait_supervisor(
+            rig, lambda h: h["state"] == "ready" and h["pid"] not in (None, first["pid"])
+        )
+        assert back["status"] is None and back["status_age_s"] is None  # not the dead one's
+        rig.poll_status()
+        now = rig.health()
+        assert now["status"] is not None and now["pid"] == back["pid"]  # its own answer
+    finally:
+        rig.stop()

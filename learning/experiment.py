@@ -20,7 +20,7 @@ import io
 import json
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypedDict
@@ -145,6 +145,13 @@ class ExperimentConfig:
     #: expert's own). A planted miss looks like a good grasp to the cameras and differs
     #: in ``tau_ext``: the recoveries that give force inputs something to do.
     miss_fraction: float | None = None
+    #: The tasks whose demonstrations get those planted misses (None: every task); the
+    #: others are recorded with none. A miss the cameras cannot tell from a good grasp
+    #: is label noise to a position-only policy: on the door, v6's 20 % misses took the
+    #: same recipe from 85 % to 35 % on the development seeds (docs/learning.md,
+    #: "Planted misses"), so a table that asks whether force helps plants them where the
+    #: task's question needs them (the drawer, the whiteboard's skimming passes).
+    miss_tasks: tuple[str, ...] | None = None
     #: Also train and roll out the diagnostic learner (objects' poses in place of images,
     #: position inputs) per task and seed: it separates "cannot see" from "cannot act".
     diagnostic: bool = False
@@ -208,6 +215,12 @@ class ExperimentConfig:
             raise ValueError(f"dart_fraction must be in [0, 1], got {self.dart_fraction}")
         if self.miss_fraction is not None and not 0.0 <= self.miss_fraction <= 1.0:
             raise ValueError(f"miss_fraction must be in [0, 1], got {self.miss_fraction}")
+        if self.miss_tasks is not None:
+            self.miss_tasks = tuple(self.miss_tasks)  # a list when read back from JSON
+            # Any Table I task, not only this call's: a folder may be run a task per sitting.
+            strays = sorted(set(self.miss_tasks) - set(TABLE_I_TASKS))
+            if strays:
+                raise ValueError(f"miss_tasks {strays} are not tasks; choose from {TABLE_I_TASKS}")
         bad = [i for i in self.inputs if i not in INPUTS]
         if bad:
             raise ValueError(f"unknown inputs {bad}; choose from {list(INPUTS)}")
@@ -222,6 +235,14 @@ class ExperimentConfig:
         if self.power_seed_sd < 0:
             raise ValueError(f"power_seed_sd must be >= 0, got {self.power_seed_sd}")
         check_disjoint(self.seed_ranges())
+
+    def miss_fraction_for(self, task: str) -> float | None:
+        """The planted-miss fraction ``task``'s demonstrations are recorded with: the
+        experiment's for a task of :attr:`miss_tasks` (or every task when that is None),
+        none (0) for the others."""
+        if self.miss_tasks is None or task in self.miss_tasks:
+            return self.miss_fraction
+        return 0.0
 
     def seed_ranges(self) -> tuple[SeedRange, SeedRange, SeedRange]:
         """The scene seeds of the demonstrations, of policy selection and of the report."""
@@ -273,6 +294,11 @@ def run_experiment(
     # per sitting); the file says so, not only this call's tasks.
     earlier = [str(task) for task in (saved or {}).get("tasks", [])]
     written["tasks"] = earlier + [task for task in config.tasks if task not in earlier]
+    # What each task's demonstrations were recorded with, whichever sitting recorded them.
+    written["miss_fractions"] = {
+        **(saved_miss_fractions(saved) if saved else {}),
+        **{task: config.miss_fraction_for(task) for task in config.tasks},
+    }
     storage.write_text(CONFIG_NAME, json.dumps(written, indent=2))
     power = design_power(
         config.power_rates, config.seeds, config.rollouts, seed_sd=config.power_seed_sd
@@ -368,13 +394,42 @@ def _check_resume(
     saved_mode = saved.get("rollout_mode", "operator_hand")
     if saved_mode != config.rollout_mode:
         differences.append(f"rollout mode {saved_mode} vs {config.rollout_mode}")
+    recorded = saved_miss_fractions(saved)
+    saved_vary = bool(saved.get("expert_variation", False))
+    for task in config.tasks:
+        if task not in recorded:
+            continue
+        before = _planted(recorded[task], saved_vary)
+        now = _planted(config.miss_fraction_for(task), config.expert_variation)
+        if before != now:
+            differences.append(f"{task}'s planted misses {before:g} vs {now:g}")
     if differences:
         raise ValueError(
-            f"cannot resume {out_dir}: its seed ranges or rollout mode differ from this "
-            f"experiment's ({'; '.join(differences)}); use another output folder, or the "
-            "folder's settings"
+            f"cannot resume {out_dir}: its seed ranges, rollout mode or planted misses "
+            f"differ from this experiment's ({'; '.join(differences)}); use another output "
+            "folder, or the folder's settings"
         )
     return saved
+
+
+def _planted(fraction: float | None, expert_variation: bool) -> float:
+    """The share of planted misses a recording got: None is the expert's own (0, or
+    ``ExpertConfig.human_like``'s with the operator-like variation)."""
+    if fraction is not None:
+        return float(fraction)
+    from gelloforce.sim.experts.base import ExpertConfig
+
+    expert = ExpertConfig.human_like() if expert_variation else ExpertConfig()
+    return expert.miss_probability
+
+
+def saved_miss_fractions(saved: Mapping[str, Any]) -> dict[str, float | None]:
+    """Each task's planted-miss fraction in a saved ``experiment_config.json``: its
+    ``miss_fractions``, or for a folder saved before those were per task, the one
+    fraction every task was recorded with."""
+    if isinstance(saved.get("miss_fractions"), dict):
+        return dict(saved["miss_fractions"])
+    return {str(task): saved.get("miss_fraction") for task in saved.get("tasks", [])}
 
 
 def seed_protocol(config: ExperimentConfig) -> SeedProtocol:

@@ -263,7 +263,7 @@ def record_stage(
                 cameras=config.cameras,
                 dart_fraction=config.dart_fraction,
                 expert_variation=config.expert_variation,
-                miss_fraction=config.miss_fraction,
+                miss_fraction=config.miss_fraction_for(task),
                 seed_start=config.demo_seed_start,
             ),
             data_dir,

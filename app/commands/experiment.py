@@ -286,6 +286,9 @@ def run_experiment_cmd(args: argparse.Namespace) -> int:
             dart_fraction=args.dart,
             expert_variation=args.expert_variation,
             miss_fraction=args.miss_fraction,
+            miss_tasks=None
+            if args.miss_tasks is None
+            else tuple(t.strip() for t in args.miss_tasks.split(",") if t.strip()),
             diagnostic=args.diagnostic,
             execution=args.execution,
             ensemble_decay=args.ensemble_decay,
@@ -452,6 +455,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="FRACTION",
         help="demos whose first grasp is missed on purpose and recovered (default: the "
         "expert's own, 0; 0.15 with --expert-variation)",
+    )
+    p.add_argument(
+        "--miss-tasks",
+        metavar="TASKS",
+        help="comma-separated tasks whose demos get --miss-fraction's planted misses, the "
+        "others none (default: every task); e.g. drawer_opening,whiteboard_erasing",
     )
     p.add_argument(
         "--diagnostic",

@@ -127,6 +127,12 @@ class ExperimentParams(BaseModel):
         json_schema_extra={"placeholder": "the expert's own (0)"},
     )
     """Share of demonstrations whose first grasp is missed on purpose and recovered."""
+    miss_tasks: str | None = Field(
+        default=None,
+        pattern=_NAME_LIST,
+        json_schema_extra={"placeholder": "every task"},
+    )
+    """Comma-separated tasks that get those planted misses, the others none."""
     diagnostic: bool = _experiment_default("diagnostic")
     """Also train the learner that reads objects' poses instead of images."""
     select_rollouts: int = Field(default=_experiment_default("select_rollouts"), ge=0, le=1000)
@@ -173,6 +179,8 @@ def _experiment_argv(p: ExperimentParams, out_dir: Path) -> list[str]:
         argv += ["--workers", str(p.workers)]
     if p.miss_fraction is not None:
         argv += ["--miss-fraction", repr(p.miss_fraction)]
+    if p.miss_tasks:
+        argv += ["--miss-tasks", p.miss_tasks]
     argv += ["--diagnostic"] if p.diagnostic else []
     argv += ["--paper-protocol"] if p.paper_protocol else []
     return argv + (["--steps", str(p.steps)] if p.steps is not None else [])

@@ -73,3 +73,6 @@ def test_a_miss_fraction_outside_0_1_is_refused_before_anything_runs(
     assert main(["experiment", "--miss-fraction", "1.5", "--out", str(out)]) == 2
     assert "miss_fraction must be in [0, 1], got 1.5" in capsys.readouterr().err
     assert not out.exists()
+    assert main(["experiment", "--miss-tasks", "drawer_opening,door", "--out", str(out)]) == 2
+    assert "miss_tasks ['door'] are not tasks" in capsys.readouterr().err
+    assert not out.exists()

@@ -48,3 +48,15 @@ def test_an_experiment_job_names_its_backend(tmp_path: Path) -> None:
     assert build_parser().parse_args(argv[3:]).backend == "ray"
     with pytest.raises(JobParamsError, match="backend"):
         validate_params("experiment", {"backend": "slurm"})
+
+
+def test_an_experiment_job_plants_misses_where_told(tmp_path: Path) -> None:
+    """The form's miss tasks reach the CLI as one argument; unset, none is passed (every task)."""
+    params = {"miss_fraction": 0.2, "miss_tasks": "drawer_opening,whiteboard_erasing"}
+    argv = build_argv("experiment", validate_params("experiment", params), tmp_path)
+    assert argv[argv.index("--miss-tasks") + 1] == "drawer_opening,whiteboard_erasing"
+    assert build_parser().parse_args(argv[3:]).miss_tasks == "drawer_opening,whiteboard_erasing"
+    unset = build_argv("experiment", validate_params("experiment", {}), tmp_path)
+    assert "--miss-tasks" not in unset
+    with pytest.raises(JobParamsError, match="miss_tasks"):
+        validate_params("experiment", {"miss_tasks": "drawer_opening;reboot"})

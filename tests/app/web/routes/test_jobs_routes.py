@@ -87,7 +87,14 @@ def test_the_experiment_form_carries_table_i_v5s_options(authed: TestClient) -> 
     hint under each field) and its job is queued with them; nothing is launched here
     (no tick), the queued job is cancelled."""
     page = authed.get("/jobs")
-    for name in ("dart", "miss_fraction", "select_rollouts", "ensemble_decay", "parallel_runs"):
+    for name in (
+        "dart",
+        "miss_fraction",
+        "miss_tasks",
+        "select_rollouts",
+        "ensemble_decay",
+        "parallel_runs",
+    ):
         assert f'name="experiment.{name}"' in page.text, name
     for flag in ("diagnostic", "paper_protocol"):
         assert re.search(rf'type="checkbox" name="experiment.{flag}" value="true"', page.text)
@@ -99,6 +106,7 @@ def test_the_experiment_form_carries_table_i_v5s_options(authed: TestClient) -> 
         "kind": "experiment",
         "experiment.dart": "0.5",
         "experiment.miss_fraction": "0.2",
+        "experiment.miss_tasks": "drawer_opening,whiteboard_erasing",
         "experiment.select_rollouts": "10",
         "experiment.ensemble_decay": "0.1",
         # A ticked box sends its hidden "false" and then "true"; an unticked one "false".
@@ -110,5 +118,6 @@ def test_the_experiment_form_carries_table_i_v5s_options(authed: TestClient) -> 
     job_id = int(resp.headers["location"].rsplit("/", 1)[1])
     params = authed.get(f"/api/jobs/{job_id}").json()["params"]
     assert (params["dart"], params["miss_fraction"], params["select_rollouts"]) == (0.5, 0.2, 10)
+    assert params["miss_tasks"] == "drawer_opening,whiteboard_erasing"
     assert params["diagnostic"] is True and params["paper_protocol"] is False
     assert authed.post(f"/api/jobs/{job_id}/cancel").status_code == 200

@@ -125,7 +125,6 @@ class ControlSupervisor:
         #: the process now running; see :meth:`_ready_status`).
         self._status_of: subprocess.Popen[str] | None = None
         self.ready_at: float | None = None
-        self._ready_since: float | None = None
         """When the running process became ready (its study restored)."""
         self.events: list[tuple[float, str]] = []
         self.log_write_failures = 0
@@ -194,14 +193,13 @@ class ControlSupervisor:
                 # command the rig meanwhile, so nobody engages it on the process's default
                 # controller before the study's is back.
                 self._state = "restoring"
-                self.ready_at = time.time()
                 self._event(f"ready (pid {self._proc.pid if self._proc else '?'})")
                 for callback in list(self.on_ready):
                     try:
                         callback()
                     except Exception:
                         log.exception("on_ready callback failed")
-                self._ready_since = time.time()
+                self.ready_at = time.time()
                 self._state = "ready"
                 proc = self._proc
                 if proc is not None:
@@ -391,7 +389,7 @@ class ControlSupervisor:
         if self._state != "ready":
             return None
         # A process that has not answered yet is silent since it became ready.
-        since = self.last_status_at if self._current_status() is not None else self._ready_since
+        since = self.last_status_at if self._current_status() is not None else self.ready_at
         if since is None:
             return None
         silent = time.time() - since
